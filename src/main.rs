@@ -1,0 +1,2 @@
+//! The `actemu` command line.
+fn main() {}
