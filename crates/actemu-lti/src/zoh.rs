@@ -332,9 +332,15 @@ mod accuracy {
                 let (p, g) = phi_gamma(&a, &b, dt, Balancing::PowersOfTwo, expm).unwrap();
                 errs.push(common::max_rel_err(&p, &pr).max(common::max_rel_err(&g, &gr)));
             }
+            let mut unbal = Vec::new();
+            for expm in [Expm::Pade13, Expm::Nalgebra] {
+                let (p, g) = phi_gamma(&a, &b, dt, Balancing::Off, expm).unwrap();
+                unbal.push(common::max_rel_err(&p, &pr).max(common::max_rel_err(&g, &gr)));
+            }
             println!(
-                "{name:>22}: pade13(θ=4.25) {:.2e}  nalgebra exp {:.2e}  pade13(θ=5.37) {:.2e}",
-                errs[0], errs[1], errs[2]
+                "{name:>22}: pade13(θ=4.25) {:.2e}  nalgebra exp {:.2e}  pade13(θ=5.37) {:.2e} \
+                 | unbalanced: pade13 {:.2e} nalgebra {:.2e}",
+                errs[0], errs[1], errs[2], unbal[0], unbal[1]
             );
             // Within a factor 4 (rounding noise) or better.
             if errs[0] > 4.0 * errs[1] + 1e-15 {
