@@ -251,6 +251,33 @@ impl ActuatorModel {
         sorted_eigenvalues(&a)
     }
 
+    /// The model without its [decoupled states](Self::decoupled_states):
+    /// the same input/output behaviour, with a regular A where the full one
+    /// is singular only because of them. Analysis (DC gain, bandwidth, step
+    /// response) uses this.
+    pub fn coupled_system(&self) -> StateSpace {
+        let dead = self.decoupled_states();
+        if dead.is_empty() {
+            return self.ss.clone();
+        }
+        let keep: Vec<usize> = (0..self.ss.n_states()).filter(|j| !dead.contains(j)).collect();
+        let ss = &self.ss;
+        StateSpace::new(
+            ss.a().select_rows(&keep).select_columns(&keep),
+            ss.b().select_rows(&keep),
+            ss.c().select_columns(&keep),
+            ss.d().clone(),
+        )
+        .and_then(|r| {
+            r.with_names(
+                keep.iter().map(|&j| ss.state_names()[j].clone()).collect(),
+                ss.input_names().to_vec(),
+                ss.output_names().to_vec(),
+            )
+        })
+        .expect("a sub-system of a valid system")
+    }
+
     /// True if every eigenvalue of A has a negative real part.
     pub fn is_stable(&self) -> bool {
         self.require_stable().is_ok()
