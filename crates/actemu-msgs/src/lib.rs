@@ -53,3 +53,5 @@ pub use crate::msgs::{
     RosMessage, builtin_interfaces, control_msgs, diagnostic_msgs, rosgraph_msgs, sensor_msgs,
     std_msgs,
 };
+#[cfg(feature = "ros2")]
+pub use crate::ros2::message_type_name;
