@@ -278,3 +278,18 @@ fn zoh_of_a_system_without_states_or_inputs_is_empty() {
     assert_eq!(d.n_states(), 0);
     assert_eq!(d.dc_gain().unwrap()[(0, 0)], 2.0);
 }
+
+#[test]
+fn zoh_over_a_long_sample_of_a_stable_stiff_model_stays_accurate() {
+    // dt = 10 s spans 1e5 periods of the pressure mode: many squarings, and
+    // Γ → (I − Φ)·(−A⁻¹B), so the DC gain must still come out right.
+    let sys = hydraulic();
+    let dt = 10.0;
+    let d = sys.discretize(dt).unwrap();
+    let (phi_ref, gamma_ref) = zoh_reference(sys.a(), sys.b(), dt);
+    let e = norm_rel_err(d.phi(), &phi_ref).max(norm_rel_err(d.gamma(), &gamma_ref));
+    println!("dt = 10 s: normwise {e:.2e}");
+    assert!(e < 1e-9, "normwise {e:e}");
+    let g = sys.dc_gain().unwrap();
+    assert!((d.dc_gain().unwrap() - &g).amax() < 1e-9 * g.amax());
+}
