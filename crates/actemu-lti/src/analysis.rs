@@ -624,12 +624,15 @@ impl StateSpace {
         // z = normalized response (y − y0)/(yf − y0): 0 → 1 for any sign.
         let mut z = Vec::with_capacity(steps + 1);
         let mut x = DVector::<f64>::zeros(n);
+        let mut next = DVector::<f64>::zeros(n);
         let gamma = disc.gamma().column(input).into_owned();
-        let c_row = self.c().row(output).into_owned();
+        let c_row = self.c().row(output).transpose();
         for _ in 0..=steps {
-            let y = (&c_row * &x)[(0, 0)] + y0;
-            z.push((y - y0) / change);
-            x = disc.phi() * &x + &gamma;
+            // y − y0 = C x: the feed-through D·1 is the initial value.
+            z.push(c_row.dot(&x) / change);
+            next.copy_from(&gamma);
+            next.gemv(1.0, disc.phi(), &x, 1.0);
+            std::mem::swap(&mut x, &mut next);
         }
         let t_at = |k: usize| k as f64 * dt_s;
         let crossing = |level: f64| -> Option<f64> {
