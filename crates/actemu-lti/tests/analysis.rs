@@ -292,7 +292,7 @@ fn step_overshoot_and_peak_time_of_second_order_match_closed_form() {
         let wd = wn * (1.0 - zeta * zeta).sqrt();
         let os = 100.0 * (-zeta * PI / (1.0 - zeta * zeta).sqrt()).exp();
         assert!(
-            (info.overshoot_pct - os).abs() < 1e-4 * os,
+            (info.overshoot_pct - os).abs() < 1e-5 * os,
             "ζ={zeta}: {} vs {os}",
             info.overshoot_pct
         );
