@@ -1,7 +1,127 @@
 //! The actemu runtime: everything between a discretized actuator model and a
-//! transport. No transport or logging crate is a dependency of this crate.
+//! transport — the plant stepper, the per-channel effects chain and failures,
+//! the rig of N channels, the fixed-rate scheduler with timing statistics,
+//! lockstep mode, and the wait-free hand-off to and from transports. No
+//! transport or logging crate is a dependency of this crate.
+//!
+//! # Overview
+//! - [`RigBuilder`] / [`Rig`]: N channels of mixed models ([`PlantSpec`] +
+//!   [`ChannelConfig`]) stepped on one tick index.
+//! - [`Executive`]: a rig with an [`InputBus`] sampler, a failure queue,
+//!   output rings ([`output_ring`]) and [`TickHook`]s, run on absolute
+//!   deadlines ([`SchedConfig`]); [`LockstepRunner`] runs the same tick
+//!   without a clock.
+//! - [`ChannelStatus`] / [`Flags`]: what every channel reports every tick.
+//!
+//! # The effects chain, in order
+//! Every stage is optional. At tick k each channel runs:
+//!
+//! *Command path (on δc)*
+//! 1. **NaN/Inf rejection** — a non-finite command (or TL) is rejected, the
+//!    last valid value is held, [`Flags::REJECTED`] is raised and counted.
+//!    A rejected command does not count as fresh for the timeout.
+//! 2. **Command timeout** — if no fresh (new sequence number or stamp, finite)
+//!    command arrived for `after_s` (rounded up to ticks), the action runs and
+//!    [`Flags::STALE`] is raised: `Hold` keeps the last valid command,
+//!    `Neutral` commands the neutral position (the rate limit, required,
+//!    moves it there), `Float` runs the plant's float variant.
+//! 3. **Failure overrides and additive failures** — `hardover` replaces the
+//!    command by the stop (mechanical stop if configured, else the position
+//!    limit); `drift` adds `rate·(k − onset)·dt`; `oscillatory` adds
+//!    `A·sin(2πf(k − onset)·dt)` (both zero at onset).
+//! 4. **Deadband** (JSBSim `FGActuator` form: zero inside ±w/2, shifted by w/2 outside).
+//! 5. **Hysteresis / backlash** (JSBSim form).
+//! 6. **Bias**.
+//! 7. **Position limits** — clip, [`Flags::POSITION_LIMITED`].
+//! 8. **Asymmetric rate limit** — [`Flags::RATE_LIMITED`]. It runs *after*
+//!    the clip, so its state never winds up beyond travel. JSBSim's order
+//!    (lag → rate limit → deadband → hysteresis → bias → delay → clip) rate
+//!    limits first and clips last: a command beyond travel drags the
+//!    limiter's state past the limit, and on reversal the output sits at the
+//!    limit until the state has slewed back — a dead time that no real servo
+//!    has. Clipping first also keeps the bias inside travel.
+//! 9. **Transport delay** of `delay.ticks` (+ a `delayed` failure's extra
+//!    ticks) in a pre-allocated delay line.
+//! 10. **Intermittent drop-outs** (seeded) — during a drop-out the servo keeps
+//!     the last applied command; [`Flags::DROPOUT`].
+//!
+//! *Plant and load*
+//! 11. **Plant** `x ← Φx + Γu`, `u = [δc applied, TL]`, with the nominal
+//!     matrices, or the float variant (`float` failure or timeout action).
+//!     `stuck` freezes the state and latches δ with δ̇ = δ̈ = 0 (JSBSim #119:
+//!     stuck latches the output, not zero); at its onset δ̇ is zeroed in the
+//!     state too, so state and output agree.
+//! 12. **Mechanical stops on δ** — past a stop δ is clamped and δ̇ set to 0
+//!     *in the state* (no wind-up beyond the stop), δ̈ published as 0,
+//!     [`Flags::SATURATED`].
+//!
+//! *Sensor path (on what is published)*
+//! 13. Per output δ, δ̇, δ̈: bias, then seeded Gaussian noise, then
+//!     quantization.
+//!
+//! The published sample of tick k is `y = Cx[k+1] + Du[k]`: the plant's
+//! output at the end of the tick's hold interval, so a command applied at
+//! tick k already moves δ published at tick k.
+//!
+//! Clearing a failure never touches the state: the channel resumes from
+//! where it is, without a jump.
+//!
+//! # I/O latency contract
+//! An input published by a writer (or a failure command queued) before tick
+//! k's sample is applied at tick k, never later: latency is at most one tick
+//! plus the transport's own. Several writers are merged per channel and
+//! field by freshest arrival stamp.
+//!
+//! # Determinism
+//! The tick index is the time base; the random streams (noise, drop-outs)
+//! are xoshiro256** seeded from the rig seed; so the same sampled inputs give
+//! bit-identical outputs, in real time or in lockstep, on the same build.
+//!
+//! # Example
+//! ```
+//! use actemu_core::{ChannelConfig, InputFrame, PositionLimits, RigBuilder};
+//! use actemu_core::testing::servo_with_float;
+//! let cfg = ChannelConfig {
+//!     position_limits: Some(PositionLimits { min_rad: -0.3, max_rad: 0.3 }),
+//!     ..Default::default()
+//! };
+//! let mut rig = RigBuilder::new(1e-3).channel(cfg, servo_with_float(1e-3, 60.0)).build()?;
+//! let mut inputs = InputFrame::new(1);
+//! inputs.set_cmd(0, 0.5, 1, 0);
+//! let status = rig.step(&inputs);
+//! assert_eq!(status[0].cmd_applied, 0.3);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 #![deny(missing_docs)]
 
+mod channel;
+pub mod clock;
+mod config;
+mod io;
+mod plant;
+mod rig;
+mod rng;
+mod runner;
+mod sched;
+mod stats;
 mod status;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
 
+pub use crate::channel::{ActiveFailures, ChannelCounters, FailureError};
+pub use crate::config::{
+    ChannelConfig, CommandTimeout, ConfigError, Deadband, Failure, FailureKind, HardoverDir, Hysteresis,
+    PositionLimits, RateLimit, ScheduledFailure, Sensor, SensorStage, Stops, TimeoutAction, TransportDelay, Trigger,
+};
+pub use crate::io::{
+    ChannelInput, FailureAction, FailureCommand, FailureReceiver, FailureSender, InputBus, InputFrame, InputSampler,
+    InputWriter, OutputReceiver, OutputRecord, OutputSink, Sample, TickFrame, TickHook, WriteError, failure_queue,
+    output_ring,
+};
+pub use crate::plant::{Plant, PlantError, PlantSpec};
+pub use crate::rig::{Rig, RigBuildError, RigBuilder};
+pub use crate::rng::{Rng, SplitMix64};
+pub use crate::runner::{Executive, HookFactory, LockstepRunner, RunOutcome, RunReport, TimingStats};
+pub use crate::sched::{OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup};
+pub use crate::stats::{Histogram, Summary};
 pub use crate::status::{ChannelStatus, Flags, TickTiming};

@@ -26,6 +26,9 @@ impl Flags {
     pub const FAILURE: Flags = Flags(1 << 4);
     /// The command was clipped by the position limits.
     pub const POSITION_LIMITED: Flags = Flags(1 << 5);
+    /// An intermittent failure's drop-out is in progress: the servo keeps
+    /// the last applied command.
+    pub const DROPOUT: Flags = Flags(1 << 6);
 
     /// True if every bit of `other` is set in `self`.
     pub const fn contains(self, other: Flags) -> bool {

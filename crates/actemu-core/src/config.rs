@@ -1,0 +1,510 @@
+//! Plain configuration structs for one channel's effects chain and failures.
+//! The rig runner maps TOML onto these; [`ChannelConfig::validate`] names the
+//! offending field in a typed [`ConfigError`].
+//!
+//! Every stage is off by default ([`ChannelConfig::default`] is a bare
+//! model: no limits, no delay, no noise, no failures).
+
+use core::fmt;
+
+/// Per-channel configuration of the effects chain (see the crate docs for
+/// the order in which the stages run).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ChannelConfig {
+    /// A name for reports and errors (e.g. `"elevon_left"`).
+    pub name: String,
+    /// The command assumed before the first one arrives, rad; also the
+    /// initial state of the hysteresis, rate limiter and delay line.
+    pub initial_cmd_rad: f64,
+    /// Command deadband.
+    pub deadband: Option<Deadband>,
+    /// Command hysteresis (backlash).
+    pub hysteresis: Option<Hysteresis>,
+    /// Constant command bias added after deadband and hysteresis, rad.
+    pub bias_rad: f64,
+    /// Command position limits (clip).
+    pub position_limits: Option<PositionLimits>,
+    /// Asymmetric command rate limit.
+    pub rate_limit: Option<RateLimit>,
+    /// Transport delay of the command, in ticks.
+    pub delay: TransportDelay,
+    /// Mechanical stops on δ.
+    pub stops: Option<Stops>,
+    /// Sensor path on the published δ, δ̇, δ̈.
+    pub sensor: Sensor,
+    /// What happens when no fresh command arrives in time.
+    pub timeout: Option<CommandTimeout>,
+    /// Failures triggered at a tick or a time.
+    pub failures: Vec<ScheduledFailure>,
+}
+
+/// JSBSim-style command deadband of total width `width_rad`: inside
+/// `±width/2` the output is 0, outside it the input shifted toward zero by
+/// `width/2` (continuous at the edges).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Deadband {
+    /// Total width, rad, ≥ 0.
+    pub width_rad: f64,
+}
+
+/// JSBSim-style hysteresis (backlash) of total width `width_rad`: the output
+/// only moves once the input has moved `width/2` past it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hysteresis {
+    /// Total width, rad, ≥ 0.
+    pub width_rad: f64,
+}
+
+/// Command position limits, rad; `min_rad < max_rad`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionLimits {
+    /// Lower limit, rad.
+    pub min_rad: f64,
+    /// Upper limit, rad.
+    pub max_rad: f64,
+}
+
+/// Asymmetric command rate limit (magnitudes, both > 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RateLimit {
+    /// Largest increase of the command per second, rad/s.
+    pub up_rad_s: f64,
+    /// Largest decrease of the command per second (a magnitude), rad/s.
+    pub down_rad_s: f64,
+}
+
+/// Command transport delay in ticks; `max_extra_ticks` reserves room in the
+/// pre-allocated delay line for a [`Failure::Delayed`] of up to that many
+/// extra ticks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TransportDelay {
+    /// Delay in ticks (0 = none).
+    pub ticks: u32,
+    /// Largest extra delay a `delayed` failure may add, ticks.
+    pub max_extra_ticks: u32,
+}
+
+/// Mechanical stops on δ, rad; `min_rad < max_rad`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stops {
+    /// Lower stop, rad.
+    pub min_rad: f64,
+    /// Upper stop, rad.
+    pub max_rad: f64,
+}
+
+/// Sensor path for each published output.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sensor {
+    /// On δ (rad).
+    pub delta: SensorStage,
+    /// On δ̇ (rad/s).
+    pub delta_dot: SensorStage,
+    /// On δ̈ (rad/s²).
+    pub delta_ddot: SensorStage,
+}
+
+/// One output's sensor model, applied in this order: bias, then seeded
+/// Gaussian noise, then quantization `round(v/q)·q`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorStage {
+    /// Added bias, output unit.
+    pub bias: f64,
+    /// Standard deviation of the added white Gaussian noise (0 = none).
+    pub noise_std: f64,
+    /// Quantization step (0 = none).
+    pub quantum: f64,
+}
+
+/// Command timeout: when no fresh command has arrived for `after_s`, the
+/// `action` happens and the channel is flagged [`Flags::STALE`](crate::Flags::STALE).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandTimeout {
+    /// Time without a fresh command before the action, s (> 0). Rounded up to
+    /// whole ticks.
+    pub after_s: f64,
+    /// What to do.
+    pub action: TimeoutAction,
+}
+
+/// What a timed-out channel does.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TimeoutAction {
+    /// Keep the last valid command.
+    Hold,
+    /// Command `position_rad`; the channel's rate limit (required) moves it
+    /// there smoothly.
+    Neutral {
+        /// The neutral position, rad.
+        position_rad: f64,
+    },
+    /// Open the servo loop: the plant's float variant (required) runs.
+    Float,
+}
+
+/// Which stop a hardover runs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum HardoverDir {
+    /// The upper stop.
+    Max,
+    /// The lower stop.
+    Min,
+}
+
+/// A failure mode and its parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Failure {
+    /// The load freezes where it is: the plant state is frozen, δ latched,
+    /// δ̇ = δ̈ = 0 (JSBSim #119: stuck latches the output, it does not zero it).
+    Stuck,
+    /// The command is driven to a stop (the mechanical stop if configured,
+    /// else the position limit) and goes there at the rate limit.
+    Hardover(HardoverDir),
+    /// Zero torque: the plant's float variant runs (servo loop open; the
+    /// load moves only under TL against hinge stiffness and damping).
+    Float,
+    /// A command bias ramping at `rate_rad_s` from the onset.
+    Drift {
+        /// Ramp rate, rad/s (either sign).
+        rate_rad_s: f64,
+    },
+    /// A sinusoid added to the command, zero at the onset.
+    Oscillatory {
+        /// Amplitude, rad.
+        amplitude_rad: f64,
+        /// Frequency, Hz (> 0).
+        frequency_hz: f64,
+    },
+    /// Extra command latency on top of the transport delay.
+    Delayed {
+        /// Extra ticks, at most [`TransportDelay::max_extra_ticks`].
+        extra_ticks: u32,
+    },
+    /// Seeded random drop-outs: each tick outside a drop-out starts one with
+    /// `start_probability`; it lasts a uniform `min_ticks..=max_ticks` ticks,
+    /// during which the servo keeps the last applied command.
+    Intermittent {
+        /// Probability per tick of a drop-out starting, in [0, 1].
+        start_probability: f64,
+        /// Shortest drop-out, ticks (≥ 1).
+        min_ticks: u32,
+        /// Longest drop-out, ticks (≥ `min_ticks`).
+        max_ticks: u32,
+    },
+}
+
+/// The kind of a [`Failure`], without parameters (for clearing).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FailureKind {
+    /// [`Failure::Stuck`].
+    Stuck,
+    /// [`Failure::Hardover`].
+    Hardover,
+    /// [`Failure::Float`].
+    Float,
+    /// [`Failure::Drift`].
+    Drift,
+    /// [`Failure::Oscillatory`].
+    Oscillatory,
+    /// [`Failure::Delayed`].
+    Delayed,
+    /// [`Failure::Intermittent`].
+    Intermittent,
+}
+
+impl Failure {
+    /// The kind of this failure.
+    pub fn kind(&self) -> FailureKind {
+        match self {
+            Failure::Stuck => FailureKind::Stuck,
+            Failure::Hardover(_) => FailureKind::Hardover,
+            Failure::Float => FailureKind::Float,
+            Failure::Drift { .. } => FailureKind::Drift,
+            Failure::Oscillatory { .. } => FailureKind::Oscillatory,
+            Failure::Delayed { .. } => FailureKind::Delayed,
+            Failure::Intermittent { .. } => FailureKind::Intermittent,
+        }
+    }
+
+    /// Checks the parameters; `field` names the offending one.
+    pub fn validate(&self) -> Result<(), (&'static str, &'static str, f64)> {
+        match *self {
+            Failure::Drift { rate_rad_s } if !rate_rad_s.is_finite() => Err(("rate_rad_s", "must be finite", rate_rad_s)),
+            Failure::Oscillatory {
+                amplitude_rad,
+                frequency_hz,
+            } => {
+                if !amplitude_rad.is_finite() {
+                    Err(("amplitude_rad", "must be finite", amplitude_rad))
+                } else if !(frequency_hz.is_finite() && frequency_hz > 0.0) {
+                    Err(("frequency_hz", "must be finite and > 0", frequency_hz))
+                } else {
+                    Ok(())
+                }
+            }
+            Failure::Intermittent {
+                start_probability,
+                min_ticks,
+                max_ticks,
+            } => {
+                if !(0.0..=1.0).contains(&start_probability) {
+                    Err(("start_probability", "must be in [0, 1]", start_probability))
+                } else if min_ticks == 0 {
+                    Err(("min_ticks", "must be >= 1", 0.0))
+                } else if max_ticks < min_ticks {
+                    Err(("max_ticks", "must be >= min_ticks", max_ticks as f64))
+                } else {
+                    Ok(())
+                }
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// When a scheduled failure starts or ends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Trigger {
+    /// At this tick index.
+    Tick(u64),
+    /// At the first tick `k` with `k·dt ≥ t` (t in seconds, ≥ 0).
+    TimeS(f64),
+}
+
+impl Trigger {
+    /// The tick this trigger fires at for sample time `dt_s`.
+    pub fn tick(&self, dt_s: f64) -> u64 {
+        match *self {
+            Trigger::Tick(k) => k,
+            Trigger::TimeS(t) => {
+                let k = t / dt_s;
+                // A time that is a whole number of ticks up to rounding fires at that tick.
+                let r = k.round();
+                if (k - r).abs() <= 1e-9 * r.max(1.0) { r as u64 } else { k.ceil() as u64 }
+            }
+        }
+    }
+}
+
+/// A failure that starts at `start` and, if `end` is given, clears itself
+/// there. On-demand failures need no schedule: use
+/// [`Rig::set_failure`](crate::Rig::set_failure) or a
+/// [`FailureSender`](crate::FailureSender).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScheduledFailure {
+    /// The failure.
+    pub failure: Failure,
+    /// When it starts.
+    pub start: Trigger,
+    /// When it clears (never if `None`).
+    pub end: Option<Trigger>,
+}
+
+/// A configuration field that is out of range. Display reads like
+/// `rate_limit.up_rad_s must be finite and > 0 (got -3)`.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub struct ConfigError {
+    /// The field's path inside [`ChannelConfig`], e.g. `"rate_limit.up_rad_s"`.
+    pub field: &'static str,
+    /// The index for list fields (`failures[i]`).
+    pub index: Option<usize>,
+    /// What was expected, e.g. `"must be finite and > 0"`.
+    pub expected: &'static str,
+    /// The value found (NaN where there is no numeric value).
+    pub value: f64,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.index {
+            Some(i) => write!(f, "failures[{i}].{} {} (got {})", self.field, self.expected, self.value),
+            None => write!(f, "{} {} (got {})", self.field, self.expected, self.value),
+        }
+    }
+}
+
+fn err(field: &'static str, expected: &'static str, value: f64) -> ConfigError {
+    ConfigError {
+        field,
+        index: None,
+        expected,
+        value,
+    }
+}
+
+fn finite(field: &'static str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() { Ok(()) } else { Err(err(field, "must be finite", v)) }
+}
+
+fn non_negative(field: &'static str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(field, "must be finite and >= 0", v)) }
+}
+
+fn positive(field: &'static str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(field, "must be finite and > 0", v)) }
+}
+
+impl ChannelConfig {
+    /// Checks every field on its own and the cross-field rules that need no
+    /// plant: limits ordered, a rate limit for the `neutral` timeout action,
+    /// a stop or position limit for a scheduled hardover, failure parameters
+    /// in range. (Rules that need the plant — a float variant for `float` —
+    /// are checked by [`RigBuilder::build`](crate::RigBuilder::build).)
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        finite("initial_cmd_rad", self.initial_cmd_rad)?;
+        if let Some(d) = self.deadband {
+            non_negative("deadband.width_rad", d.width_rad)?;
+        }
+        if let Some(h) = self.hysteresis {
+            non_negative("hysteresis.width_rad", h.width_rad)?;
+        }
+        finite("bias_rad", self.bias_rad)?;
+        if let Some(l) = self.position_limits {
+            finite("position_limits.min_rad", l.min_rad)?;
+            finite("position_limits.max_rad", l.max_rad)?;
+            if l.max_rad <= l.min_rad {
+                return Err(err("position_limits.max_rad", "must be > position_limits.min_rad", l.max_rad));
+            }
+        }
+        if let Some(r) = self.rate_limit {
+            positive("rate_limit.up_rad_s", r.up_rad_s)?;
+            positive("rate_limit.down_rad_s", r.down_rad_s)?;
+        }
+        if let Some(s) = self.stops {
+            finite("stops.min_rad", s.min_rad)?;
+            finite("stops.max_rad", s.max_rad)?;
+            if s.max_rad <= s.min_rad {
+                return Err(err("stops.max_rad", "must be > stops.min_rad", s.max_rad));
+            }
+        }
+        for (name, st) in [
+            ("sensor.delta", &self.sensor.delta),
+            ("sensor.delta_dot", &self.sensor.delta_dot),
+            ("sensor.delta_ddot", &self.sensor.delta_ddot),
+        ] {
+            let (b, n, q) = match name {
+                "sensor.delta" => ("sensor.delta.bias", "sensor.delta.noise_std", "sensor.delta.quantum"),
+                "sensor.delta_dot" => ("sensor.delta_dot.bias", "sensor.delta_dot.noise_std", "sensor.delta_dot.quantum"),
+                _ => ("sensor.delta_ddot.bias", "sensor.delta_ddot.noise_std", "sensor.delta_ddot.quantum"),
+            };
+            finite(b, st.bias)?;
+            non_negative(n, st.noise_std)?;
+            non_negative(q, st.quantum)?;
+        }
+        if let Some(t) = self.timeout {
+            positive("timeout.after_s", t.after_s)?;
+            if let TimeoutAction::Neutral { position_rad } = t.action {
+                finite("timeout.action.position_rad", position_rad)?;
+                if self.rate_limit.is_none() {
+                    return Err(err(
+                        "timeout.action",
+                        "neutral needs rate_limit to be set (it moves to neutral at the rate limit)",
+                        f64::NAN,
+                    ));
+                }
+            }
+        }
+        for (i, s) in self.failures.iter().enumerate() {
+            let with_index = |mut e: ConfigError| {
+                e.index = Some(i);
+                e
+            };
+            s.failure
+                .validate()
+                .map_err(|(field, expected, value)| with_index(err(field, expected, value)))?;
+            if matches!(s.failure, Failure::Hardover(_)) && self.stops.is_none() && self.position_limits.is_none() {
+                return Err(with_index(err("failure", "hardover needs stops or position_limits", f64::NAN)));
+            }
+            if let Failure::Delayed { extra_ticks } = s.failure
+                && extra_ticks > self.delay.max_extra_ticks
+            {
+                return Err(with_index(err(
+                    "failure.extra_ticks",
+                    "must be <= delay.max_extra_ticks",
+                    extra_ticks as f64,
+                )));
+            }
+            for (field, t) in [("start", Some(s.start)), ("end", s.end)] {
+                if let Some(Trigger::TimeS(v)) = t {
+                    non_negative(field, v).map_err(with_index)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validate_names_the_offending_field() {
+        let cfg = ChannelConfig {
+            rate_limit: Some(RateLimit {
+                up_rad_s: -3.0,
+                down_rad_s: 1.0,
+            }),
+            ..Default::default()
+        };
+        let e = cfg.validate().unwrap_err();
+        assert_eq!(e.field, "rate_limit.up_rad_s");
+        assert_eq!(e.to_string(), "rate_limit.up_rad_s must be finite and > 0 (got -3)");
+    }
+
+    #[test]
+    fn neutral_timeout_without_rate_limit_is_refused() {
+        let cfg = ChannelConfig {
+            timeout: Some(CommandTimeout {
+                after_s: 0.1,
+                action: TimeoutAction::Neutral { position_rad: 0.0 },
+            }),
+            ..Default::default()
+        };
+        assert_eq!(cfg.validate().unwrap_err().field, "timeout.action");
+    }
+
+    #[test]
+    fn scheduled_failure_errors_carry_their_index() {
+        let cfg = ChannelConfig {
+            failures: vec![
+                ScheduledFailure {
+                    failure: Failure::Stuck,
+                    start: Trigger::Tick(3),
+                    end: None,
+                },
+                ScheduledFailure {
+                    failure: Failure::Oscillatory {
+                        amplitude_rad: 0.1,
+                        frequency_hz: 0.0,
+                    },
+                    start: Trigger::Tick(3),
+                    end: None,
+                },
+            ],
+            ..Default::default()
+        };
+        let e = cfg.validate().unwrap_err();
+        assert_eq!(e.index, Some(1));
+        assert_eq!(e.to_string(), "failures[1].frequency_hz must be finite and > 0 (got 0)");
+    }
+
+    #[test]
+    fn limits_must_be_ordered() {
+        let cfg = ChannelConfig {
+            stops: Some(Stops {
+                min_rad: 0.2,
+                max_rad: 0.1,
+            }),
+            ..Default::default()
+        };
+        assert_eq!(cfg.validate().unwrap_err().field, "stops.max_rad");
+    }
+
+    #[test]
+    fn time_triggers_round_to_the_first_tick_at_or_after_the_time() {
+        assert_eq!(Trigger::TimeS(0.003).tick(1e-3), 3);
+        assert_eq!(Trigger::TimeS(0.0031).tick(1e-3), 4);
+        assert_eq!(Trigger::Tick(7).tick(1e-3), 7);
+    }
+}

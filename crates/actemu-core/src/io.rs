@@ -1,0 +1,588 @@
+//! The hand-off between transports and the real-time tick.
+//!
+//! Inputs: each transport thread owns an [`InputWriter`], a latest-value slot
+//! (a triple buffer holding the whole per-channel command/TL vector), and
+//! publishes whenever it likes; the tick's [`InputSampler`] takes the newest
+//! published vector of every writer once per tick and merges them channel by
+//! channel, field by field, keeping the freshest arrival. Both sides are
+//! wait-free and a torn read is impossible (the tick only ever sees whole
+//! published vectors).
+//!
+//! Polled transports (iceoryx2, whose ports are not `Send`) implement
+//! [`TickHook`] instead; the hook runs inside the tick on the real-time
+//! thread.
+//!
+//! Outputs: one wait-free [`rtrb`] ring per consumer ([`output_ring`]), fed
+//! whole ticks at a time with optional decimation; a full ring drops the tick
+//! and counts it, never waits.
+
+use crate::clock;
+use crate::config::{Failure, FailureKind};
+use crate::status::{ChannelStatus, TickTiming};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// One input value with its sequence number and arrival stamp.
+///
+/// `seq == 0` means "never written". Stamps are CLOCK_MONOTONIC ns when the
+/// writer stamps them ([`InputWriter::stage_cmd`]) or whatever the caller
+/// gives ([`InputWriter::stage_cmd_with`], lockstep, replay).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct Sample {
+    /// The value (rad for commands, model torque unit for TL).
+    pub value: f64,
+    /// The writer's sequence number (≥ 1 once written).
+    pub seq: u64,
+    /// Arrival stamp, ns.
+    pub stamp_ns: u64,
+}
+
+impl Sample {
+    /// True if `self` should replace `current` when merging writers: it was
+    /// written, and it arrived later (or at the same stamp with a higher
+    /// sequence number).
+    pub fn is_fresher_than(&self, current: &Sample) -> bool {
+        self.seq != 0
+            && (current.seq == 0
+                || self.stamp_ns > current.stamp_ns
+                || (self.stamp_ns == current.stamp_ns && self.seq > current.seq))
+    }
+}
+
+/// One channel's sampled inputs: the command δc and the load torque TL, each
+/// with its own sequence number and stamp (they usually come from different
+/// writers: flight software and vehicle simulation).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C)]
+pub struct ChannelInput {
+    /// The deflection command δc, rad.
+    pub cmd: Sample,
+    /// The hinge load torque TL, model torque unit.
+    pub load: Sample,
+}
+
+/// The sampled inputs of every channel for one tick (sample & hold: a
+/// channel nobody wrote keeps its previous value).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputFrame {
+    channels: Vec<ChannelInput>,
+}
+
+impl InputFrame {
+    /// A frame of `n_channels` never-written inputs.
+    pub fn new(n_channels: usize) -> InputFrame {
+        InputFrame {
+            channels: vec![ChannelInput::default(); n_channels],
+        }
+    }
+    /// Number of channels.
+    pub fn len(&self) -> usize {
+        self.channels.len()
+    }
+    /// True if there are no channels.
+    pub fn is_empty(&self) -> bool {
+        self.channels.is_empty()
+    }
+    /// The inputs, by channel index.
+    pub fn channels(&self) -> &[ChannelInput] {
+        &self.channels
+    }
+    /// The inputs, writable.
+    pub fn channels_mut(&mut self) -> &mut [ChannelInput] {
+        &mut self.channels
+    }
+    /// Replaces channel `ch`'s command if `s` is fresher; false if `ch` is
+    /// out of range or `s` is not fresher.
+    pub fn offer_cmd(&mut self, ch: usize, s: Sample) -> bool {
+        match self.channels.get_mut(ch) {
+            Some(c) if s.is_fresher_than(&c.cmd) => {
+                c.cmd = s;
+                true
+            }
+            _ => false,
+        }
+    }
+    /// Replaces channel `ch`'s load torque if `s` is fresher.
+    pub fn offer_load(&mut self, ch: usize, s: Sample) -> bool {
+        match self.channels.get_mut(ch) {
+            Some(c) if s.is_fresher_than(&c.load) => {
+                c.load = s;
+                true
+            }
+            _ => false,
+        }
+    }
+    /// Sets channel `ch`'s command unconditionally (lockstep drivers, tests).
+    pub fn set_cmd(&mut self, ch: usize, value: f64, seq: u64, stamp_ns: u64) {
+        if let Some(c) = self.channels.get_mut(ch) {
+            c.cmd = Sample { value, seq, stamp_ns };
+        }
+    }
+    /// Sets channel `ch`'s load torque unconditionally.
+    pub fn set_load(&mut self, ch: usize, value: f64, seq: u64, stamp_ns: u64) {
+        if let Some(c) = self.channels.get_mut(ch) {
+            c.load = Sample { value, seq, stamp_ns };
+        }
+    }
+    /// Copies `other` into `self` without allocating (same length required;
+    /// extra channels are ignored).
+    pub fn copy_from(&mut self, other: &[ChannelInput]) {
+        let n = self.channels.len().min(other.len());
+        self.channels[..n].copy_from_slice(&other[..n]);
+    }
+}
+
+/// Why a writer could not stage a value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum WriteError {
+    /// The channel index is out of range.
+    #[error("input channel {channel} is out of range (rig has {n_channels} channels)")]
+    NoSuchChannel {
+        /// The index given.
+        channel: usize,
+        /// Channels in the rig.
+        n_channels: usize,
+    },
+}
+
+/// Creates input writers (before the run) and turns into the tick's sampler.
+#[derive(Debug)]
+pub struct InputBus {
+    n_channels: usize,
+    outputs: Vec<triple_buffer::Output<Vec<ChannelInput>>>,
+}
+
+impl InputBus {
+    /// A bus for `n_channels` channels and no writer yet.
+    pub fn new(n_channels: usize) -> InputBus {
+        InputBus {
+            n_channels,
+            outputs: Vec::new(),
+        }
+    }
+    /// A new writer (one per transport thread). Writers are merged by
+    /// freshest arrival per channel and field.
+    pub fn writer(&mut self) -> InputWriter {
+        let init = vec![ChannelInput::default(); self.n_channels];
+        let (input, output) = triple_buffer::triple_buffer(&init);
+        self.outputs.push(output);
+        InputWriter {
+            input,
+            master: init,
+            next_seq: 1,
+        }
+    }
+    /// The sampler for the real-time thread.
+    pub fn into_sampler(self) -> InputSampler {
+        InputSampler {
+            outputs: self.outputs,
+        }
+    }
+}
+
+/// One transport's latest-value input slot (owned by its thread).
+///
+/// Stage any number of values, then [`publish`](InputWriter::publish) them
+/// all at once; the tick sees either none or all of one publish.
+///
+/// # Real-time
+/// Wait-free and allocation-free (one copy of the channel vector per publish).
+pub struct InputWriter {
+    input: triple_buffer::Input<Vec<ChannelInput>>,
+    master: Vec<ChannelInput>,
+    next_seq: u64,
+}
+
+impl core::fmt::Debug for InputWriter {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("InputWriter")
+            .field("n_channels", &self.master.len())
+            .field("next_seq", &self.next_seq)
+            .finish()
+    }
+}
+
+impl InputWriter {
+    fn slot(&mut self, ch: usize) -> Result<&mut ChannelInput, WriteError> {
+        let n_channels = self.master.len();
+        self.master.get_mut(ch).ok_or(WriteError::NoSuchChannel { channel: ch, n_channels })
+    }
+    /// Number of channels.
+    pub fn n_channels(&self) -> usize {
+        self.master.len()
+    }
+    /// Stages a command for channel `ch`, numbered by this writer and stamped
+    /// with CLOCK_MONOTONIC now. Returns the sequence number used.
+    pub fn stage_cmd(&mut self, ch: usize, value: f64) -> Result<u64, WriteError> {
+        let seq = self.next_seq;
+        self.stage_cmd_with(ch, value, seq, clock::now_ns())?;
+        Ok(seq)
+    }
+    /// Stages a load torque for channel `ch`, numbered and stamped now.
+    pub fn stage_load(&mut self, ch: usize, value: f64) -> Result<u64, WriteError> {
+        let seq = self.next_seq;
+        self.stage_load_with(ch, value, seq, clock::now_ns())?;
+        Ok(seq)
+    }
+    /// Stages a command with an explicit sequence number (≥ 1, e.g. from the
+    /// wire) and arrival stamp.
+    pub fn stage_cmd_with(&mut self, ch: usize, value: f64, seq: u64, stamp_ns: u64) -> Result<(), WriteError> {
+        self.slot(ch)?.cmd = Sample { value, seq, stamp_ns };
+        self.next_seq = self.next_seq.max(seq.saturating_add(1));
+        Ok(())
+    }
+    /// Stages a load torque with an explicit sequence number and stamp.
+    pub fn stage_load_with(&mut self, ch: usize, value: f64, seq: u64, stamp_ns: u64) -> Result<(), WriteError> {
+        self.slot(ch)?.load = Sample { value, seq, stamp_ns };
+        self.next_seq = self.next_seq.max(seq.saturating_add(1));
+        Ok(())
+    }
+    /// Makes everything staged so far visible to the tick, atomically.
+    pub fn publish(&mut self) {
+        self.input.input_buffer_mut().copy_from_slice(&self.master);
+        self.input.publish();
+    }
+}
+
+/// The tick's side of the [`InputBus`]: samples every writer once per tick.
+pub struct InputSampler {
+    outputs: Vec<triple_buffer::Output<Vec<ChannelInput>>>,
+}
+
+impl core::fmt::Debug for InputSampler {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("InputSampler").field("writers", &self.outputs.len()).finish()
+    }
+}
+
+impl InputSampler {
+    /// Merges the newest published vector of every writer into `frame`,
+    /// keeping per channel and field the freshest sample (sample & hold).
+    ///
+    /// # Real-time
+    /// Wait-free, allocation-free, O(writers × channels).
+    pub fn sample(&mut self, frame: &mut InputFrame) {
+        for out in &mut self.outputs {
+            out.update();
+            let buf = out.output_buffer();
+            for (ch, s) in buf.iter().enumerate() {
+                frame.offer_cmd(ch, s.cmd);
+                frame.offer_load(ch, s.load);
+            }
+        }
+    }
+}
+
+/// What one tick hands to hooks: the sampled inputs and the statuses.
+#[derive(Debug, Clone, Copy)]
+pub struct TickFrame<'a> {
+    /// Tick index k.
+    pub tick: u64,
+    /// Model time k·dt, s.
+    pub t_s: f64,
+    /// Wake latency of this tick, ns (0 in lockstep).
+    pub wake_latency_ns: i64,
+    /// The sampled inputs, by channel.
+    pub inputs: &'a [ChannelInput],
+    /// The channel statuses after the step, by channel.
+    pub status: &'a [ChannelStatus],
+}
+
+/// A transport polled inside the tick on the real-time thread (iceoryx2).
+///
+/// Hooks are built on the real-time thread by a factory closure, so they need
+/// not be `Send`. Both methods must be wait-free and allocation-free.
+pub trait TickHook {
+    /// Called after the input sampler, before the step: offer fresh inputs
+    /// (prefer [`InputFrame::offer_cmd`] so writers merge by freshness).
+    fn sample(&mut self, tick: u64, inputs: &mut InputFrame) {
+        let _ = (tick, inputs);
+    }
+    /// Called after the step with the tick's result.
+    fn publish(&mut self, frame: &TickFrame<'_>) {
+        let _ = frame;
+    }
+}
+
+/// One item of an output ring: a tick header followed by one record per
+/// channel, always pushed together (a consumer never sees half a tick).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OutputRecord {
+    /// Starts tick `tick`; `n_channels` channel records follow.
+    Tick {
+        /// Tick index k.
+        tick: u64,
+        /// Model time k·dt, s.
+        t_s: f64,
+        /// Timing of this tick (TET measured up to the hooks' publish).
+        timing: TickTiming,
+        /// Number of channel records that follow.
+        n_channels: u32,
+    },
+    /// One channel of tick `tick`.
+    Channel {
+        /// Tick index k.
+        tick: u64,
+        /// Channel index.
+        channel: u32,
+        /// The sampled inputs.
+        input: ChannelInput,
+        /// The status after the step.
+        status: ChannelStatus,
+    },
+}
+
+/// The real-time side of an output ring.
+pub struct OutputSink {
+    producer: rtrb::Producer<OutputRecord>,
+    every: u64,
+    dropped: Arc<AtomicU64>,
+}
+
+impl core::fmt::Debug for OutputSink {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("OutputSink").field("every", &self.every).finish()
+    }
+}
+
+/// The consumer side of an output ring (ROS 2, CAN, MCAP recorder threads).
+pub struct OutputReceiver {
+    consumer: rtrb::Consumer<OutputRecord>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl core::fmt::Debug for OutputReceiver {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("OutputReceiver").finish()
+    }
+}
+
+/// A wait-free output ring holding `capacity_ticks` whole ticks of
+/// `n_channels` channels; the sink pushes every `every`-th tick (`every` 0 is
+/// taken as 1).
+pub fn output_ring(capacity_ticks: usize, n_channels: usize, every: u32) -> (OutputSink, OutputReceiver) {
+    let (producer, consumer) = rtrb::RingBuffer::new(capacity_ticks.max(1) * (n_channels + 1));
+    let dropped = Arc::new(AtomicU64::new(0));
+    (
+        OutputSink {
+            producer,
+            every: every.max(1) as u64,
+            dropped: dropped.clone(),
+        },
+        OutputReceiver { consumer, dropped },
+    )
+}
+
+impl OutputSink {
+    /// Pushes one tick if it is due under the decimation; returns false if
+    /// the ring was full (the tick is dropped and counted).
+    ///
+    /// # Real-time
+    /// Wait-free and allocation-free.
+    pub fn push_tick(&mut self, frame: &TickFrame<'_>, timing: TickTiming) -> bool {
+        if frame.tick % self.every != 0 {
+            return true;
+        }
+        let n = frame.status.len();
+        let Ok(chunk) = self.producer.write_chunk_uninit(n + 1) else {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+            return false;
+        };
+        let tick = frame.tick;
+        let header = OutputRecord::Tick {
+            tick,
+            t_s: frame.t_s,
+            timing,
+            n_channels: n as u32,
+        };
+        let body = frame
+            .inputs
+            .iter()
+            .zip(frame.status)
+            .enumerate()
+            .map(|(i, (input, status))| OutputRecord::Channel {
+                tick,
+                channel: i as u32,
+                input: *input,
+                status: *status,
+            });
+        chunk.fill_from_iter(core::iter::once(header).chain(body));
+        true
+    }
+    /// Ticks dropped so far because the ring was full.
+    pub fn dropped_ticks(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
+impl OutputReceiver {
+    /// The next record, if any.
+    pub fn pop(&mut self) -> Option<OutputRecord> {
+        self.consumer.pop().ok()
+    }
+    /// Ticks the real-time side dropped because this ring was full.
+    pub fn dropped_ticks(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+    /// True once the real-time side is gone.
+    pub fn is_abandoned(&self) -> bool {
+        self.consumer.is_abandoned()
+    }
+}
+
+/// What to do to a channel's failures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FailureAction {
+    /// Activate (or re-parameterise) a failure; onset is the tick it is applied.
+    Set(Failure),
+    /// Clear one kind of failure.
+    Clear(FailureKind),
+    /// Clear every failure of the channel.
+    ClearAll,
+}
+
+/// A failure command for one channel, sent from any thread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FailureCommand {
+    /// Channel index.
+    pub channel: u32,
+    /// What to do.
+    pub action: FailureAction,
+}
+
+/// Sends failure commands to the tick from another thread (wait-free).
+pub struct FailureSender {
+    producer: rtrb::Producer<FailureCommand>,
+}
+
+impl core::fmt::Debug for FailureSender {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("FailureSender").finish()
+    }
+}
+
+/// The tick's side of the failure queue; drained at the start of every tick.
+pub struct FailureReceiver {
+    pub(crate) consumer: rtrb::Consumer<FailureCommand>,
+}
+
+impl core::fmt::Debug for FailureReceiver {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("FailureReceiver").finish()
+    }
+}
+
+/// A failure command queue of `capacity` commands.
+pub fn failure_queue(capacity: usize) -> (FailureSender, FailureReceiver) {
+    let (producer, consumer) = rtrb::RingBuffer::new(capacity.max(1));
+    (FailureSender { producer }, FailureReceiver { consumer })
+}
+
+impl FailureSender {
+    /// Queues a command; it takes effect at the next tick that starts after
+    /// this call. Gives the command back if the queue is full.
+    pub fn send(&mut self, cmd: FailureCommand) -> Result<(), FailureCommand> {
+        self.producer.push(cmd).map_err(|rtrb::PushError::Full(c)| c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writers_merge_by_freshest_arrival_per_field() {
+        let mut bus = InputBus::new(2);
+        let mut fsw = bus.writer();
+        let mut sim = bus.writer();
+        let mut sampler = bus.into_sampler();
+        let mut frame = InputFrame::new(2);
+        fsw.stage_cmd_with(0, 0.1, 1, 100).unwrap();
+        sim.stage_load_with(0, 5.0, 1, 90).unwrap();
+        sim.stage_cmd_with(1, 0.2, 1, 50).unwrap();
+        fsw.publish();
+        sim.publish();
+        sampler.sample(&mut frame);
+        assert_eq!(frame.channels()[0].cmd.value, 0.1);
+        assert_eq!(frame.channels()[0].load.value, 5.0);
+        assert_eq!(frame.channels()[1].cmd.value, 0.2);
+        // An older arrival from another writer does not override.
+        sim.stage_cmd_with(0, 9.0, 2, 80).unwrap();
+        sim.publish();
+        sampler.sample(&mut frame);
+        assert_eq!(frame.channels()[0].cmd.value, 0.1);
+        // A newer one does.
+        sim.stage_cmd_with(0, 0.3, 3, 120).unwrap();
+        sim.publish();
+        sampler.sample(&mut frame);
+        assert_eq!(frame.channels()[0].cmd.value, 0.3);
+        assert_eq!(frame.channels()[0].cmd.seq, 3);
+    }
+
+    #[test]
+    fn unpublished_stages_are_not_seen() {
+        let mut bus = InputBus::new(1);
+        let mut w = bus.writer();
+        let mut sampler = bus.into_sampler();
+        let mut frame = InputFrame::new(1);
+        w.stage_cmd(0, 0.5).unwrap();
+        sampler.sample(&mut frame);
+        assert_eq!(frame.channels()[0].cmd.seq, 0);
+        w.publish();
+        sampler.sample(&mut frame);
+        assert_eq!(frame.channels()[0].cmd.value, 0.5);
+        assert_eq!(w.stage_cmd(3, 0.0), Err(WriteError::NoSuchChannel { channel: 3, n_channels: 1 }));
+    }
+
+    #[test]
+    fn full_output_ring_drops_whole_ticks_and_counts_them() {
+        let (mut sink, mut rx) = output_ring(2, 3, 1);
+        let inputs = [ChannelInput::default(); 3];
+        let status = [ChannelStatus::default(); 3];
+        for tick in 0..5 {
+            let f = TickFrame {
+                tick,
+                t_s: 0.0,
+                wake_latency_ns: 0,
+                inputs: &inputs,
+                status: &status,
+            };
+            sink.push_tick(&f, TickTiming::default());
+        }
+        assert_eq!(rx.dropped_ticks(), 3);
+        let mut headers = 0;
+        let mut channels = 0;
+        while let Some(r) = rx.pop() {
+            match r {
+                OutputRecord::Tick { .. } => headers += 1,
+                OutputRecord::Channel { .. } => channels += 1,
+            }
+        }
+        assert_eq!((headers, channels), (2, 6));
+    }
+
+    #[test]
+    fn decimation_pushes_every_nth_tick() {
+        let (mut sink, mut rx) = output_ring(16, 1, 4);
+        let inputs = [ChannelInput::default(); 1];
+        let status = [ChannelStatus::default(); 1];
+        for tick in 0..12 {
+            let f = TickFrame {
+                tick,
+                t_s: 0.0,
+                wake_latency_ns: 0,
+                inputs: &inputs,
+                status: &status,
+            };
+            sink.push_tick(&f, TickTiming::default());
+        }
+        let mut ticks = Vec::new();
+        while let Some(r) = rx.pop() {
+            if let OutputRecord::Tick { tick, .. } = r {
+                ticks.push(tick);
+            }
+        }
+        assert_eq!(ticks, [0, 4, 8]);
+    }
+}

@@ -1,0 +1,239 @@
+//! A rig: N channels of mixed models stepped together on one tick index.
+
+use crate::channel::{ActiveFailures, Channel, ChannelCounters, FailureError};
+use crate::config::{ChannelConfig, ConfigError, Failure, FailureKind};
+use crate::io::{FailureAction, FailureCommand, InputFrame};
+use crate::plant::{Plant, PlantError, PlantSpec};
+use crate::rng::SplitMix64;
+use crate::status::ChannelStatus;
+
+/// Why a rig could not be built. Names the channel by index and name.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum RigBuildError {
+    /// The rig's `dt_s` is not finite and positive.
+    #[error("rig dt_s must be finite and > 0 (got {0})")]
+    Dt(f64),
+    /// The rig has no channel.
+    #[error("rig has no channel")]
+    NoChannels,
+    /// A channel's configuration is invalid.
+    #[error("channel {index} ({name:?}): {source}")]
+    Config {
+        /// Channel index.
+        index: usize,
+        /// Channel name.
+        name: String,
+        /// What is wrong.
+        source: ConfigError,
+    },
+    /// A channel's plant cannot be stepped.
+    #[error("channel {index} ({name:?}): {source}")]
+    Plant {
+        /// Channel index.
+        index: usize,
+        /// Channel name.
+        name: String,
+        /// What is wrong.
+        source: PlantError,
+    },
+    /// A channel's model was discretized for another sample time.
+    #[error("channel {index} ({name:?}): model dt_s is {model_dt_s}, rig dt_s is {rig_dt_s}")]
+    DtMismatch {
+        /// Channel index.
+        index: usize,
+        /// Channel name.
+        name: String,
+        /// The model's dt.
+        model_dt_s: f64,
+        /// The rig's dt.
+        rig_dt_s: f64,
+    },
+}
+
+/// Builds a [`Rig`]: `RigBuilder::new(dt_s).seed(s).channel(cfg, spec)….build()?`.
+#[derive(Debug, Clone)]
+pub struct RigBuilder {
+    dt_s: f64,
+    seed: u64,
+    channels: Vec<(ChannelConfig, PlantSpec)>,
+}
+
+impl RigBuilder {
+    /// A rig ticking every `dt_s` seconds (every model must be discretized
+    /// for exactly this `dt_s`), seed 0.
+    pub fn new(dt_s: f64) -> RigBuilder {
+        RigBuilder {
+            dt_s,
+            seed: 0,
+            channels: Vec::new(),
+        }
+    }
+    /// The seed of every random stream of the rig (sensor noise and
+    /// intermittent drop-outs; each channel gets its own streams from it).
+    pub fn seed(mut self, seed: u64) -> RigBuilder {
+        self.seed = seed;
+        self
+    }
+    /// Adds a channel (its index is the number of channels added before it).
+    pub fn channel(mut self, config: ChannelConfig, plant: PlantSpec) -> RigBuilder {
+        self.channels.push((config, plant));
+        self
+    }
+    /// Validates every channel and allocates everything the tick will need.
+    pub fn build(self) -> Result<Rig, RigBuildError> {
+        let dt = self.dt_s;
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(RigBuildError::Dt(dt));
+        }
+        if self.channels.is_empty() {
+            return Err(RigBuildError::NoChannels);
+        }
+        let mut sm = SplitMix64(self.seed);
+        let mut channels = Vec::with_capacity(self.channels.len());
+        for (index, (cfg, spec)) in self.channels.into_iter().enumerate() {
+            let name = cfg.name.clone();
+            let plant = Plant::new(&spec).map_err(|source| RigBuildError::Plant {
+                index,
+                name: name.clone(),
+                source,
+            })?;
+            // Exact match: a model made for another dt is a different model.
+            if plant.dt_s() != dt {
+                return Err(RigBuildError::DtMismatch {
+                    index,
+                    name,
+                    model_dt_s: plant.dt_s(),
+                    rig_dt_s: dt,
+                });
+            }
+            let ch = Channel::new(cfg, plant, dt, sm.next_u64())
+                .map_err(|source| RigBuildError::Config { index, name, source })?;
+            channels.push(ch);
+        }
+        let n = channels.len();
+        Ok(Rig {
+            channels,
+            tick: 0,
+            dt_s: dt,
+            status: vec![ChannelStatus::default(); n],
+            failure_errors: 0,
+            last_failure_error: None,
+        })
+    }
+}
+
+/// N channels of mixed models on one tick index k (t = k·dt).
+///
+/// # Real-time
+/// [`Rig::step`] and the failure methods are allocation-free and lock-free.
+#[derive(Debug, Clone)]
+pub struct Rig {
+    channels: Vec<Channel>,
+    tick: u64,
+    dt_s: f64,
+    status: Vec<ChannelStatus>,
+    failure_errors: u64,
+    last_failure_error: Option<FailureError>,
+}
+
+impl Rig {
+    /// Steps every channel once with the sampled `inputs` (tick k = [`Rig::tick`]
+    /// before the call), then advances the tick index. Channels beyond
+    /// `inputs.len()` see no new input.
+    pub fn step(&mut self, inputs: &InputFrame) -> &[ChannelStatus] {
+        let k = self.tick;
+        let dt = self.dt_s;
+        let none = Default::default();
+        for (i, (ch, st)) in self.channels.iter_mut().zip(self.status.iter_mut()).enumerate() {
+            let input = inputs.channels().get(i).unwrap_or(&none);
+            *st = ch.step(i, k, dt, input);
+        }
+        self.tick += 1;
+        &self.status
+    }
+
+    /// The index of the next tick to run (= ticks run so far).
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+    /// The tick period, s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+    /// Number of channels.
+    pub fn n_channels(&self) -> usize {
+        self.channels.len()
+    }
+    /// The statuses of the last tick.
+    pub fn status(&self) -> &[ChannelStatus] {
+        &self.status
+    }
+    /// A channel's configuration.
+    pub fn config(&self, channel: usize) -> Option<&ChannelConfig> {
+        self.channels.get(channel).map(|c| &c.cfg)
+    }
+    /// A channel's plant state vector.
+    pub fn state(&self, channel: usize) -> Option<&[f64]> {
+        self.channels.get(channel).map(|c| c.plant.state())
+    }
+    /// Sets a channel's plant state (initial conditions; length must match).
+    pub fn set_state(&mut self, channel: usize, x: &[f64]) -> bool {
+        match self.channels.get_mut(channel) {
+            Some(c) if c.plant.n_states() == x.len() => {
+                c.plant.state_mut().copy_from_slice(x);
+                true
+            }
+            _ => false,
+        }
+    }
+    /// A channel's counters.
+    pub fn counters(&self, channel: usize) -> Option<ChannelCounters> {
+        self.channels.get(channel).map(|c| c.counters)
+    }
+    /// A channel's active failures.
+    pub fn failures(&self, channel: usize) -> Option<ActiveFailures> {
+        self.channels.get(channel).map(|c| c.failures)
+    }
+    fn get(&mut self, channel: usize) -> Result<&mut Channel, FailureError> {
+        let n_channels = self.channels.len();
+        self.channels
+            .get_mut(channel)
+            .ok_or(FailureError::NoSuchChannel { channel, n_channels })
+    }
+    /// Activates a failure now: it acts from the next [`Rig::step`] on
+    /// (onset = [`Rig::tick`]).
+    pub fn set_failure(&mut self, channel: usize, failure: Failure) -> Result<(), FailureError> {
+        let tick = self.tick;
+        self.get(channel)?.set_failure(channel, failure, tick)
+    }
+    /// Clears one kind of failure; the channel resumes from its current state.
+    pub fn clear_failure(&mut self, channel: usize, kind: FailureKind) -> Result<(), FailureError> {
+        self.get(channel)?.clear_failure(kind);
+        Ok(())
+    }
+    /// Clears every failure of a channel.
+    pub fn clear_all_failures(&mut self, channel: usize) -> Result<(), FailureError> {
+        self.get(channel)?.clear_all();
+        Ok(())
+    }
+    /// Applies a queued failure command; an error is also counted
+    /// ([`Rig::failure_command_errors`]).
+    pub fn apply(&mut self, cmd: FailureCommand) -> Result<(), FailureError> {
+        let ch = cmd.channel as usize;
+        let r = match cmd.action {
+            FailureAction::Set(f) => self.set_failure(ch, f),
+            FailureAction::Clear(k) => self.clear_failure(ch, k),
+            FailureAction::ClearAll => self.clear_all_failures(ch),
+        };
+        if let Err(e) = r {
+            self.failure_errors += 1;
+            self.last_failure_error = Some(e);
+        }
+        r
+    }
+    /// Failure commands that could not be applied, and the last such error.
+    pub fn failure_command_errors(&self) -> (u64, Option<FailureError>) {
+        (self.failure_errors, self.last_failure_error)
+    }
+}

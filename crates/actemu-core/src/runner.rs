@@ -1,0 +1,352 @@
+//! The executive: a rig plus its inputs, failure queue, output rings and
+//! hooks, run either on the wall clock ([`Executive::run`]) or without one
+//! ([`LockstepRunner`]). Both run the very same tick function, so the same
+//! sampled inputs give bit-identical outputs.
+
+use crate::clock;
+use crate::io::{ChannelInput, FailureReceiver, InputFrame, InputSampler, OutputSink, TickFrame, TickHook};
+use crate::rig::Rig;
+use crate::sched::{OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup};
+use crate::stats::{Histogram, Summary};
+use crate::status::{ChannelStatus, TickTiming};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Builds a hook on the thread that will run it.
+pub type HookFactory = Box<dyn FnOnce() -> Box<dyn TickHook> + Send>;
+
+/// Timing statistics of a run.
+#[derive(Debug, Clone, Default)]
+pub struct TimingStats {
+    /// Wake latency (actual wake − deadline, negative values counted as 0), ns.
+    pub wake_latency: Histogram,
+    /// Task execution time: wake to the end of the hooks' publish, ns.
+    pub tet: Histogram,
+    /// Ticks that ended after the next tick's deadline.
+    pub overruns: u64,
+    /// Periods not run under `Skip` / `HaltAfter`.
+    pub skipped_periods: u64,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunOutcome {
+    /// The stop flag was raised.
+    Stopped,
+    /// The configured number of ticks ran.
+    TickLimit,
+    /// `HaltAfter(n)` saw its n-th overrun.
+    HaltedOnOverruns,
+}
+
+/// What a real-time run reports.
+#[derive(Debug)]
+pub struct RunReport {
+    /// How it ended.
+    pub outcome: RunOutcome,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Settings that were configured but refused (each reported once).
+    pub warnings: Vec<SetupWarning>,
+    /// Wake latency summary, ns.
+    pub wake_latency: Summary,
+    /// TET summary, ns.
+    pub tet: Summary,
+    /// Overruns.
+    pub overruns: u64,
+    /// Periods skipped.
+    pub skipped_periods: u64,
+    /// Ticks dropped per output ring (in the order the sinks were added).
+    pub dropped_ticks: Vec<u64>,
+    /// The rig after the run (state, counters, failures).
+    pub rig: Rig,
+}
+
+struct Engine {
+    rig: Rig,
+    sampler: Option<InputSampler>,
+    failures: Option<FailureReceiver>,
+    sinks: Vec<OutputSink>,
+    hooks: Vec<Box<dyn TickHook>>,
+    frame: InputFrame,
+    stats: TimingStats,
+}
+
+impl Engine {
+    /// One tick. `wake_ns` is when the tick started (CLOCK_MONOTONIC).
+    /// `replay` replaces sampling: the frame is set to exactly these inputs.
+    fn tick(&mut self, wake_ns: u64, wake_latency_ns: i64, replay: Option<&[ChannelInput]>) -> TickTiming {
+        // Failure commands first: one queued before tick k's sample acts at tick k.
+        if let Some(rx) = &mut self.failures {
+            for _ in 0..rx.consumer.buffer().capacity() {
+                match rx.consumer.pop() {
+                    Ok(cmd) => {
+                        let _ = self.rig.apply(cmd);
+                    }
+                    Err(_) => break,
+                }
+            }
+        }
+        match replay {
+            Some(inputs) => self.frame.copy_from(inputs),
+            None => {
+                if let Some(s) = &mut self.sampler {
+                    s.sample(&mut self.frame);
+                }
+                let k = self.rig.tick();
+                for h in &mut self.hooks {
+                    h.sample(k, &mut self.frame);
+                }
+            }
+        }
+        let tick = self.rig.tick();
+        let t_s = tick as f64 * self.rig.dt_s();
+        let status = self.rig.step(&self.frame);
+        let frame = TickFrame {
+            tick,
+            t_s,
+            wake_latency_ns,
+            inputs: self.frame.channels(),
+            status,
+        };
+        for h in &mut self.hooks {
+            h.publish(&frame);
+        }
+        let tet_ns = clock::now_ns().saturating_sub(wake_ns);
+        let timing = TickTiming {
+            wake_latency_ns,
+            tet_ns,
+            overruns: self.stats.overruns,
+        };
+        for s in &mut self.sinks {
+            s.push_tick(&frame, timing);
+        }
+        self.stats.wake_latency.record(wake_latency_ns.max(0) as u64);
+        self.stats.tet.record(tet_ns);
+        timing
+    }
+}
+
+/// A rig with its inputs, failure queue, outputs, hooks and schedule.
+///
+/// ```
+/// use actemu_core::{ChannelConfig, Executive, RigBuilder, SchedConfig};
+/// use actemu_core::testing::servo_with_float;
+/// let rig = RigBuilder::new(1e-3).channel(ChannelConfig::default(), servo_with_float(1e-3, 60.0)).build()?;
+/// let mut lockstep = Executive::new(rig, SchedConfig::new(1_000_000)).into_lockstep();
+/// lockstep.run(10);
+/// assert_eq!(lockstep.rig().tick(), 10);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub struct Executive {
+    rig: Rig,
+    sampler: Option<InputSampler>,
+    failures: Option<FailureReceiver>,
+    sinks: Vec<OutputSink>,
+    factories: Vec<HookFactory>,
+    sched: SchedConfig,
+    max_ticks: Option<u64>,
+}
+
+impl core::fmt::Debug for Executive {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Executive")
+            .field("channels", &self.rig.n_channels())
+            .field("sinks", &self.sinks.len())
+            .field("hooks", &self.factories.len())
+            .field("sched", &self.sched)
+            .finish()
+    }
+}
+
+impl Executive {
+    /// An executive for `rig` scheduled by `sched`, with no input, output or hook yet.
+    pub fn new(rig: Rig, sched: SchedConfig) -> Executive {
+        Executive {
+            rig,
+            sampler: None,
+            failures: None,
+            sinks: Vec::new(),
+            factories: Vec::new(),
+            sched,
+            max_ticks: None,
+        }
+    }
+    /// Samples inputs from this bus every tick.
+    pub fn inputs(mut self, sampler: InputSampler) -> Executive {
+        self.sampler = Some(sampler);
+        self
+    }
+    /// Drains this failure queue at the start of every tick.
+    pub fn failures(mut self, rx: FailureReceiver) -> Executive {
+        self.failures = Some(rx);
+        self
+    }
+    /// Pushes every tick (as decimated) to this ring.
+    pub fn output(mut self, sink: OutputSink) -> Executive {
+        self.sinks.push(sink);
+        self
+    }
+    /// Adds a hook, built by `factory` on the thread that runs the loop.
+    pub fn hook<F>(mut self, factory: F) -> Executive
+    where
+        F: FnOnce() -> Box<dyn TickHook> + Send + 'static,
+    {
+        self.factories.push(Box::new(factory));
+        self
+    }
+    /// Stops the run after `n` ticks.
+    pub fn max_ticks(mut self, n: u64) -> Executive {
+        self.max_ticks = Some(n);
+        self
+    }
+
+    fn into_engine(self) -> (Engine, SchedConfig, Option<u64>) {
+        let n = self.rig.n_channels();
+        let hooks = self.factories.into_iter().map(|f| f()).collect();
+        (
+            Engine {
+                rig: self.rig,
+                sampler: self.sampler,
+                failures: self.failures,
+                sinks: self.sinks,
+                hooks,
+                frame: InputFrame::new(n),
+                stats: TimingStats::default(),
+            },
+            self.sched,
+            self.max_ticks,
+        )
+    }
+
+    /// The same rig without a wall clock (hooks are built on this thread).
+    pub fn into_lockstep(self) -> LockstepRunner {
+        let (engine, _, _) = self.into_engine();
+        LockstepRunner { engine }
+    }
+
+    /// Runs the loop on the calling thread until `stop` is raised, the tick
+    /// limit is reached or `HaltAfter` halts.
+    ///
+    /// Set-up (hooks, priority, affinity, mlockall) happens first; a refused
+    /// setting becomes a [`SetupWarning`] in the report and the run goes on.
+    /// The first deadline is one period after set-up.
+    pub fn run(self, stop: &AtomicBool) -> Result<RunReport, SchedError> {
+        self.sched.validate()?;
+        let rig_dt_ns = (self.rig.dt_s() * 1e9).round() as u64;
+        if rig_dt_ns != self.sched.period_ns {
+            return Err(SchedError::PeriodMismatch {
+                period_ns: self.sched.period_ns,
+                rig_dt_ns,
+            });
+        }
+        let warnings = apply_thread_setup(&self.sched);
+        let (mut e, sched, max_ticks) = self.into_engine();
+        let period = sched.period_ns;
+        let mut deadline = clock::now_ns() + period;
+        let mut outcome = RunOutcome::TickLimit;
+        let mut ticks = 0u64;
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                outcome = RunOutcome::Stopped;
+                break;
+            }
+            if max_ticks.is_some_and(|m| ticks >= m) {
+                break;
+            }
+            clock::sleep_until_ns(deadline);
+            let wake = clock::now_ns();
+            e.tick(wake, wake as i64 - deadline as i64, None);
+            ticks += 1;
+            deadline += period;
+            let end = clock::now_ns();
+            if end > deadline {
+                e.stats.overruns += 1;
+                match sched.overrun {
+                    OverrunPolicy::CatchUp => {}
+                    OverrunPolicy::Skip | OverrunPolicy::HaltAfter(_) => {
+                        let missed = (end - deadline) / period + 1;
+                        deadline += missed * period;
+                        e.stats.skipped_periods += missed;
+                    }
+                }
+                if let OverrunPolicy::HaltAfter(n) = sched.overrun
+                    && e.stats.overruns >= n
+                {
+                    outcome = RunOutcome::HaltedOnOverruns;
+                    break;
+                }
+            }
+        }
+        Ok(RunReport {
+            outcome,
+            ticks,
+            warnings,
+            wake_latency: e.stats.wake_latency.summary(),
+            tet: e.stats.tet.summary(),
+            overruns: e.stats.overruns,
+            skipped_periods: e.stats.skipped_periods,
+            dropped_ticks: e.sinks.iter().map(|s| s.dropped_ticks()).collect(),
+            rig: e.rig,
+        })
+    }
+
+    /// Runs the loop on a new thread named `actemu-rt` (see [`Executive::run`]).
+    pub fn spawn(self, stop: Arc<AtomicBool>) -> Result<std::thread::JoinHandle<Result<RunReport, SchedError>>, SchedError> {
+        std::thread::Builder::new()
+            .name("actemu-rt".into())
+            .spawn(move || self.run(&stop))
+            .map_err(|e| SchedError::Spawn(e.raw_os_error().unwrap_or(0)))
+    }
+}
+
+/// The rig stepped without a wall clock: as fast as possible ([`run`](LockstepRunner::run))
+/// or one tick per call ([`step`](LockstepRunner::step)), for software-in-the-loop
+/// runs, replay and tests. Inputs, failure queue, hooks and rings work as in
+/// real time; wake latency is 0.
+pub struct LockstepRunner {
+    engine: Engine,
+}
+
+impl core::fmt::Debug for LockstepRunner {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("LockstepRunner").field("tick", &self.engine.rig.tick()).finish()
+    }
+}
+
+impl LockstepRunner {
+    /// One tick: sample the bus and hooks, step, publish.
+    pub fn step(&mut self) -> &[ChannelStatus] {
+        self.engine.tick(clock::now_ns(), 0, None);
+        self.engine.rig.status()
+    }
+    /// One tick with exactly these sampled inputs (replay): the bus and the
+    /// hooks' `sample` are bypassed; failure queue, hooks' `publish` and
+    /// rings run as usual.
+    pub fn step_with(&mut self, inputs: &[ChannelInput]) -> &[ChannelStatus] {
+        self.engine.tick(clock::now_ns(), 0, Some(inputs));
+        self.engine.rig.status()
+    }
+    /// `n` ticks as fast as possible.
+    pub fn run(&mut self, n: u64) {
+        for _ in 0..n {
+            self.engine.tick(clock::now_ns(), 0, None);
+        }
+    }
+    /// The rig.
+    pub fn rig(&self) -> &Rig {
+        &self.engine.rig
+    }
+    /// The rig, writable (failures, initial state).
+    pub fn rig_mut(&mut self) -> &mut Rig {
+        &mut self.engine.rig
+    }
+    /// The inputs sampled at the last tick.
+    pub fn inputs(&self) -> &InputFrame {
+        &self.engine.frame
+    }
+    /// Timing statistics (TET only is meaningful in lockstep).
+    pub fn stats(&self) -> &TimingStats {
+        &self.engine.stats
+    }
+}
