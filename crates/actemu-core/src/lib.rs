@@ -95,6 +95,8 @@
 #![deny(missing_docs)]
 
 mod channel;
+#[cfg(test)]
+mod chain_tests;
 pub mod clock;
 mod config;
 mod io;
