@@ -7,7 +7,11 @@ use crate::*;
 const DT: f64 = 1e-3;
 
 fn rig(cfg: ChannelConfig) -> Rig {
-    RigBuilder::new(DT).seed(42).channel(cfg, servo_with_float(DT, 60.0)).build().unwrap()
+    RigBuilder::new(DT)
+        .seed(42)
+        .channel(cfg, servo_with_float(DT, 60.0))
+        .build()
+        .unwrap()
 }
 
 /// Drives channel 0 with `cmd` (a fresh command every tick) and TL `load` for `n` ticks.
@@ -166,7 +170,11 @@ fn rate_limiter_after_the_clip_never_winds_up_beyond_travel() {
     // On reversal the applied command leaves the limit at the very next tick
     // (JSBSim's rate-limit-then-clip order would sit at 0.3 for ~0.47 s).
     let s = d.tick(&mut r, 0.0, 0.0);
-    assert!((s.cmd_applied - (0.3 - 10.0 * DT)).abs() < 1e-12, "{}", s.cmd_applied);
+    assert!(
+        (s.cmd_applied - (0.3 - 10.0 * DT)).abs() < 1e-12,
+        "{}",
+        s.cmd_applied
+    );
 }
 
 #[test]
@@ -179,7 +187,9 @@ fn transport_delay_shifts_the_command_by_exactly_its_ticks() {
         ..Default::default()
     });
     let mut d = Driver::new();
-    let applied: Vec<f64> = (0..6).map(|k| d.tick(&mut r, k as f64 * 0.01, 0.0).cmd_applied).collect();
+    let applied: Vec<f64> = (0..6)
+        .map(|k| d.tick(&mut r, k as f64 * 0.01, 0.0).cmd_applied)
+        .collect();
     assert_eq!(applied[..3], [0.0, 0.0, 0.0]);
     assert_eq!(applied[3..], [0.0, 0.01, 0.02]);
 }
@@ -197,9 +207,16 @@ fn mechanical_stop_clamps_delta_zeroes_rate_and_keeps_the_state_consistent() {
     let s = d.run(&mut r, 0.5, 300);
     let last = s[299];
     assert!(last.flags.contains(Flags::SATURATED));
-    assert_eq!((last.delta, last.delta_dot, last.delta_ddot), (0.1, 0.0, 0.0));
+    assert_eq!(
+        (last.delta, last.delta_dot, last.delta_ddot),
+        (0.1, 0.0, 0.0)
+    );
     let x = r.state(0).unwrap();
-    assert_eq!((x[1], x[2]), (0.1, 0.0), "δ and δ̇ written back into the state");
+    assert_eq!(
+        (x[1], x[2]),
+        (0.1, 0.0),
+        "δ and δ̇ written back into the state"
+    );
     assert!(s.iter().all(|s| s.delta <= 0.1));
     // No wind-up: commanding back inside travel, δ leaves the stop at once.
     let back = d.run(&mut r, 0.0, 30);
@@ -233,11 +250,19 @@ fn sensor_bias_noise_and_quantization_apply_in_order() {
     assert!(s.iter().all(|s| (s.delta - 0.012).abs() < 1e-15));
     let mean: f64 = s.iter().map(|s| s.delta_dot).sum::<f64>() / 2000.0;
     let var: f64 = s.iter().map(|s| (s.delta_dot - mean).powi(2)).sum::<f64>() / 2000.0;
-    assert!(mean.abs() < 0.05 && (var.sqrt() - 0.5).abs() < 0.05, "mean {mean} std {}", var.sqrt());
+    assert!(
+        mean.abs() < 0.05 && (var.sqrt() - 0.5).abs() < 0.05,
+        "mean {mean} std {}",
+        var.sqrt()
+    );
     // Seeded: same seed, same noise; another seed, other noise.
     let again = Driver::new().run(&mut rig(cfg.clone()), 0.0, 2000);
     assert_eq!(s, again);
-    let mut other = RigBuilder::new(DT).seed(43).channel(cfg, servo_with_float(DT, 60.0)).build().unwrap();
+    let mut other = RigBuilder::new(DT)
+        .seed(43)
+        .channel(cfg, servo_with_float(DT, 60.0))
+        .build()
+        .unwrap();
     assert_ne!(s, Driver::new().run(&mut other, 0.0, 2000));
 }
 
@@ -247,7 +272,10 @@ fn timeout_cfg(action: TimeoutAction) -> ChannelConfig {
             up_rad_s: 1.0,
             down_rad_s: 1.0,
         }),
-        timeout: Some(CommandTimeout { after_s: 0.010, action }),
+        timeout: Some(CommandTimeout {
+            after_s: 0.010,
+            action,
+        }),
         ..Default::default()
     }
 }
@@ -289,7 +317,11 @@ fn timeout_float_lets_the_load_move_under_torque() {
     d.frame.set_load(0, 4.0, 10_000, 10_000);
     let idle: Vec<ChannelStatus> = (0..2000).map(|_| d.idle(&mut r)).collect();
     assert!(idle[1999].flags.contains(Flags::STALE));
-    assert!((idle[1999].delta - 0.01).abs() < 1e-4, "δ = {}", idle[1999].delta);
+    assert!(
+        (idle[1999].delta - 0.01).abs() < 1e-4,
+        "δ = {}",
+        idle[1999].delta
+    );
 }
 
 #[test]
@@ -300,7 +332,9 @@ fn timeout_float_without_float_variant_is_refused_at_build() {
         .channel(timeout_cfg(TimeoutAction::Float), spec)
         .build()
         .unwrap_err();
-    assert!(matches!(e, RigBuildError::Config { index: 0, ref source, .. } if source.field == "plant.float"));
+    assert!(
+        matches!(e, RigBuildError::Config { index: 0, ref source, .. } if source.field == "plant.float")
+    );
 }
 
 #[test]
@@ -314,14 +348,21 @@ fn stuck_latches_last_output_not_zero_and_clears_without_a_jump() {
     r.set_failure(0, Failure::Stuck).unwrap();
     let stuck = d.run(&mut r, -0.2, 50);
     for s in &stuck {
-        assert_eq!((s.delta, s.delta_dot, s.delta_ddot), (before.delta, 0.0, 0.0));
+        assert_eq!(
+            (s.delta, s.delta_dot, s.delta_ddot),
+            (before.delta, 0.0, 0.0)
+        );
         assert!(s.flags.contains(Flags::FAILURE));
     }
     r.clear_failure(0, FailureKind::Stuck).unwrap();
     let after = d.tick(&mut r, -0.2, 0.0);
     assert!(!after.flags.contains(Flags::FAILURE));
     // Resumes from rest at the latched δ: one tick moves it by less than ½·δ̈max·dt².
-    assert!((after.delta - before.delta).abs() < 1e-3, "jump {}", after.delta - before.delta);
+    assert!(
+        (after.delta - before.delta).abs() < 1e-3,
+        "jump {}",
+        after.delta - before.delta
+    );
 }
 
 #[test]
@@ -331,7 +372,11 @@ fn jsbsim_119_stuck_latches_output() {
     d.run(&mut r, 0.2, 500);
     r.set_failure(0, Failure::Stuck).unwrap();
     let s = d.tick(&mut r, 0.0, 0.0);
-    assert!((s.delta - 0.2).abs() < 1e-6, "latched at 0.2, not 0: {}", s.delta);
+    assert!(
+        (s.delta - 0.2).abs() < 1e-6,
+        "latched at 0.2, not 0: {}",
+        s.delta
+    );
 }
 
 #[test]
@@ -348,16 +393,21 @@ fn hardover_runs_to_the_stop_at_the_rate_limit_and_clears_smoothly() {
         ..Default::default()
     });
     let mut d = Driver::new();
-    r.set_failure(0, Failure::Hardover(HardoverDir::Max)).unwrap();
+    r.set_failure(0, Failure::Hardover(HardoverDir::Max))
+        .unwrap();
     let s = d.run(&mut r, 0.0, 600);
     assert!((s[99].cmd_applied - 0.1).abs() < 1e-12, "at the rate limit");
     assert_eq!(s[599].cmd_applied, 0.25);
     assert!((s[599].delta - 0.25).abs() < 1e-3);
     r.clear_failure(0, FailureKind::Hardover).unwrap();
     let back = d.tick(&mut r, 0.0, 0.0);
-    assert!((back.cmd_applied - 0.249).abs() < 1e-12, "rate limited back, no command jump");
+    assert!(
+        (back.cmd_applied - 0.249).abs() < 1e-12,
+        "rate limited back, no command jump"
+    );
     assert!((back.delta - s[599].delta).abs() < 1e-3);
-    r.set_failure(0, Failure::Hardover(HardoverDir::Min)).unwrap();
+    r.set_failure(0, Failure::Hardover(HardoverDir::Min))
+        .unwrap();
     let s = d.run(&mut r, 0.0, 1000);
     assert_eq!(s[999].cmd_applied, -0.3);
 }
@@ -382,7 +432,11 @@ fn float_failure_opens_the_loop_and_clearing_resumes_without_a_jump() {
     assert!((s[1999].delta - 0.01).abs() < 1e-4);
     let x_before = r.state(0).unwrap().to_vec();
     r.clear_failure(0, FailureKind::Float).unwrap();
-    assert_eq!(r.state(0).unwrap(), &x_before[..], "clearing never touches the state");
+    assert_eq!(
+        r.state(0).unwrap(),
+        &x_before[..],
+        "clearing never touches the state"
+    );
     let after = d.tick(&mut r, 0.1, 4.0);
     assert!((after.delta - s[1999].delta).abs() < 1e-3);
     let settled = d.run(&mut r, 0.1, 1000);
@@ -394,7 +448,8 @@ fn drift_ramps_from_zero_at_onset_and_clears() {
     let mut r = rig(ChannelConfig::default());
     let mut d = Driver::new();
     d.run(&mut r, 0.0, 10);
-    r.set_failure(0, Failure::Drift { rate_rad_s: 0.5 }).unwrap();
+    r.set_failure(0, Failure::Drift { rate_rad_s: 0.5 })
+        .unwrap();
     let s = d.run(&mut r, 0.0, 101);
     assert_eq!(s[0].cmd_applied, 0.0);
     assert!((s[100].cmd_applied - 0.05).abs() < 1e-12);
@@ -416,7 +471,10 @@ fn oscillatory_adds_a_sinusoid_from_zero_at_onset() {
     .unwrap();
     let s = d.run(&mut r, 0.1, 101);
     assert_eq!(s[0].cmd_applied, 0.1);
-    assert!((s[25].cmd_applied - 0.12).abs() < 1e-12, "quarter period: peak");
+    assert!(
+        (s[25].cmd_applied - 0.12).abs() < 1e-12,
+        "quarter period: peak"
+    );
     assert!((s[75].cmd_applied - 0.08).abs() < 1e-12);
     r.clear_failure(0, FailureKind::Oscillatory).unwrap();
     assert_eq!(d.tick(&mut r, 0.1, 0.0).cmd_applied, 0.1);
@@ -432,8 +490,11 @@ fn delayed_adds_latency_within_the_reserved_capacity() {
         ..Default::default()
     });
     let mut d = Driver::new();
-    r.set_failure(0, Failure::Delayed { extra_ticks: 3 }).unwrap();
-    let applied: Vec<f64> = (0..8).map(|k| d.tick(&mut r, (k + 1) as f64, 0.0).cmd_applied).collect();
+    r.set_failure(0, Failure::Delayed { extra_ticks: 3 })
+        .unwrap();
+    let applied: Vec<f64> = (0..8)
+        .map(|k| d.tick(&mut r, (k + 1) as f64, 0.0).cmd_applied)
+        .collect();
     assert_eq!(applied, [0.0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0]);
     r.clear_failure(0, FailureKind::Delayed).unwrap();
     assert_eq!(d.tick(&mut r, 9.0, 0.0).cmd_applied, 8.0);
@@ -451,7 +512,11 @@ fn delayed_adds_latency_within_the_reserved_capacity() {
 fn intermittent_dropouts_hold_the_last_applied_command_and_are_seeded() {
     let cfg = ChannelConfig::default();
     let run = |seed: u64| {
-        let mut r = RigBuilder::new(DT).seed(seed).channel(cfg.clone(), servo_with_float(DT, 60.0)).build().unwrap();
+        let mut r = RigBuilder::new(DT)
+            .seed(seed)
+            .channel(cfg.clone(), servo_with_float(DT, 60.0))
+            .build()
+            .unwrap();
         r.set_failure(
             0,
             Failure::Intermittent {
@@ -466,7 +531,9 @@ fn intermittent_dropouts_hold_the_last_applied_command_and_are_seeded() {
         (s, r)
     };
     let (s, r) = run(1);
-    let drops: Vec<usize> = (0..1000).filter(|&k| s[k].flags.contains(Flags::DROPOUT)).collect();
+    let drops: Vec<usize> = (0..1000)
+        .filter(|&k| s[k].flags.contains(Flags::DROPOUT))
+        .collect();
     assert!(drops.len() > 50, "{} drop-out ticks", drops.len());
     for k in 1..1000 {
         if s[k].flags.contains(Flags::DROPOUT) {
@@ -500,7 +567,9 @@ fn scheduled_failures_start_and_end_at_their_triggers() {
     });
     let mut d = Driver::new();
     let s = d.run(&mut r, 0.0, 40);
-    let failing: Vec<usize> = (0..40).filter(|&k| s[k].flags.contains(Flags::FAILURE)).collect();
+    let failing: Vec<usize> = (0..40)
+        .filter(|&k| s[k].flags.contains(Flags::FAILURE))
+        .collect();
     assert_eq!(failing, (10..20).chain(30..40).collect::<Vec<_>>());
     assert!((s[19].cmd_applied - 0.009).abs() < 1e-12);
     assert_eq!(s[20].cmd_applied, 0.0);
@@ -511,7 +580,9 @@ fn scheduled_failures_start_and_end_at_their_triggers() {
 fn failure_commands_from_the_queue_act_at_the_next_tick() {
     let r = rig(ChannelConfig::default());
     let (mut tx, rx) = failure_queue(8);
-    let mut ls = Executive::new(r, SchedConfig::new(1_000_000)).failures(rx).into_lockstep();
+    let mut ls = Executive::new(r, SchedConfig::new(1_000_000))
+        .failures(rx)
+        .into_lockstep();
     ls.run(5);
     tx.send(FailureCommand {
         channel: 0,

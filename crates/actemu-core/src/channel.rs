@@ -3,7 +3,9 @@
 //! The order of the stages is documented on the crate root; this file is the
 //! single place that implements it ([`Channel::step`]).
 
-use crate::config::{ChannelConfig, ConfigError, Failure, FailureKind, HardoverDir, SensorStage, TimeoutAction};
+use crate::config::{
+    ChannelConfig, ConfigError, Failure, FailureKind, HardoverDir, SensorStage, TimeoutAction,
+};
 use crate::io::ChannelInput;
 use crate::plant::Plant;
 use crate::rng::Rng;
@@ -28,13 +30,17 @@ pub enum FailureError {
         channel: usize,
     },
     /// `hardover` needs stops or position limits to know where to go.
-    #[error("failure hardover on channel {channel}: neither stops nor position_limits are configured")]
+    #[error(
+        "failure hardover on channel {channel}: neither stops nor position_limits are configured"
+    )]
     NoStop {
         /// Channel index.
         channel: usize,
     },
     /// `delayed` asks for more extra delay than the delay line was sized for.
-    #[error("failure delayed on channel {channel}: extra_ticks {extra_ticks} exceeds delay.max_extra_ticks {max}")]
+    #[error(
+        "failure delayed on channel {channel}: extra_ticks {extra_ticks} exceeds delay.max_extra_ticks {max}"
+    )]
     DelayCapacity {
         /// Channel index.
         channel: usize,
@@ -154,10 +160,18 @@ fn sensor(st: &SensorStage, v: f64, rng: &mut Rng) -> f64 {
 }
 
 impl Channel {
-    pub(crate) fn new(cfg: ChannelConfig, plant: Plant, dt_s: f64, seed: u64) -> Result<Channel, ConfigError> {
+    pub(crate) fn new(
+        cfg: ChannelConfig,
+        plant: Plant,
+        dt_s: f64,
+        seed: u64,
+    ) -> Result<Channel, ConfigError> {
         cfg.validate()?;
         let needs_float = matches!(cfg.timeout.map(|t| t.action), Some(TimeoutAction::Float))
-            || cfg.failures.iter().any(|s| matches!(s.failure, Failure::Float));
+            || cfg
+                .failures
+                .iter()
+                .any(|s| matches!(s.failure, Failure::Float));
         if needs_float && !plant.has_float() {
             return Err(ConfigError {
                 field: "plant.float",
@@ -183,7 +197,11 @@ impl Channel {
         let timeout_ticks = cfg.timeout.map(|t| {
             let k = t.after_s / dt_s;
             let r = k.round();
-            if (k - r).abs() <= 1e-9 * r.max(1.0) { (r as u64).max(1) } else { (k.ceil() as u64).max(1) }
+            if (k - r).abs() <= 1e-9 * r.max(1.0) {
+                (r as u64).max(1)
+            } else {
+                (k.ceil() as u64).max(1)
+            }
         });
         // Independent streams so that enabling noise never changes the
         // drop-out pattern and vice versa.
@@ -226,13 +244,19 @@ impl Channel {
         })
     }
 
-    pub(crate) fn set_failure(&mut self, index: usize, f: Failure, tick: u64) -> Result<(), FailureError> {
-        f.validate().map_err(|(field, expected, value)| FailureError::Parameter {
-            channel: index,
-            field,
-            expected,
-            value,
-        })?;
+    pub(crate) fn set_failure(
+        &mut self,
+        index: usize,
+        f: Failure,
+        tick: u64,
+    ) -> Result<(), FailureError> {
+        f.validate()
+            .map_err(|(field, expected, value)| FailureError::Parameter {
+                channel: index,
+                field,
+                expected,
+                value,
+            })?;
         match f {
             Failure::Stuck => {
                 if self.failures.stuck.is_none() {
@@ -245,7 +269,8 @@ impl Channel {
                 }
             }
             Failure::Hardover(dir) => {
-                self.hardover_target(dir).ok_or(FailureError::NoStop { channel: index })?;
+                self.hardover_target(dir)
+                    .ok_or(FailureError::NoStop { channel: index })?;
                 self.failures.hardover = Some(dir);
             }
             Failure::Float => {
@@ -304,7 +329,13 @@ impl Channel {
     ///
     /// # Real-time
     /// Allocation-free; O(n²) in the plant's states plus O(1) per stage.
-    pub(crate) fn step(&mut self, index: usize, k: u64, dt: f64, input: &ChannelInput) -> ChannelStatus {
+    pub(crate) fn step(
+        &mut self,
+        index: usize,
+        k: u64,
+        dt: f64,
+        input: &ChannelInput,
+    ) -> ChannelStatus {
         let mut flags = Flags::NONE;
 
         // Scheduled failure triggers for this tick. Validated at build, so

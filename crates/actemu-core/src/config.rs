@@ -229,7 +229,9 @@ impl Failure {
     /// Checks the parameters; `field` names the offending one.
     pub fn validate(&self) -> Result<(), (&'static str, &'static str, f64)> {
         match *self {
-            Failure::Drift { rate_rad_s } if !rate_rad_s.is_finite() => Err(("rate_rad_s", "must be finite", rate_rad_s)),
+            Failure::Drift { rate_rad_s } if !rate_rad_s.is_finite() => {
+                Err(("rate_rad_s", "must be finite", rate_rad_s))
+            }
             Failure::Oscillatory {
                 amplitude_rad,
                 frequency_hz,
@@ -280,7 +282,11 @@ impl Trigger {
                 let k = t / dt_s;
                 // A time that is a whole number of ticks up to rounding fires at that tick.
                 let r = k.round();
-                if (k - r).abs() <= 1e-9 * r.max(1.0) { r as u64 } else { k.ceil() as u64 }
+                if (k - r).abs() <= 1e-9 * r.max(1.0) {
+                    r as u64
+                } else {
+                    k.ceil() as u64
+                }
             }
         }
     }
@@ -317,7 +323,11 @@ pub struct ConfigError {
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.index {
-            Some(i) => write!(f, "failures[{i}].{} {} (got {})", self.field, self.expected, self.value),
+            Some(i) => write!(
+                f,
+                "failures[{i}].{} {} (got {})",
+                self.field, self.expected, self.value
+            ),
             None => write!(f, "{} {} (got {})", self.field, self.expected, self.value),
         }
     }
@@ -333,15 +343,27 @@ fn err(field: &'static str, expected: &'static str, value: f64) -> ConfigError {
 }
 
 fn finite(field: &'static str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() { Ok(()) } else { Err(err(field, "must be finite", v)) }
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(err(field, "must be finite", v))
+    }
 }
 
 fn non_negative(field: &'static str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(field, "must be finite and >= 0", v)) }
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(err(field, "must be finite and >= 0", v))
+    }
 }
 
 fn positive(field: &'static str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(field, "must be finite and > 0", v)) }
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(err(field, "must be finite and > 0", v))
+    }
 }
 
 impl ChannelConfig {
@@ -363,7 +385,11 @@ impl ChannelConfig {
             finite("position_limits.min_rad", l.min_rad)?;
             finite("position_limits.max_rad", l.max_rad)?;
             if l.max_rad <= l.min_rad {
-                return Err(err("position_limits.max_rad", "must be > position_limits.min_rad", l.max_rad));
+                return Err(err(
+                    "position_limits.max_rad",
+                    "must be > position_limits.min_rad",
+                    l.max_rad,
+                ));
             }
         }
         if let Some(r) = self.rate_limit {
@@ -383,9 +409,21 @@ impl ChannelConfig {
             ("sensor.delta_ddot", &self.sensor.delta_ddot),
         ] {
             let (b, n, q) = match name {
-                "sensor.delta" => ("sensor.delta.bias", "sensor.delta.noise_std", "sensor.delta.quantum"),
-                "sensor.delta_dot" => ("sensor.delta_dot.bias", "sensor.delta_dot.noise_std", "sensor.delta_dot.quantum"),
-                _ => ("sensor.delta_ddot.bias", "sensor.delta_ddot.noise_std", "sensor.delta_ddot.quantum"),
+                "sensor.delta" => (
+                    "sensor.delta.bias",
+                    "sensor.delta.noise_std",
+                    "sensor.delta.quantum",
+                ),
+                "sensor.delta_dot" => (
+                    "sensor.delta_dot.bias",
+                    "sensor.delta_dot.noise_std",
+                    "sensor.delta_dot.quantum",
+                ),
+                _ => (
+                    "sensor.delta_ddot.bias",
+                    "sensor.delta_ddot.noise_std",
+                    "sensor.delta_ddot.quantum",
+                ),
             };
             finite(b, st.bias)?;
             non_negative(n, st.noise_std)?;
@@ -412,8 +450,15 @@ impl ChannelConfig {
             s.failure
                 .validate()
                 .map_err(|(field, expected, value)| with_index(err(field, expected, value)))?;
-            if matches!(s.failure, Failure::Hardover(_)) && self.stops.is_none() && self.position_limits.is_none() {
-                return Err(with_index(err("failure", "hardover needs stops or position_limits", f64::NAN)));
+            if matches!(s.failure, Failure::Hardover(_))
+                && self.stops.is_none()
+                && self.position_limits.is_none()
+            {
+                return Err(with_index(err(
+                    "failure",
+                    "hardover needs stops or position_limits",
+                    f64::NAN,
+                )));
             }
             if let Failure::Delayed { extra_ticks } = s.failure
                 && extra_ticks > self.delay.max_extra_ticks
@@ -449,7 +494,10 @@ mod tests {
         };
         let e = cfg.validate().unwrap_err();
         assert_eq!(e.field, "rate_limit.up_rad_s");
-        assert_eq!(e.to_string(), "rate_limit.up_rad_s must be finite and > 0 (got -3)");
+        assert_eq!(
+            e.to_string(),
+            "rate_limit.up_rad_s must be finite and > 0 (got -3)"
+        );
     }
 
     #[test]
@@ -486,7 +534,10 @@ mod tests {
         };
         let e = cfg.validate().unwrap_err();
         assert_eq!(e.index, Some(1));
-        assert_eq!(e.to_string(), "failures[1].frequency_hz must be finite and > 0 (got 0)");
+        assert_eq!(
+            e.to_string(),
+            "failures[1].frequency_hz must be finite and > 0 (got 0)"
+        );
     }
 
     #[test]

@@ -116,13 +116,21 @@ impl InputFrame {
     /// Sets channel `ch`'s command unconditionally (lockstep drivers, tests).
     pub fn set_cmd(&mut self, ch: usize, value: f64, seq: u64, stamp_ns: u64) {
         if let Some(c) = self.channels.get_mut(ch) {
-            c.cmd = Sample { value, seq, stamp_ns };
+            c.cmd = Sample {
+                value,
+                seq,
+                stamp_ns,
+            };
         }
     }
     /// Sets channel `ch`'s load torque unconditionally.
     pub fn set_load(&mut self, ch: usize, value: f64, seq: u64, stamp_ns: u64) {
         if let Some(c) = self.channels.get_mut(ch) {
-            c.load = Sample { value, seq, stamp_ns };
+            c.load = Sample {
+                value,
+                seq,
+                stamp_ns,
+            };
         }
     }
     /// Copies `other` into `self` without allocating (same length required;
@@ -206,7 +214,10 @@ impl core::fmt::Debug for InputWriter {
 impl InputWriter {
     fn slot(&mut self, ch: usize) -> Result<&mut ChannelInput, WriteError> {
         let n_channels = self.master.len();
-        self.master.get_mut(ch).ok_or(WriteError::NoSuchChannel { channel: ch, n_channels })
+        self.master.get_mut(ch).ok_or(WriteError::NoSuchChannel {
+            channel: ch,
+            n_channels,
+        })
     }
     /// Number of channels.
     pub fn n_channels(&self) -> usize {
@@ -227,14 +238,34 @@ impl InputWriter {
     }
     /// Stages a command with an explicit sequence number (≥ 1, e.g. from the
     /// wire) and arrival stamp.
-    pub fn stage_cmd_with(&mut self, ch: usize, value: f64, seq: u64, stamp_ns: u64) -> Result<(), WriteError> {
-        self.slot(ch)?.cmd = Sample { value, seq, stamp_ns };
+    pub fn stage_cmd_with(
+        &mut self,
+        ch: usize,
+        value: f64,
+        seq: u64,
+        stamp_ns: u64,
+    ) -> Result<(), WriteError> {
+        self.slot(ch)?.cmd = Sample {
+            value,
+            seq,
+            stamp_ns,
+        };
         self.next_seq = self.next_seq.max(seq.saturating_add(1));
         Ok(())
     }
     /// Stages a load torque with an explicit sequence number and stamp.
-    pub fn stage_load_with(&mut self, ch: usize, value: f64, seq: u64, stamp_ns: u64) -> Result<(), WriteError> {
-        self.slot(ch)?.load = Sample { value, seq, stamp_ns };
+    pub fn stage_load_with(
+        &mut self,
+        ch: usize,
+        value: f64,
+        seq: u64,
+        stamp_ns: u64,
+    ) -> Result<(), WriteError> {
+        self.slot(ch)?.load = Sample {
+            value,
+            seq,
+            stamp_ns,
+        };
         self.next_seq = self.next_seq.max(seq.saturating_add(1));
         Ok(())
     }
@@ -252,7 +283,9 @@ pub struct InputSampler {
 
 impl core::fmt::Debug for InputSampler {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("InputSampler").field("writers", &self.outputs.len()).finish()
+        f.debug_struct("InputSampler")
+            .field("writers", &self.outputs.len())
+            .finish()
     }
 }
 
@@ -342,7 +375,9 @@ pub struct OutputSink {
 
 impl core::fmt::Debug for OutputSink {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("OutputSink").field("every", &self.every).finish()
+        f.debug_struct("OutputSink")
+            .field("every", &self.every)
+            .finish()
     }
 }
 
@@ -361,7 +396,11 @@ impl core::fmt::Debug for OutputReceiver {
 /// A wait-free output ring holding `capacity_ticks` whole ticks of
 /// `n_channels` channels; the sink pushes every `every`-th tick (`every` 0 is
 /// taken as 1).
-pub fn output_ring(capacity_ticks: usize, n_channels: usize, every: u32) -> (OutputSink, OutputReceiver) {
+pub fn output_ring(
+    capacity_ticks: usize,
+    n_channels: usize,
+    every: u32,
+) -> (OutputSink, OutputReceiver) {
     let (producer, consumer) = rtrb::RingBuffer::new(capacity_ticks.max(1) * (n_channels + 1));
     let dropped = Arc::new(AtomicU64::new(0));
     (
@@ -381,7 +420,7 @@ impl OutputSink {
     /// # Real-time
     /// Wait-free and allocation-free.
     pub fn push_tick(&mut self, frame: &TickFrame<'_>, timing: TickTiming) -> bool {
-        if frame.tick % self.every != 0 {
+        if !frame.tick.is_multiple_of(self.every) {
             return true;
         }
         let n = frame.status.len();
@@ -483,7 +522,9 @@ impl FailureSender {
     /// Queues a command; it takes effect at the next tick that starts after
     /// this call. Gives the command back if the queue is full.
     pub fn send(&mut self, cmd: FailureCommand) -> Result<(), FailureCommand> {
-        self.producer.push(cmd).map_err(|rtrb::PushError::Full(c)| c)
+        self.producer
+            .push(cmd)
+            .map_err(|rtrb::PushError::Full(c)| c)
     }
 }
 
@@ -532,7 +573,13 @@ mod tests {
         w.publish();
         sampler.sample(&mut frame);
         assert_eq!(frame.channels()[0].cmd.value, 0.5);
-        assert_eq!(w.stage_cmd(3, 0.0), Err(WriteError::NoSuchChannel { channel: 3, n_channels: 1 }));
+        assert_eq!(
+            w.stage_cmd(3, 0.0),
+            Err(WriteError::NoSuchChannel {
+                channel: 3,
+                n_channels: 1
+            })
+        );
     }
 
     #[test]

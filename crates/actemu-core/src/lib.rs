@@ -94,9 +94,9 @@
 //! ```
 #![deny(missing_docs)]
 
-mod channel;
 #[cfg(test)]
 mod chain_tests;
+mod channel;
 pub mod clock;
 mod config;
 mod io;
@@ -112,18 +112,21 @@ pub mod testing;
 
 pub use crate::channel::{ActiveFailures, ChannelCounters, FailureError};
 pub use crate::config::{
-    ChannelConfig, CommandTimeout, ConfigError, Deadband, Failure, FailureKind, HardoverDir, Hysteresis,
-    PositionLimits, RateLimit, ScheduledFailure, Sensor, SensorStage, Stops, TimeoutAction, TransportDelay, Trigger,
+    ChannelConfig, CommandTimeout, ConfigError, Deadband, Failure, FailureKind, HardoverDir,
+    Hysteresis, PositionLimits, RateLimit, ScheduledFailure, Sensor, SensorStage, Stops,
+    TimeoutAction, TransportDelay, Trigger,
 };
 pub use crate::io::{
-    ChannelInput, FailureAction, FailureCommand, FailureReceiver, FailureSender, InputBus, InputFrame, InputSampler,
-    InputWriter, OutputReceiver, OutputRecord, OutputSink, Sample, TickFrame, TickHook, WriteError, failure_queue,
-    output_ring,
+    ChannelInput, FailureAction, FailureCommand, FailureReceiver, FailureSender, InputBus,
+    InputFrame, InputSampler, InputWriter, OutputReceiver, OutputRecord, OutputSink, Sample,
+    TickFrame, TickHook, WriteError, failure_queue, output_ring,
 };
 pub use crate::plant::{Plant, PlantError, PlantSpec};
 pub use crate::rig::{Rig, RigBuildError, RigBuilder};
 pub use crate::rng::{Rng, SplitMix64};
-pub use crate::runner::{Executive, HookFactory, LockstepRunner, RunOutcome, RunReport, TimingStats};
+pub use crate::runner::{
+    Executive, HookFactory, LockstepRunner, RunOutcome, RunReport, TimingStats,
+};
 pub use crate::sched::{OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup};
 pub use crate::stats::{Histogram, Summary};
 pub use crate::status::{ChannelStatus, Flags, TickTiming};

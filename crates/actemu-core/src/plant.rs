@@ -92,6 +92,8 @@ struct Mats<const N: usize> {
     d: [[f64; 2]; 3],
 }
 
+// Index loops with compile-time bounds are the point of this kernel.
+#[allow(clippy::needless_range_loop)]
 impl<const N: usize> Mats<N> {
     fn from_discrete(m: &Discrete) -> Self {
         let mut out = Mats {
@@ -473,6 +475,7 @@ impl Plant {
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
     use crate::testing::{random_model, servo_with_float as first_order_servo};

@@ -107,8 +107,13 @@ impl RigBuilder {
                     rig_dt_s: dt,
                 });
             }
-            let ch = Channel::new(cfg, plant, dt, sm.next_u64())
-                .map_err(|source| RigBuildError::Config { index, name, source })?;
+            let ch = Channel::new(cfg, plant, dt, sm.next_u64()).map_err(|source| {
+                RigBuildError::Config {
+                    index,
+                    name,
+                    source,
+                }
+            })?;
             channels.push(ch);
         }
         let n = channels.len();
@@ -145,7 +150,12 @@ impl Rig {
         let k = self.tick;
         let dt = self.dt_s;
         let none = Default::default();
-        for (i, (ch, st)) in self.channels.iter_mut().zip(self.status.iter_mut()).enumerate() {
+        for (i, (ch, st)) in self
+            .channels
+            .iter_mut()
+            .zip(self.status.iter_mut())
+            .enumerate()
+        {
             let input = inputs.channels().get(i).unwrap_or(&none);
             *st = ch.step(i, k, dt, input);
         }
@@ -199,7 +209,10 @@ impl Rig {
         let n_channels = self.channels.len();
         self.channels
             .get_mut(channel)
-            .ok_or(FailureError::NoSuchChannel { channel, n_channels })
+            .ok_or(FailureError::NoSuchChannel {
+                channel,
+                n_channels,
+            })
     }
     /// Activates a failure now: it acts from the next [`Rig::step`] on
     /// (onset = [`Rig::tick`]).

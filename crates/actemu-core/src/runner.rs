@@ -4,7 +4,9 @@
 //! sampled inputs give bit-identical outputs.
 
 use crate::clock;
-use crate::io::{ChannelInput, FailureReceiver, InputFrame, InputSampler, OutputSink, TickFrame, TickHook};
+use crate::io::{
+    ChannelInput, FailureReceiver, InputFrame, InputSampler, OutputSink, TickFrame, TickHook,
+};
 use crate::rig::Rig;
 use crate::sched::{OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup};
 use crate::stats::{Histogram, Summary};
@@ -75,7 +77,12 @@ struct Engine {
 impl Engine {
     /// One tick. `wake_ns` is when the tick started (CLOCK_MONOTONIC).
     /// `replay` replaces sampling: the frame is set to exactly these inputs.
-    fn tick(&mut self, wake_ns: u64, wake_latency_ns: i64, replay: Option<&[ChannelInput]>) -> TickTiming {
+    fn tick(
+        &mut self,
+        wake_ns: u64,
+        wake_latency_ns: i64,
+        replay: Option<&[ChannelInput]>,
+    ) -> TickTiming {
         // Failure commands first: one queued before tick k's sample acts at tick k.
         if let Some(rx) = &mut self.failures {
             for _ in 0..rx.consumer.buffer().capacity() {
@@ -121,7 +128,9 @@ impl Engine {
         for s in &mut self.sinks {
             s.push_tick(&frame, timing);
         }
-        self.stats.wake_latency.record(wake_latency_ns.max(0) as u64);
+        self.stats
+            .wake_latency
+            .record(wake_latency_ns.max(0) as u64);
         self.stats.tet.record(tet_ns);
         timing
     }
@@ -292,7 +301,10 @@ impl Executive {
     }
 
     /// Runs the loop on a new thread named `actemu-rt` (see [`Executive::run`]).
-    pub fn spawn(self, stop: Arc<AtomicBool>) -> Result<std::thread::JoinHandle<Result<RunReport, SchedError>>, SchedError> {
+    pub fn spawn(
+        self,
+        stop: Arc<AtomicBool>,
+    ) -> Result<std::thread::JoinHandle<Result<RunReport, SchedError>>, SchedError> {
         std::thread::Builder::new()
             .name("actemu-rt".into())
             .spawn(move || self.run(&stop))
@@ -310,7 +322,9 @@ pub struct LockstepRunner {
 
 impl core::fmt::Debug for LockstepRunner {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("LockstepRunner").field("tick", &self.engine.rig.tick()).finish()
+        f.debug_struct("LockstepRunner")
+            .field("tick", &self.engine.rig.tick())
+            .finish()
     }
 }
 

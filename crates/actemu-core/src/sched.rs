@@ -122,13 +122,25 @@ impl fmt::Display for SetupWarning {
         let os = |e: i32| std::io::Error::from_raw_os_error(e);
         match *self {
             SetupWarning::Priority { priority, errno } => {
-                write!(f, "SCHED_FIFO priority {priority} not applied ({}); running with the default policy", os(errno))
+                write!(
+                    f,
+                    "SCHED_FIFO priority {priority} not applied ({}); running with the default policy",
+                    os(errno)
+                )
             }
             SetupWarning::Affinity { cpu, errno } => {
-                write!(f, "pinning to cpu {cpu} not applied ({}); running unpinned", os(errno))
+                write!(
+                    f,
+                    "pinning to cpu {cpu} not applied ({}); running unpinned",
+                    os(errno)
+                )
             }
             SetupWarning::Mlockall { errno } => {
-                write!(f, "mlockall not applied ({}); memory may be paged", os(errno))
+                write!(
+                    f,
+                    "mlockall not applied ({}); memory may be paged",
+                    os(errno)
+                )
             }
         }
     }
@@ -161,13 +173,19 @@ pub fn apply_thread_setup(cfg: &SchedConfig) -> Vec<SetupWarning> {
             }
         };
         if r != 0 {
-            warnings.push(SetupWarning::Affinity { cpu, errno: errno() });
+            warnings.push(SetupWarning::Affinity {
+                cpu,
+                errno: errno(),
+            });
         }
     }
     if let Some(priority) = cfg.priority {
-        let param = libc::sched_param { sched_priority: priority };
+        let param = libc::sched_param {
+            sched_priority: priority,
+        };
         // SAFETY: valid param; pthread_self is the calling thread.
-        let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        let r =
+            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
         if r != 0 {
             warnings.push(SetupWarning::Priority { priority, errno: r });
         }

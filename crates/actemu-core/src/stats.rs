@@ -42,7 +42,9 @@ pub struct Histogram {
 
 impl core::fmt::Debug for Histogram {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("Histogram").field("summary", &self.summary()).finish()
+        f.debug_struct("Histogram")
+            .field("summary", &self.summary())
+            .finish()
     }
 }
 
@@ -162,7 +164,10 @@ mod tests {
         let s = h.summary();
         assert_eq!((s.count, s.min, s.max), (10_000, 1, 10_000));
         for (got, want) in [(s.p50, 5000.0), (s.p99, 9900.0), (s.p999, 9990.0)] {
-            assert!((got as f64 - want).abs() <= want / 32.0 + 1.0, "{got} vs {want}");
+            assert!(
+                (got as f64 - want).abs() <= want / 32.0 + 1.0,
+                "{got} vs {want}"
+            );
         }
         h.clear();
         assert_eq!(h.summary(), Summary::default());

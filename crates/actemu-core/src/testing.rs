@@ -33,7 +33,13 @@ pub fn expm(m: &DMatrix<f64>) -> DMatrix<f64> {
 
 /// The exact ZOH discretization of `ẋ = Ax + Bu, y = Cx + Du` from the
 /// augmented exponential `expm([[A, B], [0, 0]]·dt)`.
-pub fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<f64>, d: &DMatrix<f64>, dt_s: f64) -> Discrete {
+pub fn zoh(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    d: &DMatrix<f64>,
+    dt_s: f64,
+) -> Discrete {
     let n = a.nrows();
     let m = b.ncols();
     let mut aug = DMatrix::<f64>::zeros(n + m, n + m);
@@ -42,7 +48,8 @@ pub fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<f64>, d: &DMatrix<f64
     let e = expm(&(aug * dt_s));
     let phi = e.view((0, 0), (n, n)).into_owned();
     let gamma = e.view((0, n), (n, m)).into_owned();
-    Discrete::from_parts(phi, gamma, c.clone(), d.clone(), dt_s).expect("fixture sizes are consistent")
+    Discrete::from_parts(phi, gamma, c.clone(), d.clone(), dt_s)
+        .expect("fixture sizes are consistent")
 }
 
 /// A 3-state servo, states `[xp, δ, δ̇]`: a first-order command prefilter
@@ -56,9 +63,27 @@ pub fn servo_with_float(dt_s: f64, omega_n: f64) -> PlantSpec {
     let (tau, zeta, j) = (0.005, 0.7, 1.0);
     let (kh, ch) = (400.0, 8.0);
     let w2 = omega_n * omega_n;
-    let a = DMatrix::from_row_slice(3, 3, &[-1.0 / tau, 0.0, 0.0, 0.0, 0.0, 1.0, w2, -w2, -2.0 * zeta * omega_n]);
+    let a = DMatrix::from_row_slice(
+        3,
+        3,
+        &[
+            -1.0 / tau,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+            w2,
+            -w2,
+            -2.0 * zeta * omega_n,
+        ],
+    );
     let b = DMatrix::from_row_slice(3, 2, &[1.0 / tau, 0.0, 0.0, 0.0, 0.0, 1.0 / j]);
-    let c = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, w2, -w2, -2.0 * zeta * omega_n]);
+    let c = DMatrix::from_row_slice(
+        3,
+        3,
+        &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, w2, -w2, -2.0 * zeta * omega_n],
+    );
     let d = DMatrix::from_row_slice(3, 2, &[0.0, 0.0, 0.0, 0.0, 0.0, 1.0 / j]);
     let af = DMatrix::from_row_slice(3, 3, &[-1.0 / tau, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -kh, -ch]);
     let cf = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, -kh, -ch]);
@@ -81,7 +106,8 @@ pub fn random_model(n: usize, dt_s: f64, seed: u64) -> PlantSpec {
     let c = DMatrix::from_fn(3, n, |_, _| r());
     let d = DMatrix::from_fn(3, 2, |_, _| r());
     PlantSpec {
-        nominal: Discrete::from_parts(phi.clone(), gamma.clone(), c.clone(), d.clone(), dt_s).expect("sizes"),
+        nominal: Discrete::from_parts(phi.clone(), gamma.clone(), c.clone(), d.clone(), dt_s)
+            .expect("sizes"),
         float: Some(Discrete::from_parts(phi * 0.5, gamma * 0.0, c, d, dt_s).expect("sizes")),
         delta_state: 0,
         delta_dot_state: 1,

@@ -1,1 +1,295 @@
-fn main() {}
+//! The real-time path allocates nothing after start-up: a counting global
+//! allocator sees 0 allocations over many ticks of a 64-channel mixed rig,
+//! through the whole tick (failure queue, input sampling from two writers,
+//! hooks, effects chain with every stage and failure, plant stepping, ring
+//! pushes, timing statistics), in lockstep and in real time.
+//!
+//! `harness = false`: the test harness's own threads and output would
+//! otherwise allocate while the counter is armed.
+
+use actemu_core::testing::{random_model, servo_with_float};
+use actemu_core::*;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+struct Counting;
+
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+
+thread_local! {
+    // Only the thread under test is counted (writer threads may allocate).
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if ARMED.with(|a| a.get()) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if ARMED.with(|a| a.get()) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn arm(on: bool) {
+    ARMED.with(|a| a.set(on));
+}
+
+const DT: f64 = 1e-3;
+const N: usize = 64;
+
+fn full_config(i: usize) -> ChannelConfig {
+    ChannelConfig {
+        name: format!("ch{i}"),
+        initial_cmd_rad: 0.0,
+        deadband: Some(Deadband { width_rad: 1e-4 }),
+        hysteresis: Some(Hysteresis { width_rad: 1e-4 }),
+        bias_rad: 1e-3,
+        position_limits: Some(PositionLimits {
+            min_rad: -0.3,
+            max_rad: 0.3,
+        }),
+        rate_limit: Some(RateLimit {
+            up_rad_s: 2.0,
+            down_rad_s: 1.5,
+        }),
+        delay: TransportDelay {
+            ticks: 2,
+            max_extra_ticks: 4,
+        },
+        stops: Some(Stops {
+            min_rad: -0.25,
+            max_rad: 0.25,
+        }),
+        sensor: Sensor {
+            delta: SensorStage {
+                bias: 1e-4,
+                noise_std: 1e-4,
+                quantum: 1e-5,
+            },
+            delta_dot: SensorStage {
+                bias: 0.0,
+                noise_std: 1e-3,
+                quantum: 0.0,
+            },
+            delta_ddot: SensorStage::default(),
+        },
+        timeout: Some(CommandTimeout {
+            after_s: 0.05,
+            action: match i % 3 {
+                0 => TimeoutAction::Hold,
+                1 => TimeoutAction::Neutral { position_rad: 0.0 },
+                _ => TimeoutAction::Float,
+            },
+        }),
+        failures: vec![ScheduledFailure {
+            failure: [
+                Failure::Stuck,
+                Failure::Hardover(HardoverDir::Max),
+                Failure::Float,
+                Failure::Drift { rate_rad_s: 0.1 },
+                Failure::Oscillatory {
+                    amplitude_rad: 0.01,
+                    frequency_hz: 5.0,
+                },
+                Failure::Delayed { extra_ticks: 3 },
+                Failure::Intermittent {
+                    start_probability: 0.05,
+                    min_ticks: 1,
+                    max_ticks: 4,
+                },
+            ][i % 7],
+            start: Trigger::Tick(50 + i as u64),
+            end: Some(Trigger::Tick(250 + i as u64)),
+        }],
+    }
+}
+
+fn build_rig() -> Rig {
+    let mut b = RigBuilder::new(DT).seed(11);
+    for i in 0..N {
+        // Mixed sizes: the 3-state servo, fixed kernels 4..=12 and flat 14.
+        let spec = match i % 4 {
+            0 => servo_with_float(DT, 50.0),
+            1 => random_model(4 + i % 9, DT, i as u64),
+            2 => random_model(12, DT, i as u64),
+            _ => random_model(14, DT, i as u64),
+        };
+        b = b.channel(full_config(i), spec);
+    }
+    b.build().unwrap()
+}
+
+struct Hook {
+    published: u64,
+    arm_at: Option<(u64, u64)>,
+}
+
+impl TickHook for Hook {
+    fn sample(&mut self, tick: u64, inputs: &mut InputFrame) {
+        inputs.offer_cmd(
+            3,
+            Sample {
+                value: 0.01 * (tick % 10) as f64,
+                seq: tick + 1,
+                stamp_ns: u64::MAX / 2 + tick,
+            },
+        );
+    }
+    fn publish(&mut self, frame: &TickFrame<'_>) {
+        self.published += frame.status.len() as u64;
+        if let Some((on, off)) = self.arm_at {
+            if frame.tick == on {
+                arm(true);
+            }
+            if frame.tick == off {
+                arm(false);
+            }
+        }
+    }
+}
+
+fn writer_thread(mut w: InputWriter, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<u64> {
+    std::thread::spawn(move || {
+        let mut k = 0u64;
+        while !stop.load(Ordering::Relaxed) {
+            for ch in 0..N {
+                // Every 9th channel goes silent sometimes so timeouts fire.
+                if ch % 9 == 0 && (k / 100) % 2 == 1 {
+                    continue;
+                }
+                let v = if k.is_multiple_of(97) {
+                    f64::NAN
+                } else {
+                    0.4 * ((k as f64) * 0.01 + ch as f64).sin()
+                };
+                w.stage_cmd(ch, v).unwrap();
+                w.stage_load(ch, (ch % 5) as f64).unwrap();
+            }
+            w.publish();
+            k += 1;
+            std::thread::sleep(std::time::Duration::from_micros(300));
+        }
+        k
+    })
+}
+
+fn lockstep_allocates_nothing() {
+    let mut bus = InputBus::new(N);
+    let fsw = bus.writer();
+    let mut sim = bus.writer();
+    let (mut tx, rx) = failure_queue(16);
+    let (sink, mut rec) = output_ring(64, N, 1);
+    let (sink2, _rec2) = output_ring(4, N, 10); // fills up: full-ring path too
+    let mut ls = Executive::new(build_rig(), SchedConfig::new(1_000_000))
+        .inputs(bus.into_sampler())
+        .failures(rx)
+        .output(sink)
+        .output(sink2)
+        .hook(|| {
+            Box::new(Hook {
+                published: 0,
+                arm_at: None,
+            })
+        })
+        .into_lockstep();
+    let stop = Arc::new(AtomicBool::new(false));
+    let t = writer_thread(fsw, stop.clone());
+    ls.run(20); // warm-up
+    let mut drained = 0u64;
+    arm(true);
+    for k in 0..2000u64 {
+        if k == 100 {
+            let _ = tx.send(FailureCommand {
+                channel: 5,
+                action: FailureAction::Set(Failure::Stuck),
+            });
+        }
+        if k == 300 {
+            let _ = tx.send(FailureCommand {
+                channel: 5,
+                action: FailureAction::ClearAll,
+            });
+        }
+        sim.stage_load_with(7, 1.0, k + 1, k).unwrap();
+        sim.publish();
+        ls.step();
+        while rec.pop().is_some() {
+            drained += 1;
+        }
+    }
+    arm(false);
+    stop.store(true, Ordering::Relaxed);
+    let writes = t.join().unwrap();
+    let n = ALLOCS.swap(0, Ordering::Relaxed);
+    let c = ls.rig().counters(0).unwrap();
+    println!(
+        "lockstep: 2000 ticks x {N} channels, {n} allocations; writer published {writes} times, {drained} records drained, tet p99 {} ns, stale ticks ch0 {}",
+        ls.stats().tet.summary().p99,
+        c.stale_ticks
+    );
+    assert!(drained > 0 && writes > 0);
+    assert_eq!(n, 0, "allocations on the tick path");
+}
+
+fn realtime_allocates_nothing() {
+    let mut bus = InputBus::new(N);
+    let fsw = bus.writer();
+    let (sink, mut rec) = output_ring(1000, N, 1);
+    let stop = Arc::new(AtomicBool::new(false));
+    let ex = Executive::new(build_rig(), SchedConfig::new(1_000_000))
+        .inputs(bus.into_sampler())
+        .output(sink)
+        .hook(|| {
+            Box::new(Hook {
+                published: 0,
+                arm_at: Some((20, 399)),
+            })
+        })
+        .max_ticks(400);
+    let wstop = Arc::new(AtomicBool::new(false));
+    let t = writer_thread(fsw, wstop.clone());
+    let report = ex.spawn(stop).unwrap().join().unwrap().unwrap();
+    wstop.store(true, Ordering::Relaxed);
+    t.join().unwrap();
+    let n = ALLOCS.swap(0, Ordering::Relaxed);
+    let mut records = 0;
+    while rec.pop().is_some() {
+        records += 1;
+    }
+    println!(
+        "real time: {} ticks x {N} channels at 1 kHz, {n} allocations in ticks 20..399; wake p99 {} ns, tet p99 {} ns, overruns {}, {records} records",
+        report.ticks, report.wake_latency.p99, report.tet.p99, report.overruns
+    );
+    assert_eq!(report.ticks, 400);
+    assert_eq!(n, 0, "allocations on the real-time thread");
+}
+
+fn main() {
+    // The counter itself works: one armed allocation is seen.
+    arm(true);
+    let v = std::hint::black_box(vec![1u8; 16]);
+    arm(false);
+    drop(v);
+    assert_eq!(
+        ALLOCS.swap(0, Ordering::Relaxed),
+        1,
+        "counting allocator self-check"
+    );
+    lockstep_allocates_nothing();
+    realtime_allocates_nothing();
+    println!("2 passed, 0 failed");
+}
