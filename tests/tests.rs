@@ -1,1 +1,5 @@
-//! End-to-end tests of the `actemu` binary.
+//! End-to-end tests of the `actemu` binary: one integration test binary
+//! (ripgrep's layout), one module per area.
+
+mod model_cli;
+mod util;
