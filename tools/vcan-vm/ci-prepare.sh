@@ -38,7 +38,7 @@ if [ ${#need[@]} -gt 0 ]; then
         apt_install
     fi
 fi
-log "packages ok ($(elapsed)): $(cansend 2>&1 | grep -o 'can-utils[^)]*' | head -1 || true)"
+log "packages ok ($(elapsed)): can-utils $(dpkg-query -W -f='${Version}' can-utils 2>/dev/null || echo '(not from dpkg)')"
 
 # --- 2. native vcan? ------------------------------------------------------------------------
 native=1

@@ -51,9 +51,13 @@
 //! #[test]
 //! fn frame_on_vcan0_reaches_a_second_socket() {
 //!     actemu_vcan::run_can_test("frame_on_vcan0_reaches_a_second_socket", || {
-//!         // open sockets on "vcan0" / "vcan1" here; panic (assert!) on failure
+//!         // Open sockets on "vcan0" / "vcan1" here; fail with assert!/panic, or with `?`.
+//!         let sockets_open = std::path::Path::new("/sys/class/net/vcan0").exists();
+//!         assert!(sockets_open);
+//!         Ok::<(), std::io::Error>(())
 //!     });
 //! }
+//! # fn main() {}
 //! ```
 #![deny(missing_docs)]
 
@@ -67,5 +71,5 @@ pub use crate::{
         prepared_runner,
     },
     native::{VcanSetupError, af_can_available, ensure_vcan},
-    vm::{VmRun, VmRunError, run_can_test, run_test_in_vm},
+    vm::{TestOutcome, VmRun, VmRunError, run_can_test, run_test_in_vm},
 };

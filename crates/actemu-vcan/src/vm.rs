@@ -173,12 +173,32 @@ fn relay(pipe: impl Read, emit: impl Fn(&str)) -> String {
     all
 }
 
+/// What a [`run_can_test`] body may return: `()`, or a `Result` whose `Err` fails the test
+/// (so the body can use `?`).
+pub trait TestOutcome {
+    /// Panics (fails the test) if the outcome is a failure.
+    fn check(self, test: &str);
+}
+
+impl TestOutcome for () {
+    fn check(self, _test: &str) {}
+}
+
+impl<E: std::fmt::Debug> TestOutcome for Result<(), E> {
+    fn check(self, test: &str) {
+        if let Err(e) = self {
+            panic!("{test}: the body returned Err({e:?})");
+        }
+    }
+}
+
 /// Runs a CAN test body where `vcan0` and `vcan1` exist, and is what a `#[test]` calls.
 ///
 /// `name` is the test's full libtest name (`module::test_fn` inside a module; `cargo test --
 /// --list` prints it). Depending on [`VcanEnv::current`]:
 ///
-/// - [`VcanEnv::Native`] / [`VcanEnv::InVm`]: makes sure [`VCAN_IFACES`] are up, runs `body`.
+/// - [`VcanEnv::Native`] / [`VcanEnv::InVm`]: makes sure [`VCAN_IFACES`] are up, runs `body`
+///   (which fails the test by panicking or by returning `Err`, see [`TestOutcome`]).
 /// - [`VcanEnv::Vm`]: does not run `body` here; [`run_test_in_vm`] runs this same test in
 ///   the micro-VM (where this call then runs `body`), relays its output, and panics unless
 ///   it ran and passed there.
@@ -188,17 +208,17 @@ fn relay(pipe: impl Read, emit: impl Fn(&str)) -> String {
 ///
 /// # Panics
 ///
-/// When the test fails (the body panics, natively or in the VM), when vcan is required but
+/// When the test fails (the body panics or returns `Err`, natively or in the VM), when vcan is required but
 /// unavailable, when `name` is not this test's name (checked against libtest's thread name
 /// where there is one), or when the VM cannot be run.
-pub fn run_can_test<F: FnOnce()>(name: &str, body: F) {
+pub fn run_can_test<T: TestOutcome, F: FnOnce() -> T>(name: &str, body: F) {
     check_name(name);
     match VcanEnv::current() {
         VcanEnv::Native | VcanEnv::InVm => {
             if let Err(e) = ensure_vcan(&VCAN_IFACES) {
                 panic!("{name}: cannot set up {VCAN_IFACES:?}: {e}");
             }
-            body();
+            body().check(name);
         }
         VcanEnv::Vm { runner } => {
             let run = run_test_in_vm(runner, name).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -296,13 +316,24 @@ mod tests {
     }
 
     #[test]
+    fn an_err_outcome_fails_and_ok_or_unit_pass() {
+        ().check("t");
+        Ok::<(), String>(()).check("t");
+        let err = std::panic::catch_unwind(|| Err::<(), _>("no frame").check("t"))
+            .expect_err("Err must fail the test");
+        let msg = err.downcast_ref::<String>().cloned().unwrap_or_default();
+        assert_eq!(msg, "t: the body returned Err(\"no frame\")");
+    }
+
+    #[test]
     fn a_wrong_name_is_caught_before_anything_runs() {
         if thread::current().name().is_none_or(|n| n == "main") {
             eprintln!("(libtest runs this test on the main thread: no name to check against)");
             return;
         }
-        let err = std::panic::catch_unwind(|| run_can_test("not_this_test", || unreachable!()))
-            .expect_err("a wrong name must panic");
+        let err =
+            std::panic::catch_unwind(|| run_can_test("not_this_test", || -> () { unreachable!() }))
+                .expect_err("a wrong name must panic");
         let msg = err.downcast_ref::<String>().cloned().unwrap_or_default();
         assert!(msg.contains("pass that name"), "{msg}");
     }

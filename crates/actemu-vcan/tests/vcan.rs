@@ -47,11 +47,13 @@ fn on_path(cmd: &str) -> bool {
 
 #[test]
 fn classic_frames_sent_on_one_socket_arrive_on_another() {
+    // This body returns io::Result, so it uses `?` (an Err fails the test like a panic).
     run_can_test(
         "classic_frames_sent_on_one_socket_arrive_on_another",
-        || {
-            let tx: CanSocket = open("vcan0");
-            let rx: CanSocket = open("vcan0");
+        || -> std::io::Result<()> {
+            let tx = CanSocket::open("vcan0")?;
+            let rx = CanSocket::open("vcan0")?;
+            rx.set_read_timeout(RX_TIMEOUT)?;
             let sent = [
                 CanFrame::new(std_id(0x123), &[0xDE, 0xAD, 0xBE, 0xEF]),
                 CanFrame::new(ext_id(0x1ABC_DE01), &[1, 2, 3, 4, 5, 6, 7, 8]),
@@ -59,13 +61,14 @@ fn classic_frames_sent_on_one_socket_arrive_on_another() {
             ];
             for f in sent {
                 let f = f.expect("valid frame");
-                tx.write_frame(&f).expect("write_frame");
-                let got = rx.read_frame().expect("read_frame");
+                tx.write_frame(&f)?;
+                let got = rx.read_frame()?;
                 assert_eq!(
                     (got.id(), got.is_extended(), got.data()),
                     (f.id(), f.is_extended(), f.data())
                 );
             }
+            Ok(())
         },
     );
 }
@@ -352,5 +355,52 @@ fn runner_selftest_passes() {
     assert!(
         stdout.lines().any(|l| l.ends_with(" 0 failed")),
         "no summary line"
+    );
+}
+
+/// Runs one test of this binary as a child process on this host, with extra environment.
+fn run_here(test: &str, env: &[(&str, &str)]) -> std::process::Output {
+    let exe = std::env::current_exe().expect("current_exe");
+    let mut cmd = Command::new(exe);
+    cmd.args([test, "--exact", "--nocapture", "--test-threads=1"])
+        .stdin(Stdio::null());
+    cmd.env_remove("ACTEMU_REQUIRE_VCAN")
+        .env_remove("ACTEMU_VCAN");
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    cmd.output().expect("run the test binary")
+}
+
+#[test]
+fn without_vcan_a_test_is_skipped_loudly_or_fails_when_required() {
+    let test = "vcan0_and_vcan1_are_separate_buses";
+    let skipped = run_here(test, &[("ACTEMU_VCAN", "off")]);
+    let stderr = String::from_utf8_lossy(&skipped.stderr);
+    assert!(
+        skipped.status.success(),
+        "a skip passes: {}\n{stderr}",
+        skipped.status
+    );
+    assert!(
+        stderr.contains(&format!("SKIPPED (no vcan): {test}: ACTEMU_VCAN=off")),
+        "the skip line: {stderr}"
+    );
+
+    let failed = run_here(
+        test,
+        &[("ACTEMU_VCAN", "off"), ("ACTEMU_REQUIRE_VCAN", "1")],
+    );
+    let stderr = String::from_utf8_lossy(&failed.stderr);
+    assert_eq!(
+        failed.status.code(),
+        Some(101),
+        "required vcan fails: {stderr}"
+    );
+    assert!(
+        stderr.contains(
+            "vcan is required (ACTEMU_REQUIRE_VCAN is set) but unavailable: ACTEMU_VCAN=off"
+        ),
+        "{stderr}"
     );
 }

@@ -67,6 +67,25 @@ t_big_output() {
     head -c 1000000 "$W/blob" | cmp -s - "$W/blob.err" || { echo "  stderr not byte-exact"; return 1; }
 }
 
+t_parallel_runs_keep_their_tails() {
+    # Regression: the guest's cleanup SIGKILLed its own output relay (a backgrounded shell
+    # function's $! is not the cat's pid), so on a loaded machine about 1 run in 16 lost the
+    # end of its output, or all of it, and still exited 0. 8 VMs at once make that likely.
+    local i n=8 bad=0
+    for ((i = 0; i < n; i++)); do
+        "$V" sh -c 'seq 1 3000; echo END; echo ERR-END >&2' > "$W/par.$i.out" 2> "$W/par.$i.err" &
+    done
+    wait
+    for ((i = 0; i < n; i++)); do
+        if [ "$(wc -l < "$W/par.$i.out")" != 3001 ] || [ "$(tail -1 "$W/par.$i.out")" != END ] \
+           || [ "$(tail -1 "$W/par.$i.err")" != ERR-END ]; then
+            echo "  run $i: $(wc -l < "$W/par.$i.out") stdout lines, last $(tail -1 "$W/par.$i.out"); stderr last $(tail -1 "$W/par.$i.err")"
+            bad=1
+        fi
+    done
+    return $bad
+}
+
 t_streaming() {
     # The first line must reach us while the command is still running (it sleeps 3 s
     # before the second); a relay that buffered until exit would deliver both together.
@@ -137,6 +156,7 @@ for BACKEND in "$@"; do
     check "$BACKEND: stdout/stderr separate, stdin is /dev/null, no tty" t_stdout_stderr_stdin
     check "$BACKEND: 5 MB stdout + 1 MB stderr byte-exact" t_big_output
     check "$BACKEND: output streams while the command runs" t_streaming
+    check "$BACKEND: 8 parallel runs each deliver all of their output" t_parallel_runs_keep_their_tails
     check "$BACKEND: vcan0/vcan1 up; VCAN_VM_NUM_VCAN=3 and =0" t_vcan_links
     if command -v cansend >/dev/null && command -v candump >/dev/null; then
         check "$BACKEND: candump sees cansend's frame" t_can_utils
