@@ -12,7 +12,9 @@ use std::{
     time::{Duration, Instant},
 };
 
-use actemu_vcan::{GUEST_ENV, VcanEnv, VmRunError, prepared_runner, run_can_test, run_test_in_vm};
+use actemu_vcan::{
+    GUEST_ENV, VcanEnv, VmRunError, ensure_vcan, prepared_runner, run_can_test, run_test_in_vm,
+};
 use socketcan::{
     CanAnyFrame, CanFdFrame, CanFdSocket, CanFrame, CanSocket, EmbeddedFrame, ExtendedId, Id,
     ShouldRetry, Socket, StandardId,
@@ -402,5 +404,78 @@ fn without_vcan_a_test_is_skipped_loudly_or_fails_when_required() {
             "vcan is required (ACTEMU_REQUIRE_VCAN is set) but unavailable: ACTEMU_VCAN=off"
         ),
         "{stderr}"
+    );
+}
+
+fn sys_net(iface: &str, attr: &str) -> Option<String> {
+    std::fs::read_to_string(Path::new("/sys/class/net").join(iface).join(attr))
+        .ok()
+        .map(|s| s.trim().to_owned())
+}
+
+fn is_up(iface: &str) -> bool {
+    sys_net(iface, "flags")
+        .and_then(|f| u32::from_str_radix(f.trim_start_matches("0x"), 16).ok())
+        .is_some_and(|f| f & 1 != 0)
+}
+
+fn ip(args: &[&str]) {
+    let st = Command::new("ip").args(args).status().expect("run ip");
+    assert!(st.success(), "ip {args:?}: {st}");
+}
+
+#[test]
+fn ensure_vcan_creates_a_missing_interface_and_brings_a_down_one_up() {
+    run_can_test(
+        "ensure_vcan_creates_a_missing_interface_and_brings_a_down_one_up",
+        || {
+            // A private name, so that a native run does not disturb vcan0/vcan1 of parallel tests.
+            let name = format!("actemu{}", std::process::id() % 1_000_000);
+            assert_eq!(sys_net(&name, "type"), None, "{name} must not exist yet");
+            ensure_vcan(&[&name]).expect("create");
+            // ARPHRD_CAN = 280 (linux/if_arp.h): it is a CAN interface, and it is up.
+            assert_eq!(sys_net(&name, "type").as_deref(), Some("280"));
+            assert!(is_up(&name));
+            ip(&["link", "set", "dev", &name, "down"]);
+            assert!(!is_up(&name));
+            ensure_vcan(&[&name]).expect("bring up");
+            assert!(is_up(&name));
+            let _ = CanSocket::open(&name).expect("a raw socket opens on it");
+            ip(&["link", "del", "dev", &name]);
+        },
+    );
+}
+
+/// Prints what detection answers in this process; run as a child by
+/// `where_the_kernel_has_vcan_a_process_outside_the_vm_detects_native`.
+#[test]
+#[ignore = "helper, run as a child process by another test"]
+fn print_detected_env() {
+    println!("DETECTED: {:?}", VcanEnv::detect());
+}
+
+#[test]
+fn where_the_kernel_has_vcan_a_process_outside_the_vm_detects_native() {
+    run_can_test(
+        "where_the_kernel_has_vcan_a_process_outside_the_vm_detects_native",
+        || {
+            // Here the kernel has vcan (the host's, or the VM's). A process without the guest
+            // marker must take the native path: AF_CAN works and vcan0/vcan1 are up.
+            let out = Command::new(std::env::current_exe().expect("current_exe"))
+                .args([
+                    "print_detected_env",
+                    "--exact",
+                    "--nocapture",
+                    "--include-ignored",
+                ])
+                .env_remove(GUEST_ENV)
+                .env_remove("ACTEMU_VCAN")
+                .stdin(Stdio::null())
+                .output()
+                .expect("run the test binary");
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            assert!(out.status.success(), "{}: {stdout}", out.status);
+            assert!(stdout.contains("DETECTED: Native"), "{stdout}");
+        },
     );
 }
