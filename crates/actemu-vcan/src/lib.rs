@@ -11,7 +11,8 @@
 //!   [`VcanEnv::Vm`] or [`VcanEnv::Unavailable`]; [`VcanEnv::detect`] finds out,
 //!   [`VcanEnv::current`] remembers the answer for the process.
 //! - [`run_can_test`] is what a `#[test]` calls: it runs the body here, or re-runs this very
-//!   test inside the VM, or skips.
+//!   test inside the VM, or skips (a skipped test counts as passed in libtest's summary,
+//!   hence the loud line). The body returns `()` or a `Result` ([`TestOutcome`]).
 //! - [`run_test_in_vm`] is the lower layer: run one test of the current test binary in the
 //!   VM and return its [`VmRun`] (status and output) without judging it.
 //! - [`prepared_runner`] finds the VM runner when its cache is ready, for tests of the VM
@@ -27,8 +28,8 @@
 //! [`GUEST_ENV`]), so inside, [`VcanEnv::detect`] answers [`VcanEnv::InVm`] and the same
 //! `run_can_test` call runs the body. The guest's output is relayed through `print!`/`eprint!`
 //! (so libtest captures it like any test output) and the outer test fails unless the guest
-//! ran exactly that one test and it passed. Every such test boots its own VM (about 1.2 s on
-//! this project's machines); parallel test threads boot parallel VMs, which do not interfere.
+//! ran exactly that one test and it passed. Every such test boots its own VM (about 1.5 s on
+//! this project's machines, 2–4 s when they are loaded); parallel test threads boot parallel VMs, which do not interfere.
 //! To pay the boot once per test binary instead, use the runner as cargo's target runner
 //! (`CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER=tools/vcan-vm/run-in-vcan-vm.sh`): then the
 //! whole binary runs in one VM and every test sees [`VcanEnv::InVm`].
