@@ -40,14 +40,23 @@ fn us(d: Duration) -> f64 {
 
 fn main() {
     // `cargo bench` passes `--bench`; ignore arguments.
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/launch-configs/models/actor_models.inp");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/launch-configs/models/actor_models.inp"
+    );
     let text = std::fs::read_to_string(path).expect("shipped models");
     let parse = median(|| {
         black_box(actemu_models::parse_inp(black_box(&text), path).unwrap());
     });
     let file = read_inp(path).unwrap();
-    println!("parse of actor_models.inp ({} data sets): {:.1} µs\n", file.data_sets.len(), us(parse));
-    println!("| data set | n | build µs | ZOH ×2 µs | total µs | nalgebra exp ×2 µs | total / baseline |");
+    println!(
+        "parse of actor_models.inp ({} data sets): {:.1} µs\n",
+        file.data_sets.len(),
+        us(parse)
+    );
+    println!(
+        "| data set | n | build µs | ZOH ×2 µs | total µs | nalgebra exp ×2 µs | total / baseline |"
+    );
     println!("|---|---:|---:|---:|---:|---:|---:|");
     let mut worst: f64 = 0.0;
     for d in &file.data_sets {

@@ -10,10 +10,21 @@ fn inp() -> String {
 fn model_list_shows_every_data_set_with_type_states_and_stability() {
     let out = ok(&["model", "list", &inp()]);
     assert_eq!(out.lines().count(), 12, "{out}");
-    let tvc = out.lines().find(|l| l.starts_with("TVC Engine Actuator Example")).unwrap();
-    assert!(tvc.contains("SIMPLE GENERIC MODEL") && tvc.contains(" 3 ") && tvc.contains("NO ("), "{tvc}");
+    let tvc = out
+        .lines()
+        .find(|l| l.starts_with("TVC Engine Actuator Example"))
+        .unwrap();
+    assert!(
+        tvc.contains("SIMPLE GENERIC MODEL") && tvc.contains(" 3 ") && tvc.contains("NO ("),
+        "{tvc}"
+    );
     let rudder = out.lines().find(|l| l.contains("Rudder")).unwrap();
-    assert!(rudder.contains("ELECTROMECHANICAL TYPE B") && rudder.contains(" 8 ") && rudder.ends_with("yes"), "{rudder}");
+    assert!(
+        rudder.contains("ELECTROMECHANICAL TYPE B")
+            && rudder.contains(" 8 ")
+            && rudder.ends_with("yes"),
+        "{rudder}"
+    );
 }
 
 /// The printed rows of the three systems the manual prints, as they must
@@ -60,8 +71,12 @@ fn model_qdr_prints_every_data_set_and_the_printed_numbers() {
     let out = ok(&["model", "qdr", &inp()]);
     assert_eq!(out.matches("STATE-SPACE SYSTEM ...").count(), 11);
     for (title, rows) in PRINTED_ROWS {
-        let start = out.find(&format!("STATE-SPACE SYSTEM ...\n{title}\n")).unwrap_or_else(|| panic!("{title}"));
-        let end = out[start + 1..].find("STATE-SPACE SYSTEM").map_or(out.len(), |e| start + 1 + e);
+        let start = out
+            .find(&format!("STATE-SPACE SYSTEM ...\n{title}\n"))
+            .unwrap_or_else(|| panic!("{title}"));
+        let end = out[start + 1..]
+            .find("STATE-SPACE SYSTEM")
+            .map_or(out.len(), |e| start + 1 + e);
         let sys = &out[start..end];
         for row in *rows {
             assert!(sys.contains(row), "{title}: missing\n{row}\nin\n{sys}");
@@ -71,10 +86,26 @@ fn model_qdr_prints_every_data_set_and_the_printed_numbers() {
 
 #[test]
 fn model_qdr_with_dt_writes_the_discrete_system_and_reads_back() {
-    let out = ok(&["model", "qdr", &inp(), "--title", "Shuttle Elevon Actuator (without filter)", "--dt", "0.001"]);
-    assert!(out.contains("(for discrete)=    2    4    3    0.0010"), "{out}");
+    let out = ok(&[
+        "model",
+        "qdr",
+        &inp(),
+        "--title",
+        "Shuttle Elevon Actuator (without filter)",
+        "--dt",
+        "0.001",
+    ]);
+    assert!(
+        out.contains("(for discrete)=    2    4    3    0.0010"),
+        "{out}"
+    );
     let back = actemu_models::parse_qdr(&out, "stdout").unwrap();
-    let m = actemu_models::read_inp(models_inp()).unwrap().get("Shuttle Elevon Actuator (without filter)").unwrap().build().unwrap();
+    let m = actemu_models::read_inp(models_inp())
+        .unwrap()
+        .get("Shuttle Elevon Actuator (without filter)")
+        .unwrap()
+        .build()
+        .unwrap();
     let d = m.ss.discretize(0.001).unwrap();
     for (u, v) in back[0].a.iter().zip(d.phi().iter()) {
         assert!((u - v).abs() <= 5e-12 * v.abs().max(1e-300), "{u} vs {v}");
@@ -84,17 +115,45 @@ fn model_qdr_with_dt_writes_the_discrete_system_and_reads_back() {
 
 #[test]
 fn model_show_reports_stiffnesses_eigenvalues_dc_gain_and_bandwidth() {
-    let out = ok(&["model", "show", &inp(), "--title", "Shuttle Elevon Actuator (with 2nd order filter)"]);
-    for want in ["Parameters", "Kav", "198.329", "KT =", "Eigenvalues", "stable", "delta/delta_c = 0.99995", "Bandwidth (-3 dB of delta/delta_c): 42.", "overshoot"] {
+    let out = ok(&[
+        "model",
+        "show",
+        &inp(),
+        "--title",
+        "Shuttle Elevon Actuator (with 2nd order filter)",
+    ]);
+    for want in [
+        "Parameters",
+        "Kav",
+        "198.329",
+        "KT =",
+        "Eigenvalues",
+        "stable",
+        "delta/delta_c = 0.99995",
+        "Bandwidth (-3 dB of delta/delta_c): 42.",
+        "overshoot",
+    ] {
         assert!(out.contains(want), "missing {want:?}:\n{out}");
     }
-    let out = ok(&["model", "show", &inp(), "--title", "TVC Engine Actuator Example ..."]);
+    let out = ok(&[
+        "model",
+        "show",
+        &inp(),
+        "--title",
+        "TVC Engine Actuator Example ...",
+    ]);
     assert!(out.contains("UNSTABLE"), "{out}");
 }
 
 #[test]
 fn model_matlab_writes_a_function_named_from_the_files_conversion_block() {
-    let out = ok(&["model", "matlab", &inp(), "--title", "Electro-Mechanical Stage-1 Actuator"]);
+    let out = ok(&[
+        "model",
+        "matlab",
+        &inp(),
+        "--title",
+        "Electro-Mechanical Stage-1 Actuator",
+    ]);
     assert!(out.starts_with("function [a,b,c,d] = ema_stg1\n"), "{out}");
     assert!(out.trim_end().ends_with("end"));
 }
@@ -102,9 +161,16 @@ fn model_matlab_writes_a_function_named_from_the_files_conversion_block() {
 #[test]
 fn model_commands_name_the_problem_when_input_is_wrong() {
     let err = fails(&["model", "show", &inp(), "--title", "No Such Actuator"]);
-    assert!(err.contains("no data set titled \"No Such Actuator\"") && err.contains("Shuttle Elevon Actuator (without filter)"), "{err}");
+    assert!(
+        err.contains("no data set titled \"No Such Actuator\"")
+            && err.contains("Shuttle Elevon Actuator (without filter)"),
+        "{err}"
+    );
     let err = fails(&["model", "list", "/nonexistent.inp"]);
-    assert!(err.contains("/nonexistent.inp:0: cannot read file"), "{err}");
+    assert!(
+        err.contains("/nonexistent.inp:0: cannot read file"),
+        "{err}"
+    );
     let err = fails(&["model", "qdr", &inp(), "--dt", "0"]);
     assert!(err.contains("dt"), "{err}");
     let err = fails(&["model", "qdr", &inp(), "--dt=-1e-3"]);
@@ -113,7 +179,13 @@ fn model_commands_name_the_problem_when_input_is_wrong() {
 
 #[test]
 fn every_model_command_has_help() {
-    for sub in [&["model", "--help"][..], &["model", "list", "--help"], &["model", "show", "--help"], &["model", "qdr", "--help"], &["model", "matlab", "--help"]] {
+    for sub in [
+        &["model", "--help"][..],
+        &["model", "list", "--help"],
+        &["model", "show", "--help"],
+        &["model", "qdr", "--help"],
+        &["model", "matlab", "--help"],
+    ] {
         let out = ok(sub);
         assert!(out.contains("Usage:"), "{sub:?}: {out}");
     }

@@ -38,6 +38,9 @@ pub fn ok(args: &[&str]) -> String {
 /// Stderr of a run that must fail.
 pub fn fails(args: &[&str]) -> String {
     let out = actemu(args);
-    assert!(!out.status.success(), "actemu {args:?} should fail but exited 0");
+    assert!(
+        !out.status.success(),
+        "actemu {args:?} should fail but exited 0"
+    );
     String::from_utf8(out.stderr).expect("utf-8 stderr")
 }

@@ -260,7 +260,9 @@ impl ActuatorModel {
         if dead.is_empty() {
             return self.ss.clone();
         }
-        let keep: Vec<usize> = (0..self.ss.n_states()).filter(|j| !dead.contains(j)).collect();
+        let keep: Vec<usize> = (0..self.ss.n_states())
+            .filter(|j| !dead.contains(j))
+            .collect();
         let ss = &self.ss;
         StateSpace::new(
             ss.a().select_rows(&keep).select_columns(&keep),
