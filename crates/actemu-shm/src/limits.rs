@@ -1,0 +1,48 @@
+//! Service limits, set in this one place. Whoever creates an iceoryx2
+//! service first fixes its QoS; an opener that asks for more fails. So the
+//! emulator creates all three services with these values, and clients open
+//! them without asking for any.
+
+/// The iceoryx2 QoS of the three services of a rig.
+///
+/// The defaults suit one emulator, a handful of clients and a tick of
+/// 1–10 kHz; the iceoryx2 defaults (2 publishers, buffer 2) are too small
+/// for a flight-software client plus a vehicle-simulation client plus a
+/// monitor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ShmLimits {
+    /// Publishers allowed on `command` (clients). Default 4.
+    pub max_command_publishers: usize,
+    /// Publishers allowed on `load_torque` (clients). Default 4.
+    pub max_load_torque_publishers: usize,
+    /// Subscribers allowed on `state` (clients). Default 8.
+    pub max_state_subscribers: usize,
+    /// Nodes (processes' iceoryx2 nodes) allowed per service. Default 16.
+    pub max_nodes: usize,
+    /// Queue depth per publisher of the emulator's `command` and
+    /// `load_torque` subscribers. The tick drains them every period, so this
+    /// is the burst a client may send within one tick; beyond it the oldest
+    /// message is overwritten (safe overflow), never blocked on. Default 16.
+    pub input_buffer_size: usize,
+    /// Queue depth of each client's `state` subscriber. A client that falls
+    /// behind loses the oldest states, and the emulator never waits.
+    /// Default 8.
+    pub state_buffer_size: usize,
+    /// States kept for a late-joining subscriber. Default 1 (a client sees
+    /// the latest state at once).
+    pub state_history_size: usize,
+}
+
+impl Default for ShmLimits {
+    fn default() -> Self {
+        ShmLimits {
+            max_command_publishers: 4,
+            max_load_torque_publishers: 4,
+            max_state_subscribers: 8,
+            max_nodes: 16,
+            input_buffer_size: 16,
+            state_buffer_size: 8,
+            state_history_size: 1,
+        }
+    }
+}
