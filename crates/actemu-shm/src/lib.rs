@@ -3,7 +3,8 @@
 //! `actemu/<rig>/command` and hinge load torques on `actemu/<rig>/load_torque`;
 //! the emulator publishes every tick's state on `actemu/<rig>/state`. The
 //! emulator side is polled from the real-time tick (no event wake-ups, no
-//! blocking, no allocation in steady state); the client side is for flight
+//! blocking; `poll` allocation-free, `publish_state` one small allocation
+//! inside iceoryx2, see [`ShmPort`]); the client side is for flight
 //! software, vehicle simulations and tests. This crate knows nothing of
 //! models, configs or scheduling: it moves [`ChannelStatus`]-shaped data.
 //!

@@ -220,10 +220,13 @@ pub struct ConnectedClients {
 /// Create it on the real-time thread (iceoryx2 `ipc` ports are not `Send`),
 /// before the loop: opening allocates and touches the file system. In the
 /// loop, [`poll`](Self::poll) and [`publish_state`](Self::publish_state)
-/// never block, never wait on a subscriber (safe overflow: a full client
-/// queue loses its oldest sample) and do not allocate in steady state (see
-/// the `rt_alloc` test; a client connecting or leaving makes iceoryx2 update
-/// its connection list, which may allocate once).
+/// never block and never wait on a subscriber (safe overflow: a full client
+/// queue loses its oldest sample). Measured by the `rt_alloc` test:
+/// `poll` does not allocate; `publish_state` makes exactly one 48 B heap
+/// allocation per call, inside iceoryx2 0.10.0 (`Publisher::loan_uninit`
+/// puts the sample's shared state in an `Rc`, freed at `send`; every
+/// iceoryx2 publish path does this). A client connecting or leaving makes
+/// iceoryx2 update its connection list, which may allocate too.
 pub struct ShmPort {
     // Field order is drop order: ports, then services, then the node.
     state_pub: Publisher<ipc::Service, State, ()>,
@@ -590,7 +593,8 @@ impl ShmPort {
     ///
     /// # Real-time
     /// Never blocks (safe overflow: a slow or dead subscriber loses its
-    /// oldest state), allocation-free in steady state, O(`MAX_CHANNELS`).
+    /// oldest state), O(`MAX_CHANNELS`). One 48 B heap allocation per call,
+    /// made and freed inside iceoryx2 0.10.0's loan (see [`ShmPort`]).
     pub fn publish_state(
         &mut self,
         tick: u64,
