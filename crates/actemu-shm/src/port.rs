@@ -47,12 +47,16 @@ pub enum PortOpenError {
     },
     /// Another emulator already publishes this rig's state.
     #[error(
-        "rig {rig:?} is already running in another emulator instance (its state service has a \
-         publisher); stop that instance or pick another rig name"
+        "rig {rig:?} is already running in another emulator instance ({}); stop that instance \
+         or pick another rig name",
+        pid.map_or_else(|| "its state service has a publisher".to_string(), |p| format!("pid {p}"))
     )]
     RigAlreadyRunning {
         /// The rig.
         rig: String,
+        /// The process id of the running instance, if its iceoryx2 node
+        /// could be found.
+        pid: Option<i32>,
     },
     /// A service of this rig exists (held open by clients of an earlier run
     /// or by a differently sized rig) with another channel count.
@@ -304,11 +308,9 @@ impl ShmPort {
         }
         check_limits(limits)?;
         let rig_s = rig.to_string();
-        let node = create_node(&format!("actemu-emulator-{rig}")).map_err(|source| {
-            PortOpenError::Node {
-                rig: rig_s.clone(),
-                source,
-            }
+        let node = create_node(&emulator_node_name(rig)).map_err(|source| PortOpenError::Node {
+            rig: rig_s.clone(),
+            source,
         })?;
         let verifier = channels_verifier(n_channels)
             .ok_or(PortOpenError::InvalidChannelCount { n_channels })?;
@@ -355,7 +357,10 @@ impl ShmPort {
                         .open()
                     {
                         Ok(s) if s.dynamic_config().number_of_publishers() > 0 => {
-                            PortOpenError::RigAlreadyRunning { rig: rig_s.clone() }
+                            PortOpenError::RigAlreadyRunning {
+                                rig: rig_s.clone(),
+                                pid: running_instance_pid(rig),
+                            }
                         }
                         Ok(s) => PortOpenError::ChannelCountMismatch {
                             rig: rig_s.clone(),
@@ -378,7 +383,10 @@ impl ShmPort {
             .create()
             .map_err(|source| match source {
                 PublisherCreateError::ExceedsMaxSupportedPublishers => {
-                    PortOpenError::RigAlreadyRunning { rig: rig_s.clone() }
+                    PortOpenError::RigAlreadyRunning {
+                        rig: rig_s.clone(),
+                        pid: running_instance_pid(rig),
+                    }
                 }
                 source => PortOpenError::Publisher {
                     rig: rig_s.clone(),
@@ -645,6 +653,28 @@ impl ShmPort {
         };
         sample.send().map_err(PublishError::Send)
     }
+}
+
+/// The pid of the running emulator of `rig`, for the error message: a live
+/// node with the emulator's name in another process (our own refused node
+/// has that name too), else in this one.
+fn running_instance_pid(rig: &str) -> Option<i32> {
+    let name = emulator_node_name(rig);
+    let me = std::process::id() as i32;
+    let pids: Vec<i32> = crate::cleanup::list_nodes()
+        .ok()?
+        .into_iter()
+        .filter(|n| n.alive && n.name.as_deref() == Some(name.as_str()))
+        .filter_map(|n| n.pid)
+        .collect();
+    pids.iter()
+        .copied()
+        .find(|&p| p != me)
+        .or_else(|| pids.first().copied())
+}
+
+fn emulator_node_name(rig: &str) -> String {
+    format!("actemu-emulator-{rig}")
 }
 
 /// Calls `f(i)` for every set bit `i` of `mask`, lowest first.

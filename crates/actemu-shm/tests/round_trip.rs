@@ -126,7 +126,14 @@ fn second_emulator_instance_of_a_rig_is_refused() {
 
     // Same process, same count.
     let e = ShmPort::open_or_create(&rig, 4, &ShmLimits::default()).unwrap_err();
-    assert_eq!(e, PortOpenError::RigAlreadyRunning { rig: rig.clone() });
+    let me = std::process::id() as i32;
+    assert_eq!(
+        e,
+        PortOpenError::RigAlreadyRunning {
+            rig: rig.clone(),
+            pid: Some(me)
+        }
+    );
     assert!(e.to_string().contains("already running"), "{e}");
 
     // Another process, same count and another count: exit 3, clear text.
@@ -134,7 +141,12 @@ fn second_emulator_instance_of_a_rig_is_refused() {
         let out = run_peer("emulate", &[kv("rig", &rig), kv("channels", n)]);
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(3), "channels={n}: {stderr}");
-        assert!(stderr.contains("is already running"), "{stderr}");
+        assert!(
+            stderr.contains(&format!(
+                "is already running in another emulator instance (pid {me})"
+            )),
+            "{stderr}"
+        );
     }
 
     // Once the first instance is gone, the rig can start again.
