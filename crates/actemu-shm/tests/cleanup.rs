@@ -39,7 +39,12 @@ fn client_killed_with_sigkill_is_cleaned_up_and_no_longer_counted() {
         "before cleanup the dead subscriber is still counted"
     );
 
-    let report = cleanup_dead_nodes().unwrap();
+    // From another thread, as the emulator's supervisor would: the port
+    // (not Send) stays on this one.
+    let report = std::thread::spawn(cleanup_dead_nodes)
+        .join()
+        .unwrap()
+        .unwrap();
     assert!(report.dead >= 1, "{report:?}");
     assert!(report.removed >= 1, "{report:?}");
     assert_eq!(node_of(pid), None, "the dead node is gone after cleanup");

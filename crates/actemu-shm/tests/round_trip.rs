@@ -105,6 +105,9 @@ fn client_with_wrong_channel_count_is_refused_and_the_rig_keeps_running() {
     });
     raw.kill().unwrap();
     raw.wait().unwrap();
+    // SIGKILL left its node behind; remove it as the emulator's supervisor
+    // thread would.
+    actemu_shm::cleanup_dead_nodes().unwrap();
     assert_eq!(seen.totals.rejected_channel_count, 3);
     assert_eq!(seen.totals.rejected_mask, 1);
     assert_eq!(seen.commands, vec![(0, 0.5, 99)]);

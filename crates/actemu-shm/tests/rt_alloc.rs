@@ -112,6 +112,7 @@ fn poll_never_allocates_and_publish_state_allocates_at_most_once_per_tick() {
     }
     child.kill().unwrap();
     child.wait().unwrap();
+    actemu_shm::cleanup_dead_nodes().unwrap();
 
     // Not vacuous: traffic flowed both ways during the measured window.
     assert!(
