@@ -36,7 +36,7 @@ pub enum ModelCommand {
     /// Write Flixan .Qdr state-space systems to stdout (every data set unless
     /// --title is given); with --dt, the exact zero-order-hold discretization.
     Qdr(QdrArgs),
-    /// Write a Matlab/Octave function returning [a,b,c,d] to stdout.
+    /// Write a Matlab/Octave function returning the matrices a, b, c, d to stdout.
     Matlab(MatlabArgs),
 }
 
