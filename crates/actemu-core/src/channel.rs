@@ -446,11 +446,20 @@ impl Channel {
             self.rate_prev = cmd;
         }
         // 9. Transport delay (+ the delayed failure's extra latency).
+        // Wrap by compare, not `%`: a division per tick per channel is measurable.
         let len = self.delay_line.len();
-        self.delay_head = (self.delay_head + 1) % len;
+        self.delay_head += 1;
+        if self.delay_head == len {
+            self.delay_head = 0;
+        }
         self.delay_line[self.delay_head] = cmd;
         let delay = (self.cfg.delay.ticks + self.failures.delayed_ticks) as usize;
-        let mut applied = self.delay_line[(self.delay_head + len - delay) % len];
+        let read = if self.delay_head >= delay {
+            self.delay_head - delay
+        } else {
+            self.delay_head + len - delay
+        };
+        let mut applied = self.delay_line[read];
         // 10. Intermittent drop-outs: the servo keeps the last applied command.
         if let Some((p, lo, hi)) = self.failures.intermittent {
             if self.dropout_left == 0 && self.dropout_rng.uniform() < p {
@@ -470,7 +479,8 @@ impl Channel {
         let y = if let Some(latched) = self.failures.stuck {
             [latched, 0.0, 0.0]
         } else {
-            self.plant.advance(float, u);
+            // Advance and output in one dispatch; a stop overrides the output.
+            let y = self.plant.step(float, u);
             let mut sat = None;
             if let Some(s) = self.cfg.stops {
                 let d = self.plant.delta();
@@ -489,7 +499,7 @@ impl Channel {
                     self.counters.saturated_ticks += 1;
                     [stop, 0.0, 0.0]
                 }
-                None => self.plant.output(float, u),
+                None => y,
             }
         };
         if self.failures.any() {

@@ -176,6 +176,15 @@ impl<const N: usize> Fixed<N> {
         };
         m.advance(&mut self.x, u);
     }
+    #[inline(always)]
+    fn step(&mut self, float: bool, u: [f64; 2]) -> [f64; 3] {
+        let m = match (&self.float, float) {
+            (Some(f), true) => f,
+            _ => &self.nominal,
+        };
+        m.advance(&mut self.x, u);
+        m.output(&self.x, u)
+    }
 }
 
 /// Flat row-major storage for model sizes without a fixed-size kernel.
@@ -271,14 +280,14 @@ macro_rules! kernels {
     ($($v:ident = $n:literal),* $(,)?) => {
         #[derive(Debug, Clone)]
         enum Kernel {
-            $($v(Box<Fixed<$n>>),)*
+            $($v(Fixed<$n>),)*
             Flat(Flat),
         }
 
         impl Kernel {
             fn new(spec: &PlantSpec) -> Kernel {
                 match spec.nominal.n_states() {
-                    $($n => Kernel::$v(Box::new(Fixed::<$n>::new(spec))),)*
+                    $($n => Kernel::$v(Fixed::<$n>::new(spec)),)*
                     _ => Kernel::Flat(Flat::new(spec)),
                 }
             }
@@ -287,6 +296,16 @@ macro_rules! kernels {
                 match self {
                     $(Kernel::$v(k) => k.advance(float, u),)*
                     Kernel::Flat(k) => k.advance(float, u),
+                }
+            }
+            #[inline]
+            fn step(&mut self, float: bool, u: [f64; 2]) -> [f64; 3] {
+                match self {
+                    $(Kernel::$v(k) => k.step(float, u),)*
+                    Kernel::Flat(k) => {
+                        k.advance(float, u);
+                        k.output(float, u)
+                    }
                 }
             }
             #[inline]
@@ -417,6 +436,13 @@ impl Plant {
         self.kernel.advance(float, u)
     }
 
+    /// `x ← Φx + Γu`, then `y = Cx + Du` for the new state: one dispatch for
+    /// both (the stepper's hot path).
+    #[inline]
+    pub fn step(&mut self, float: bool, u: [f64; 2]) -> [f64; 3] {
+        self.kernel.step(float, u)
+    }
+
     /// `y = Cx + Du` (the first three outputs: δ, δ̇, δ̈) for the current
     /// state and the input `u`.
     #[inline]
@@ -484,6 +510,7 @@ mod tests {
     fn fixed_and_flat_kernels_agree_bit_for_bit() {
         for n in 3..=12 {
             let spec = random_model(n, 1e-3, n as u64);
+            let mut stepped = Plant::new(&spec).unwrap();
             let mut fixed = Plant::new(&spec).unwrap();
             assert!(fixed.is_fixed_size());
             let mut flat = Plant {
@@ -496,6 +523,7 @@ mod tests {
                 flat.advance(false, u);
                 assert_eq!(fixed.state(), flat.state(), "n = {n}, k = {k}");
                 assert_eq!(fixed.output(false, u), flat.output(false, u));
+                assert_eq!(stepped.step(false, u), fixed.output(false, u));
             }
         }
     }

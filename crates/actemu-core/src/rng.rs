@@ -28,6 +28,7 @@ impl SplitMix64 {
 #[derive(Debug, Clone)]
 pub struct Rng {
     s: [u64; 4],
+    spare: Option<f64>,
 }
 
 impl Rng {
@@ -37,12 +38,13 @@ impl Rng {
         let mut sm = SplitMix64(seed);
         Rng {
             s: [sm.next_u64(), sm.next_u64(), sm.next_u64(), sm.next_u64()],
+            spare: None,
         }
     }
 
     /// A generator with the given raw state (must not be all zero).
     pub fn from_state(s: [u64; 4]) -> Rng {
-        Rng { s }
+        Rng { s, spare: None }
     }
 
     /// The next 64-bit output.
@@ -64,12 +66,19 @@ impl Rng {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
 
-    /// Standard normal by the Box–Muller transform (one value per call, two
-    /// uniforms consumed, so the stream position never depends on history).
+    /// Standard normal by the Box–Muller transform; each pair of uniforms
+    /// gives two normals, the second kept for the next call (deterministic:
+    /// the sequence depends only on the seed and the number of calls).
     pub fn gaussian(&mut self) -> f64 {
+        if let Some(g) = self.spare.take() {
+            return g;
+        }
         let u1 = 1.0 - self.uniform(); // (0, 1]: ln is finite
         let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
+        let r = (-2.0 * u1.ln()).sqrt();
+        let (sin, cos) = (core::f64::consts::TAU * u2).sin_cos();
+        self.spare = Some(r * sin);
+        r * cos
     }
 
     /// Uniform integer in `lo..=hi` (by rejection-free multiply-shift; the
