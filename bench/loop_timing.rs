@@ -17,7 +17,9 @@ const N: usize = 16;
 
 fn arg(name: &str) -> Option<String> {
     let a: Vec<String> = std::env::args().collect();
-    a.iter().position(|x| x == name).and_then(|i| a.get(i + 1).cloned())
+    a.iter()
+        .position(|x| x == name)
+        .and_then(|i| a.get(i + 1).cloned())
 }
 
 fn rig(dt: f64) -> Rig {
@@ -50,7 +52,11 @@ fn rig(dt: f64) -> Rig {
             },
             ..Default::default()
         };
-        let spec = if i % 2 == 0 { servo_with_float(dt, 50.0) } else { random_model(4 + i % 9, dt, i as u64) };
+        let spec = if i % 2 == 0 {
+            servo_with_float(dt, 50.0)
+        } else {
+            random_model(4 + i % 9, dt, i as u64)
+        };
         b = b.channel(cfg, spec);
     }
     b.build().unwrap()
@@ -137,7 +143,10 @@ fn cyclictest(period_ns: u64, secs: f64, prio: Option<i32>, cpu: Option<usize>) 
     let mut max = None;
     for line in text.lines() {
         if let Some(rest) = line.strip_prefix("# Max Latencies:") {
-            max = rest.split_whitespace().next().and_then(|v| v.parse::<u64>().ok());
+            max = rest
+                .split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<u64>().ok());
         } else if !line.starts_with('#') {
             let mut it = line.split_whitespace();
             if let (Some(a), Some(b)) = (it.next(), it.next())
@@ -149,7 +158,10 @@ fn cyclictest(period_ns: u64, secs: f64, prio: Option<i32>, cpu: Option<usize>) 
     }
     let total: u64 = hist.iter().map(|h| h.1).sum();
     if total == 0 {
-        eprintln!("cyclictest gave no histogram: {}", String::from_utf8_lossy(&out.stderr));
+        eprintln!(
+            "cyclictest gave no histogram: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         return None;
     }
     let q = |p: f64| {
@@ -176,10 +188,17 @@ fn us(ns: u64) -> String {
 
 fn main() {
     let secs: f64 = arg("--secs").and_then(|s| s.parse().ok()).unwrap_or(10.0);
-    let prio = arg("--prio").and_then(|s| s.parse::<i32>().ok()).or(Some(80)).filter(|&p| p > 0);
+    let prio = arg("--prio")
+        .and_then(|s| s.parse::<i32>().ok())
+        .or(Some(80))
+        .filter(|&p| p > 0);
     let cpu = arg("--cpu").and_then(|s| s.parse::<usize>().ok());
-    println!("## Loop timing, {N} channels, {secs} s per run, priority {prio:?}, cpu {cpu:?} (µs)\n");
-    println!("| run | wake p50 | wake p99 | wake p99.9 | wake max | TET p50 | TET p99 | TET max | overruns |");
+    println!(
+        "## Loop timing, {N} channels, {secs} s per run, priority {prio:?}, cpu {cpu:?} (µs)\n"
+    );
+    println!(
+        "| run | wake p50 | wake p99 | wake p99.9 | wake max | TET p50 | TET p99 | TET max | overruns |"
+    );
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
     for (rate, period) in [("1 kHz", 1_000_000u64), ("10 kHz", 100_000)] {
         let row_ct = |label: &str, c: Option<Ct>| match c {

@@ -7,6 +7,8 @@
 //! batch of steps (the minimum is the least disturbed by other processes on
 //! a shared machine). Inputs go through `black_box` so nothing is folded.
 
+#![allow(clippy::needless_range_loop)] // the baseline is written the plain way on purpose
+
 use actemu_core::testing::random_model;
 use actemu_core::*;
 use std::hint::black_box;
@@ -102,8 +104,7 @@ fn hand_ns(spec: &PlantSpec, steps: usize) -> f64 {
 
 #[inline(never)]
 fn plant_step(p: &mut Plant, u: [f64; 2]) -> [f64; 3] {
-    p.advance(false, u);
-    p.output(false, u)
+    p.step(false, u)
 }
 
 fn full_chain(i: usize) -> ChannelConfig {
@@ -146,7 +147,14 @@ fn full_chain(i: usize) -> ChannelConfig {
 fn rig_ns(specs: &[PlantSpec], chain: bool, ticks: usize) -> f64 {
     let mut b = RigBuilder::new(DT).seed(1);
     for (i, s) in specs.iter().enumerate() {
-        b = b.channel(if chain { full_chain(i) } else { ChannelConfig::default() }, s.clone());
+        b = b.channel(
+            if chain {
+                full_chain(i)
+            } else {
+                ChannelConfig::default()
+            },
+            s.clone(),
+        );
     }
     let mut rig = b.build().unwrap();
     let mut f = InputFrame::new(specs.len());
@@ -163,7 +171,9 @@ fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let steps = if quick { 20_000 } else { 200_000 };
     println!("## ns per channel-step by model size (min of {REPS} runs of {steps} steps)\n");
-    println!("| states | hand-written matvec | Plant::advance+output | ratio | Rig, bare channel | Rig, full chain |");
+    println!(
+        "| states | hand-written matvec | Plant::step | ratio | Rig, bare channel | Rig, full chain |"
+    );
     println!("|---:|---:|---:|---:|---:|---:|");
     for n in (3..=12).chain([14]) {
         let spec = random_model(n, DT, n as u64);
@@ -174,20 +184,34 @@ fn main() {
         });
         let bare = rig_ns(std::slice::from_ref(&spec), false, steps);
         let full = rig_ns(std::slice::from_ref(&spec), true, steps);
-        let ratio = if hand.is_nan() { "flat".to_string() } else { format!("{:.2}", core / hand) };
-        let hand_s = if hand.is_nan() { "—".to_string() } else { format!("{hand:.1}") };
+        let ratio = if hand.is_nan() {
+            "flat".to_string()
+        } else {
+            format!("{:.2}", core / hand)
+        };
+        let hand_s = if hand.is_nan() {
+            "—".to_string()
+        } else {
+            format!("{hand:.1}")
+        };
         println!("| {n} | {hand_s} | {core:.1} | {ratio} | {bare:.1} | {full:.1} |");
     }
-    println!("\n## Rig scaling, mixed models (3, 4, 6, 8, 12 states in turn), ns per channel-step\n");
+    println!(
+        "\n## Rig scaling, mixed models (3, 4, 6, 8, 12 states in turn), ns per channel-step\n"
+    );
     println!("| channels | bare channel | full chain | full chain, µs per tick |");
     println!("|---:|---:|---:|---:|");
     let sizes = [3usize, 4, 6, 8, 12];
     for nch in [1usize, 2, 4, 8, 16, 32, 64] {
-        let specs: Vec<PlantSpec> =
-            (0..nch).map(|i| random_model(sizes[i % sizes.len()], DT, i as u64)).collect();
+        let specs: Vec<PlantSpec> = (0..nch)
+            .map(|i| random_model(sizes[i % sizes.len()], DT, i as u64))
+            .collect();
         let ticks = (steps / nch).max(2000);
         let bare = rig_ns(&specs, false, ticks);
         let full = rig_ns(&specs, true, ticks);
-        println!("| {nch} | {bare:.1} | {full:.1} | {:.2} |", full * nch as f64 / 1000.0);
+        println!(
+            "| {nch} | {bare:.1} | {full:.1} | {:.2} |",
+            full * nch as f64 / 1000.0
+        );
     }
 }

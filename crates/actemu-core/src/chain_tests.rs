@@ -708,3 +708,66 @@ fn an_input_published_before_tick_k_sample_is_applied_at_tick_k() {
     let held = b.step(&f)[0].delta;
     assert!(moved > held, "{moved} vs {held}");
 }
+
+#[test]
+fn clearing_any_failure_leaves_the_state_alone_and_resumes_without_a_jump() {
+    let failures = [
+        Failure::Stuck,
+        Failure::Hardover(HardoverDir::Min),
+        Failure::Float,
+        Failure::Drift { rate_rad_s: 0.3 },
+        Failure::Oscillatory {
+            amplitude_rad: 0.01,
+            frequency_hz: 3.0,
+        },
+        Failure::Delayed { extra_ticks: 2 },
+        Failure::Intermittent {
+            start_probability: 0.2,
+            min_ticks: 1,
+            max_ticks: 3,
+        },
+    ];
+    for f in failures {
+        let mut r = rig(ChannelConfig {
+            stops: Some(Stops {
+                min_rad: -0.3,
+                max_rad: 0.3,
+            }),
+            rate_limit: Some(RateLimit {
+                up_rad_s: 1.0,
+                down_rad_s: 1.0,
+            }),
+            delay: TransportDelay {
+                ticks: 0,
+                max_extra_ticks: 2,
+            },
+            ..Default::default()
+        });
+        let mut d = Driver::new();
+        d.run(&mut r, 0.05, 200);
+        r.set_failure(0, f).unwrap();
+        let during = d.run(&mut r, 0.05, 100);
+        assert!(
+            during.iter().all(|s| s.flags.contains(Flags::FAILURE)),
+            "{f:?}"
+        );
+        let x = r.state(0).unwrap().to_vec();
+        r.clear_failure(0, f.kind()).unwrap();
+        assert_eq!(
+            r.state(0).unwrap(),
+            &x[..],
+            "{f:?}: clearing touched the state"
+        );
+        assert!(!r.failures(0).unwrap().any());
+        let after = d.tick(&mut r, 0.05, 0.0);
+        assert!(!after.flags.contains(Flags::FAILURE) && !after.flags.contains(Flags::DROPOUT));
+        // δ moves by at most what one tick of the servo can do (|δ̇|·dt plus a margin).
+        let last = during[99];
+        let bound = (last.delta_dot.abs() + 0.1) * DT;
+        assert!(
+            (after.delta - last.delta).abs() <= bound,
+            "{f:?}: δ jumped {} > {bound}",
+            after.delta - last.delta
+        );
+    }
+}

@@ -278,6 +278,9 @@ impl Flat {
 
 macro_rules! kernels {
     ($($v:ident = $n:literal),* $(,)?) => {
+        // Inline storage is deliberate: one pointer chase less per step; a
+        // rig holds at most a few hundred channels.
+        #[allow(clippy::large_enum_variant)]
         #[derive(Debug, Clone)]
         enum Kernel {
             $($v(Fixed<$n>),)*
