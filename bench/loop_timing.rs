@@ -141,8 +141,15 @@ fn cyclictest(period_ns: u64, secs: f64, prio: Option<i32>, cpu: Option<usize>) 
     let text = String::from_utf8_lossy(&out.stdout);
     let mut hist: Vec<(u64, u64)> = Vec::new();
     let mut max = None;
+    let mut overflows = 0u64;
     for line in text.lines() {
-        if let Some(rest) = line.strip_prefix("# Max Latencies:") {
+        if let Some(rest) = line.strip_prefix("# Histogram Overflows:") {
+            overflows = rest
+                .split_whitespace()
+                .next()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0);
+        } else if let Some(rest) = line.strip_prefix("# Max Latencies:") {
             max = rest
                 .split_whitespace()
                 .next()
@@ -156,7 +163,8 @@ fn cyclictest(period_ns: u64, secs: f64, prio: Option<i32>, cpu: Option<usize>) 
             }
         }
     }
-    let total: u64 = hist.iter().map(|h| h.1).sum();
+    // Samples beyond the histogram count toward the total (they are above every bucket).
+    let total: u64 = hist.iter().map(|h| h.1).sum::<u64>() + overflows;
     if total == 0 {
         eprintln!(
             "cyclictest gave no histogram: {}",

@@ -158,7 +158,9 @@ pub enum Failure {
     /// δ̇ = δ̈ = 0 (JSBSim #119: stuck latches the output, it does not zero it).
     Stuck,
     /// The command is driven to a stop (the mechanical stop if configured,
-    /// else the position limit) and goes there at the rate limit.
+    /// else the position limit) and goes there at the rate limit; like any
+    /// command it then passes the position limits, so with limits inside the
+    /// stops the load ends at the limit.
     Hardover(HardoverDir),
     /// Zero torque: the plant's float variant runs (servo loop open; the
     /// load moves only under TL against hinge stiffness and damping).
@@ -403,31 +405,29 @@ impl ChannelConfig {
                 return Err(err("stops.max_rad", "must be > stops.min_rad", s.max_rad));
             }
         }
-        for (name, st) in [
-            ("sensor.delta", &self.sensor.delta),
-            ("sensor.delta_dot", &self.sensor.delta_dot),
-            ("sensor.delta_ddot", &self.sensor.delta_ddot),
+        for (st, bias, noise, quantum) in [
+            (
+                &self.sensor.delta,
+                "sensor.delta.bias",
+                "sensor.delta.noise_std",
+                "sensor.delta.quantum",
+            ),
+            (
+                &self.sensor.delta_dot,
+                "sensor.delta_dot.bias",
+                "sensor.delta_dot.noise_std",
+                "sensor.delta_dot.quantum",
+            ),
+            (
+                &self.sensor.delta_ddot,
+                "sensor.delta_ddot.bias",
+                "sensor.delta_ddot.noise_std",
+                "sensor.delta_ddot.quantum",
+            ),
         ] {
-            let (b, n, q) = match name {
-                "sensor.delta" => (
-                    "sensor.delta.bias",
-                    "sensor.delta.noise_std",
-                    "sensor.delta.quantum",
-                ),
-                "sensor.delta_dot" => (
-                    "sensor.delta_dot.bias",
-                    "sensor.delta_dot.noise_std",
-                    "sensor.delta_dot.quantum",
-                ),
-                _ => (
-                    "sensor.delta_ddot.bias",
-                    "sensor.delta_ddot.noise_std",
-                    "sensor.delta_ddot.quantum",
-                ),
-            };
-            finite(b, st.bias)?;
-            non_negative(n, st.noise_std)?;
-            non_negative(q, st.quantum)?;
+            finite(bias, st.bias)?;
+            non_negative(noise, st.noise_std)?;
+            non_negative(quantum, st.quantum)?;
         }
         if let Some(t) = self.timeout {
             positive("timeout.after_s", t.after_s)?;
