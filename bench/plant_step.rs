@@ -15,7 +15,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 const DT: f64 = 1e-3;
-const REPS: usize = 7;
+const REPS: usize = 15;
 
 /// The baseline: what one would write by hand for one N-state model.
 struct Hand<const N: usize> {
@@ -73,6 +73,67 @@ impl<const N: usize> Hand<N> {
     }
 }
 
+/// A second baseline: the same by hand with column-major matrices
+/// (broadcast one state entry against a column), the layout the core uses.
+struct HandT<const N: usize> {
+    phi_t: [[f64; N]; N],
+    gamma_t: [[f64; N]; 2],
+    c_t: [[f64; 3]; N],
+    d_t: [[f64; 3]; 2],
+    x: [f64; N],
+}
+
+impl<const N: usize> HandT<N> {
+    fn new(h: &Hand<N>) -> Self {
+        let mut t = HandT {
+            phi_t: [[0.0; N]; N],
+            gamma_t: [[0.0; N]; 2],
+            c_t: [[0.0; 3]; N],
+            d_t: [[0.0; 3]; 2],
+            x: [0.0; N],
+        };
+        for i in 0..N {
+            for j in 0..N {
+                t.phi_t[j][i] = h.phi[i][j];
+            }
+            t.gamma_t[0][i] = h.gamma[i][0];
+            t.gamma_t[1][i] = h.gamma[i][1];
+        }
+        for r in 0..3 {
+            for j in 0..N {
+                t.c_t[j][r] = h.c[r][j];
+            }
+            t.d_t[0][r] = h.d[r][0];
+            t.d_t[1][r] = h.d[r][1];
+        }
+        t
+    }
+    #[inline(never)]
+    fn step(&mut self, u: [f64; 2]) -> [f64; 3] {
+        let mut nx = [0.0; N];
+        for i in 0..N {
+            nx[i] = self.gamma_t[0][i] * u[0] + self.gamma_t[1][i] * u[1];
+        }
+        for j in 0..N {
+            let xj = self.x[j];
+            for i in 0..N {
+                nx[i] += self.phi_t[j][i] * xj;
+            }
+        }
+        self.x = nx;
+        let mut y = [0.0; 3];
+        for r in 0..3 {
+            y[r] = self.d_t[0][r] * u[0] + self.d_t[1][r] * u[1];
+        }
+        for j in 0..N {
+            for r in 0..3 {
+                y[r] += self.c_t[j][r] * self.x[j];
+            }
+        }
+        y
+    }
+}
+
 fn best_ns_per_step(steps: usize, mut f: impl FnMut(usize)) -> f64 {
     let mut best = f64::INFINITY;
     for _ in 0..REPS {
@@ -85,17 +146,42 @@ fn best_ns_per_step(steps: usize, mut f: impl FnMut(usize)) -> f64 {
     best
 }
 
-fn hand_ns(spec: &PlantSpec, steps: usize) -> f64 {
+/// Baseline and core stepper measured in alternation, batch by batch, so a
+/// burst of load from other processes hits both alike; min over `REPS`.
+fn hand_and_core_ns(spec: &PlantSpec, steps: usize) -> (f64, f64, f64) {
+    // On the heap, like a rig's channels (and away from the stack slots of the
+    // returned outputs, which could 4K-alias with the state).
+    let mut p = Box::new(Plant::new(spec).unwrap());
+    let mut core = || {
+        let t = Instant::now();
+        for k in 0..steps {
+            black_box(plant_step(&mut p, black_box([k as f64 * 1e-6, 0.5])));
+        }
+        t.elapsed().as_nanos() as f64 / steps as f64
+    };
     macro_rules! go {
         ($($n:literal),*) => {
             match spec.nominal.n_states() {
                 $($n => {
                     let mut h = Hand::<$n>::new(spec);
-                    best_ns_per_step(steps, |k| {
-                        black_box(h.step(black_box([k as f64 * 1e-6, 0.5])));
-                    })
+                    let mut ht = HandT::<$n>::new(&h);
+                    let (mut bh, mut bt, mut bc) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+                    for _ in 0..REPS {
+                        let t = Instant::now();
+                        for k in 0..steps {
+                            black_box(h.step(black_box([k as f64 * 1e-6, 0.5])));
+                        }
+                        bh = bh.min(t.elapsed().as_nanos() as f64 / steps as f64);
+                        let t = Instant::now();
+                        for k in 0..steps {
+                            black_box(ht.step(black_box([k as f64 * 1e-6, 0.5])));
+                        }
+                        bt = bt.min(t.elapsed().as_nanos() as f64 / steps as f64);
+                        bc = bc.min(core());
+                    }
+                    (bh, bt, bc)
                 })*
-                _ => f64::NAN,
+                _ => (f64::NAN, f64::NAN, (0..REPS).map(|_| core()).fold(f64::INFINITY, f64::min)),
             }
         };
     }
@@ -172,29 +258,35 @@ fn main() {
     let steps = if quick { 20_000 } else { 200_000 };
     println!("## ns per channel-step by model size (min of {REPS} runs of {steps} steps)\n");
     println!(
-        "| states | hand-written matvec | Plant::step | ratio | Rig, bare channel | Rig, full chain |"
+        "| states | hand, row-major | hand, column-major | Plant::step | ratio to row-major | ratio to column-major | Rig, bare channel | Rig, full chain |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     for n in (3..=12).chain([14]) {
         let spec = random_model(n, DT, n as u64);
-        let hand = hand_ns(&spec, steps);
-        let mut p = Plant::new(&spec).unwrap();
-        let core = best_ns_per_step(steps, |k| {
-            black_box(plant_step(&mut p, black_box([k as f64 * 1e-6, 0.5])));
-        });
+        let (hand, hand_t, core) = hand_and_core_ns(&spec, steps);
         let bare = rig_ns(std::slice::from_ref(&spec), false, steps);
         let full = rig_ns(std::slice::from_ref(&spec), true, steps);
-        let ratio = if hand.is_nan() {
-            "flat".to_string()
-        } else {
-            format!("{:.2}", core / hand)
+        let f = |v: f64| {
+            if v.is_nan() {
+                "—".to_string()
+            } else {
+                format!("{v:.1}")
+            }
         };
-        let hand_s = if hand.is_nan() {
-            "—".to_string()
-        } else {
-            format!("{hand:.1}")
+        let r = |v: f64| {
+            if v.is_nan() {
+                "flat".to_string()
+            } else {
+                format!("{:.2}", core / v)
+            }
         };
-        println!("| {n} | {hand_s} | {core:.1} | {ratio} | {bare:.1} | {full:.1} |");
+        println!(
+            "| {n} | {} | {} | {core:.1} | {} | {} | {bare:.1} | {full:.1} |",
+            f(hand),
+            f(hand_t),
+            r(hand),
+            r(hand_t)
+        );
     }
     println!(
         "\n## Rig scaling, mixed models (3, 4, 6, 8, 12 states in turn), ns per channel-step\n"

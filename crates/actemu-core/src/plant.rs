@@ -84,12 +84,19 @@ pub enum PlantError {
     Dt(f64),
 }
 
+/// Column-major storage: `phi_t[j]` is column j of Φ, and so on. The
+/// kernels then broadcast one state entry at a time against a whole column
+/// (vectorised along the rows) instead of loading overlapping pairs of the
+/// just-written state, which defeats store-to-load forwarding. The sum for
+/// each row is still formed in the order `Γu`, then `Φ[i][0]x[0]`,
+/// `Φ[i][1]x[1]`, …, so the result is bit-identical to the row-wise loop.
 #[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
 struct Mats<const N: usize> {
-    phi: [[f64; N]; N],
-    gamma: [[f64; 2]; N],
-    c: [[f64; N]; 3],
-    d: [[f64; 2]; 3],
+    phi_t: [[f64; N]; N],
+    gamma_t: [[f64; N]; 2],
+    c_t: [[f64; 3]; N],
+    d_t: [[f64; 3]; 2],
 }
 
 // Index loops with compile-time bounds are the point of this kernel.
@@ -97,22 +104,27 @@ struct Mats<const N: usize> {
 impl<const N: usize> Mats<N> {
     fn from_discrete(m: &Discrete) -> Self {
         let mut out = Mats {
-            phi: [[0.0; N]; N],
-            gamma: [[0.0; 2]; N],
-            c: [[0.0; N]; 3],
-            d: [[0.0; 2]; 3],
+            phi_t: [[0.0; N]; N],
+            gamma_t: [[0.0; N]; 2],
+            c_t: [[0.0; 3]; N],
+            d_t: [[0.0; 3]; 2],
         };
-        for i in 0..N {
-            for j in 0..N {
-                out.phi[i][j] = m.phi()[(i, j)];
+        // A model with n < N states is zero-padded: the padding states stay
+        // exactly 0 and add exact zeros to every sum.
+        let n = m.n_states().min(N);
+        for i in 0..n {
+            for j in 0..n {
+                out.phi_t[j][i] = m.phi()[(i, j)];
             }
-            out.gamma[i] = [m.gamma()[(i, 0)], m.gamma()[(i, 1)]];
+            out.gamma_t[0][i] = m.gamma()[(i, 0)];
+            out.gamma_t[1][i] = m.gamma()[(i, 1)];
         }
         for r in 0..3 {
-            for j in 0..N {
-                out.c[r][j] = m.c()[(r, j)];
+            for j in 0..n {
+                out.c_t[j][r] = m.c()[(r, j)];
             }
-            out.d[r] = [m.d()[(r, 0)], m.d()[(r, 1)]];
+            out.d_t[0][r] = m.d()[(r, 0)];
+            out.d_t[1][r] = m.d()[(r, 1)];
         }
         out
     }
@@ -121,12 +133,14 @@ impl<const N: usize> Mats<N> {
     fn advance(&self, x: &mut [f64; N], u: [f64; 2]) {
         let mut next = [0.0; N];
         for i in 0..N {
-            let row = &self.phi[i];
-            let mut acc = self.gamma[i][0] * u[0] + self.gamma[i][1] * u[1];
-            for j in 0..N {
-                acc += row[j] * x[j];
+            next[i] = self.gamma_t[0][i] * u[0] + self.gamma_t[1][i] * u[1];
+        }
+        for j in 0..N {
+            let xj = x[j];
+            let col = &self.phi_t[j];
+            for i in 0..N {
+                next[i] += col[i] * xj;
             }
-            next[i] = acc;
         }
         *x = next;
     }
@@ -134,22 +148,27 @@ impl<const N: usize> Mats<N> {
     #[inline(always)]
     fn output(&self, x: &[f64; N], u: [f64; 2]) -> [f64; 3] {
         let mut y = [0.0; 3];
-        for (r, yr) in y.iter_mut().enumerate() {
-            let mut acc = self.d[r][0] * u[0] + self.d[r][1] * u[1];
-            for j in 0..N {
-                acc += self.c[r][j] * x[j];
+        for r in 0..3 {
+            y[r] = self.d_t[0][r] * u[0] + self.d_t[1][r] * u[1];
+        }
+        for j in 0..N {
+            let xj = x[j];
+            for r in 0..3 {
+                y[r] += self.c_t[j][r] * xj;
             }
-            *yr = acc;
         }
         y
     }
 }
 
+// The state first and cache-line aligned, so the loop-carried x (stored at
+// the end of a step, loaded at the start of the next) never straddles a line.
 #[derive(Debug, Clone)]
+#[repr(C, align(64))]
 struct Fixed<const N: usize> {
+    x: [f64; N],
     nominal: Mats<N>,
     float: Option<Mats<N>>,
-    x: [f64; N],
 }
 
 impl<const N: usize> Fixed<N> {
@@ -176,7 +195,9 @@ impl<const N: usize> Fixed<N> {
         };
         m.advance(&mut self.x, u);
     }
-    #[inline(always)]
+    // Its own function per N: the dispatch in `Kernel::step` becomes a jump
+    // table of tail calls and each kernel gets registers to itself.
+    #[inline(never)]
     fn step(&mut self, float: bool, u: [f64; 2]) -> [f64; 3] {
         let m = match (&self.float, float) {
             (Some(f), true) => f,
@@ -290,6 +311,10 @@ macro_rules! kernels {
         impl Kernel {
             fn new(spec: &PlantSpec) -> Kernel {
                 match spec.nominal.n_states() {
+                    // 3 states run in the 4-state kernel, zero-padded: measured
+                    // faster (bench/plant_step.rs: 3-wide columns vectorise
+                    // as a pair plus a scalar, with a longer dependency chain).
+                    3 => Kernel::N4(Fixed::<4>::new(spec)),
                     $($n => Kernel::$v(Fixed::<$n>::new(spec)),)*
                     _ => Kernel::Flat(Flat::new(spec)),
                 }
@@ -338,7 +363,6 @@ macro_rules! kernels {
 }
 
 kernels!(
-    N3 = 3,
     N4 = 4,
     N5 = 5,
     N6 = 6,
@@ -359,6 +383,7 @@ kernels!(
 #[derive(Debug, Clone)]
 pub struct Plant {
     kernel: Kernel,
+    n: usize,
     delta_state: usize,
     delta_dot_state: usize,
     has_float: bool,
@@ -425,6 +450,7 @@ impl Plant {
         }
         Ok(Plant {
             kernel: Kernel::new(spec),
+            n,
             delta_state: spec.delta_state,
             delta_dot_state: spec.delta_dot_state,
             has_float: spec.float.is_some(),
@@ -455,12 +481,13 @@ impl Plant {
 
     /// The state vector.
     pub fn state(&self) -> &[f64] {
-        self.kernel.state()
+        &self.kernel.state()[..self.n]
     }
 
     /// The state vector, writable (for stops, stuck, initial conditions).
     pub fn state_mut(&mut self) -> &mut [f64] {
-        self.kernel.state_mut()
+        let n = self.n;
+        &mut self.kernel.state_mut()[..n]
     }
 
     /// δ as held in the state vector.
@@ -483,7 +510,7 @@ impl Plant {
 
     /// Number of states.
     pub fn n_states(&self) -> usize {
-        self.state().len()
+        self.n
     }
 
     /// True if a float variant was given.
@@ -497,7 +524,8 @@ impl Plant {
     }
 
     /// True if this plant uses a const-generic fixed-size kernel (3 to 12
-    /// states) rather than flat storage.
+    /// states; 3 runs zero-padded in the 4-state kernel) rather than flat
+    /// storage.
     pub fn is_fixed_size(&self) -> bool {
         self.kernel.is_fixed()
     }
