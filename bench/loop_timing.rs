@@ -121,6 +121,7 @@ fn ours(period_ns: u64, secs: f64, prio: Option<i32>, cpu: Option<usize>) -> Our
 struct Ct {
     p50: u64,
     p99: u64,
+    p999: u64,
     max: u64,
 }
 
@@ -186,6 +187,7 @@ fn cyclictest(period_ns: u64, secs: f64, prio: Option<i32>, cpu: Option<usize>) 
     Some(Ct {
         p50: q(0.5),
         p99: q(0.99),
+        p999: q(0.999),
         max: max.unwrap_or(hist.last().unwrap().0) * 1000,
     })
 }
@@ -211,9 +213,10 @@ fn main() {
     for (rate, period) in [("1 kHz", 1_000_000u64), ("10 kHz", 100_000)] {
         let row_ct = |label: &str, c: Option<Ct>| match c {
             Some(c) => println!(
-                "| cyclictest {rate} {label} | {} | {} | — | {} | — | — | — | — |",
+                "| cyclictest {rate} {label} | {} | {} | {} | {} | — | — | — | — |",
                 us(c.p50),
                 us(c.p99),
+                us(c.p999),
                 us(c.max)
             ),
             None => println!("| cyclictest {rate} {label} | not available | | | | | | | |"),

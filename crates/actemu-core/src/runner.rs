@@ -67,7 +67,7 @@ pub struct RunReport {
 struct Engine {
     rig: Rig,
     sampler: Option<InputSampler>,
-    failures: Option<FailureReceiver>,
+    failures: Vec<FailureReceiver>,
     sinks: Vec<OutputSink>,
     hooks: Vec<Box<dyn TickHook>>,
     frame: InputFrame,
@@ -84,7 +84,7 @@ impl Engine {
         replay: Option<&[ChannelInput]>,
     ) -> TickTiming {
         // Failure commands first: one queued before tick k's sample acts at tick k.
-        if let Some(rx) = &mut self.failures {
+        for rx in &mut self.failures {
             for _ in 0..rx.consumer.buffer().capacity() {
                 match rx.consumer.pop() {
                     Ok(cmd) => {
@@ -136,6 +136,14 @@ impl Engine {
     }
 }
 
+/// Touches 256 KiB of stack once so that, under mlockall, the loop never
+/// takes a page fault growing its stack.
+#[inline(never)]
+fn prefault_stack() {
+    let mut buf = [0u8; 256 * 1024];
+    std::hint::black_box(&mut buf);
+}
+
 /// A rig with its inputs, failure queue, outputs, hooks and schedule.
 ///
 /// ```
@@ -150,7 +158,7 @@ impl Engine {
 pub struct Executive {
     rig: Rig,
     sampler: Option<InputSampler>,
-    failures: Option<FailureReceiver>,
+    failures: Vec<FailureReceiver>,
     sinks: Vec<OutputSink>,
     factories: Vec<HookFactory>,
     sched: SchedConfig,
@@ -174,7 +182,7 @@ impl Executive {
         Executive {
             rig,
             sampler: None,
-            failures: None,
+            failures: Vec::new(),
             sinks: Vec::new(),
             factories: Vec::new(),
             sched,
@@ -186,9 +194,10 @@ impl Executive {
         self.sampler = Some(sampler);
         self
     }
-    /// Drains this failure queue at the start of every tick.
+    /// Drains this failure queue at the start of every tick (add one queue
+    /// per sending thread; each is single-producer).
     pub fn failures(mut self, rx: FailureReceiver) -> Executive {
-        self.failures = Some(rx);
+        self.failures.push(rx);
         self
     }
     /// Pushes every tick (as decimated) to this ring.
@@ -250,6 +259,9 @@ impl Executive {
             });
         }
         let warnings = apply_thread_setup(&self.sched);
+        if self.sched.mlockall {
+            prefault_stack();
+        }
         let (mut e, sched, max_ticks) = self.into_engine();
         let period = sched.period_ns;
         let mut deadline = clock::now_ns() + period;
