@@ -250,13 +250,12 @@ impl Channel {
         f: Failure,
         tick: u64,
     ) -> Result<(), FailureError> {
-        f.validate()
-            .map_err(|(field, expected, value)| FailureError::Parameter {
-                channel: index,
-                field,
-                expected,
-                value,
-            })?;
+        f.validate().map_err(|e| FailureError::Parameter {
+            channel: index,
+            field: e.field,
+            expected: e.expected,
+            value: e.value,
+        })?;
         match f {
             Failure::Stuck => {
                 if self.failures.stuck.is_none() {

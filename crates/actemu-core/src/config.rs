@@ -228,23 +228,17 @@ impl Failure {
         }
     }
 
-    /// Checks the parameters; `field` names the offending one.
-    pub fn validate(&self) -> Result<(), (&'static str, &'static str, f64)> {
+    /// Checks the parameters; the error names the parameter (e.g.
+    /// `frequency_hz`).
+    pub fn validate(&self) -> Result<(), ConfigError> {
         match *self {
-            Failure::Drift { rate_rad_s } if !rate_rad_s.is_finite() => {
-                Err(("rate_rad_s", "must be finite", rate_rad_s))
-            }
+            Failure::Drift { rate_rad_s } => finite("rate_rad_s", rate_rad_s),
             Failure::Oscillatory {
                 amplitude_rad,
                 frequency_hz,
             } => {
-                if !amplitude_rad.is_finite() {
-                    Err(("amplitude_rad", "must be finite", amplitude_rad))
-                } else if !(frequency_hz.is_finite() && frequency_hz > 0.0) {
-                    Err(("frequency_hz", "must be finite and > 0", frequency_hz))
-                } else {
-                    Ok(())
-                }
+                finite("amplitude_rad", amplitude_rad)?;
+                positive("frequency_hz", frequency_hz)
             }
             Failure::Intermittent {
                 start_probability,
@@ -252,11 +246,15 @@ impl Failure {
                 max_ticks,
             } => {
                 if !(0.0..=1.0).contains(&start_probability) {
-                    Err(("start_probability", "must be in [0, 1]", start_probability))
+                    Err(err(
+                        "start_probability",
+                        "must be in [0, 1]",
+                        start_probability,
+                    ))
                 } else if min_ticks == 0 {
-                    Err(("min_ticks", "must be >= 1", 0.0))
+                    Err(err("min_ticks", "must be >= 1", 0.0))
                 } else if max_ticks < min_ticks {
-                    Err(("max_ticks", "must be >= min_ticks", max_ticks as f64))
+                    Err(err("max_ticks", "must be >= min_ticks", max_ticks as f64))
                 } else {
                     Ok(())
                 }
@@ -447,9 +445,7 @@ impl ChannelConfig {
                 e.index = Some(i);
                 e
             };
-            s.failure
-                .validate()
-                .map_err(|(field, expected, value)| with_index(err(field, expected, value)))?;
+            s.failure.validate().map_err(with_index)?;
             if matches!(s.failure, Failure::Hardover(_))
                 && self.stops.is_none()
                 && self.position_limits.is_none()
