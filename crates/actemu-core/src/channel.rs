@@ -148,6 +148,7 @@ pub(crate) struct Channel {
     dropout_rng: Rng,
 }
 
+#[inline]
 fn sensor(st: &SensorStage, v: f64, rng: &mut Rng) -> f64 {
     let mut v = v + st.bias;
     if st.noise_std > 0.0 {
@@ -324,7 +325,7 @@ impl Channel {
         self.dropout_left = 0;
     }
 
-    /// One tick of the effects chain and the plant.
+    /// One tick of the effects chain and the plant; the status goes to `out`.
     ///
     /// # Real-time
     /// Allocation-free; O(n²) in the plant's states plus O(1) per stage.
@@ -334,7 +335,8 @@ impl Channel {
         k: u64,
         dt: f64,
         input: &ChannelInput,
-    ) -> ChannelStatus {
+        out: &mut ChannelStatus,
+    ) {
         let mut flags = Flags::NONE;
 
         // Scheduled failure triggers for this tick. Validated at build, so
@@ -507,17 +509,19 @@ impl Channel {
         }
 
         // 13. Sensor path.
-        let s = self.cfg.sensor;
+        // Written field by field into the rig's status slot: returning the
+        // 64-byte struct by value made the caller copy it back with wider
+        // loads than the callee's stores, a store-forwarding stall that
+        // perf showed as the hottest instruction of `Rig::step`.
+        let s = &self.cfg.sensor;
         let rng = &mut self.noise_rng;
-        ChannelStatus {
-            cmd_applied: applied,
-            load_torque: load,
-            delta: sensor(&s.delta, y[0], rng),
-            delta_dot: sensor(&s.delta_dot, y[1], rng),
-            delta_ddot: sensor(&s.delta_ddot, y[2], rng),
-            last_seq: self.last_seq,
-            flags,
-            _reserved: 0,
-        }
+        out.cmd_applied = applied;
+        out.load_torque = load;
+        out.delta = sensor(&s.delta, y[0], rng);
+        out.delta_dot = sensor(&s.delta_dot, y[1], rng);
+        out.delta_ddot = sensor(&s.delta_ddot, y[2], rng);
+        out.last_seq = self.last_seq;
+        out.flags = flags;
+        out._reserved = 0;
     }
 }

@@ -299,12 +299,12 @@ impl Flat {
 
 macro_rules! kernels {
     ($($v:ident = $n:literal),* $(,)?) => {
-        // Inline storage is deliberate: one pointer chase less per step; a
-        // rig holds at most a few hundred channels.
-        #[allow(clippy::large_enum_variant)]
+        // Boxed: each channel then holds only its own model's size (the
+        // inline enum would be as large as the 12-state variant, ~3.5 KB),
+        // which keeps a 64-channel rig's working set small.
         #[derive(Debug, Clone)]
         enum Kernel {
-            $($v(Fixed<$n>),)*
+            $($v(Box<Fixed<$n>>),)*
             Flat(Flat),
         }
 
@@ -314,8 +314,8 @@ macro_rules! kernels {
                     // 3 states run in the 4-state kernel, zero-padded: measured
                     // faster (bench/plant_step.rs: 3-wide columns vectorise
                     // as a pair plus a scalar, with a longer dependency chain).
-                    3 => Kernel::N4(Fixed::<4>::new(spec)),
-                    $($n => Kernel::$v(Fixed::<$n>::new(spec)),)*
+                    3 => Kernel::N4(Box::new(Fixed::<4>::new(spec))),
+                    $($n => Kernel::$v(Box::new(Fixed::<$n>::new(spec))),)*
                     _ => Kernel::Flat(Flat::new(spec)),
                 }
             }

@@ -157,7 +157,7 @@ impl Rig {
             .enumerate()
         {
             let input = inputs.channels().get(i).unwrap_or(&none);
-            *st = ch.step(i, k, dt, input);
+            ch.step(i, k, dt, input, st);
         }
         self.tick += 1;
         &self.status
