@@ -2,10 +2,13 @@
 //! actuator model, in fixed-size storage chosen once at start-up.
 //!
 //! Every model has two inputs `u = [δc, TL]` and (at least) three outputs
-//! `y = [δ, δ̇, δ̈]`. For 3 to 12 states the matrices live in const-generic
-//! arrays (`[[f64; N]; N]`), so the inner loops have compile-time bounds and
-//! the compiler unrolls and vectorises them like a hand-written matvec; other
-//! sizes fall back to flat pre-allocated row-major storage.
+//! `y = [δ, δ̇, δ̈]`. For 4 to 12 states the matrices live, column-major, in
+//! const-generic arrays (`[[f64; N]; N]`, one boxed kernel per channel), so
+//! the loops have compile-time bounds and the compiler unrolls and
+//! vectorises them; 3-state models run zero-padded in the 4-state kernel;
+//! other sizes fall back to flat pre-allocated row-major storage. One
+//! `match` per step selects the kernel. Measured in `bench/plant_step.rs`
+//! against hand-written fixed-size matvecs of the same size.
 
 use actemu_lti::Discrete;
 
