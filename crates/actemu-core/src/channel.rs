@@ -148,6 +148,7 @@ pub(crate) struct Channel {
     dropout_rng: Rng,
 }
 
+#[inline]
 fn sensor(st: &SensorStage, v: f64, rng: &mut Rng) -> f64 {
     let mut v = v + st.bias;
     if st.noise_std > 0.0 {
@@ -250,13 +251,12 @@ impl Channel {
         f: Failure,
         tick: u64,
     ) -> Result<(), FailureError> {
-        f.validate()
-            .map_err(|(field, expected, value)| FailureError::Parameter {
-                channel: index,
-                field,
-                expected,
-                value,
-            })?;
+        f.validate().map_err(|e| FailureError::Parameter {
+            channel: index,
+            field: e.field,
+            expected: e.expected,
+            value: e.value,
+        })?;
         match f {
             Failure::Stuck => {
                 if self.failures.stuck.is_none() {
@@ -325,7 +325,7 @@ impl Channel {
         self.dropout_left = 0;
     }
 
-    /// One tick of the effects chain and the plant.
+    /// One tick of the effects chain and the plant; the status goes to `out`.
     ///
     /// # Real-time
     /// Allocation-free; O(n²) in the plant's states plus O(1) per stage.
@@ -335,7 +335,8 @@ impl Channel {
         k: u64,
         dt: f64,
         input: &ChannelInput,
-    ) -> ChannelStatus {
+        out: &mut ChannelStatus,
+    ) {
         let mut flags = Flags::NONE;
 
         // Scheduled failure triggers for this tick. Validated at build, so
@@ -446,11 +447,20 @@ impl Channel {
             self.rate_prev = cmd;
         }
         // 9. Transport delay (+ the delayed failure's extra latency).
+        // Wrap by compare, not `%`: a division per tick per channel is measurable.
         let len = self.delay_line.len();
-        self.delay_head = (self.delay_head + 1) % len;
+        self.delay_head += 1;
+        if self.delay_head == len {
+            self.delay_head = 0;
+        }
         self.delay_line[self.delay_head] = cmd;
         let delay = (self.cfg.delay.ticks + self.failures.delayed_ticks) as usize;
-        let mut applied = self.delay_line[(self.delay_head + len - delay) % len];
+        let read = if self.delay_head >= delay {
+            self.delay_head - delay
+        } else {
+            self.delay_head + len - delay
+        };
+        let mut applied = self.delay_line[read];
         // 10. Intermittent drop-outs: the servo keeps the last applied command.
         if let Some((p, lo, hi)) = self.failures.intermittent {
             if self.dropout_left == 0 && self.dropout_rng.uniform() < p {
@@ -470,7 +480,8 @@ impl Channel {
         let y = if let Some(latched) = self.failures.stuck {
             [latched, 0.0, 0.0]
         } else {
-            self.plant.advance(float, u);
+            // Advance and output in one dispatch; a stop overrides the output.
+            let y = self.plant.step(float, u);
             let mut sat = None;
             if let Some(s) = self.cfg.stops {
                 let d = self.plant.delta();
@@ -489,7 +500,7 @@ impl Channel {
                     self.counters.saturated_ticks += 1;
                     [stop, 0.0, 0.0]
                 }
-                None => self.plant.output(float, u),
+                None => y,
             }
         };
         if self.failures.any() {
@@ -498,17 +509,19 @@ impl Channel {
         }
 
         // 13. Sensor path.
-        let s = self.cfg.sensor;
+        // Written field by field into the rig's status slot: returning the
+        // 64-byte struct by value made the caller copy it back with wider
+        // loads than the callee's stores, a store-forwarding stall that
+        // perf showed as the hottest instruction of `Rig::step`.
+        let s = &self.cfg.sensor;
         let rng = &mut self.noise_rng;
-        ChannelStatus {
-            cmd_applied: applied,
-            load_torque: load,
-            delta: sensor(&s.delta, y[0], rng),
-            delta_dot: sensor(&s.delta_dot, y[1], rng),
-            delta_ddot: sensor(&s.delta_ddot, y[2], rng),
-            last_seq: self.last_seq,
-            flags,
-            _reserved: 0,
-        }
+        out.cmd_applied = applied;
+        out.load_torque = load;
+        out.delta = sensor(&s.delta, y[0], rng);
+        out.delta_dot = sensor(&s.delta_dot, y[1], rng);
+        out.delta_ddot = sensor(&s.delta_ddot, y[2], rng);
+        out.last_seq = self.last_seq;
+        out.flags = flags;
+        out._reserved = 0;
     }
 }

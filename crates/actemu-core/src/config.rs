@@ -158,7 +158,9 @@ pub enum Failure {
     /// δ̇ = δ̈ = 0 (JSBSim #119: stuck latches the output, it does not zero it).
     Stuck,
     /// The command is driven to a stop (the mechanical stop if configured,
-    /// else the position limit) and goes there at the rate limit.
+    /// else the position limit) and goes there at the rate limit; like any
+    /// command it then passes the position limits, so with limits inside the
+    /// stops the load ends at the limit.
     Hardover(HardoverDir),
     /// Zero torque: the plant's float variant runs (servo loop open; the
     /// load moves only under TL against hinge stiffness and damping).
@@ -226,23 +228,17 @@ impl Failure {
         }
     }
 
-    /// Checks the parameters; `field` names the offending one.
-    pub fn validate(&self) -> Result<(), (&'static str, &'static str, f64)> {
+    /// Checks the parameters; the error names the parameter (e.g.
+    /// `frequency_hz`).
+    pub fn validate(&self) -> Result<(), ConfigError> {
         match *self {
-            Failure::Drift { rate_rad_s } if !rate_rad_s.is_finite() => {
-                Err(("rate_rad_s", "must be finite", rate_rad_s))
-            }
+            Failure::Drift { rate_rad_s } => finite("rate_rad_s", rate_rad_s),
             Failure::Oscillatory {
                 amplitude_rad,
                 frequency_hz,
             } => {
-                if !amplitude_rad.is_finite() {
-                    Err(("amplitude_rad", "must be finite", amplitude_rad))
-                } else if !(frequency_hz.is_finite() && frequency_hz > 0.0) {
-                    Err(("frequency_hz", "must be finite and > 0", frequency_hz))
-                } else {
-                    Ok(())
-                }
+                finite("amplitude_rad", amplitude_rad)?;
+                positive("frequency_hz", frequency_hz)
             }
             Failure::Intermittent {
                 start_probability,
@@ -250,11 +246,15 @@ impl Failure {
                 max_ticks,
             } => {
                 if !(0.0..=1.0).contains(&start_probability) {
-                    Err(("start_probability", "must be in [0, 1]", start_probability))
+                    Err(err(
+                        "start_probability",
+                        "must be in [0, 1]",
+                        start_probability,
+                    ))
                 } else if min_ticks == 0 {
-                    Err(("min_ticks", "must be >= 1", 0.0))
+                    Err(err("min_ticks", "must be >= 1", 0.0))
                 } else if max_ticks < min_ticks {
-                    Err(("max_ticks", "must be >= min_ticks", max_ticks as f64))
+                    Err(err("max_ticks", "must be >= min_ticks", max_ticks as f64))
                 } else {
                     Ok(())
                 }
@@ -403,31 +403,29 @@ impl ChannelConfig {
                 return Err(err("stops.max_rad", "must be > stops.min_rad", s.max_rad));
             }
         }
-        for (name, st) in [
-            ("sensor.delta", &self.sensor.delta),
-            ("sensor.delta_dot", &self.sensor.delta_dot),
-            ("sensor.delta_ddot", &self.sensor.delta_ddot),
+        for (st, bias, noise, quantum) in [
+            (
+                &self.sensor.delta,
+                "sensor.delta.bias",
+                "sensor.delta.noise_std",
+                "sensor.delta.quantum",
+            ),
+            (
+                &self.sensor.delta_dot,
+                "sensor.delta_dot.bias",
+                "sensor.delta_dot.noise_std",
+                "sensor.delta_dot.quantum",
+            ),
+            (
+                &self.sensor.delta_ddot,
+                "sensor.delta_ddot.bias",
+                "sensor.delta_ddot.noise_std",
+                "sensor.delta_ddot.quantum",
+            ),
         ] {
-            let (b, n, q) = match name {
-                "sensor.delta" => (
-                    "sensor.delta.bias",
-                    "sensor.delta.noise_std",
-                    "sensor.delta.quantum",
-                ),
-                "sensor.delta_dot" => (
-                    "sensor.delta_dot.bias",
-                    "sensor.delta_dot.noise_std",
-                    "sensor.delta_dot.quantum",
-                ),
-                _ => (
-                    "sensor.delta_ddot.bias",
-                    "sensor.delta_ddot.noise_std",
-                    "sensor.delta_ddot.quantum",
-                ),
-            };
-            finite(b, st.bias)?;
-            non_negative(n, st.noise_std)?;
-            non_negative(q, st.quantum)?;
+            finite(bias, st.bias)?;
+            non_negative(noise, st.noise_std)?;
+            non_negative(quantum, st.quantum)?;
         }
         if let Some(t) = self.timeout {
             positive("timeout.after_s", t.after_s)?;
@@ -447,9 +445,7 @@ impl ChannelConfig {
                 e.index = Some(i);
                 e
             };
-            s.failure
-                .validate()
-                .map_err(|(field, expected, value)| with_index(err(field, expected, value)))?;
+            s.failure.validate().map_err(with_index)?;
             if matches!(s.failure, Failure::Hardover(_))
                 && self.stops.is_none()
                 && self.position_limits.is_none()

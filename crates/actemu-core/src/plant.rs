@@ -2,10 +2,13 @@
 //! actuator model, in fixed-size storage chosen once at start-up.
 //!
 //! Every model has two inputs `u = [δc, TL]` and (at least) three outputs
-//! `y = [δ, δ̇, δ̈]`. For 3 to 12 states the matrices live in const-generic
-//! arrays (`[[f64; N]; N]`), so the inner loops have compile-time bounds and
-//! the compiler unrolls and vectorises them like a hand-written matvec; other
-//! sizes fall back to flat pre-allocated row-major storage.
+//! `y = [δ, δ̇, δ̈]`. For 4 to 12 states the matrices live, column-major, in
+//! const-generic arrays (`[[f64; N]; N]`, one boxed kernel per channel), so
+//! the loops have compile-time bounds and the compiler unrolls and
+//! vectorises them; 3-state models run zero-padded in the 4-state kernel;
+//! other sizes fall back to flat pre-allocated row-major storage. One
+//! `match` per step selects the kernel. Measured in `bench/plant_step.rs`
+//! against hand-written fixed-size matvecs of the same size.
 
 use actemu_lti::Discrete;
 
@@ -84,12 +87,19 @@ pub enum PlantError {
     Dt(f64),
 }
 
+/// Column-major storage: `phi_t[j]` is column j of Φ, and so on. The
+/// kernels then broadcast one state entry at a time against a whole column
+/// (vectorised along the rows) instead of loading overlapping pairs of the
+/// just-written state, which defeats store-to-load forwarding. The sum for
+/// each row is still formed in the order `Γu`, then `Φ[i][0]x[0]`,
+/// `Φ[i][1]x[1]`, …, so the result is bit-identical to the row-wise loop.
 #[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
 struct Mats<const N: usize> {
-    phi: [[f64; N]; N],
-    gamma: [[f64; 2]; N],
-    c: [[f64; N]; 3],
-    d: [[f64; 2]; 3],
+    phi_t: [[f64; N]; N],
+    gamma_t: [[f64; N]; 2],
+    c_t: [[f64; 3]; N],
+    d_t: [[f64; 3]; 2],
 }
 
 // Index loops with compile-time bounds are the point of this kernel.
@@ -97,22 +107,27 @@ struct Mats<const N: usize> {
 impl<const N: usize> Mats<N> {
     fn from_discrete(m: &Discrete) -> Self {
         let mut out = Mats {
-            phi: [[0.0; N]; N],
-            gamma: [[0.0; 2]; N],
-            c: [[0.0; N]; 3],
-            d: [[0.0; 2]; 3],
+            phi_t: [[0.0; N]; N],
+            gamma_t: [[0.0; N]; 2],
+            c_t: [[0.0; 3]; N],
+            d_t: [[0.0; 3]; 2],
         };
-        for i in 0..N {
-            for j in 0..N {
-                out.phi[i][j] = m.phi()[(i, j)];
+        // A model with n < N states is zero-padded: the padding states stay
+        // exactly 0 and add exact zeros to every sum.
+        let n = m.n_states().min(N);
+        for i in 0..n {
+            for j in 0..n {
+                out.phi_t[j][i] = m.phi()[(i, j)];
             }
-            out.gamma[i] = [m.gamma()[(i, 0)], m.gamma()[(i, 1)]];
+            out.gamma_t[0][i] = m.gamma()[(i, 0)];
+            out.gamma_t[1][i] = m.gamma()[(i, 1)];
         }
         for r in 0..3 {
-            for j in 0..N {
-                out.c[r][j] = m.c()[(r, j)];
+            for j in 0..n {
+                out.c_t[j][r] = m.c()[(r, j)];
             }
-            out.d[r] = [m.d()[(r, 0)], m.d()[(r, 1)]];
+            out.d_t[0][r] = m.d()[(r, 0)];
+            out.d_t[1][r] = m.d()[(r, 1)];
         }
         out
     }
@@ -121,12 +136,14 @@ impl<const N: usize> Mats<N> {
     fn advance(&self, x: &mut [f64; N], u: [f64; 2]) {
         let mut next = [0.0; N];
         for i in 0..N {
-            let row = &self.phi[i];
-            let mut acc = self.gamma[i][0] * u[0] + self.gamma[i][1] * u[1];
-            for j in 0..N {
-                acc += row[j] * x[j];
+            next[i] = self.gamma_t[0][i] * u[0] + self.gamma_t[1][i] * u[1];
+        }
+        for j in 0..N {
+            let xj = x[j];
+            let col = &self.phi_t[j];
+            for i in 0..N {
+                next[i] += col[i] * xj;
             }
-            next[i] = acc;
         }
         *x = next;
     }
@@ -134,22 +151,27 @@ impl<const N: usize> Mats<N> {
     #[inline(always)]
     fn output(&self, x: &[f64; N], u: [f64; 2]) -> [f64; 3] {
         let mut y = [0.0; 3];
-        for (r, yr) in y.iter_mut().enumerate() {
-            let mut acc = self.d[r][0] * u[0] + self.d[r][1] * u[1];
-            for j in 0..N {
-                acc += self.c[r][j] * x[j];
+        for r in 0..3 {
+            y[r] = self.d_t[0][r] * u[0] + self.d_t[1][r] * u[1];
+        }
+        for j in 0..N {
+            let xj = x[j];
+            for r in 0..3 {
+                y[r] += self.c_t[j][r] * xj;
             }
-            *yr = acc;
         }
         y
     }
 }
 
+// The state first and cache-line aligned, so the loop-carried x (stored at
+// the end of a step, loaded at the start of the next) never straddles a line.
 #[derive(Debug, Clone)]
+#[repr(C, align(64))]
 struct Fixed<const N: usize> {
+    x: [f64; N],
     nominal: Mats<N>,
     float: Option<Mats<N>>,
-    x: [f64; N],
 }
 
 impl<const N: usize> Fixed<N> {
@@ -175,6 +197,17 @@ impl<const N: usize> Fixed<N> {
             _ => &self.nominal,
         };
         m.advance(&mut self.x, u);
+    }
+    // Its own function per N: the dispatch in `Kernel::step` becomes a jump
+    // table of tail calls and each kernel gets registers to itself.
+    #[inline(never)]
+    fn step(&mut self, float: bool, u: [f64; 2]) -> [f64; 3] {
+        let m = match (&self.float, float) {
+            (Some(f), true) => f,
+            _ => &self.nominal,
+        };
+        m.advance(&mut self.x, u);
+        m.output(&self.x, u)
     }
 }
 
@@ -269,6 +302,9 @@ impl Flat {
 
 macro_rules! kernels {
     ($($v:ident = $n:literal),* $(,)?) => {
+        // Boxed: each channel then holds only its own model's size (the
+        // inline enum would be as large as the 12-state variant, ~3.5 KB),
+        // which keeps a 64-channel rig's working set small.
         #[derive(Debug, Clone)]
         enum Kernel {
             $($v(Box<Fixed<$n>>),)*
@@ -278,6 +314,10 @@ macro_rules! kernels {
         impl Kernel {
             fn new(spec: &PlantSpec) -> Kernel {
                 match spec.nominal.n_states() {
+                    // 3 states run in the 4-state kernel, zero-padded: measured
+                    // faster (bench/plant_step.rs: 3-wide columns vectorise
+                    // as a pair plus a scalar, with a longer dependency chain).
+                    3 => Kernel::N4(Box::new(Fixed::<4>::new(spec))),
                     $($n => Kernel::$v(Box::new(Fixed::<$n>::new(spec))),)*
                     _ => Kernel::Flat(Flat::new(spec)),
                 }
@@ -287,6 +327,16 @@ macro_rules! kernels {
                 match self {
                     $(Kernel::$v(k) => k.advance(float, u),)*
                     Kernel::Flat(k) => k.advance(float, u),
+                }
+            }
+            #[inline]
+            fn step(&mut self, float: bool, u: [f64; 2]) -> [f64; 3] {
+                match self {
+                    $(Kernel::$v(k) => k.step(float, u),)*
+                    Kernel::Flat(k) => {
+                        k.advance(float, u);
+                        k.output(float, u)
+                    }
                 }
             }
             #[inline]
@@ -316,7 +366,6 @@ macro_rules! kernels {
 }
 
 kernels!(
-    N3 = 3,
     N4 = 4,
     N5 = 5,
     N6 = 6,
@@ -337,6 +386,7 @@ kernels!(
 #[derive(Debug, Clone)]
 pub struct Plant {
     kernel: Kernel,
+    n: usize,
     delta_state: usize,
     delta_dot_state: usize,
     has_float: bool,
@@ -403,6 +453,7 @@ impl Plant {
         }
         Ok(Plant {
             kernel: Kernel::new(spec),
+            n,
             delta_state: spec.delta_state,
             delta_dot_state: spec.delta_dot_state,
             has_float: spec.float.is_some(),
@@ -417,6 +468,13 @@ impl Plant {
         self.kernel.advance(float, u)
     }
 
+    /// `x ← Φx + Γu`, then `y = Cx + Du` for the new state: one dispatch for
+    /// both (the stepper's hot path).
+    #[inline]
+    pub fn step(&mut self, float: bool, u: [f64; 2]) -> [f64; 3] {
+        self.kernel.step(float, u)
+    }
+
     /// `y = Cx + Du` (the first three outputs: δ, δ̇, δ̈) for the current
     /// state and the input `u`.
     #[inline]
@@ -426,12 +484,13 @@ impl Plant {
 
     /// The state vector.
     pub fn state(&self) -> &[f64] {
-        self.kernel.state()
+        &self.kernel.state()[..self.n]
     }
 
     /// The state vector, writable (for stops, stuck, initial conditions).
     pub fn state_mut(&mut self) -> &mut [f64] {
-        self.kernel.state_mut()
+        let n = self.n;
+        &mut self.kernel.state_mut()[..n]
     }
 
     /// δ as held in the state vector.
@@ -454,7 +513,7 @@ impl Plant {
 
     /// Number of states.
     pub fn n_states(&self) -> usize {
-        self.state().len()
+        self.n
     }
 
     /// True if a float variant was given.
@@ -468,7 +527,8 @@ impl Plant {
     }
 
     /// True if this plant uses a const-generic fixed-size kernel (3 to 12
-    /// states) rather than flat storage.
+    /// states; 3 runs zero-padded in the 4-state kernel) rather than flat
+    /// storage.
     pub fn is_fixed_size(&self) -> bool {
         self.kernel.is_fixed()
     }
@@ -484,6 +544,7 @@ mod tests {
     fn fixed_and_flat_kernels_agree_bit_for_bit() {
         for n in 3..=12 {
             let spec = random_model(n, 1e-3, n as u64);
+            let mut stepped = Plant::new(&spec).unwrap();
             let mut fixed = Plant::new(&spec).unwrap();
             assert!(fixed.is_fixed_size());
             let mut flat = Plant {
@@ -496,6 +557,7 @@ mod tests {
                 flat.advance(false, u);
                 assert_eq!(fixed.state(), flat.state(), "n = {n}, k = {k}");
                 assert_eq!(fixed.output(false, u), flat.output(false, u));
+                assert_eq!(stepped.step(false, u), fixed.output(false, u));
             }
         }
     }
