@@ -6,7 +6,8 @@
 #   - .venv: a Python venv with the pinned interop packages
 #     (tools/requirements-test.txt), reused while the pins are unchanged;
 #   - the vcan micro-VM cache, when the CAN harness is present;
-# then runs fmt, clippy, rustdoc and the whole test suite.
+# then runs fmt, clippy (which also checks the benches), rustdoc and the
+# whole test suite.
 #
 # Environment:
 #   ACTEMU_SKIP_LINT=1   skip fmt/clippy/rustdoc (quick local runs)
@@ -54,5 +55,5 @@ fi
 step "cargo test --workspace"
 # shellcheck disable=SC2086
 cargo test --workspace --all-features ${CARGO_TEST_ARGS:-}
-step "benches build"
-cargo bench --workspace --no-run --quiet
+# The benches are type-checked by clippy --all-targets above; building them
+# would cost a whole release build of the workspace.
