@@ -1,0 +1,269 @@
+//! The rig's `[ros2]` section.
+
+use ros2_client::QosProfile;
+use ros2_client::qos::{Durability, History, WhenFull};
+use serde::Deserialize;
+
+/// DDS reliability of one group of topics.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reliability {
+    /// Reliable; a full send window fails the publish (counted), it never
+    /// waits (`WhenFull::Fail`).
+    Reliable,
+    /// Best-effort ("sensor data").
+    BestEffort,
+}
+
+/// QoS of one group of topics: reliability and keep-last depth (always
+/// volatile).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QosConfig {
+    /// Reliability.
+    pub reliability: Reliability,
+    /// Keep-last history depth (≥ 1).
+    pub depth: usize,
+}
+
+impl QosConfig {
+    /// The ros2-client profile: volatile, keep-last `depth`; reliable uses
+    /// `WhenFull::Fail`, never `Block` nor the default `Wait(100 ms)`, so a
+    /// publish on the data path can never stall the port's task.
+    pub fn profile(&self) -> QosProfile {
+        let p = QosProfile::subscription_default()
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: self.depth });
+        match self.reliability {
+            Reliability::Reliable => p.reliability_reliable(WhenFull::Fail),
+            Reliability::BestEffort => p.reliability_best_effort(),
+        }
+    }
+}
+
+fn default_namespace() -> String {
+    "/".into()
+}
+fn default_node_name() -> String {
+    "actemu".into()
+}
+fn default_one() -> u32 {
+    1
+}
+fn default_commands_qos() -> QosConfig {
+    QosConfig {
+        reliability: Reliability::Reliable,
+        depth: 10,
+    }
+}
+fn default_states_qos() -> QosConfig {
+    QosConfig {
+        reliability: Reliability::BestEffort,
+        depth: 5,
+    }
+}
+fn default_diag_period() -> f64 {
+    1.0
+}
+
+/// The `[ros2]` section of a rig config.
+///
+/// ```
+/// let cfg: actemu_ros2::Ros2Config = toml::from_str(r#"
+///     namespace = "/hil"
+///     node_name = "servo_bench"
+///     domain_id = 3
+///     state_decimation = 2
+///     commands_qos = { reliability = "reliable", depth = 10 }
+/// "#)?;
+/// cfg.validate()?;
+/// assert_eq!(cfg.topic_prefix(), "/hil/servo_bench");
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ros2Config {
+    /// Node namespace, absolute (default `"/"`).
+    #[serde(default = "default_namespace")]
+    pub namespace: String,
+    /// Node name (default `"actemu"`); the node's private topics (`~/x`)
+    /// are `<namespace>/<node_name>/x`.
+    #[serde(default = "default_node_name")]
+    pub node_name: String,
+    /// DDS domain id, 0..=232 (default 0; `ROS_DOMAIN_ID` is not read).
+    #[serde(default)]
+    pub domain_id: u16,
+    /// Publish `~/joint_states` and `~/dynamic_joint_states` every n-th tick
+    /// (default 1: every tick).
+    #[serde(default = "default_one")]
+    pub state_decimation: u32,
+    /// QoS of the command inputs (default reliable, keep-last 10, like
+    /// rclcpp's default and `ros2 topic pub`).
+    #[serde(default = "default_commands_qos")]
+    pub commands_qos: QosConfig,
+    /// QoS of the state outputs (default best-effort, keep-last 5, the
+    /// "sensor data" profile).
+    #[serde(default = "default_states_qos")]
+    pub states_qos: QosConfig,
+    /// Period of `/diagnostics`, s (default 1.0).
+    #[serde(default = "default_diag_period")]
+    pub diagnostics_period_s: f64,
+}
+
+impl Default for Ros2Config {
+    fn default() -> Ros2Config {
+        Ros2Config {
+            namespace: default_namespace(),
+            node_name: default_node_name(),
+            domain_id: 0,
+            state_decimation: 1,
+            commands_qos: default_commands_qos(),
+            states_qos: default_states_qos(),
+            diagnostics_period_s: default_diag_period(),
+        }
+    }
+}
+
+/// An invalid `[ros2]` key.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Ros2ConfigError {
+    /// A key is outside its range.
+    #[error("ros2.{key}: {expected} (got {got})")]
+    Invalid {
+        /// The key, e.g. `states_qos.depth`.
+        key: &'static str,
+        /// What is expected.
+        expected: &'static str,
+        /// The value given.
+        got: String,
+    },
+}
+
+fn valid_token(s: &str) -> bool {
+    // ROS 2 name rules (REP/design "Topic and Service name mapping"):
+    // alphanumerics and underscores, not starting with a digit, no "__".
+    !s.is_empty()
+        && !s.starts_with(|c: char| c.is_ascii_digit())
+        && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        && !s.contains("__")
+}
+
+impl Ros2Config {
+    /// Checks every key; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), Ros2ConfigError> {
+        let bad = |key, expected, got: String| Err(Ros2ConfigError::Invalid { key, expected, got });
+        let ns_ok = self.namespace == "/"
+            || (self.namespace.starts_with('/')
+                && !self.namespace.ends_with('/')
+                && self.namespace[1..].split('/').all(valid_token));
+        if !ns_ok {
+            return bad(
+                "namespace",
+                "an absolute ROS 2 namespace like \"/\" or \"/hil/rig1\"",
+                format!("{:?}", self.namespace),
+            );
+        }
+        if !valid_token(&self.node_name) {
+            return bad(
+                "node_name",
+                "a ROS 2 name (letters, digits, single underscores, not starting with a digit)",
+                format!("{:?}", self.node_name),
+            );
+        }
+        // RTPS port mapping: 7400 + 250·domain must fit in u16 (ROS 2 docs: 0..=232).
+        if self.domain_id > 232 {
+            return bad("domain_id", "0..=232", self.domain_id.to_string());
+        }
+        if self.state_decimation == 0 {
+            return bad("state_decimation", "≥ 1", "0".into());
+        }
+        if self.commands_qos.depth < 1 {
+            return bad(
+                "commands_qos.depth",
+                "≥ 1",
+                self.commands_qos.depth.to_string(),
+            );
+        }
+        if self.states_qos.depth < 1 {
+            return bad("states_qos.depth", "≥ 1", self.states_qos.depth.to_string());
+        }
+        if !(self.diagnostics_period_s.is_finite() && self.diagnostics_period_s >= 0.01) {
+            return bad(
+                "diagnostics_period_s",
+                "a finite period ≥ 0.01 s",
+                self.diagnostics_period_s.to_string(),
+            );
+        }
+        Ok(())
+    }
+
+    /// The namespace of the node's private topics, `<namespace>/<node_name>`
+    /// (ros2-client 0.12 does not expand `~`, so the port spells it out).
+    pub fn topic_prefix(&self) -> String {
+        if self.namespace == "/" {
+            format!("/{}", self.node_name)
+        } else {
+            format!("{}/{}", self.namespace, self.node_name)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_section_gives_the_documented_defaults() {
+        let c: Ros2Config = toml::from_str("").unwrap();
+        assert_eq!(c, Ros2Config::default());
+        assert_eq!(c.commands_qos.reliability, Reliability::Reliable);
+        assert_eq!(c.states_qos.reliability, Reliability::BestEffort);
+        assert_eq!(c.topic_prefix(), "/actemu");
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn unknown_keys_are_errors() {
+        let e = toml::from_str::<Ros2Config>("domian_id = 3").unwrap_err();
+        assert!(e.to_string().contains("domian_id"), "{e}");
+        let e = toml::from_str::<Ros2Config>(
+            "states_qos = { reliability = \"best_effort\", depth = 1, x = 2 }",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains('x'), "{e}");
+    }
+
+    #[test]
+    fn validate_names_the_bad_key() {
+        let cases: [(&str, &str); 6] = [
+            ("namespace = \"hil\"", "ros2.namespace"),
+            ("namespace = \"/hil/\"", "ros2.namespace"),
+            ("node_name = \"9lives\"", "ros2.node_name"),
+            ("domain_id = 233", "ros2.domain_id"),
+            (
+                "states_qos = { reliability = \"best_effort\", depth = 0 }",
+                "ros2.states_qos.depth",
+            ),
+            ("diagnostics_period_s = 0.0", "ros2.diagnostics_period_s"),
+        ];
+        for (toml_src, key) in cases {
+            let c: Ros2Config = toml::from_str(toml_src).unwrap();
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.starts_with(key), "{toml_src}: {e}");
+        }
+    }
+
+    #[test]
+    fn reliable_qos_never_waits() {
+        use ros2_client::qos::Reliability as R;
+        let p = default_commands_qos().profile();
+        assert_eq!(
+            p.reliability,
+            R::Reliable {
+                when_full: WhenFull::Fail
+            }
+        );
+        assert_eq!(p.history, History::KeepLast { depth: 10 });
+        assert_eq!(default_states_qos().profile().reliability, R::BestEffort);
+    }
+}

@@ -1,0 +1,58 @@
+//! The actemu ROS 2 port on ros2-client (pure Rust over RustDDS; no ROS
+//! install needed): a node that takes actuator commands and load torques the
+//! way ros2_control's forward_command_controller publishes them, publishes
+//! joint states, dynamic joint states, `/diagnostics` and (in lockstep)
+//! `/clock`, and accepts run-time failure requests. It binds to actemu-core
+//! only through the hand-off types (`InputWriter`, `OutputReceiver`,
+//! `FailureSender`), on the runner's tokio runtime; the real-time thread never
+//! waits on DDS. It does not build rigs or run the tick.
+//!
+//! # Overview
+//! - [`Ros2Config`]: the rig's `[ros2]` section; [`Ros2Config::validate`].
+//! - [`spawn`] → [`PortHandle`] ([`PortHandle::stats`] → [`PortStats`],
+//!   [`PortHandle::shutdown`]); [`SpawnOptions`] for the failure queue and
+//!   `/clock`.
+//! - [`netns`]: the network-safety guard (DDS only in a private loopback-only
+//!   namespace) and the test harness that re-runs a test inside one.
+//! - [`parse_failure_request`]: the `~/set_failure` syntax.
+//!
+//! # Topics (`~` = `<namespace>/<node_name>`)
+//! | topic | type | direction | QoS |
+//! |---|---|---|---|
+//! | `~/commands` | std_msgs/Float64MultiArray, one value per actuator in config order, rad | in | `commands_qos` (reliable, keep-last 10) |
+//! | `~/commands_named` | control_msgs/MultiDOFCommand (`dof_names`, `values`; `values_dot` ignored) | in | `commands_qos` |
+//! | `~/load_torque` | std_msgs/Float64MultiArray, one per actuator, model torque unit | in | `commands_qos` |
+//! | `~/set_failure` | std_msgs/String, see [`parse_failure_request`] | in | `commands_qos` |
+//! | `~/joint_states` | sensor_msgs/JointState: position δ, velocity δ̇, effort TL | out | `states_qos` (best-effort, keep-last 5) |
+//! | `~/dynamic_joint_states` | control_msgs/DynamicJointState, interfaces [`DYNAMIC_INTERFACES`] | out | `states_qos` |
+//! | `/diagnostics` | diagnostic_msgs/DiagnosticArray, every `diagnostics_period_s` | out | reliable (never waits), keep-last 10 |
+//! | `/clock` | rosgraph_msgs/Clock, lockstep only | out | best-effort, keep-last 1 |
+//!
+//! A message of the wrong length, or a named command with an unknown or
+//! repeated name, is rejected whole, logged and counted; nothing of it is
+//! staged. Every accepted input message gets the next port sequence number
+//! (1, 2, …), which the state echoes as `last_seq`.
+//!
+//! # Example
+//! ```
+//! use actemu_ros2::{Ros2Config, netns};
+//! let cfg: Ros2Config = toml::from_str("node_name = \"bench\"")?;
+//! cfg.validate()?;
+//! // spawn(...) would refuse here unless this is a private loopback netns:
+//! if netns::check_private_netns().is_err() {
+//!     println!("not in a private network namespace: DDS is refused");
+//! }
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![deny(missing_docs)]
+
+mod config;
+mod failure;
+pub mod netns;
+mod port;
+
+pub use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError};
+pub use crate::failure::{FailureRequest, FailureRequestError, parse_failure_request};
+pub use crate::port::{
+    DYNAMIC_INTERFACES, PortHandle, PortOpenError, PortStats, SpawnOptions, spawn,
+};

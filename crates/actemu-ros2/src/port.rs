@@ -1,0 +1,879 @@
+//! The ROS 2 node: subscriptions to inputs, state publishers, diagnostics,
+//! `/clock` and `~/set_failure`, all in one task on the runner's tokio
+//! runtime (plus ros2-client's spinner task).
+
+use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError};
+use crate::failure::parse_failure_request;
+use crate::netns::{NetnsError, check_private_netns};
+use actemu_core::{
+    ChannelInput, ChannelStatus, FailureAction, FailureCommand, FailureSender, Flags, InputWriter,
+    OutputReceiver, OutputRecord, TickTiming,
+};
+use actemu_msgs::builtin_interfaces::Time;
+use actemu_msgs::{
+    RosMessage, control_msgs, diagnostic_msgs, message_type_name, rosgraph_msgs, sensor_msgs,
+    std_msgs,
+};
+use futures::StreamExt;
+use ros2_client::{Context, ContextOptions, Message, Name, Node, NodeName, NodeOptions, Publisher};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+
+/// Run-time options the runner chooses (not part of the rig's `[ros2]`
+/// section).
+#[derive(Debug, Default)]
+pub struct SpawnOptions {
+    /// Where `~/set_failure` requests go; without it every request is
+    /// refused and counted.
+    pub failures: Option<FailureSender>,
+    /// Lockstep mode: publish `/clock` (rosgraph_msgs/Clock, the model time
+    /// of the newest tick) and stamp states with model time, so subscribers
+    /// can run with `use_sim_time`. In real time (false) stamps are the wall
+    /// clock at spawn plus the model time, see [`PortHandle::stamp_epoch_ns`].
+    pub publish_clock: bool,
+}
+
+/// Why the port could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum PortOpenError {
+    /// The `[ros2]` section is invalid.
+    #[error(transparent)]
+    Config(#[from] Ros2ConfigError),
+    /// The network-safety guard refused (not a private loopback namespace).
+    #[error(transparent)]
+    Netns(#[from] NetnsError),
+    /// The actuator names do not fit the input writer.
+    #[error("ros2 port: {names} actuator names but the input writer has {channels} channels")]
+    ChannelMismatch {
+        /// Names given.
+        names: usize,
+        /// Channels of the writer.
+        channels: usize,
+    },
+    /// No actuator, a duplicate name, or an empty name.
+    #[error("ros2 port: bad actuator names: {0}")]
+    Names(String),
+    /// `dt_s` is not finite and positive.
+    #[error("ros2 port: dt_s must be finite and > 0 (got {0})")]
+    BadDt(f64),
+    /// ros2-client / RustDDS refused to create an entity.
+    #[error("ros2 port: cannot create {what}: {detail}")]
+    Dds {
+        /// The entity, e.g. `publisher ~/joint_states`.
+        what: String,
+        /// ros2-client's error text.
+        detail: String,
+    },
+}
+
+/// Counters of the port, for the status line and the log.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PortStats {
+    /// `~/commands` messages staged.
+    pub commands: u64,
+    /// `~/commands_named` messages staged.
+    pub commands_named: u64,
+    /// `~/load_torque` messages staged.
+    pub load_torques: u64,
+    /// Messages rejected for a wrong length (any input topic, including
+    /// `values`/`dof_names` length mismatches).
+    pub rejected_length: u64,
+    /// `~/commands_named` messages rejected for an unknown or repeated name.
+    pub rejected_name: u64,
+    /// Samples that could not be deserialized (ros2-client read errors).
+    pub read_errors: u64,
+    /// `~/set_failure` requests applied (queued to the tick).
+    pub failure_requests: u64,
+    /// `~/set_failure` requests refused (syntax, unknown actuator, no
+    /// failure queue, queue full).
+    pub failure_rejected: u64,
+    /// Ticks received from the output ring.
+    pub ticks: u64,
+    /// Ticks the real-time side dropped because the ring was full.
+    pub ticks_dropped: u64,
+    /// `~/joint_states` messages published (one `~/dynamic_joint_states`
+    /// goes with each).
+    pub states_published: u64,
+    /// Publishes that failed (reliable window full, DDS errors).
+    pub publish_errors: u64,
+    /// `/diagnostics` messages published.
+    pub diagnostics: u64,
+    /// `/clock` messages published.
+    pub clocks: u64,
+}
+
+#[derive(Default)]
+struct Counters {
+    commands: AtomicU64,
+    commands_named: AtomicU64,
+    load_torques: AtomicU64,
+    rejected_length: AtomicU64,
+    rejected_name: AtomicU64,
+    read_errors: AtomicU64,
+    failure_requests: AtomicU64,
+    failure_rejected: AtomicU64,
+    ticks: AtomicU64,
+    ticks_dropped: AtomicU64,
+    states_published: AtomicU64,
+    publish_errors: AtomicU64,
+    diagnostics: AtomicU64,
+    clocks: AtomicU64,
+}
+
+fn inc(c: &AtomicU64) {
+    c.fetch_add(1, Ordering::Relaxed);
+}
+
+impl Counters {
+    fn snapshot(&self) -> PortStats {
+        let g = |c: &AtomicU64| c.load(Ordering::Relaxed);
+        PortStats {
+            commands: g(&self.commands),
+            commands_named: g(&self.commands_named),
+            load_torques: g(&self.load_torques),
+            rejected_length: g(&self.rejected_length),
+            rejected_name: g(&self.rejected_name),
+            read_errors: g(&self.read_errors),
+            failure_requests: g(&self.failure_requests),
+            failure_rejected: g(&self.failure_rejected),
+            ticks: g(&self.ticks),
+            ticks_dropped: g(&self.ticks_dropped),
+            states_published: g(&self.states_published),
+            publish_errors: g(&self.publish_errors),
+            diagnostics: g(&self.diagnostics),
+            clocks: g(&self.clocks),
+        }
+    }
+}
+
+/// The running port.
+#[derive(Debug)]
+pub struct PortHandle {
+    counters: Arc<Counters>,
+    stop: Arc<AtomicBool>,
+    wake: Arc<tokio::sync::Notify>,
+    done: std::sync::mpsc::Receiver<()>,
+    epoch_ns: i64,
+    prefix: String,
+}
+
+impl core::fmt::Debug for Counters {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        self.snapshot().fmt(f)
+    }
+}
+
+impl PortHandle {
+    /// The counters now.
+    pub fn stats(&self) -> PortStats {
+        self.counters.snapshot()
+    }
+    /// Header stamps are `stamp_epoch_ns + round(t_s · 1e9)` (ns since the
+    /// Unix epoch): the wall clock at spawn in real time, 0 with
+    /// [`SpawnOptions::publish_clock`] (model time, as on `/clock`). So tick
+    /// k of a message is `(stamp − epoch) / dt`.
+    pub fn stamp_epoch_ns(&self) -> i64 {
+        self.epoch_ns
+    }
+    /// The node's private topic namespace, e.g. `/hil/actemu`
+    /// (`~/commands` is `<prefix>/commands`, DDS topic `rt<prefix>/commands`).
+    pub fn topic_prefix(&self) -> &str {
+        &self.prefix
+    }
+    /// Stops the port: the node, its DDS participant and threads go away.
+    /// Blocks up to 2 s for the task to finish; call it from outside the
+    /// runtime's worker threads. Returns the final counters.
+    pub fn shutdown(self) -> PortStats {
+        self.stop.store(true, Ordering::Relaxed);
+        self.wake.notify_one();
+        let _ = self.done.recv_timeout(Duration::from_secs(2));
+        self.counters.snapshot()
+    }
+}
+
+/// The interface names of `~/dynamic_joint_states`, per actuator, in this
+/// order (flags are [`Flags`] bits as a number; `last_seq` is the port's
+/// sequence number of the last command message sampled, exact below 2⁵³).
+pub const DYNAMIC_INTERFACES: [&str; 7] = [
+    "position",
+    "velocity",
+    "acceleration",
+    "command",
+    "load_torque",
+    "flags",
+    "last_seq",
+];
+
+struct Pubs {
+    joint_states: Publisher<sensor_msgs::JointState>,
+    dynamic: Publisher<control_msgs::DynamicJointState>,
+    diagnostics: Publisher<diagnostic_msgs::DiagnosticArray>,
+    clock: Option<Publisher<rosgraph_msgs::Clock>>,
+}
+
+fn dds_err(what: impl Into<String>) -> impl FnOnce(ros2_client::CreateError) -> PortOpenError {
+    let what = what.into();
+    move |e| PortOpenError::Dds {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+fn name(ns: &str, base: &str) -> Result<Name, PortOpenError> {
+    Name::new(ns, base).map_err(|e| PortOpenError::Dds {
+        what: format!("topic name {ns}/{base}"),
+        detail: format!("{e:?}"),
+    })
+}
+
+fn publisher<M: RosMessage + Message>(
+    node: &mut Node,
+    ns: &str,
+    base: &str,
+    qos: &QosConfig,
+) -> Result<Publisher<M>, PortOpenError> {
+    let p = qos.profile();
+    let t = node
+        .create_topic(&name(ns, base)?, message_type_name::<M>(), &p)
+        .map_err(dds_err(format!("topic {ns}/{base}")))?;
+    node.create_publisher(&t, Some(p))
+        .map_err(dds_err(format!("publisher {ns}/{base}")))
+}
+
+fn subscription<M: RosMessage + Message + 'static>(
+    node: &mut Node,
+    ns: &str,
+    base: &str,
+    qos: &QosConfig,
+) -> Result<ros2_client::Subscription<M>, PortOpenError> {
+    let p = qos.profile();
+    let t = node
+        .create_topic(&name(ns, base)?, message_type_name::<M>(), &p)
+        .map_err(dds_err(format!("topic {ns}/{base}")))?;
+    node.create_subscription(&t, Some(p))
+        .map_err(dds_err(format!("subscription {ns}/{base}")))
+}
+
+/// Starts the ROS 2 port on `handle` (the runner's runtime).
+///
+/// `names` are the actuator names in config order (`inputs` must have that
+/// many channels); `dt_s` is the tick period. Refuses (with
+/// [`PortOpenError::Netns`]) unless the process is in a private
+/// loopback-only network namespace, see [`crate::netns`].
+///
+/// # Real-time
+/// The real-time thread never waits on DDS: inputs are staged into `inputs`
+/// (wait-free) and states drained from `outputs` (wait-free), both by the
+/// port's task. The ring is polled every `max(dt · state_decimation, 1 ms)`
+/// (tokio's timer resolution is 1 ms): size it for at least 50 ms of ticks.
+pub fn spawn(
+    handle: &tokio::runtime::Handle,
+    cfg: &Ros2Config,
+    names: &[String],
+    dt_s: f64,
+    inputs: InputWriter,
+    outputs: OutputReceiver,
+    options: SpawnOptions,
+) -> Result<PortHandle, PortOpenError> {
+    cfg.validate()?;
+    if !(dt_s.is_finite() && dt_s > 0.0) {
+        return Err(PortOpenError::BadDt(dt_s));
+    }
+    if names.len() != inputs.n_channels() {
+        return Err(PortOpenError::ChannelMismatch {
+            names: names.len(),
+            channels: inputs.n_channels(),
+        });
+    }
+    if names.is_empty() {
+        return Err(PortOpenError::Names("no actuator".into()));
+    }
+    for (i, n) in names.iter().enumerate() {
+        if n.is_empty() || names[..i].contains(n) {
+            return Err(PortOpenError::Names(format!("{n:?} is empty or repeated")));
+        }
+    }
+    // The guard runs before anything touches the network.
+    check_private_netns()?;
+
+    let ctx = Context::with_options(ContextOptions::new().domain_id(cfg.domain_id))
+        .map_err(dds_err("DDS participant"))?;
+    let node_name =
+        NodeName::new(&cfg.namespace, &cfg.node_name).map_err(|e| PortOpenError::Dds {
+            what: "node name".into(),
+            detail: format!("{e:?}"),
+        })?;
+    let mut node = ctx
+        .new_node(
+            node_name,
+            NodeOptions::new()
+                .enable_rosout(false)
+                .start_parameter_services(false),
+        )
+        .map_err(|e| PortOpenError::Dds {
+            what: "node".into(),
+            detail: format!("{e:?}"),
+        })?;
+    let prefix = cfg.topic_prefix();
+    let p = prefix.as_str();
+    let cmd_q = &cfg.commands_qos;
+    let sub_cmd = subscription::<std_msgs::Float64MultiArray>(&mut node, p, "commands", cmd_q)?;
+    let sub_named =
+        subscription::<control_msgs::MultiDOFCommand>(&mut node, p, "commands_named", cmd_q)?;
+    let sub_load = subscription::<std_msgs::Float64MultiArray>(&mut node, p, "load_torque", cmd_q)?;
+    let sub_fail = subscription::<std_msgs::String>(&mut node, p, "set_failure", cmd_q)?;
+    let st_q = &cfg.states_qos;
+    // /diagnostics: reliable keep-last 10 like rclcpp's diagnostic_updater;
+    // /clock: best-effort keep-last 1 like rclcpp::ClockQoS.
+    let diag_q = QosConfig {
+        reliability: Reliability::Reliable,
+        depth: 10,
+    };
+    let clock_q = QosConfig {
+        reliability: Reliability::BestEffort,
+        depth: 1,
+    };
+    let pubs = Pubs {
+        joint_states: publisher(&mut node, p, "joint_states", st_q)?,
+        dynamic: publisher(&mut node, p, "dynamic_joint_states", st_q)?,
+        diagnostics: publisher(&mut node, "/", "diagnostics", &diag_q)?,
+        clock: if options.publish_clock {
+            Some(publisher(&mut node, "/", "clock", &clock_q)?)
+        } else {
+            None
+        },
+    };
+    let spinner = node.spinner().map_err(dds_err("spinner"))?;
+    handle.spawn(async move {
+        if let Err(e) = spinner.spin().await {
+            log::error!("ros2 port: spinner stopped: {e:?}");
+        }
+    });
+
+    let epoch_ns = if options.publish_clock {
+        0
+    } else {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as i64)
+    };
+    let counters = Arc::new(Counters::default());
+    let stop = Arc::new(AtomicBool::new(false));
+    let wake = Arc::new(tokio::sync::Notify::new());
+    let (done_tx, done) = std::sync::mpsc::channel();
+    let n = names.len();
+    let state = PortState {
+        names: names.to_vec(),
+        inputs,
+        outputs,
+        failures: options.failures,
+        counters: counters.clone(),
+        seq: 0,
+        epoch_ns,
+        dt_s,
+        decimation: cfg.state_decimation as u64,
+        pubs,
+        pending: vec![(ChannelInput::default(), ChannelStatus::default()); n],
+        pending_tick: None,
+        diag: DiagWindow::default(),
+        failures_set: vec![Vec::new(); n],
+        interface_names: DYNAMIC_INTERFACES.iter().map(|s| s.to_string()).collect(),
+        last_tick: None,
+    };
+    let poll = Duration::from_secs_f64((dt_s * cfg.state_decimation as f64).max(1e-3));
+    let diag_period = Duration::from_secs_f64(cfg.diagnostics_period_s);
+    let (stop2, wake2) = (stop.clone(), wake.clone());
+    handle.spawn(async move {
+        run(
+            state,
+            node,
+            ctx,
+            sub_cmd,
+            sub_named,
+            sub_load,
+            sub_fail,
+            poll,
+            diag_period,
+            stop2,
+            wake2,
+        )
+        .await;
+        let _ = done_tx.send(());
+    });
+    log::info!(
+        "ros2 port: node {}/{} on domain {}, topics under {prefix}",
+        cfg.namespace,
+        cfg.node_name,
+        cfg.domain_id
+    );
+    Ok(PortHandle {
+        counters,
+        stop,
+        wake,
+        done,
+        epoch_ns,
+        prefix,
+    })
+}
+
+#[derive(Default)]
+struct DiagWindow {
+    ticks: u64,
+    tet_sum_ns: u128,
+    tet_max_ns: u64,
+    wake_sum_ns: i128,
+    wake_max_ns: i64,
+    overruns: u64,
+    overruns_at_start: Option<u64>,
+    dropped_at_start: u64,
+}
+
+struct PortState {
+    names: Vec<String>,
+    inputs: InputWriter,
+    outputs: OutputReceiver,
+    failures: Option<FailureSender>,
+    counters: Arc<Counters>,
+    seq: u64,
+    epoch_ns: i64,
+    dt_s: f64,
+    decimation: u64,
+    pubs: Pubs,
+    pending: Vec<(ChannelInput, ChannelStatus)>,
+    pending_tick: Option<(u64, f64, TickTiming, usize)>,
+    diag: DiagWindow,
+    failures_set: Vec<Vec<&'static str>>,
+    interface_names: Vec<String>,
+    last_tick: Option<(u64, f64, Vec<ChannelStatus>)>,
+}
+
+#[allow(clippy::too_many_arguments)]
+async fn run(
+    mut st: PortState,
+    node: Node,
+    ctx: Context,
+    sub_cmd: ros2_client::Subscription<std_msgs::Float64MultiArray>,
+    sub_named: ros2_client::Subscription<control_msgs::MultiDOFCommand>,
+    sub_load: ros2_client::Subscription<std_msgs::Float64MultiArray>,
+    sub_fail: ros2_client::Subscription<std_msgs::String>,
+    poll: Duration,
+    diag_period: Duration,
+    stop: Arc<AtomicBool>,
+    wake: Arc<tokio::sync::Notify>,
+) {
+    let cmd = sub_cmd.async_stream();
+    let named = sub_named.async_stream();
+    let load = sub_load.async_stream();
+    let fail = sub_fail.async_stream();
+    futures::pin_mut!(cmd, named, load, fail);
+    let mut poll_t = tokio::time::interval(poll);
+    poll_t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut diag_t = tokio::time::interval(diag_period);
+    diag_t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    diag_t.tick().await;
+    while !stop.load(Ordering::Relaxed) {
+        tokio::select! {
+            _ = wake.notified() => {}
+            Some(r) = cmd.next() => match r {
+                Ok((m, _)) => st.on_commands(&m.data),
+                Err(e) => st.read_error("commands", &e),
+            },
+            Some(r) = named.next() => match r {
+                Ok((m, _)) => st.on_named(&m),
+                Err(e) => st.read_error("commands_named", &e),
+            },
+            Some(r) = load.next() => match r {
+                Ok((m, _)) => st.on_load(&m.data),
+                Err(e) => st.read_error("load_torque", &e),
+            },
+            Some(r) = fail.next() => match r {
+                Ok((m, _)) => st.on_failure(&m.data),
+                Err(e) => st.read_error("set_failure", &e),
+            },
+            _ = poll_t.tick() => st.drain(),
+            _ = diag_t.tick() => st.publish_diagnostics(),
+        }
+    }
+    node.stop_spinner();
+    drop(node);
+    drop(ctx);
+}
+
+fn stamp(epoch_ns: i64, t_s: f64) -> Time {
+    Time::from_nanos(epoch_ns.saturating_add((t_s * 1e9).round() as i64))
+}
+
+impl PortState {
+    fn read_error(&mut self, topic: &str, e: &ros2_client::ReadError) {
+        inc(&self.counters.read_errors);
+        log::warn!("ros2 port: ~/{topic}: unreadable sample: {e:?}");
+    }
+
+    fn next_seq(&mut self) -> u64 {
+        self.seq += 1;
+        self.seq
+    }
+
+    fn on_commands(&mut self, data: &[f64]) {
+        if data.len() != self.names.len() {
+            inc(&self.counters.rejected_length);
+            log::warn!(
+                "ros2 port: ~/commands with {} values rejected (rig has {} actuators)",
+                data.len(),
+                self.names.len()
+            );
+            return;
+        }
+        let (seq, now) = (self.next_seq(), actemu_core::clock::now_ns());
+        for (ch, v) in data.iter().enumerate() {
+            // NaN/Inf pass through: the core rejects them per channel, holds
+            // the last valid command and raises Flags::REJECTED.
+            let _ = self.inputs.stage_cmd_with(ch, *v, seq, now);
+        }
+        self.inputs.publish();
+        inc(&self.counters.commands);
+    }
+
+    fn on_load(&mut self, data: &[f64]) {
+        if data.len() != self.names.len() {
+            inc(&self.counters.rejected_length);
+            log::warn!(
+                "ros2 port: ~/load_torque with {} values rejected (rig has {} actuators)",
+                data.len(),
+                self.names.len()
+            );
+            return;
+        }
+        let (seq, now) = (self.next_seq(), actemu_core::clock::now_ns());
+        for (ch, v) in data.iter().enumerate() {
+            let _ = self.inputs.stage_load_with(ch, *v, seq, now);
+        }
+        self.inputs.publish();
+        inc(&self.counters.load_torques);
+    }
+
+    fn on_named(&mut self, m: &control_msgs::MultiDOFCommand) {
+        // values_dot is optional in MultiDOFCommand; the models take δc only.
+        if m.dof_names.len() != m.values.len()
+            || (!m.values_dot.is_empty() && m.values_dot.len() != m.values.len())
+        {
+            inc(&self.counters.rejected_length);
+            log::warn!(
+                "ros2 port: ~/commands_named rejected: {} names, {} values, {} values_dot",
+                m.dof_names.len(),
+                m.values.len(),
+                m.values_dot.len()
+            );
+            return;
+        }
+        let mut channels = Vec::with_capacity(m.dof_names.len());
+        for n in &m.dof_names {
+            match self.names.iter().position(|x| x == n) {
+                Some(ch) if !channels.contains(&ch) => channels.push(ch),
+                _ => {
+                    inc(&self.counters.rejected_name);
+                    log::warn!(
+                        "ros2 port: ~/commands_named rejected: unknown or repeated actuator {n:?}"
+                    );
+                    return;
+                }
+            }
+        }
+        let (seq, now) = (self.next_seq(), actemu_core::clock::now_ns());
+        for (ch, v) in channels.iter().zip(&m.values) {
+            let _ = self.inputs.stage_cmd_with(*ch, *v, seq, now);
+        }
+        self.inputs.publish();
+        inc(&self.counters.commands_named);
+    }
+
+    fn on_failure(&mut self, text: &str) {
+        let req = match parse_failure_request(text, &self.names) {
+            Ok(r) => r,
+            Err(e) => {
+                inc(&self.counters.failure_rejected);
+                log::warn!("ros2 port: ~/set_failure: {e}");
+                return;
+            }
+        };
+        let Some(tx) = &mut self.failures else {
+            inc(&self.counters.failure_rejected);
+            log::warn!(
+                "ros2 port: ~/set_failure {text:?} refused: this rig takes no run-time failures"
+            );
+            return;
+        };
+        for &channel in &req.channels {
+            if tx
+                .send(FailureCommand {
+                    channel,
+                    action: req.action,
+                })
+                .is_err()
+            {
+                inc(&self.counters.failure_rejected);
+                log::warn!("ros2 port: ~/set_failure {text:?}: failure queue full");
+                return;
+            }
+            let set = &mut self.failures_set[channel as usize];
+            match req.action {
+                FailureAction::Set(f) => {
+                    let k = kind_word(f.kind());
+                    if !set.contains(&k) {
+                        set.push(k);
+                    }
+                }
+                FailureAction::Clear(k) => set.retain(|x| *x != kind_word(k)),
+                FailureAction::ClearAll => set.clear(),
+            }
+        }
+        inc(&self.counters.failure_requests);
+        log::info!("ros2 port: failure request applied: {}", text.trim());
+    }
+
+    /// Drains the output ring, publishing every decimated tick.
+    fn drain(&mut self) {
+        while let Some(r) = self.outputs.pop() {
+            match r {
+                OutputRecord::Tick {
+                    tick,
+                    t_s,
+                    timing,
+                    n_channels,
+                } => self.pending_tick = Some((tick, t_s, timing, n_channels as usize)),
+                OutputRecord::Channel {
+                    tick,
+                    channel,
+                    input,
+                    status,
+                } => {
+                    let Some((t, t_s, timing, n)) = self.pending_tick else {
+                        continue;
+                    };
+                    if t != tick || channel as usize >= self.pending.len() {
+                        continue;
+                    }
+                    self.pending[channel as usize] = (input, status);
+                    if channel as usize + 1 == n {
+                        self.pending_tick = None;
+                        self.on_tick(tick, t_s, timing);
+                    }
+                }
+            }
+        }
+        self.counters
+            .ticks_dropped
+            .store(self.outputs.dropped_ticks(), Ordering::Relaxed);
+        if let (Some(clock), Some((_, t_s, _))) = (&self.pubs.clock, &self.last_tick) {
+            let msg = rosgraph_msgs::Clock {
+                clock: stamp(0, *t_s),
+            };
+            match clock.publish(msg) {
+                Ok(()) => inc(&self.counters.clocks),
+                Err(_) => inc(&self.counters.publish_errors),
+            }
+        }
+    }
+
+    fn on_tick(&mut self, tick: u64, t_s: f64, timing: TickTiming) {
+        inc(&self.counters.ticks);
+        let d = &mut self.diag;
+        d.ticks += 1;
+        d.tet_sum_ns += timing.tet_ns as u128;
+        d.tet_max_ns = d.tet_max_ns.max(timing.tet_ns);
+        d.wake_sum_ns += timing.wake_latency_ns as i128;
+        d.wake_max_ns = d.wake_max_ns.max(timing.wake_latency_ns);
+        d.overruns = timing.overruns;
+        d.overruns_at_start.get_or_insert(timing.overruns);
+        match &mut self.last_tick {
+            Some((k, t, s)) => {
+                *k = tick;
+                *t = t_s;
+                for (dst, (_, src)) in s.iter_mut().zip(&self.pending) {
+                    *dst = *src;
+                }
+            }
+            None => self.last_tick = Some((tick, t_s, self.pending.iter().map(|p| p.1).collect())),
+        }
+        if !tick.is_multiple_of(self.decimation) {
+            return;
+        }
+        let header = std_msgs::Header {
+            stamp: stamp(self.epoch_ns, t_s),
+            frame_id: String::new(),
+        };
+        let js = sensor_msgs::JointState {
+            header: header.clone(),
+            name: self.names.clone(),
+            position: self.pending.iter().map(|p| p.1.delta).collect(),
+            velocity: self.pending.iter().map(|p| p.1.delta_dot).collect(),
+            effort: self.pending.iter().map(|p| p.1.load_torque).collect(),
+        };
+        let djs = control_msgs::DynamicJointState {
+            header,
+            joint_names: self.names.clone(),
+            interface_values: self
+                .pending
+                .iter()
+                .map(|(_, s)| control_msgs::InterfaceValue {
+                    interface_names: self.interface_names.clone(),
+                    values: vec![
+                        s.delta,
+                        s.delta_dot,
+                        s.delta_ddot,
+                        s.cmd_applied,
+                        s.load_torque,
+                        s.flags.0 as f64,
+                        s.last_seq as f64,
+                    ],
+                })
+                .collect(),
+        };
+        let a = self.pubs.joint_states.publish(js);
+        let b = self.pubs.dynamic.publish(djs);
+        if a.is_ok() && b.is_ok() {
+            inc(&self.counters.states_published);
+        } else {
+            inc(&self.counters.publish_errors);
+        }
+    }
+
+    fn publish_diagnostics(&mut self) {
+        use diagnostic_msgs::{DiagnosticStatus as S, KeyValue};
+        let kv = |k: &str, v: String| KeyValue {
+            key: k.into(),
+            value: v,
+        };
+        let d = std::mem::take(&mut self.diag);
+        let dropped = self.outputs.dropped_ticks();
+        let dropped_now = dropped.saturating_sub(d.dropped_at_start);
+        self.diag.dropped_at_start = dropped;
+        self.diag.overruns_at_start = Some(d.overruns);
+        let new_overruns = d
+            .overruns
+            .saturating_sub(d.overruns_at_start.unwrap_or(d.overruns));
+        let stats = self.counters.snapshot();
+        let (level, message) = if self.outputs.is_abandoned() {
+            (S::STALE, "run ended".to_string())
+        } else if d.ticks == 0 {
+            (S::STALE, "no ticks received".to_string())
+        } else if new_overruns > 0 || dropped_now > 0 {
+            (
+                S::WARN,
+                format!("{new_overruns} overruns, {dropped_now} ticks dropped this period"),
+            )
+        } else {
+            (S::OK, "running".to_string())
+        };
+        let mean = |sum: f64| {
+            if d.ticks > 0 {
+                sum / d.ticks as f64
+            } else {
+                0.0
+            }
+        };
+        let mut status = vec![S {
+            level,
+            name: "actemu: timing".into(),
+            message,
+            hardware_id: String::new(),
+            values: vec![
+                kv("ticks_in_period", d.ticks.to_string()),
+                kv("rate_hz", format!("{:.1}", 1.0 / self.dt_s)),
+                kv(
+                    "tet_mean_us",
+                    format!("{:.2}", mean(d.tet_sum_ns as f64) / 1e3),
+                ),
+                kv("tet_max_us", format!("{:.2}", d.tet_max_ns as f64 / 1e3)),
+                kv(
+                    "wake_latency_mean_us",
+                    format!("{:.2}", mean(d.wake_sum_ns as f64) / 1e3),
+                ),
+                kv(
+                    "wake_latency_max_us",
+                    format!("{:.2}", d.wake_max_ns as f64 / 1e3),
+                ),
+                kv("overruns_total", d.overruns.to_string()),
+                kv("overruns_in_period", new_overruns.to_string()),
+                kv("ticks_dropped_total", dropped.to_string()),
+            ],
+        }];
+        status.push(S {
+            level: if stats.rejected_length + stats.rejected_name + stats.failure_rejected > 0 {
+                S::WARN
+            } else {
+                S::OK
+            },
+            name: "actemu: ros2 port".into(),
+            message: "inputs".into(),
+            hardware_id: String::new(),
+            values: vec![
+                kv("commands", stats.commands.to_string()),
+                kv("commands_named", stats.commands_named.to_string()),
+                kv("load_torques", stats.load_torques.to_string()),
+                kv("rejected_length", stats.rejected_length.to_string()),
+                kv("rejected_name", stats.rejected_name.to_string()),
+                kv("read_errors", stats.read_errors.to_string()),
+                kv("failure_requests", stats.failure_requests.to_string()),
+                kv("failure_rejected", stats.failure_rejected.to_string()),
+                kv("states_published", stats.states_published.to_string()),
+                kv("publish_errors", stats.publish_errors.to_string()),
+            ],
+        });
+        if let Some((tick, _, last)) = &self.last_tick {
+            for (i, s) in last.iter().enumerate() {
+                let stale = s.flags.contains(Flags::STALE);
+                let failed = s.flags.contains(Flags::FAILURE);
+                let (level, message) = if failed {
+                    (S::ERROR, "failure active")
+                } else if stale {
+                    (S::WARN, "command stale")
+                } else {
+                    (S::OK, "ok")
+                };
+                status.push(S {
+                    level,
+                    name: format!("actemu: {}", self.names[i]),
+                    message: message.into(),
+                    hardware_id: self.names[i].clone(),
+                    values: vec![
+                        kv("tick", tick.to_string()),
+                        kv("position_rad", format!("{:e}", s.delta)),
+                        kv("command_rad", format!("{:e}", s.cmd_applied)),
+                        kv("flags", format!("{:#x}", s.flags.0)),
+                        kv("stale", stale.to_string()),
+                        kv("failure", failed.to_string()),
+                        kv("failures_set_via_ros", self.failures_set[i].join(",")),
+                        kv("last_seq", s.last_seq.to_string()),
+                    ],
+                });
+            }
+        }
+        let t_s = self.last_tick.as_ref().map_or(0.0, |l| l.1);
+        let msg = diagnostic_msgs::DiagnosticArray {
+            header: std_msgs::Header {
+                stamp: stamp(self.epoch_ns, t_s),
+                frame_id: String::new(),
+            },
+            status,
+        };
+        match self.pubs.diagnostics.publish(msg) {
+            Ok(()) => inc(&self.counters.diagnostics),
+            Err(_) => inc(&self.counters.publish_errors),
+        }
+    }
+}
+
+fn kind_word(k: actemu_core::FailureKind) -> &'static str {
+    use actemu_core::FailureKind as K;
+    match k {
+        K::Stuck => "stuck",
+        K::Hardover => "hardover",
+        K::Float => "float",
+        K::Drift => "drift",
+        K::Oscillatory => "oscillatory",
+        K::Delayed => "delayed",
+        K::Intermittent => "intermittent",
+    }
+}

@@ -1,0 +1,552 @@
+//! The port against real DDS peers in other processes: the ros2-client test
+//! peer (`actemu-ros2-peer`) and a Python Eclipse Cyclone DDS client.
+//!
+//! Every test re-runs itself inside a private loopback-only network namespace
+//! (`actemu_ros2::netns::rerun_test_in_netns`); no DDS participant ever
+//! starts in the host namespace.
+
+// Channel-indexed loops read closer to the model than zipped iterators here.
+#![allow(clippy::needless_range_loop, clippy::type_complexity)]
+
+use actemu_core::testing::servo_with_float;
+use actemu_core::{
+    ChannelConfig, ChannelInput, ChannelStatus, Executive, Flags, InputBus, OutputRecord, Rig,
+    RigBuilder, RunReport, SchedConfig, failure_queue, output_ring,
+};
+use actemu_ros2::{PortHandle, Ros2Config, SpawnOptions, netns, spawn};
+use std::collections::HashMap;
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+
+const DT: f64 = 1e-3;
+const PEER: &str = env!("CARGO_BIN_EXE_actemu-ros2-peer");
+
+fn names() -> Vec<String> {
+    ["rudder", "elevon_l", "elevon_r"]
+        .map(String::from)
+        .to_vec()
+}
+
+fn rig() -> Rig {
+    let mut b = RigBuilder::new(DT);
+    for (i, _) in names().iter().enumerate() {
+        b = b.channel(
+            ChannelConfig::default(),
+            servo_with_float(DT, 40.0 + 10.0 * i as f64),
+        );
+    }
+    b.build().unwrap()
+}
+
+/// Every tick the rig ran: its sampled inputs and statuses.
+type Record = Vec<(u64, Vec<ChannelInput>, Vec<ChannelStatus>)>;
+
+struct Emulator {
+    rt: tokio::runtime::Runtime,
+    port: Option<PortHandle>,
+    stop: Arc<AtomicBool>,
+    exec: Option<JoinHandle<Result<RunReport, actemu_core::SchedError>>>,
+    recorder: Option<JoinHandle<Record>>,
+}
+
+impl Emulator {
+    /// A 3-actuator rig at 1 kHz in real time, with the ROS 2 port and a
+    /// second output ring recording every tick for the comparison.
+    fn start(cfg: &Ros2Config) -> Emulator {
+        let n = names().len();
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()
+            .unwrap();
+        let mut bus = InputBus::new(n);
+        let w = bus.writer();
+        let (ftx, frx) = failure_queue(16);
+        let (port_sink, port_rx) = output_ring(256, n, 1);
+        let (rec_sink, mut rec_rx) = output_ring(1 << 15, n, 1);
+        let port = spawn(
+            rt.handle(),
+            cfg,
+            &names(),
+            DT,
+            w,
+            port_rx,
+            SpawnOptions {
+                failures: Some(ftx),
+                publish_clock: false,
+            },
+        )
+        .unwrap();
+        let stop = Arc::new(AtomicBool::new(false));
+        let exec = Executive::new(rig(), SchedConfig::new(1_000_000))
+            .inputs(bus.into_sampler())
+            .failures(frx)
+            .output(port_sink)
+            .output(rec_sink)
+            .spawn(stop.clone())
+            .unwrap();
+        let recorder = std::thread::spawn(move || {
+            let mut rec: Record = Vec::new();
+            let mut cur: Option<(u64, Vec<ChannelInput>, Vec<ChannelStatus>)> = None;
+            loop {
+                match rec_rx.pop() {
+                    Some(OutputRecord::Tick { tick, .. }) => {
+                        if let Some(c) = cur.take() {
+                            rec.push(c);
+                        }
+                        cur = Some((tick, Vec::new(), Vec::new()));
+                    }
+                    Some(OutputRecord::Channel { input, status, .. }) => {
+                        let c = cur.as_mut().unwrap();
+                        c.1.push(input);
+                        c.2.push(status);
+                    }
+                    None if rec_rx.is_abandoned() => break,
+                    None => std::thread::sleep(std::time::Duration::from_micros(200)),
+                }
+            }
+            rec.extend(cur);
+            assert_eq!(rec_rx.dropped_ticks(), 0, "the test's recorder fell behind");
+            rec
+        });
+        Emulator {
+            rt,
+            port: Some(port),
+            stop,
+            exec: Some(exec),
+            recorder: Some(recorder),
+        }
+    }
+
+    fn port(&self) -> &PortHandle {
+        self.port.as_ref().unwrap()
+    }
+
+    fn stop(mut self) -> (actemu_ros2::PortStats, RunReport, Record) {
+        self.stop.store(true, Ordering::Relaxed);
+        let report = self.exec.take().unwrap().join().unwrap().unwrap();
+        let rec = self.recorder.take().unwrap().join().unwrap();
+        let stats = self.port.take().unwrap().shutdown();
+        self.rt.shutdown_timeout(std::time::Duration::from_secs(1));
+        (stats, report, rec)
+    }
+}
+
+/// Replays the recorded sampled inputs through a `LockstepRunner` on the same
+/// rig, with the ROS 2 failure requests re-applied at the ticks they acted
+/// (the FAILURE flag of channel 0 rises and falls there), and returns the
+/// statuses by record index.
+fn lockstep_statuses(rec: &Record) -> Vec<Vec<ChannelStatus>> {
+    use actemu_core::{Failure, FailureAction, FailureCommand};
+    let mut ls = Executive::new(rig(), SchedConfig::new(1_000_000)).into_lockstep();
+    let mut failed = false;
+    rec.iter()
+        .map(|(_, inputs, status)| {
+            let now = status[0].flags.contains(Flags::FAILURE);
+            if now != failed {
+                let action = if now {
+                    FailureAction::Set(Failure::Stuck)
+                } else {
+                    FailureAction::ClearAll
+                };
+                ls.rig_mut()
+                    .apply(FailureCommand { channel: 0, action })
+                    .unwrap();
+                failed = now;
+            }
+            ls.step_with(inputs).to_vec()
+        })
+        .collect()
+}
+
+fn bits(s: &str) -> f64 {
+    f64::from_bits(u64::from_str_radix(s, 16).unwrap())
+}
+
+struct PeerOutput {
+    /// stamp → (position, velocity, effort)
+    js: Vec<(i64, Vec<f64>, Vec<f64>, Vec<f64>)>,
+    /// stamp → 7 values per joint
+    djs: Vec<(i64, bool, Vec<f64>)>,
+    diag: Vec<String>,
+    sent_cmd: Vec<Vec<f64>>,
+    sent_named: Vec<Vec<f64>>,
+    sent_load: Vec<Vec<f64>>,
+}
+
+fn parse_peer(stdout: &str, n: usize) -> PeerOutput {
+    let mut p = PeerOutput {
+        js: vec![],
+        djs: vec![],
+        diag: vec![],
+        sent_cmd: vec![],
+        sent_named: vec![],
+        sent_load: vec![],
+    };
+    for l in stdout.lines() {
+        let w: Vec<&str> = l.split_whitespace().collect();
+        match w.first() {
+            Some(&"JS") => {
+                let v: Vec<f64> = w[2..].iter().map(|s| bits(s)).collect();
+                assert_eq!(v.len(), 3 * n, "{l}");
+                p.js.push((
+                    w[1].parse().unwrap(),
+                    v[..n].to_vec(),
+                    v[n..2 * n].to_vec(),
+                    v[2 * n..].to_vec(),
+                ));
+            }
+            Some(&"DJS") => {
+                let v: Vec<f64> = w[4..].iter().map(|s| bits(s)).collect();
+                assert_eq!(v.len(), 7 * n, "{l}");
+                p.djs.push((w[1].parse().unwrap(), w[2] == "names_ok", v));
+            }
+            Some(&"DIAG") => p.diag.push(w[2].to_string()),
+            Some(&"SENT") => {
+                let v: Vec<f64> = w[3..].iter().map(|s| bits(s)).collect();
+                match w[1] {
+                    "cmd" => p.sent_cmd.push(v),
+                    "named" => p.sent_named.push(v),
+                    "load" => p.sent_load.push(v),
+                    _ => {}
+                }
+            }
+            _ => {}
+        }
+    }
+    p
+}
+
+fn test_cfg() -> Ros2Config {
+    Ros2Config {
+        namespace: "/hil".into(),
+        node_name: "emu".into(),
+        diagnostics_period_s: 0.25,
+        ..Ros2Config::default()
+    }
+}
+
+fn tick_of(stamp: i64, epoch: i64) -> u64 {
+    ((stamp - epoch) as f64 / (DT * 1e9)).round() as u64
+}
+
+#[test]
+fn ros2_client_peer_commands_in_states_out_equal_lockstep() {
+    if !netns::rerun_test_in_netns("ros2_client_peer_commands_in_states_out_equal_lockstep") {
+        return;
+    }
+    let n = names().len();
+    let emu = Emulator::start(&test_cfg());
+    let epoch = emu.port().stamp_epoch_ns();
+    assert_eq!(emu.port().topic_prefix(), "/hil/emu");
+    let out = Command::new(PEER)
+        .args(["scenario", "/hil/emu", &names().join(","), "40", "200"])
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "peer failed: {out:?}");
+    let (stats, report, rec) = emu.stop();
+    let peer = parse_peer(&String::from_utf8(out.stdout).unwrap(), n);
+    eprintln!("port stats: {stats:?}");
+    eprintln!("run: {} ticks, {} overruns", report.ticks, report.overruns);
+
+    // Counters: 40 commands, 3 named, 1 load torque; 3 wrong lengths (cmd
+    // n+1, load n−1, named values/names mismatch), 1 unknown name; 2 failure
+    // requests applied, 1 refused.
+    assert_eq!(stats.commands, 40);
+    assert_eq!(stats.commands_named, 3);
+    assert_eq!(stats.load_torques, 1);
+    assert_eq!(stats.rejected_length, 3);
+    assert_eq!(stats.rejected_name, 1);
+    assert_eq!(stats.failure_requests, 2);
+    assert_eq!(stats.failure_rejected, 1);
+    assert_eq!(stats.read_errors, 0);
+    assert_eq!(stats.ticks_dropped, 0);
+    assert!(stats.diagnostics >= 2, "{stats:?}");
+    assert!(
+        peer.diag.iter().any(|d| d == "actemu:_timing"),
+        "{:?}",
+        peer.diag
+    );
+    assert!(peer.diag.iter().any(|d| d == "actemu:_rudder"));
+
+    // Every command that was sampled was applied (cmd_applied, no limits
+    // configured) with the value sent under its port sequence number. Sample
+    // & hold: a message superseded before the next tick's sample is never
+    // seen (a scheduling hiccup can deliver two at once), but the last of
+    // each phase is held for 100 ms and must be.
+    let applied = |seq: u64, ch: usize| {
+        rec.iter()
+            .find(|(_, i, _)| i[ch].cmd.seq == seq)
+            .map(|(_, i, s)| (i[ch].cmd.value, s[ch].cmd_applied))
+    };
+    let mut sampled = 0;
+    for (i, v) in peer.sent_cmd.iter().enumerate() {
+        for ch in 0..n {
+            match applied(i as u64 + 1, ch) {
+                Some(got) => {
+                    assert_eq!(got, (v[ch], v[ch]), "cmd {i} ch {ch}");
+                    sampled += 1;
+                }
+                None => assert!(i + 1 < peer.sent_cmd.len(), "last command never sampled"),
+            }
+        }
+    }
+    assert!(sampled > n * peer.sent_cmd.len() / 2, "{sampled} samples");
+    assert_eq!(peer.sent_named.len(), 3);
+    let sel: Vec<usize> = (1..n).rev().collect();
+    for (j, v) in peer.sent_named.iter().enumerate() {
+        for (k, &ch) in sel.iter().enumerate() {
+            match applied(41 + j as u64, ch) {
+                Some(got) => assert_eq!(got, (v[k], v[k]), "named {j}"),
+                None => assert!(j < 2, "last named command never sampled"),
+            }
+        }
+        // The actuator left out keeps its last plain command.
+        assert!(applied(41 + j as u64, 0).is_none());
+    }
+    let last = &rec.last().unwrap().2;
+    assert_eq!(last[0].last_seq, 40);
+    assert_eq!(last[1].last_seq, 43);
+    // The bad messages never reached the tick: 0.3 was never commanded.
+    assert!(
+        rec.iter()
+            .all(|(_, i, _)| i.iter().all(|c| c.cmd.value != 0.3))
+    );
+    // Load torque staged.
+    let tl = &peer.sent_load[0];
+    assert!((0..n).all(|ch| last[ch].load_torque == tl[ch]));
+    // The failure was set and cleared from ROS 2.
+    let first_fail = rec
+        .iter()
+        .position(|(_, _, s)| s[0].flags.contains(Flags::FAILURE))
+        .expect("rudder stuck never became active");
+    assert!(
+        !last[0].flags.contains(Flags::FAILURE),
+        "rudder clear did not clear"
+    );
+    assert!(
+        rec[first_fail..]
+            .iter()
+            .any(|(_, _, s)| !s[0].flags.contains(Flags::FAILURE))
+    );
+
+    // Published states equal a LockstepRunner fed the same sampled inputs
+    // (and the same failure requests at the same ticks), bit for bit.
+    let ls = lockstep_statuses(&rec);
+    for (i, r) in rec.iter().enumerate() {
+        assert_eq!(ls[i], r.2, "real time and lockstep differ at record {i}");
+    }
+    let by_tick: HashMap<u64, usize> = rec.iter().enumerate().map(|(i, r)| (r.0, i)).collect();
+    let mut compared = 0;
+    for (stamp, pos, vel, eff) in &peer.js {
+        let idx = by_tick[&tick_of(*stamp, epoch)];
+        let s = &ls[idx];
+        for ch in 0..n {
+            assert_eq!(
+                pos[ch].to_bits(),
+                s[ch].delta.to_bits(),
+                "tick {idx} ch {ch}"
+            );
+            assert_eq!(vel[ch].to_bits(), s[ch].delta_dot.to_bits());
+            assert_eq!(eff[ch].to_bits(), s[ch].load_torque.to_bits());
+        }
+        compared += 1;
+    }
+    for (stamp, names_ok, v) in &peer.djs {
+        assert!(names_ok);
+        let idx = by_tick[&tick_of(*stamp, epoch)];
+        let s = &ls[idx];
+        for ch in 0..n {
+            let want = [
+                s[ch].delta,
+                s[ch].delta_dot,
+                s[ch].delta_ddot,
+                s[ch].cmd_applied,
+                s[ch].load_torque,
+                s[ch].flags.0 as f64,
+                s[ch].last_seq as f64,
+            ];
+            for (k, w) in want.iter().enumerate() {
+                assert_eq!(
+                    v[7 * ch + k].to_bits(),
+                    w.to_bits(),
+                    "djs tick {idx} ch {ch} if {k}"
+                );
+            }
+        }
+    }
+    // Best-effort: most, not necessarily all, states arrive.
+    assert!(compared > 200, "only {compared} joint states compared");
+    assert!(peer.djs.len() > 200);
+    // The actuators moved.
+    assert!(peer.js.iter().any(|(_, p, _, _)| p[0] > 0.01));
+}
+
+#[test]
+fn peer_restart_is_served_while_the_rate_holds() {
+    if !netns::rerun_test_in_netns("peer_restart_is_served_while_the_rate_holds") {
+        return;
+    }
+    let emu = Emulator::start(&test_cfg());
+    let epoch = emu.port().stamp_epoch_ns();
+    let args = ["listen", "/hil/emu", &names().join(","), "100000"];
+    let mut first = Command::new(PEER)
+        .args(args)
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    let before = emu.port().stats();
+    // SIGKILL: the peer vanishes without saying goodbye (its DDS lease expires).
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let t_kill = tick_of(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as i64,
+        epoch,
+    );
+    let out = Command::new(PEER)
+        .args(["listen", "/hil/emu", &names().join(","), "700"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let (stats, report, _rec) = emu.stop();
+    let peer = parse_peer(&String::from_utf8(out.stdout).unwrap(), names().len());
+    // The port kept draining every tick (nothing dropped), kept publishing,
+    // and the new peer got states from after the kill.
+    assert_eq!(stats.ticks_dropped, 0);
+    assert_eq!(report.dropped_ticks, [0, 0]);
+    assert!(stats.states_published > before.states_published);
+    let after: Vec<u64> = peer
+        .js
+        .iter()
+        .map(|j| tick_of(j.0, epoch))
+        .filter(|&k| k > t_kill)
+        .collect();
+    assert!(
+        after.len() > 100,
+        "the restarted peer got {} states",
+        after.len()
+    );
+    eprintln!(
+        "restart: {} ticks, {} overruns, new peer got {} states",
+        report.ticks,
+        report.overruns,
+        after.len()
+    );
+}
+
+fn python() -> Option<std::path::PathBuf> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let py = root.join(".venv/bin/python");
+    let ok = py.exists()
+        && Command::new(&py)
+            .args(["-c", "import cyclonedds"])
+            .status()
+            .is_ok_and(|s| s.success());
+    if ok {
+        return Some(py);
+    }
+    if std::env::var_os("ACTEMU_REQUIRE_PYTHON").is_some_and(|v| v == "1") {
+        panic!(
+            "ACTEMU_REQUIRE_PYTHON=1 but {} with cyclonedds is missing",
+            py.display()
+        );
+    }
+    eprintln!(
+        "SKIPPED: no {} with cyclonedds (python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-ros2/tests/requirements.txt)",
+        py.display()
+    );
+    None
+}
+
+#[test]
+fn cyclone_dds_python_peer_reads_states_and_moves_the_actuators() {
+    if !netns::rerun_test_in_netns("cyclone_dds_python_peer_reads_states_and_moves_the_actuators") {
+        return;
+    }
+    let Some(py) = python() else { return };
+    let n = names().len();
+    let emu = Emulator::start(&test_cfg());
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cyclone_peer.py");
+    let out = Command::new(py)
+        .arg(script)
+        .args(["hil/emu", &names().join(",")])
+        .env(
+            "CYCLONEDDS_URI",
+            "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/></Interfaces></General></Domain></CycloneDDS>",
+        )
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap();
+    let (stats, _report, rec) = emu.stop();
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    eprintln!("{stdout}\nport stats: {stats:?}");
+    assert!(out.status.success());
+    let kv: HashMap<&str, &str> = stdout.lines().filter_map(|l| l.split_once('=')).collect();
+    assert!(kv["joint_states"].parse::<u32>().unwrap() > 100);
+    assert!(kv["dynamic_joint_states"].parse::<u32>().unwrap() > 100);
+    assert_eq!(kv["names"], names().join(","));
+    assert_eq!(kv["interfaces"], actemu_ros2::DYNAMIC_INTERFACES.join(","));
+    // What Cyclone sent was applied, and Cyclone saw the actuators move to it.
+    let sent: Vec<f64> = kv["sent"].split(',').map(|s| s.parse().unwrap()).collect();
+    assert_eq!(sent.len(), n);
+    assert!(stats.commands >= 1);
+    let last = &rec.last().unwrap().2;
+    for ch in 0..n {
+        assert_eq!(last[ch].cmd_applied, sent[ch]);
+    }
+    let seen: Vec<f64> = kv["last_position"]
+        .split(',')
+        .map(|s| s.parse().unwrap())
+        .collect();
+    for ch in 0..n {
+        assert!(
+            (seen[ch] - sent[ch]).abs() < 0.05 * sent[ch].abs(),
+            "ch {ch}: Cyclone saw {} for command {}",
+            seen[ch],
+            sent[ch]
+        );
+    }
+    let seen_cmd: Vec<f64> = kv["last_command"]
+        .split(',')
+        .map(|s| s.parse().unwrap())
+        .collect();
+    assert_eq!(seen_cmd, sent);
+}
+
+#[test]
+fn spawn_refuses_the_host_network_namespace() {
+    // Runs in the host namespace on purpose, but only where the independent
+    // check agrees this is not a private namespace: spawn must refuse before
+    // any DDS entity exists.
+    if netns::check_private_netns().is_ok() {
+        return;
+    }
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .build()
+        .unwrap();
+    let mut bus = InputBus::new(3);
+    let (_sink, rx) = output_ring(4, 3, 1);
+    let r = spawn(
+        rt.handle(),
+        &Ros2Config::default(),
+        &names(),
+        DT,
+        bus.writer(),
+        rx,
+        SpawnOptions::default(),
+    );
+    let e = r.unwrap_err();
+    assert!(matches!(e, actemu_ros2::PortOpenError::Netns(_)), "{e}");
+    assert!(
+        e.to_string()
+            .contains("refusing to start a DDS participant"),
+        "{e}"
+    );
+}
