@@ -550,3 +550,79 @@ fn spawn_refuses_the_host_network_namespace() {
         "{e}"
     );
 }
+
+#[test]
+fn lockstep_publishes_clock_and_stamps_with_model_time() {
+    if !netns::rerun_test_in_netns("lockstep_publishes_clock_and_stamps_with_model_time") {
+        return;
+    }
+    let n = names().len();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let mut bus = InputBus::new(n);
+    let (sink, rx) = output_ring(256, n, 1);
+    let port = spawn(
+        rt.handle(),
+        &test_cfg(),
+        &names(),
+        DT,
+        bus.writer(),
+        rx,
+        SpawnOptions {
+            failures: None,
+            publish_clock: true,
+        },
+    )
+    .unwrap();
+    assert_eq!(port.stamp_epoch_ns(), 0);
+    let mut ls = Executive::new(rig(), SchedConfig::new(1_000_000))
+        .inputs(bus.into_sampler())
+        .output(sink)
+        .into_lockstep();
+    let mut peer = Command::new(PEER)
+        .args(["listen", "/hil/emu", &names().join(","), "800"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // An external clock stepping the lockstep rig: one tick per 2 ms of wall
+    // time, i.e. model time runs at half speed.
+    let mut ticks = 0u64;
+    while peer.try_wait().unwrap().is_none() && ticks < 5000 {
+        ls.step();
+        ticks += 1;
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let out = peer.wait_with_output().unwrap();
+    let stats = port.shutdown();
+    assert!(out.status.success());
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let clocks: Vec<i64> = stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("CLOCK ").map(|v| v.parse().unwrap()))
+        .collect();
+    assert!(
+        clocks.len() > 50,
+        "{} /clock messages, {stats:?}",
+        clocks.len()
+    );
+    assert!(
+        clocks.windows(2).all(|w| w[1] >= w[0]),
+        "/clock went backwards"
+    );
+    assert!(
+        clocks.iter().all(|c| c % 1_000_000 == 0),
+        "not a multiple of dt"
+    );
+    assert!(*clocks.last().unwrap() <= (ticks as i64) * 1_000_000);
+    // States are stamped with model time: the same tick base as /clock.
+    let peer = parse_peer(&stdout, n);
+    assert!(!peer.js.is_empty());
+    assert!(
+        peer.js
+            .iter()
+            .all(|j| j.0 % 1_000_000 == 0 && j.0 < ticks as i64 * 1_000_000)
+    );
+}

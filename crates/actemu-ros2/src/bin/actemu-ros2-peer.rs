@@ -12,11 +12,12 @@
 //!
 //! Output, one record per line (f64 as `to_bits` in hex so values compare
 //! bit for bit): `JS <stamp_ns> <pos…> <vel…> <eff…>`, `DJS <stamp_ns>
-//! <names_ok|names_bad> <recv_ns since start> <7 values per joint…>`, `DIAG <level> <name>`, `SENT …`, `LAT <ns>`,
+//! <names_ok|names_bad> <recv_ns since start> <7 values per joint…>`, `DIAG <level> <name>`, `CLOCK <ns>`, `SENT …`, `LAT <ns>`,
 //! `DONE`.
 
 use actemu_msgs::{
-    RosMessage, control_msgs, diagnostic_msgs, message_type_name, sensor_msgs, std_msgs,
+    RosMessage, control_msgs, diagnostic_msgs, message_type_name, rosgraph_msgs, sensor_msgs,
+    std_msgs,
 };
 use futures::StreamExt;
 use ros2_client::qos::{Durability, History, WhenFull};
@@ -151,6 +152,7 @@ async fn client(
     let djs =
         sub_::<control_msgs::DynamicJointState>(node, prefix, "dynamic_joint_states", qos_be(64));
     let diag = sub_::<diagnostic_msgs::DiagnosticArray>(node, "/", "diagnostics", qos_rel(10));
+    let clock = sub_::<rosgraph_msgs::Clock>(node, "/", "clock", qos_be(10));
     // Matching first, so nothing sent is lost to discovery.
     cmd.wait_for_subscription(node).await;
     named.wait_for_subscription(node).await;
@@ -166,7 +168,8 @@ async fn client(
         let s1 = js.async_stream();
         let s2 = djs.async_stream();
         let s3 = diag.async_stream();
-        futures::pin_mut!(s1, s2, s3);
+        let s4 = clock.async_stream();
+        futures::pin_mut!(s1, s2, s3, s4);
         loop {
             tokio::select! {
                 Some(Ok((m, _))) = s1.next() => {
@@ -182,6 +185,9 @@ async fn client(
                 }
                 Some(Ok((m, _))) = s3.next() => {
                     for s in m.status { let _ = tx.send(format!("DIAG {} {}", s.level, s.name.replace(' ', "_"))); }
+                }
+                Some(Ok((m, _))) = s4.next() => {
+                    let _ = tx.send(format!("CLOCK {}", m.clock.to_nanos()));
                 }
                 else => break,
             }
