@@ -1,21 +1,5 @@
-//! The `~/set_failure` request syntax (std_msgs/String).
-//!
-//! One request per message, words separated by white space:
-//!
-//! ```text
-//! <actuator|*> stuck
-//! <actuator|*> hardover max|min
-//! <actuator|*> float
-//! <actuator|*> drift <rate_rad_s>
-//! <actuator|*> oscillatory <amplitude_rad> <frequency_hz>
-//! <actuator|*> delayed <extra_ticks>
-//! <actuator|*> intermittent <start_probability> <min_ticks> <max_ticks>
-//! <actuator|*> clear [stuck|hardover|float|drift|oscillatory|delayed|intermittent]
-//! ```
-//!
-//! `*` applies the request to every actuator; `clear` without a kind clears
-//! every failure of the actuator. Examples: `rudder stuck`, `rudder clear`,
-//! `elevon_l drift 0.01`, `* clear`.
+//! The `~/set_failure` request syntax (std_msgs/String); see
+//! [`parse_failure_request`].
 
 use actemu_core::{Failure, FailureAction, FailureKind, HardoverDir};
 
@@ -65,7 +49,29 @@ fn kind_of(word: &str) -> Option<FailureKind> {
     })
 }
 
-/// Parses one request against the rig's actuator `names`.
+/// Parses one `~/set_failure` request against the rig's actuator `names`.
+///
+/// One request per message, words separated by white space:
+///
+/// ```text
+/// <actuator|*> stuck
+/// <actuator|*> hardover max|min
+/// <actuator|*> float
+/// <actuator|*> drift <rate_rad_s>
+/// <actuator|*> oscillatory <amplitude_rad> <frequency_hz>
+/// <actuator|*> delayed <extra_ticks>
+/// <actuator|*> intermittent <start_probability> <min_ticks> <max_ticks>
+/// <actuator|*> clear [stuck|hardover|float|drift|oscillatory|delayed|intermittent]
+/// ```
+///
+/// `*` applies the request to every actuator; `clear` without a kind clears
+/// every failure of the actuator. Examples: `rudder stuck`, `rudder clear`,
+/// `elevon_l drift 0.01`, `* clear`.
+///
+/// A refused request is logged and counted by the port
+/// ([`PortStats::failure_rejected`](crate::PortStats::failure_rejected));
+/// an applied one is logged and goes to the tick through core's
+/// `FailureSender` (it acts at the next tick).
 pub fn parse_failure_request(
     text: &str,
     names: &[String],

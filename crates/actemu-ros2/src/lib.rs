@@ -33,6 +33,24 @@
 //! staged. Every accepted input message gets the next port sequence number
 //! (1, 2, …), which the state echoes as `last_seq`.
 //!
+//! # Runtime
+//! [`spawn`] creates the DDS participant, the node and every endpoint
+//! synchronously (so errors come back at start-up), then spawns two tasks on
+//! the runner's tokio runtime: ros2-client's spinner, and the port task that
+//! `select!`s over the four input streams, a poll interval that drains the
+//! output ring (every `max(dt · state_decimation, 1 ms)`) and the diagnostics
+//! interval. RustDDS adds its own two threads per participant (event loop,
+//! discovery). Upstream Atostek/ros2-client#58 reports tokio-spawned
+//! endpoints that never match; with this layout (entities created outside
+//! the runtime, streams polled by one task, a multi-thread runtime with one
+//! worker, as the runner uses) matching works in both directions against
+//! ros2-client and Cyclone DDS peers (tests/dds.rs), so no separate executor
+//! thread is needed.
+//!
+//! Publishing never blocks: states are best-effort by default and every
+//! reliable writer uses `WhenFull::Fail` (a full window is counted in
+//! [`PortStats::publish_errors`]).
+//!
 //! # Example
 //! ```
 //! use actemu_ros2::{Ros2Config, netns};

@@ -634,6 +634,7 @@ impl PortState {
 
     /// Drains the output ring, publishing every decimated tick.
     fn drain(&mut self) {
+        let ticks_before = self.counters.ticks.load(Ordering::Relaxed);
         while let Some(r) = self.outputs.pop() {
             match r {
                 OutputRecord::Tick {
@@ -665,7 +666,11 @@ impl PortState {
         self.counters
             .ticks_dropped
             .store(self.outputs.dropped_ticks(), Ordering::Relaxed);
-        if let (Some(clock), Some((_, t_s, _))) = (&self.pubs.clock, &self.last_tick) {
+        let new_ticks = self.counters.ticks.load(Ordering::Relaxed) > ticks_before;
+        // /clock: the newest tick's model time, once per drain that saw one.
+        if let (true, Some(clock), Some((_, t_s, _))) =
+            (new_ticks, &self.pubs.clock, &self.last_tick)
+        {
             let msg = rosgraph_msgs::Clock {
                 clock: stamp(0, *t_s),
             };
