@@ -99,10 +99,14 @@ pub const LO_SETUP: &str =
 /// `program args…` wrapped to run in a fresh private network namespace with
 /// only `lo` (up, multicast, 224.0.0.0/4 routed to it) and
 /// [`NETNS_ENV`]`=1`: `unshare -n -- sh -c '<LO_SETUP> && exec "$0" "$@"'`.
-/// Needs CAP_SYS_ADMIN (root) and iproute2.
+/// As root it uses `unshare -n`; otherwise `unshare -rn` (a user namespace
+/// mapping the caller to root, where unprivileged user namespaces are
+/// allowed). Needs util-linux `unshare` and iproute2 `ip`.
 pub fn netns_command(program: impl AsRef<std::ffi::OsStr>) -> Command {
     let mut c = Command::new("unshare");
-    c.arg("-n")
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let root = unsafe { libc::geteuid() } == 0;
+    c.arg(if root { "-n" } else { "-rn" })
         .arg("--")
         .arg("sh")
         .arg("-c")
