@@ -20,6 +20,56 @@ pub enum Command {
     /// Inspect Flixan actuator data sets (.Inp) and write their systems.
     #[command(subcommand)]
     Model(ModelCommand),
+    /// Validate a rig file and its models without running it; exit 0 if it
+    /// can run, non-zero listing every error (file:line:col: key: message).
+    Check(CheckArgs),
+    /// Run a rig in real time until Ctrl-C/SIGTERM or --duration, with a
+    /// status line each second and a summary at the end.
+    Run(RunArgs),
+    /// Run a rig offline, in lockstep, as fast as possible, driven by an
+    /// input profile (CSV); writes every tick as CSV.
+    Sim(SimArgs),
+}
+
+/// `actemu check`
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// The rig file (TOML).
+    pub rig: PathBuf,
+}
+
+/// `actemu run`
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The rig file (TOML).
+    pub rig: PathBuf,
+    /// Stop after this many seconds of model time (ticks with k·dt < S).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Run without a wall clock, as fast as possible (transports still
+    /// feed inputs; nothing sleeps).
+    #[arg(long)]
+    pub lockstep: bool,
+    /// No status line each second (the summary is still printed).
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `actemu sim`
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// The rig file (TOML).
+    pub rig: PathBuf,
+    /// The input profile: CSV with header `t, <actuator>.cmd, <actuator>.tl, …`.
+    #[arg(long, value_name = "PROFILE.csv")]
+    pub profile: PathBuf,
+    /// Model time to simulate, s (ticks with k·dt < S); default: through
+    /// the tick of the profile's last row.
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Write the per-tick CSV here instead of stdout.
+    #[arg(long, value_name = "OUT.csv")]
+    pub out: Option<PathBuf>,
 }
 
 /// `actemu model …`

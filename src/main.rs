@@ -3,6 +3,10 @@
 
 mod cli;
 mod cmd;
+mod csvout;
+mod profile;
+mod rig;
+mod run;
 
 use std::process::ExitCode;
 

@@ -1,14 +1,49 @@
 //! One module per command.
 
+use std::path::Path;
 use std::process::ExitCode;
 
 use crate::cli::{Cli, Command};
+use crate::rig::{self, LoadedRig};
 
+mod check;
 mod model;
+mod run;
+mod sim;
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Model(m) => model::run(m),
+        Command::Check(a) => check::run(&a),
+        Command::Run(a) => run::run(&a),
+        Command::Sim(a) => sim::run(&a),
     }
+}
+
+/// Exit code of a rig file that does not load.
+pub const EXIT_BAD_RIG: u8 = 2;
+
+/// Loads a rig file, or prints every error on stderr and gives the exit code.
+pub fn load_rig(path: &Path) -> Result<LoadedRig, ExitCode> {
+    rig::load(path).map_err(|errors| {
+        for e in &errors.0 {
+            eprintln!("error: {e}");
+        }
+        let n = errors.0.len();
+        eprintln!(
+            "error: {} has {n} error{}",
+            path.display(),
+            if n == 1 { "" } else { "s" }
+        );
+        ExitCode::from(EXIT_BAD_RIG)
+    })
+}
+
+/// The number of ticks k with k·dt < `duration_s` (at least 1), or a message.
+pub fn ticks_for(duration_s: f64, dt_s: f64) -> anyhow::Result<u64> {
+    if !(duration_s.is_finite() && duration_s > 0.0) {
+        anyhow::bail!("--duration must be a finite number of seconds > 0 (got {duration_s})");
+    }
+    Ok(actemu_core::Trigger::TimeS(duration_s).tick(dt_s).max(1))
 }

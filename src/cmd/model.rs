@@ -6,7 +6,9 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 
 use actemu_lti::{Mode, StepOptions};
-use actemu_models::{ActuatorData, ActuatorModel, InpFile, QdrSystem, function_name, read_inp, to_matlab};
+use actemu_models::{
+    ActuatorData, ActuatorModel, InpFile, QdrSystem, function_name, read_inp, to_matlab,
+};
 
 use crate::cli::{ModelCommand, QdrArgs, Select};
 
@@ -28,7 +30,11 @@ pub fn run(cmd: ModelCommand) -> anyhow::Result<ExitCode> {
             let m = d.build()?;
             let sys = system(&m, a.dt)?;
             let name = a.name.unwrap_or_else(|| {
-                let from_file = f.matlab.iter().find(|c| c.title == d.title).map(|c| c.m_file.as_str());
+                let from_file = f
+                    .matlab
+                    .iter()
+                    .find(|c| c.title == d.title)
+                    .map(|c| c.m_file.as_str());
                 function_name(from_file.unwrap_or(&d.title))
             });
             print!("{}", to_matlab(&sys, &name));
@@ -56,7 +62,9 @@ fn system(m: &ActuatorModel, dt: Option<f64>) -> anyhow::Result<QdrSystem> {
     Ok(match dt {
         None => QdrSystem::continuous(m.title(), &m.data.comments, &m.ss),
         Some(dt) => {
-            let disc = m.ss.discretize(dt).with_context(|| format!("discretizing \"{}\" at dt = {dt} s", m.title()))?;
+            let disc =
+                m.ss.discretize(dt)
+                    .with_context(|| format!("discretizing \"{}\" at dt = {dt} s", m.title()))?;
             QdrSystem::discrete(m.title(), &m.data.comments, &disc)
         }
     })
@@ -66,7 +74,11 @@ fn qdr(a: &QdrArgs) -> anyhow::Result<String> {
     let f = read_inp(&a.file)?;
     let sets: Vec<&ActuatorData> = match &a.title {
         Some(t) => vec![f.get(t).with_context(|| {
-            format!("{}: no data set titled \"{t}\"; the file has:\n  {}", a.file.display(), f.titles().join("\n  "))
+            format!(
+                "{}: no data set titled \"{t}\"; the file has:\n  {}",
+                a.file.display(),
+                f.titles().join("\n  ")
+            )
         })?],
         None => f.data_sets.iter().collect(),
     };
@@ -84,18 +96,34 @@ fn qdr(a: &QdrArgs) -> anyhow::Result<String> {
 
 fn list(f: &InpFile) -> anyhow::Result<String> {
     let mut s = String::new();
-    let w = f.data_sets.iter().map(|d| d.title.len()).max().unwrap_or(5).max(5);
+    let w = f
+        .data_sets
+        .iter()
+        .map(|d| d.title.len())
+        .max()
+        .unwrap_or(5)
+        .max(5);
     let _ = writeln!(s, "{:w$}  {:24}  {:>6}  STABLE", "TITLE", "TYPE", "STATES");
     for d in &f.data_sets {
         let m = d.build()?;
         let stable = match m.require_stable() {
             Ok(()) => "yes".to_string(),
             Err(e) => {
-                let ev: Vec<String> = e.eigenvalues.iter().map(|e| format!("{:.2}{:+.2}j", e.re, e.im)).collect();
+                let ev: Vec<String> = e
+                    .eigenvalues
+                    .iter()
+                    .map(|e| format!("{:.2}{:+.2}j", e.re, e.im))
+                    .collect();
                 format!("NO ({})", ev.join(", "))
             }
         };
-        let _ = writeln!(s, "{:w$}  {:24}  {:>6}  {stable}", d.title, d.kind().inp_name(), m.ss.n_states());
+        let _ = writeln!(
+            s,
+            "{:w$}  {:24}  {:>6}  {stable}",
+            d.title,
+            d.kind().inp_name(),
+            m.ss.n_states()
+        );
     }
     Ok(s)
 }
@@ -104,21 +132,46 @@ fn show(f: &InpFile, d: &ActuatorData) -> anyhow::Result<String> {
     let m = d.build()?;
     let mut s = String::new();
     let _ = writeln!(s, "{}", d.title);
-    let place = d.source.as_ref().map(|src| format!(" ({}:{})", f.path.display(), src.line)).unwrap_or_default();
+    let place = d
+        .source
+        .as_ref()
+        .map(|src| format!(" ({}:{})", f.path.display(), src.line))
+        .unwrap_or_default();
     let _ = writeln!(s, "  type: {}{place}", d.kind().inp_name());
     for c in &d.comments {
         let _ = writeln!(s, "  ! {c}");
     }
     let _ = writeln!(s, "\nParameters");
-    let _ = writeln!(s, "  {:6} {:>14}  {:18} description", "symbol", "value", "units");
-    let _ = writeln!(s, "  {:6} {:>14}  {:18} compensator", "C(s)", d.compensator.inp_value(), "");
+    let _ = writeln!(
+        s,
+        "  {:6} {:>14}  {:18} description",
+        "symbol", "value", "units"
+    );
+    let _ = writeln!(
+        s,
+        "  {:6} {:>14}  {:18} compensator",
+        "C(s)",
+        d.compensator.inp_value(),
+        ""
+    );
     for (spec, v) in d.kind().specs().iter().zip(d.params.values()) {
-        let _ = writeln!(s, "  {:6} {:>14}  {:18} {}", spec.symbol, format!("{v}"), spec.units, spec.description);
+        let _ = writeln!(
+            s,
+            "  {:6} {:>14}  {:18} {}",
+            spec.symbol,
+            format!("{v}"),
+            spec.units,
+            spec.description
+        );
     }
     if let Some(k) = m.stiffness {
         let _ = writeln!(s, "\nDerived stiffnesses");
         let _ = writeln!(s, "  KT = {:.6e} lb/ft  (total, in series)", k.kt);
-        let _ = writeln!(s, "  KL = {:.6e} lb/ft  (load + backup: what the sensor cannot see)", k.kl);
+        let _ = writeln!(
+            s,
+            "  KL = {:.6e} lb/ft  (load + backup: what the sensor cannot see)",
+            k.kl
+        );
         let _ = writeln!(s, "  KT/KL = {:.6}", k.kt / k.kl);
     }
     let _ = writeln!(s, "\nStates ({})", m.ss.n_states());
@@ -129,7 +182,11 @@ fn show(f: &InpFile, d: &ActuatorData) -> anyhow::Result<String> {
     s.push_str(&QdrSystem::continuous(m.title(), &d.comments, &m.ss).to_qdr());
 
     let _ = writeln!(s, "\nEigenvalues");
-    let _ = writeln!(s, "  {:>28}  {:>12}  {:>9}  {:>10}", "lambda (rad/s)", "wn (rad/s)", "zeta", "f (Hz)");
+    let _ = writeln!(
+        s,
+        "  {:>28}  {:>12}  {:>9}  {:>10}",
+        "lambda (rad/s)", "wn (rad/s)", "zeta", "f (Hz)"
+    );
     for e in m.eigenvalues() {
         let mode = Mode::from_eigenvalue(e);
         let _ = writeln!(
@@ -142,7 +199,12 @@ fn show(f: &InpFile, d: &ActuatorData) -> anyhow::Result<String> {
         );
     }
     for j in m.decoupled_states() {
-        let _ = writeln!(s, "  (state {} \"{}\" feeds nothing: its eigenvalue at 0 is not an instability)", j + 1, m.ss.state_names()[j]);
+        let _ = writeln!(
+            s,
+            "  (state {} \"{}\" feeds nothing: its eigenvalue at 0 is not an instability)",
+            j + 1,
+            m.ss.state_names()[j]
+        );
     }
     match m.require_stable() {
         Ok(()) => {
@@ -167,7 +229,11 @@ fn show(f: &InpFile, d: &ActuatorData) -> anyhow::Result<String> {
     if m.is_stable() {
         match sys.bandwidth_rad_s(0, 0, 1e-2, 1e5) {
             Ok(Some(w)) => {
-                let _ = writeln!(s, "\nBandwidth (-3 dB of delta/delta_c): {w:.3} rad/s ({:.3} Hz)", w / std::f64::consts::TAU);
+                let _ = writeln!(
+                    s,
+                    "\nBandwidth (-3 dB of delta/delta_c): {w:.3} rad/s ({:.3} Hz)",
+                    w / std::f64::consts::TAU
+                );
             }
             Ok(None) => {
                 let _ = writeln!(s, "\nBandwidth (-3 dB of delta/delta_c): above 1e5 rad/s");

@@ -1,0 +1,121 @@
+//! Rig files (`launch-configs/*.toml`): the schema, its resolution into the
+//! core's types, and the errors, each naming file, line, column and key.
+//!
+//! A rig file has a `[rig]` table (name, `rate_hz`, overrun policy,
+//! `[rig.realtime]`), one `[[actuator]]` table per channel (model by `.Inp`
+//! file + title or inline Flixan parameters; limits, stops, rate limit,
+//! deadband, hysteresis, bias, delay, sensor, timeout, scheduled failures),
+//! and one section per transport and for the log (`[shm]`, `[can]`,
+//! `[ros2]`, `[log]`). Angles are radians (`*_rad`, `*_rad_s`) or, where
+//! engineers usually think in degrees, degrees (`*_deg`, `*_deg_s`: converted
+//! once with `f64::to_radians`); one or the other, never both.
+
+mod error;
+mod resolve;
+mod schema;
+
+use std::path::{Path, PathBuf};
+
+use actemu_core::{ChannelConfig, PlantSpec, Rig, RigBuilder, SchedConfig};
+use actemu_models::ActuatorModel;
+
+pub use error::{RigError, RigErrorKind, RigErrors};
+
+/// Most actuators one rig may have: the iceoryx2 payload capacity
+/// (actemu-shm `MAX_CHANNELS`).
+pub const MAX_ACTUATORS: usize = 64;
+
+/// A rig file read, checked and resolved: everything needed to build and
+/// run the rig.
+#[derive(Debug, Clone)]
+pub struct LoadedRig {
+    /// The rig file.
+    pub path: PathBuf,
+    /// `rig.name`.
+    pub name: String,
+    /// `rig.rate_hz`.
+    pub rate_hz: f64,
+    /// The tick period, s (a whole number of ns).
+    pub dt_s: f64,
+    /// `rig.seed`.
+    pub seed: u64,
+    /// Period, priority, CPU, mlockall, overrun policy.
+    pub sched: SchedConfig,
+    /// The channels, in file order.
+    pub actuators: Vec<LoadedActuator>,
+    /// `[log]`.
+    pub log: LogConfig,
+    /// `[shm]`.
+    pub shm: ShmConfig,
+}
+
+/// One channel of a [`LoadedRig`].
+#[derive(Debug, Clone)]
+pub struct LoadedActuator {
+    /// `actuator.name`.
+    pub name: String,
+    /// The continuous model.
+    pub model: ActuatorModel,
+    /// The model discretized at the rig's dt, with its float variant.
+    pub plant: PlantSpec,
+    /// The effects chain.
+    pub config: ChannelConfig,
+    /// False if the model is unstable (only with `allow_unstable = true`).
+    pub stable: bool,
+}
+
+/// The log's format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LogFormat {
+    /// The `sim` output CSV, one row per tick.
+    Csv,
+}
+
+/// `[log]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogConfig {
+    /// Record the run (false when there is no `[log]` section).
+    pub enabled: bool,
+    /// Where, relative to the working directory (default `<rig name>.csv`).
+    pub path: PathBuf,
+    /// The format.
+    pub format: LogFormat,
+}
+
+/// `[shm]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ShmConfig {
+    /// Open the iceoryx2 port (always false in a build without it).
+    pub enabled: bool,
+}
+
+/// Reads and resolves a rig file.
+pub fn load(path: &Path) -> Result<LoadedRig, RigErrors> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        RigErrors(vec![RigError {
+            path: path.to_path_buf(),
+            line: 0,
+            col: 0,
+            key: String::new(),
+            kind: RigErrorKind::Io,
+            message: format!("cannot read the rig file: {e}"),
+        }])
+    })?;
+    resolve::resolve(path, &text)
+}
+
+impl LoadedRig {
+    /// The actuator names, in channel order.
+    pub fn names(&self) -> Vec<String> {
+        self.actuators.iter().map(|a| a.name.clone()).collect()
+    }
+
+    /// Builds a fresh rig (tick 0).
+    pub fn build_rig(&self) -> Rig {
+        let mut b = RigBuilder::new(self.dt_s).seed(self.seed);
+        for a in &self.actuators {
+            b = b.channel(a.config.clone(), a.plant.clone());
+        }
+        b.build().expect("checked when the rig file was loaded")
+    }
+}

@@ -1,0 +1,1159 @@
+//! From the rig file as written ([`super::schema`]) to what the core runs:
+//! models found, built, checked for stability and discretized; effects,
+//! limits, failures and timeout mapped onto [`ChannelConfig`]; every
+//! mistake collected with the place of its key.
+
+use std::collections::HashMap;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use actemu_core::{
+    ChannelConfig, CommandTimeout, Deadband, Failure, HardoverDir, Hysteresis, OverrunPolicy,
+    PlantSpec, PositionLimits, RateLimit, RigBuilder, SchedConfig, ScheduledFailure, Sensor,
+    SensorStage, Stops, TimeoutAction, TransportDelay, Trigger,
+};
+use actemu_models::{
+    ActuatorData, ActuatorKind, ActuatorModel, ActuatorParams, Compensator, InpFile, read_inp,
+};
+use toml::Spanned;
+
+use super::error::{Locator, RigError, RigErrorKind, RigErrors};
+use super::schema::{
+    ActuatorSection, FailureKindName, FailureSection, HardoverName, ModelTable, ModelValue,
+    Overrun, RangeSection, RateSection, RigFile, SensorStageSection, TimeoutActionName,
+    WidthSection,
+};
+use super::{LoadedActuator, LoadedRig, LogConfig, LogFormat, MAX_ACTUATORS, ShmConfig};
+
+use RigErrorKind::{Model as EModel, NotAvailable, Value as EValue};
+
+struct Ctx<'a> {
+    loc: Locator<'a>,
+    dir: PathBuf,
+    errors: Vec<RigError>,
+    inp_cache: HashMap<PathBuf, Result<InpFile, String>>,
+}
+
+impl Ctx<'_> {
+    fn err(
+        &mut self,
+        span: Range<usize>,
+        key: impl Into<String>,
+        kind: RigErrorKind,
+        msg: impl Into<String>,
+    ) {
+        let e = self.loc.error(span, key, kind, msg);
+        self.errors.push(e);
+    }
+
+    /// A finite value, else an error.
+    fn finite(&mut self, key: &str, v: &Spanned<f64>) -> Option<f64> {
+        let x = *v.get_ref();
+        if x.is_finite() {
+            Some(x)
+        } else {
+            self.err(
+                v.span(),
+                key,
+                EValue,
+                format!("must be a finite number (got {x})"),
+            );
+            None
+        }
+    }
+
+    /// One quantity given either in radians (`<base>_rad…`) or degrees
+    /// (`<base>_deg…`), returned in radians with the span and key used.
+    fn angle(
+        &mut self,
+        prefix: &str,
+        (rad_key, rad): (&str, &Option<Spanned<f64>>),
+        (deg_key, deg): (&str, &Option<Spanned<f64>>),
+    ) -> Option<(f64, Range<usize>, String)> {
+        match (rad, deg) {
+            (Some(_), Some(d)) => {
+                self.err(
+                    d.span(),
+                    format!("{prefix}{deg_key}"),
+                    EValue,
+                    format!("give either {rad_key} or {deg_key}, not both"),
+                );
+                None
+            }
+            (Some(r), None) => {
+                let key = format!("{prefix}{rad_key}");
+                self.finite(&key, r).map(|v| (v, r.span(), key))
+            }
+            (None, Some(d)) => {
+                let key = format!("{prefix}{deg_key}");
+                self.finite(&key, d)
+                    .map(|v| (v.to_radians(), d.span(), key))
+            }
+            (None, None) => None,
+        }
+    }
+}
+
+/// Parses and resolves the rig file `path` (its text is `text`).
+pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
+    let loc = Locator { path, text };
+    let file: RigFile = match toml::from_str(text) {
+        Ok(f) => f,
+        Err(e) => return Err(RigErrors(vec![loc.toml_error(&e)])),
+    };
+    let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let mut cx = Ctx {
+        loc,
+        dir,
+        errors: Vec::new(),
+        inp_cache: HashMap::new(),
+    };
+    let rig = rig_section(&mut cx, &file);
+    for (key, section) in [("can", &file.can), ("ros2", &file.ros2)] {
+        if let Some(s) = section {
+            cx.err(
+                s.span(),
+                key,
+                NotAvailable,
+                format!("the [{key}] transport is not available in this build"),
+            );
+        }
+    }
+    let shm = match &file.shm {
+        Some(s) if s.get_ref().enabled => {
+            cx.err(
+                s.span(),
+                "shm",
+                NotAvailable,
+                "the [shm] iceoryx2 port is not available in this build (set enabled = false or remove the section)",
+            );
+            ShmConfig { enabled: false }
+        }
+        _ => ShmConfig { enabled: false },
+    };
+    let log = log_section(&mut cx, &file, rig.as_ref().map(|r| r.0.as_str()));
+
+    if file.actuators.is_empty() {
+        cx.err(
+            0..0,
+            "actuator",
+            RigErrorKind::Schema,
+            "a rig needs at least one [[actuator]]",
+        );
+    }
+    if file.actuators.len() > MAX_ACTUATORS {
+        cx.err(
+            file.actuators[MAX_ACTUATORS].span(),
+            format!("actuator[{MAX_ACTUATORS}]"),
+            EValue,
+            format!("a rig has at most {MAX_ACTUATORS} actuators (the shared-memory payload capacity), got {}", file.actuators.len()),
+        );
+    }
+    let mut names: HashMap<String, usize> = HashMap::new();
+    let mut actuators = Vec::new();
+    for (i, a) in file.actuators.iter().enumerate() {
+        let prefix = format!("actuator[{i}].");
+        let name = a.get_ref().name.get_ref().clone();
+        if !is_valid_actuator_name(&name) {
+            cx.err(
+                a.get_ref().name.span(),
+                format!("{prefix}name"),
+                EValue,
+                format!("{name:?} is not a valid actuator name: use 1 to 64 characters of A-Z a-z 0-9 _ (it names CSV columns and transport channels)"),
+            );
+        } else if let Some(j) = names.insert(name.clone(), i) {
+            cx.err(
+                a.get_ref().name.span(),
+                format!("{prefix}name"),
+                EValue,
+                format!("actuator name {name:?} is already used by actuator[{j}]"),
+            );
+        }
+        if let Some((_, dt_s, _)) = rig
+            && let Some(act) = actuator(&mut cx, &prefix, a.get_ref(), dt_s)
+        {
+            actuators.push((act, a.span()));
+        }
+    }
+    if !cx.errors.is_empty() {
+        return Err(RigErrors(cx.errors));
+    }
+    let (name, dt_s, sched) = rig.expect("no error means the rig section resolved");
+    // The core's own checks (a backstop: the checks above mirror them with places).
+    let mut builder = RigBuilder::new(dt_s).seed(file.rig.seed);
+    for (a, _) in &actuators {
+        builder = builder.channel(a.config.clone(), a.plant.clone());
+    }
+    if let Err(e) = builder.build() {
+        let span = match &e {
+            actemu_core::RigBuildError::Config { index, .. }
+            | actemu_core::RigBuildError::Plant { index, .. }
+            | actemu_core::RigBuildError::DtMismatch { index, .. } => {
+                actuators.get(*index).map(|a| a.1.clone()).unwrap_or(0..0)
+            }
+            _ => 0..0,
+        };
+        cx.err(span, "actuator", EValue, e.to_string());
+        return Err(RigErrors(cx.errors));
+    }
+    Ok(LoadedRig {
+        path: path.to_path_buf(),
+        name,
+        rate_hz: *file.rig.rate_hz.get_ref(),
+        dt_s,
+        seed: file.rig.seed,
+        sched,
+        actuators: actuators.into_iter().map(|(a, _)| a).collect(),
+        log,
+        shm,
+    })
+}
+
+/// Names safe as CSV column prefixes (`<name>.cmd`), ROS 2 topic parts and
+/// file names.
+pub fn is_valid_actuator_name(s: &str) -> bool {
+    !s.is_empty() && s.len() <= 64 && s.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_')
+}
+
+/// Names safe in an iceoryx2 service name and a file name.
+pub fn is_valid_rig_name(s: &str) -> bool {
+    !s.is_empty()
+        && s.len() <= 64
+        && s.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
+        && !s.starts_with('.')
+}
+
+fn rig_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<(String, f64, SchedConfig)> {
+    let r = &file.rig;
+    let mut ok = true;
+    let name = r.name.get_ref().clone();
+    if !is_valid_rig_name(&name) {
+        cx.err(
+            r.name.span(),
+            "rig.name",
+            EValue,
+            format!("{name:?} is not a valid rig name: use 1 to 64 characters of A-Z a-z 0-9 _ - . (not starting with .)"),
+        );
+        ok = false;
+    }
+    let rate = *r.rate_hz.get_ref();
+    let mut period_ns = 0;
+    if !(rate.is_finite() && (1.0..=100_000.0).contains(&rate)) {
+        cx.err(
+            r.rate_hz.span(),
+            "rig.rate_hz",
+            EValue,
+            format!("must be in 1..=100000 Hz (got {rate})"),
+        );
+        ok = false;
+    } else {
+        let p = 1e9 / rate;
+        if p.fract() != 0.0 {
+            cx.err(
+                r.rate_hz.span(),
+                "rig.rate_hz",
+                EValue,
+                format!("must give a whole number of nanoseconds per tick (1e9 / {rate} = {p}); e.g. 1000, 2000, 2500, 4000, 5000, 8000, 10000"),
+            );
+            ok = false;
+        } else {
+            period_ns = p as u64;
+        }
+    }
+    let overrun = match r.overrun {
+        Overrun::Skip => OverrunPolicy::Skip,
+        Overrun::CatchUp => OverrunPolicy::CatchUp,
+        Overrun::Halt => {
+            let n = r.halt_after.as_ref().map_or(1, |h| *h.get_ref());
+            if n == 0 {
+                let span = r.halt_after.as_ref().map(|h| h.span()).unwrap_or(0..0);
+                cx.err(span, "rig.halt_after", EValue, "must be >= 1 (got 0)");
+                ok = false;
+            }
+            OverrunPolicy::HaltAfter(n.max(1))
+        }
+    };
+    if r.overrun != Overrun::Halt
+        && let Some(h) = &r.halt_after
+    {
+        cx.err(
+            h.span(),
+            "rig.halt_after",
+            EValue,
+            "only applies with overrun = \"halt\"",
+        );
+        ok = false;
+    }
+    let rt = &r.realtime;
+    let priority = match &rt.priority {
+        Some(p) if !(1..=99).contains(p.get_ref()) => {
+            cx.err(
+                p.span(),
+                "rig.realtime.priority",
+                EValue,
+                format!(
+                    "must be a SCHED_FIFO priority in 1..=99 (got {})",
+                    p.get_ref()
+                ),
+            );
+            ok = false;
+            None
+        }
+        Some(p) => Some(*p.get_ref() as i32),
+        None => None,
+    };
+    let cpu = match &rt.cpu {
+        Some(c) if !(0..1024).contains(c.get_ref()) => {
+            cx.err(
+                c.span(),
+                "rig.realtime.cpu",
+                EValue,
+                format!("must be a CPU index in 0..1024 (got {})", c.get_ref()),
+            );
+            ok = false;
+            None
+        }
+        Some(c) => Some(*c.get_ref() as usize),
+        None => None,
+    };
+    if !ok {
+        return None;
+    }
+    let sched = SchedConfig {
+        period_ns,
+        priority,
+        cpu,
+        mlockall: rt.mlockall,
+        overrun,
+    };
+    Some((name, period_ns as f64 * 1e-9, sched))
+}
+
+fn log_section(cx: &mut Ctx<'_>, file: &RigFile, rig_name: Option<&str>) -> LogConfig {
+    let default_path = PathBuf::from(format!("{}.csv", rig_name.unwrap_or("actemu")));
+    let Some(s) = &file.log else {
+        return LogConfig {
+            enabled: false,
+            path: default_path,
+            format: LogFormat::Csv,
+        };
+    };
+    let l = s.get_ref();
+    let format = match &l.format {
+        None => LogFormat::Csv,
+        Some(f) if f.get_ref() == "csv" => LogFormat::Csv,
+        Some(f) if f.get_ref() == "mcap" => {
+            cx.err(
+                f.span(),
+                "log.format",
+                NotAvailable,
+                "the mcap recorder is not available in this build; use format = \"csv\"",
+            );
+            LogFormat::Csv
+        }
+        Some(f) => {
+            cx.err(
+                f.span(),
+                "log.format",
+                EValue,
+                format!(
+                    "expected \"csv\" (or \"mcap\" once the recorder is built in), got {:?}",
+                    f.get_ref()
+                ),
+            );
+            LogFormat::Csv
+        }
+    };
+    let path = match &l.path {
+        Some(p) if p.get_ref().is_empty() => {
+            cx.err(p.span(), "log.path", EValue, "must not be empty");
+            default_path
+        }
+        Some(p) => PathBuf::from(p.get_ref()),
+        None => default_path,
+    };
+    LogConfig {
+        enabled: l.enabled,
+        path,
+        format,
+    }
+}
+
+fn actuator(
+    cx: &mut Ctx<'_>,
+    prefix: &str,
+    a: &ActuatorSection,
+    dt_s: f64,
+) -> Option<LoadedActuator> {
+    let n_err = cx.errors.len();
+    let model = model(cx, prefix, &a.model, a.name.get_ref());
+    let config = channel_config(cx, prefix, a, dt_s);
+    let model = model?;
+    let stable = match model.require_stable() {
+        Ok(()) => true,
+        Err(e) if !a.allow_unstable => {
+            cx.err(
+                a.model.span(),
+                format!("{prefix}model"),
+                EModel,
+                format!("{e}; set allow_unstable = true on this actuator to run it anyway"),
+            );
+            false
+        }
+        Err(_) => false,
+    };
+    let nominal = model.ss.discretize(dt_s);
+    let float = model.float_ss.discretize(dt_s);
+    let plant = match (nominal, float) {
+        (Ok(nominal), Ok(float)) => Some(PlantSpec {
+            nominal,
+            float: Some(float),
+            delta_state: model.delta_state,
+            delta_dot_state: model.delta_dot_state,
+        }),
+        (Err(e), _) | (_, Err(e)) => {
+            cx.err(
+                a.model.span(),
+                format!("{prefix}model"),
+                EModel,
+                format!(
+                    "cannot discretize {:?} at dt = {dt_s} s: {e}",
+                    model.title()
+                ),
+            );
+            None
+        }
+    };
+    if cx.errors.len() > n_err {
+        return None;
+    }
+    let mut config = config?;
+    config.name = a.name.get_ref().clone();
+    Some(LoadedActuator {
+        name: a.name.get_ref().clone(),
+        model,
+        plant: plant?,
+        config,
+        stable,
+    })
+}
+
+fn model(
+    cx: &mut Ctx<'_>,
+    prefix: &str,
+    m: &Spanned<ModelTable>,
+    actuator_name: &str,
+) -> Option<ActuatorModel> {
+    let key = format!("{prefix}model");
+    let table = m.get_ref();
+    let get = |k: &str| table.iter().find(|(kk, _)| kk.get_ref() == k);
+    let string = |cx: &mut Ctx<'_>, k: &str| -> Option<Spanned<String>> {
+        let (_, v) = get(k)?;
+        match v.get_ref() {
+            ModelValue::Str(s) => Some(Spanned::new(v.span(), s.clone())),
+            _ => {
+                cx.err(
+                    v.span(),
+                    format!("{key}.{k}"),
+                    RigErrorKind::Schema,
+                    "expected a string",
+                );
+                None
+            }
+        }
+    };
+    let file = string(cx, "file");
+    let title = string(cx, "title");
+    let ty = string(cx, "type");
+    if let Some(file) = file {
+        for (k, v) in table {
+            if !matches!(k.get_ref().as_str(), "file" | "title") {
+                cx.err(k.span(), format!("{key}.{}", k.get_ref()), RigErrorKind::Schema, format!("unknown key `{}` for a model read from a file, expected `file` and `title` (inline parameters need `type` instead of `file`)", k.get_ref()));
+                let _ = v;
+            }
+        }
+        let Some(title) = title else {
+            cx.err(
+                m.span(),
+                format!("{key}.title"),
+                RigErrorKind::Schema,
+                "missing key `title` (the data set title in the .Inp file)",
+            );
+            return None;
+        };
+        let path = cx.dir.join(file.get_ref());
+        let inp = cx
+            .inp_cache
+            .entry(path.clone())
+            .or_insert_with(|| read_inp(&path).map_err(|e| e.to_string()))
+            .clone();
+        let inp = match inp {
+            Ok(f) => f,
+            Err(e) => {
+                cx.err(
+                    file.span(),
+                    format!("{key}.file"),
+                    EModel,
+                    format!("cannot read the model file {}: {e}", path.display()),
+                );
+                return None;
+            }
+        };
+        let Some(data) = inp.get(title.get_ref()) else {
+            let titles: Vec<String> = inp.titles().iter().map(|t| format!("{t:?}")).collect();
+            cx.err(
+                title.span(),
+                format!("{key}.title"),
+                EModel,
+                format!(
+                    "no data set titled {:?} in {}; expected one of: {}",
+                    title.get_ref(),
+                    path.display(),
+                    titles.join(", ")
+                ),
+            );
+            return None;
+        };
+        return match data.build() {
+            Ok(m) => Some(m),
+            Err(e) => {
+                cx.err(
+                    title.span(),
+                    format!("{key}.title"),
+                    EModel,
+                    format!("invalid data set: {e}"),
+                );
+                None
+            }
+        };
+    }
+    let Some(ty) = ty else {
+        cx.err(m.span(), key.clone(), RigErrorKind::Schema, "missing key: give `file` + `title` (a data set of a Flixan .Inp file) or `type` + the parameters (inline)");
+        return None;
+    };
+    let ids: Vec<&str> = ActuatorKind::ALL.iter().map(|k| k.id()).collect();
+    let Some(kind) = ActuatorKind::from_id(ty.get_ref()) else {
+        cx.err(
+            ty.span(),
+            format!("{key}.type"),
+            RigErrorKind::Schema,
+            format!(
+                "unknown model type {:?}, expected one of {}",
+                ty.get_ref(),
+                ids.join(", ")
+            ),
+        );
+        return None;
+    };
+    let specs = kind.specs();
+    let mut values = vec![f64::NAN; specs.len()];
+    let mut seen = vec![false; specs.len()];
+    let mut compensator = Compensator::None;
+    let mut comp_span = None;
+    let mut ok = true;
+    for (k, v) in table {
+        let name = k.get_ref().as_str();
+        if matches!(name, "type" | "title") {
+            continue;
+        }
+        if name == "compensator" {
+            comp_span = Some(v.span());
+            match v.get_ref() {
+                ModelValue::Row(row) => match compensator_from_row(row) {
+                    Ok(c) => compensator = c,
+                    Err(msg) => {
+                        cx.err(v.span(), format!("{key}.compensator"), EValue, msg);
+                        ok = false;
+                    }
+                },
+                _ => {
+                    cx.err(v.span(), format!("{key}.compensator"), RigErrorKind::Schema, "expected the Flixan C(s) row as an array: [0], [1, tau_n, tau_d] or [2, zeta_n, wn, zeta_d, wd]");
+                    ok = false;
+                }
+            }
+            continue;
+        }
+        match specs.iter().position(|s| s.field == name) {
+            Some(i) => match v.get_ref() {
+                ModelValue::Num(x) => {
+                    values[i] = *x;
+                    seen[i] = true;
+                }
+                _ => {
+                    cx.err(
+                        v.span(),
+                        format!("{key}.{name}"),
+                        RigErrorKind::Schema,
+                        format!(
+                            "expected a number ({}, {})",
+                            specs[i].description, specs[i].units
+                        ),
+                    );
+                    ok = false;
+                }
+            },
+            None => {
+                let fields: Vec<&str> = specs.iter().map(|s| s.field).collect();
+                cx.err(k.span(), format!("{key}.{name}"), RigErrorKind::Schema, format!("unknown key `{name}` for a {} model, expected one of: type, title, compensator, {}", kind.id(), fields.join(", ")));
+                ok = false;
+            }
+        }
+    }
+    for (i, s) in specs.iter().enumerate() {
+        if !seen[i] {
+            cx.err(
+                m.span(),
+                format!("{key}.{}", s.field),
+                RigErrorKind::Schema,
+                format!(
+                    "missing key `{}` ({}: {}, {})",
+                    s.field, s.symbol, s.description, s.units
+                ),
+            );
+            ok = false;
+        }
+    }
+    if !ok {
+        return None;
+    }
+    let params = ActuatorParams::from_values(kind, &values).expect("one value per spec");
+    let data = ActuatorData {
+        title: title.map_or_else(|| actuator_name.to_string(), |t| t.get_ref().clone()),
+        comments: Vec::new(),
+        params,
+        compensator,
+        source: None,
+    };
+    match data.build() {
+        Ok(m) => Some(m),
+        Err(e) => {
+            // Point at the offending parameter (its key is the symbol in lower case).
+            let what = e.what.to_lowercase();
+            let span = if what.starts_with("c(s)") {
+                comp_span.unwrap_or(m.span())
+            } else {
+                get(&what).map(|(k, _)| k.span()).unwrap_or(m.span())
+            };
+            let field = if what.starts_with("c(s)") {
+                "compensator".to_string()
+            } else {
+                what
+            };
+            cx.err(
+                span,
+                format!("{key}.{field}"),
+                EValue,
+                format!("{} {} (got {})", e.what, e.expectation, e.value),
+            );
+            None
+        }
+    }
+}
+
+/// The Flixan C(s) row: `[0]`, `[1, τn, τd]`, `[2, ζn, ωn, ζd, ωd]`.
+fn compensator_from_row(row: &[f64]) -> Result<Compensator, String> {
+    match row {
+        [o] if *o == 0.0 => Ok(Compensator::None),
+        [o, tau_n_s, tau_d_s] if *o == 1.0 => Ok(Compensator::FirstOrder {
+            tau_n_s: *tau_n_s,
+            tau_d_s: *tau_d_s,
+        }),
+        [o, zeta_n, wn_rad_s, zeta_d, wd_rad_s] if *o == 2.0 => Ok(Compensator::SecondOrder {
+            zeta_n: *zeta_n,
+            wn_rad_s: *wn_rad_s,
+            zeta_d: *zeta_d,
+            wd_rad_s: *wd_rad_s,
+        }),
+        _ => Err(format!(
+            "expected [0], [1, tau_n, tau_d] or [2, zeta_n, wn, zeta_d, wd] (got {row:?})"
+        )),
+    }
+}
+
+fn range(cx: &mut Ctx<'_>, key: &str, r: &Spanned<RangeSection>) -> Option<(f64, f64)> {
+    let s = r.get_ref();
+    let p = format!("{key}.");
+    let min = cx.angle(&p, ("min_rad", &s.min_rad), ("min_deg", &s.min_deg));
+    let max = cx.angle(&p, ("max_rad", &s.max_rad), ("max_deg", &s.max_deg));
+    match (min, max) {
+        (Some((lo, _, lo_key)), Some((hi, hi_span, hi_key))) => {
+            if hi <= lo {
+                cx.err(
+                    hi_span,
+                    hi_key,
+                    EValue,
+                    format!("must be greater than {lo_key} ({hi} rad <= {lo} rad)"),
+                );
+                None
+            } else {
+                Some((lo, hi))
+            }
+        }
+        (lo, hi) => {
+            if lo.is_none() && s.min_rad.is_none() && s.min_deg.is_none() {
+                cx.err(
+                    r.span(),
+                    format!("{key}.min_rad"),
+                    RigErrorKind::Schema,
+                    "missing key `min_rad` (or `min_deg`)",
+                );
+            }
+            if hi.is_none() && s.max_rad.is_none() && s.max_deg.is_none() {
+                cx.err(
+                    r.span(),
+                    format!("{key}.max_rad"),
+                    RigErrorKind::Schema,
+                    "missing key `max_rad` (or `max_deg`)",
+                );
+            }
+            None
+        }
+    }
+}
+
+fn positive(cx: &mut Ctx<'_>, v: Option<(f64, Range<usize>, String)>) -> Option<f64> {
+    let (x, span, key) = v?;
+    if x > 0.0 {
+        Some(x)
+    } else {
+        cx.err(span, key, EValue, format!("must be > 0 (got {x})"));
+        None
+    }
+}
+
+fn rate(cx: &mut Ctx<'_>, key: &str, r: &Spanned<RateSection>) -> Option<RateLimit> {
+    let s = r.get_ref();
+    let p = format!("{key}.");
+    let both = cx.angle(&p, ("rad_s", &s.rad_s), ("deg_s", &s.deg_s));
+    let up = cx.angle(&p, ("up_rad_s", &s.up_rad_s), ("up_deg_s", &s.up_deg_s));
+    let down = cx.angle(
+        &p,
+        ("down_rad_s", &s.down_rad_s),
+        ("down_deg_s", &s.down_deg_s),
+    );
+    match (both, up, down) {
+        (Some(b), None, None) => {
+            let v = positive(cx, Some(b))?;
+            Some(RateLimit {
+                up_rad_s: v,
+                down_rad_s: v,
+            })
+        }
+        (None, Some(u), Some(d)) => {
+            let u = positive(cx, Some(u));
+            let d = positive(cx, Some(d));
+            Some(RateLimit {
+                up_rad_s: u?,
+                down_rad_s: d?,
+            })
+        }
+        (Some(_), _, _) => {
+            cx.err(
+                r.span(),
+                key,
+                EValue,
+                "give either rad_s (both directions) or up_rad_s + down_rad_s, not both",
+            );
+            None
+        }
+        (None, None, None)
+            if s.rad_s.is_none()
+                && s.deg_s.is_none()
+                && s.up_rad_s.is_none()
+                && s.up_deg_s.is_none()
+                && s.down_rad_s.is_none()
+                && s.down_deg_s.is_none() =>
+        {
+            cx.err(
+                r.span(),
+                format!("{key}.rad_s"),
+                RigErrorKind::Schema,
+                "missing key `rad_s` (or `deg_s`, or `up_rad_s` + `down_rad_s`)",
+            );
+            None
+        }
+        (None, u, d) => {
+            if u.is_none() && s.up_rad_s.is_none() && s.up_deg_s.is_none() {
+                cx.err(r.span(), format!("{key}.up_rad_s"), RigErrorKind::Schema, "missing key `up_rad_s` (or `up_deg_s`): an asymmetric rate limit needs both directions");
+            }
+            if d.is_none() && s.down_rad_s.is_none() && s.down_deg_s.is_none() {
+                cx.err(r.span(), format!("{key}.down_rad_s"), RigErrorKind::Schema, "missing key `down_rad_s` (or `down_deg_s`): an asymmetric rate limit needs both directions");
+            }
+            None
+        }
+    }
+}
+
+fn width(cx: &mut Ctx<'_>, key: &str, w: &Spanned<WidthSection>) -> Option<f64> {
+    let s = w.get_ref();
+    let p = format!("{key}.");
+    match cx.angle(&p, ("width_rad", &s.width_rad), ("width_deg", &s.width_deg)) {
+        Some((x, span, k)) if x < 0.0 => {
+            cx.err(span, k, EValue, format!("must be >= 0 (got {x})"));
+            None
+        }
+        Some((x, _, _)) => Some(x),
+        None => {
+            if s.width_rad.is_none() && s.width_deg.is_none() {
+                cx.err(
+                    w.span(),
+                    format!("{key}.width_rad"),
+                    RigErrorKind::Schema,
+                    "missing key `width_rad` (or `width_deg`)",
+                );
+            }
+            None
+        }
+    }
+}
+
+fn sensor_stage(
+    cx: &mut Ctx<'_>,
+    key: &str,
+    s: &Option<Spanned<SensorStageSection>>,
+) -> SensorStage {
+    let Some(s) = s else {
+        return SensorStage::default();
+    };
+    let s = s.get_ref();
+    let mut out = SensorStage::default();
+    if let Some(b) = &s.bias {
+        out.bias = cx.finite(&format!("{key}.bias"), b).unwrap_or(0.0);
+    }
+    for (field, v, slot) in [
+        ("noise_std", &s.noise_std, &mut out.noise_std),
+        ("quantum", &s.quantum, &mut out.quantum),
+    ] {
+        if let Some(v) = v {
+            let x = *v.get_ref();
+            if x.is_finite() && x >= 0.0 {
+                *slot = x;
+            } else {
+                cx.err(
+                    v.span(),
+                    format!("{key}.{field}"),
+                    EValue,
+                    format!("must be finite and >= 0 (got {x})"),
+                );
+            }
+        }
+    }
+    out
+}
+
+fn channel_config(
+    cx: &mut Ctx<'_>,
+    prefix: &str,
+    a: &ActuatorSection,
+    dt_s: f64,
+) -> Option<ChannelConfig> {
+    let n_err = cx.errors.len();
+    let mut c = ChannelConfig::default();
+    if let Some((v, _, _)) = cx.angle(
+        prefix,
+        ("initial_cmd_rad", &a.initial_cmd_rad),
+        ("initial_cmd_deg", &a.initial_cmd_deg),
+    ) {
+        c.initial_cmd_rad = v;
+    }
+    if let Some((v, _, _)) = cx.angle(prefix, ("bias_rad", &a.bias_rad), ("bias_deg", &a.bias_deg))
+    {
+        c.bias_rad = v;
+    }
+    if let Some(l) = &a.limits {
+        c.position_limits = range(cx, &format!("{prefix}limits"), l)
+            .map(|(min_rad, max_rad)| PositionLimits { min_rad, max_rad });
+    }
+    if let Some(s) = &a.stops {
+        c.stops = range(cx, &format!("{prefix}stops"), s)
+            .map(|(min_rad, max_rad)| Stops { min_rad, max_rad });
+    }
+    if let Some(r) = &a.rate_limit {
+        c.rate_limit = rate(cx, &format!("{prefix}rate_limit"), r);
+    }
+    if let Some(w) = &a.deadband {
+        c.deadband =
+            width(cx, &format!("{prefix}deadband"), w).map(|width_rad| Deadband { width_rad });
+    }
+    if let Some(w) = &a.hysteresis {
+        c.hysteresis =
+            width(cx, &format!("{prefix}hysteresis"), w).map(|width_rad| Hysteresis { width_rad });
+    }
+    c.delay = TransportDelay {
+        ticks: a.delay.ticks,
+        max_extra_ticks: a.delay.max_extra_ticks,
+    };
+    c.sensor = Sensor {
+        delta: sensor_stage(cx, &format!("{prefix}sensor.delta"), &a.sensor.delta),
+        delta_dot: sensor_stage(
+            cx,
+            &format!("{prefix}sensor.delta_dot"),
+            &a.sensor.delta_dot,
+        ),
+        delta_ddot: sensor_stage(
+            cx,
+            &format!("{prefix}sensor.delta_ddot"),
+            &a.sensor.delta_ddot,
+        ),
+    };
+    if let Some(t) = &a.timeout {
+        let key = format!("{prefix}timeout");
+        let s = t.get_ref();
+        let after = *s.after_s.get_ref();
+        if !(after.is_finite() && after > 0.0) {
+            cx.err(
+                s.after_s.span(),
+                format!("{key}.after_s"),
+                EValue,
+                format!("must be finite and > 0 s (got {after})"),
+            );
+        }
+        let neutral = cx.angle(
+            &format!("{key}."),
+            ("neutral_rad", &s.neutral_rad),
+            ("neutral_deg", &s.neutral_deg),
+        );
+        let action = match *s.action.get_ref() {
+            TimeoutActionName::Hold | TimeoutActionName::Float if neutral.is_some() => {
+                let (_, span, k) = neutral.clone().expect("checked");
+                cx.err(span, k, EValue, "only applies with action = \"neutral\"");
+                TimeoutAction::Hold
+            }
+            TimeoutActionName::Hold => TimeoutAction::Hold,
+            TimeoutActionName::Float => TimeoutAction::Float,
+            TimeoutActionName::Neutral => {
+                if c.rate_limit.is_none() && a.rate_limit.is_none() {
+                    cx.err(s.action.span(), format!("{key}.action"), EValue, "\"neutral\" needs a [rate_limit] on this actuator (the command moves to neutral at the rate limit)");
+                }
+                TimeoutAction::Neutral {
+                    position_rad: neutral.map_or(0.0, |n| n.0),
+                }
+            }
+        };
+        c.timeout = Some(CommandTimeout {
+            after_s: after,
+            action,
+        });
+    }
+    for (i, f) in a.failures.iter().enumerate() {
+        let key = format!("{prefix}failure[{i}]");
+        if let Some(sf) = failure(cx, &key, f, &c, a, dt_s) {
+            c.failures.push(sf);
+        }
+    }
+    if cx.errors.len() > n_err {
+        return None;
+    }
+    // The core's rules, in case one was missed above: pointed at the actuator.
+    if let Err(e) = c.validate() {
+        cx.err(
+            a.name.span(),
+            prefix.trim_end_matches('.'),
+            EValue,
+            e.to_string(),
+        );
+        return None;
+    }
+    Some(c)
+}
+
+fn failure(
+    cx: &mut Ctx<'_>,
+    key: &str,
+    f: &Spanned<FailureSection>,
+    c: &ChannelConfig,
+    a: &ActuatorSection,
+    dt_s: f64,
+) -> Option<ScheduledFailure> {
+    let s = f.get_ref();
+    let kind = *s.kind.get_ref();
+    let n_err = cx.errors.len();
+    // Which parameter keys each kind takes.
+    let params: [(&str, Option<Range<usize>>); 7] = [
+        ("direction", s.direction.as_ref().map(|v| v.span())),
+        ("rate_rad_s", s.rate_rad_s.as_ref().map(|v| v.span())),
+        ("amplitude_rad", s.amplitude_rad.as_ref().map(|v| v.span())),
+        ("frequency_hz", s.frequency_hz.as_ref().map(|v| v.span())),
+        ("extra_ticks", s.extra_ticks.as_ref().map(|v| v.span())),
+        (
+            "start_probability",
+            s.start_probability.as_ref().map(|v| v.span()),
+        ),
+        ("min_ticks", s.min_ticks.as_ref().map(|v| v.span())),
+    ];
+    let mut params = params.to_vec();
+    params.push(("max_ticks", s.max_ticks.as_ref().map(|v| v.span())));
+    let (kind_name, allowed): (&str, &[&str]) = match kind {
+        FailureKindName::Stuck => ("stuck", &[]),
+        FailureKindName::Float => ("float", &[]),
+        FailureKindName::Hardover => ("hardover", &["direction"]),
+        FailureKindName::Drift => ("drift", &["rate_rad_s"]),
+        FailureKindName::Oscillatory => ("oscillatory", &["amplitude_rad", "frequency_hz"]),
+        FailureKindName::Delayed => ("delayed", &["extra_ticks"]),
+        FailureKindName::Intermittent => (
+            "intermittent",
+            &["start_probability", "min_ticks", "max_ticks"],
+        ),
+    };
+    for (name, span) in &params {
+        if let Some(span) = span
+            && !allowed.contains(name)
+        {
+            let expected = if allowed.is_empty() {
+                "none".to_string()
+            } else {
+                allowed.join(", ")
+            };
+            cx.err(
+                span.clone(),
+                format!("{key}.{name}"),
+                EValue,
+                format!("is not a parameter of a {kind_name} failure (its parameters: {expected})"),
+            );
+        }
+    }
+    for name in allowed {
+        if params.iter().any(|(n, s)| n == name && s.is_none()) {
+            cx.err(
+                f.span(),
+                format!("{key}.{name}"),
+                RigErrorKind::Schema,
+                format!(
+                    "missing key `{name}` (a {kind_name} failure needs: {})",
+                    allowed.join(", ")
+                ),
+            );
+        }
+    }
+    let trigger = |cx: &mut Ctx<'_>,
+                   which: &str,
+                   t: &Option<Spanned<f64>>,
+                   k: &Option<Spanned<u64>>|
+     -> Option<Trigger> {
+        match (t, k) {
+            (Some(_), Some(k)) => {
+                cx.err(
+                    k.span(),
+                    format!("{key}.{which}_tick"),
+                    EValue,
+                    format!("give either {which}_s or {which}_tick, not both"),
+                );
+                None
+            }
+            (Some(t), None) => {
+                let v = *t.get_ref();
+                if v.is_finite() && v >= 0.0 {
+                    Some(Trigger::TimeS(v))
+                } else {
+                    cx.err(
+                        t.span(),
+                        format!("{key}.{which}_s"),
+                        EValue,
+                        format!("must be finite and >= 0 s (got {v})"),
+                    );
+                    None
+                }
+            }
+            (None, Some(k)) => Some(Trigger::Tick(*k.get_ref())),
+            (None, None) => None,
+        }
+    };
+    let start = trigger(cx, "start", &s.start_s, &s.start_tick);
+    if start.is_none() && s.start_s.is_none() && s.start_tick.is_none() {
+        cx.err(
+            f.span(),
+            format!("{key}.start_s"),
+            RigErrorKind::Schema,
+            "missing key `start_s` (or `start_tick`)",
+        );
+    }
+    let end = trigger(cx, "end", &s.end_s, &s.end_tick);
+    if let (Some(st), Some(en)) = (start, end)
+        && en.tick(dt_s) <= st.tick(dt_s)
+    {
+        let span = s
+            .end_s
+            .as_ref()
+            .map(|v| v.span())
+            .or(s.end_tick.as_ref().map(|v| v.span()))
+            .unwrap_or(f.span());
+        cx.err(
+            span,
+            format!("{key}.end"),
+            EValue,
+            format!(
+                "must be after the start (end tick {} <= start tick {})",
+                en.tick(dt_s),
+                st.tick(dt_s)
+            ),
+        );
+    }
+    if cx.errors.len() > n_err {
+        return None;
+    }
+    let num = |v: &Option<Spanned<f64>>| v.as_ref().map_or(0.0, |v| *v.get_ref());
+    let int = |v: &Option<Spanned<u32>>| v.as_ref().map_or(0, |v| *v.get_ref());
+    let failure = match kind {
+        FailureKindName::Stuck => Failure::Stuck,
+        FailureKindName::Float => Failure::Float,
+        FailureKindName::Hardover => {
+            if c.stops.is_none()
+                && c.position_limits.is_none()
+                && a.stops.is_none()
+                && a.limits.is_none()
+            {
+                cx.err(s.kind.span(), format!("{key}.kind"), EValue, "a hardover failure needs [stops] or [limits] on this actuator (it drives to the stop)");
+                return None;
+            }
+            Failure::Hardover(match s.direction.as_ref().map(|d| *d.get_ref()) {
+                Some(HardoverName::Min) => HardoverDir::Min,
+                _ => HardoverDir::Max,
+            })
+        }
+        FailureKindName::Drift => Failure::Drift {
+            rate_rad_s: num(&s.rate_rad_s),
+        },
+        FailureKindName::Oscillatory => Failure::Oscillatory {
+            amplitude_rad: num(&s.amplitude_rad),
+            frequency_hz: num(&s.frequency_hz),
+        },
+        FailureKindName::Delayed => {
+            let extra = int(&s.extra_ticks);
+            if extra > c.delay.max_extra_ticks {
+                cx.err(
+                    s.extra_ticks.as_ref().map(|v| v.span()).unwrap_or(f.span()),
+                    format!("{key}.extra_ticks"),
+                    EValue,
+                    format!("must be <= delay.max_extra_ticks = {} (got {extra}); raise [delay] max_extra_ticks to reserve room", c.delay.max_extra_ticks),
+                );
+                return None;
+            }
+            Failure::Delayed { extra_ticks: extra }
+        }
+        FailureKindName::Intermittent => Failure::Intermittent {
+            start_probability: num(&s.start_probability),
+            min_ticks: int(&s.min_ticks),
+            max_ticks: int(&s.max_ticks),
+        },
+    };
+    if let Err((field, expected, value)) = failure.validate() {
+        let span = params
+            .iter()
+            .find(|(n, _)| *n == field)
+            .and_then(|(_, s)| s.clone())
+            .unwrap_or(f.span());
+        cx.err(
+            span,
+            format!("{key}.{field}"),
+            EValue,
+            format!("{expected} (got {value})"),
+        );
+        return None;
+    }
+    Some(ScheduledFailure {
+        failure,
+        start: start?,
+        end,
+    })
+}

@@ -1,0 +1,329 @@
+//! The rig file as written: serde structs mirroring the TOML, unknown keys
+//! rejected everywhere. Values that later checks must point at are
+//! `Spanned`, so a semantic error names the line and column of its key's
+//! value. Meaning, units and defaults are documented in `launch-configs/README`
+//! material (see `crate::rig` docs); [`super::resolve`] turns this into the
+//! core's types.
+
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
+use toml::Spanned;
+
+/// The whole rig file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigFile {
+    /// `[rig]`: name, rate, schedule.
+    pub rig: RigSection,
+    /// `[[actuator]]`: one table per channel, in channel order.
+    #[serde(rename = "actuator")]
+    pub actuators: Vec<Spanned<ActuatorSection>>,
+    /// `[log]`: where the run's record goes.
+    pub log: Option<Spanned<LogSection>>,
+    /// `[shm]`: the iceoryx2 shared-memory port.
+    pub shm: Option<Spanned<ShmSection>>,
+    /// `[can]`: reserved for the SocketCAN port (not in this build).
+    pub can: Option<Spanned<toml::Value>>,
+    /// `[ros2]`: reserved for the ROS 2 port (not in this build).
+    pub ros2: Option<Spanned<toml::Value>>,
+}
+
+/// `[rig]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigSection {
+    /// Rig name: shm service prefix `actemu/<name>/`, lock file, log name.
+    pub name: Spanned<String>,
+    /// Tick rate, Hz.
+    pub rate_hz: Spanned<f64>,
+    /// Seed of every random stream (sensor noise, drop-outs).
+    #[serde(default)]
+    pub seed: u64,
+    /// Overrun policy.
+    #[serde(default)]
+    pub overrun: Overrun,
+    /// With `overrun = "halt"`: stop at this many overruns (default 1).
+    pub halt_after: Option<Spanned<u64>>,
+    /// `[rig.realtime]`.
+    #[serde(default)]
+    pub realtime: RealtimeSection,
+}
+
+/// `rig.overrun`.
+#[derive(Debug, Deserialize, Default, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Overrun {
+    /// Skip the missed periods.
+    #[default]
+    Skip,
+    /// Run the late ticks back to back.
+    CatchUp,
+    /// Skip, and stop at `halt_after` overruns.
+    Halt,
+}
+
+/// `[rig.realtime]`.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeSection {
+    /// SCHED_FIFO priority 1..=99.
+    pub priority: Option<Spanned<i64>>,
+    /// CPU to pin the real-time thread to.
+    pub cpu: Option<Spanned<i64>>,
+    /// mlockall before the loop.
+    #[serde(default)]
+    pub mlockall: bool,
+}
+
+/// The `model` table: either `file` + `title`, or `type` + the Flixan
+/// parameters in lower case (+ `compensator`, `title`). Kept as a spanned
+/// map because the allowed keys depend on `type`.
+pub type ModelTable = BTreeMap<Spanned<String>, Spanned<ModelValue>>;
+
+/// A value in the model table.
+#[derive(Debug, Deserialize, Clone)]
+#[serde(untagged)]
+pub enum ModelValue {
+    /// A parameter value.
+    Num(f64),
+    /// `file`, `title`, `type`.
+    Str(String),
+    /// `compensator`: the Flixan C(s) row.
+    Row(Vec<f64>),
+}
+
+/// `[[actuator]]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorSection {
+    /// Channel name.
+    pub name: Spanned<String>,
+    /// The model.
+    pub model: Spanned<ModelTable>,
+    /// Run the model even if it is unstable.
+    #[serde(default)]
+    pub allow_unstable: bool,
+    /// Command before the first one arrives.
+    pub initial_cmd_rad: Option<Spanned<f64>>,
+    /// Same, degrees.
+    pub initial_cmd_deg: Option<Spanned<f64>>,
+    /// Constant command bias.
+    pub bias_rad: Option<Spanned<f64>>,
+    /// Same, degrees.
+    pub bias_deg: Option<Spanned<f64>>,
+    /// Command position limits.
+    pub limits: Option<Spanned<RangeSection>>,
+    /// Mechanical stops on δ.
+    pub stops: Option<Spanned<RangeSection>>,
+    /// Command rate limit.
+    pub rate_limit: Option<Spanned<RateSection>>,
+    /// Command deadband.
+    pub deadband: Option<Spanned<WidthSection>>,
+    /// Command hysteresis (backlash).
+    pub hysteresis: Option<Spanned<WidthSection>>,
+    /// Command transport delay.
+    #[serde(default)]
+    pub delay: DelaySection,
+    /// Sensor path on the outputs.
+    #[serde(default)]
+    pub sensor: SensorSection,
+    /// Command timeout.
+    pub timeout: Option<Spanned<TimeoutSection>>,
+    /// Scheduled failures.
+    #[serde(default, rename = "failure")]
+    pub failures: Vec<Spanned<FailureSection>>,
+}
+
+/// `limits` / `stops`: a min and a max, each in rad or deg.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RangeSection {
+    /// Lower bound, rad.
+    pub min_rad: Option<Spanned<f64>>,
+    /// Upper bound, rad.
+    pub max_rad: Option<Spanned<f64>>,
+    /// Lower bound, deg.
+    pub min_deg: Option<Spanned<f64>>,
+    /// Upper bound, deg.
+    pub max_deg: Option<Spanned<f64>>,
+}
+
+/// `rate_limit`: symmetric (`rad_s`) or asymmetric (`up_*`, `down_*`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RateSection {
+    /// Both directions, rad/s.
+    pub rad_s: Option<Spanned<f64>>,
+    /// Both directions, deg/s.
+    pub deg_s: Option<Spanned<f64>>,
+    /// Increase, rad/s.
+    pub up_rad_s: Option<Spanned<f64>>,
+    /// Decrease (magnitude), rad/s.
+    pub down_rad_s: Option<Spanned<f64>>,
+    /// Increase, deg/s.
+    pub up_deg_s: Option<Spanned<f64>>,
+    /// Decrease (magnitude), deg/s.
+    pub down_deg_s: Option<Spanned<f64>>,
+}
+
+/// `deadband` / `hysteresis`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WidthSection {
+    /// Total width, rad.
+    pub width_rad: Option<Spanned<f64>>,
+    /// Total width, deg.
+    pub width_deg: Option<Spanned<f64>>,
+}
+
+/// `delay`.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct DelaySection {
+    /// Delay, ticks.
+    #[serde(default)]
+    pub ticks: u32,
+    /// Largest extra delay a `delayed` failure may add, ticks.
+    #[serde(default)]
+    pub max_extra_ticks: u32,
+}
+
+/// `sensor`.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSection {
+    /// On δ, rad.
+    pub delta: Option<Spanned<SensorStageSection>>,
+    /// On δ̇, rad/s.
+    pub delta_dot: Option<Spanned<SensorStageSection>>,
+    /// On δ̈, rad/s².
+    pub delta_ddot: Option<Spanned<SensorStageSection>>,
+}
+
+/// `sensor.delta` etc., in the output's unit.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorStageSection {
+    /// Added bias.
+    pub bias: Option<Spanned<f64>>,
+    /// Noise standard deviation.
+    pub noise_std: Option<Spanned<f64>>,
+    /// Quantization step.
+    pub quantum: Option<Spanned<f64>>,
+}
+
+/// `timeout`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeoutSection {
+    /// Time without a fresh command, s.
+    pub after_s: Spanned<f64>,
+    /// What happens then.
+    pub action: Spanned<TimeoutActionName>,
+    /// The neutral position for `action = "neutral"`, rad.
+    pub neutral_rad: Option<Spanned<f64>>,
+    /// Same, deg.
+    pub neutral_deg: Option<Spanned<f64>>,
+}
+
+/// `timeout.action`.
+#[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum TimeoutActionName {
+    /// Keep the last valid command.
+    Hold,
+    /// Go to `neutral_*` at the rate limit.
+    Neutral,
+    /// Open the servo loop.
+    Float,
+}
+
+/// `[[actuator.failure]]`: `kind`, a start, an optional end, and the kind's
+/// own parameters (checked against `kind` in resolve).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FailureSection {
+    /// The failure kind.
+    pub kind: Spanned<FailureKindName>,
+    /// Start time, s.
+    pub start_s: Option<Spanned<f64>>,
+    /// Start tick.
+    pub start_tick: Option<Spanned<u64>>,
+    /// End time, s.
+    pub end_s: Option<Spanned<f64>>,
+    /// End tick.
+    pub end_tick: Option<Spanned<u64>>,
+    /// hardover: `"max"` or `"min"`.
+    pub direction: Option<Spanned<HardoverName>>,
+    /// drift: ramp rate, rad/s.
+    pub rate_rad_s: Option<Spanned<f64>>,
+    /// oscillatory: amplitude, rad.
+    pub amplitude_rad: Option<Spanned<f64>>,
+    /// oscillatory: frequency, Hz.
+    pub frequency_hz: Option<Spanned<f64>>,
+    /// delayed: extra ticks.
+    pub extra_ticks: Option<Spanned<u32>>,
+    /// intermittent: probability per tick.
+    pub start_probability: Option<Spanned<f64>>,
+    /// intermittent: shortest drop-out, ticks.
+    pub min_ticks: Option<Spanned<u32>>,
+    /// intermittent: longest drop-out, ticks.
+    pub max_ticks: Option<Spanned<u32>>,
+}
+
+/// `failure.kind`.
+#[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum FailureKindName {
+    /// See `actemu_core::Failure::Stuck`.
+    Stuck,
+    /// See `actemu_core::Failure::Hardover`.
+    Hardover,
+    /// See `actemu_core::Failure::Float`.
+    Float,
+    /// See `actemu_core::Failure::Drift`.
+    Drift,
+    /// See `actemu_core::Failure::Oscillatory`.
+    Oscillatory,
+    /// See `actemu_core::Failure::Delayed`.
+    Delayed,
+    /// See `actemu_core::Failure::Intermittent`.
+    Intermittent,
+}
+
+/// `failure.direction`.
+#[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum HardoverName {
+    /// The upper stop.
+    Max,
+    /// The lower stop.
+    Min,
+}
+
+/// `[log]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogSection {
+    /// Record the run.
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    /// Where (relative to the working directory).
+    pub path: Option<Spanned<String>>,
+    /// `"csv"` (this build); `"mcap"` once the recorder exists.
+    pub format: Option<Spanned<String>>,
+}
+
+/// `[shm]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShmSection {
+    /// Open the iceoryx2 port.
+    #[serde(default = "yes")]
+    pub enabled: bool,
+}
+
+fn yes() -> bool {
+    true
+}

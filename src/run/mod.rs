@@ -1,0 +1,6 @@
+//! Running a rig: the instance lock, the monitor (status line, tally, log),
+//! and the transports attached to the executive.
+
+pub mod lock;
+pub mod monitor;
+pub mod transports;

@@ -1,0 +1,215 @@
+//! What `actemu run` watches off the real-time thread: a tally of every
+//! tick (commands, stale channels, timing) for the once-a-second status line
+//! and the summary, and the CSV log. In real time it drains its own output
+//! ring on its own thread; in lockstep the loop feeds it directly.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::time::{Duration, Instant};
+
+use actemu_core::{
+    ChannelInput, ChannelStatus, Flags, Histogram, OutputReceiver, OutputRecord, TickTiming,
+};
+
+use crate::csvout;
+
+/// Running counts over a run, and the timing of the current status interval.
+#[derive(Debug)]
+pub struct Tally {
+    last_cmd_seq: Vec<u64>,
+    /// Fresh commands seen (one per channel per new sequence number).
+    pub commands: u64,
+    /// Channels flagged stale at the last tick.
+    pub stale: usize,
+    /// Ticks seen.
+    pub ticks: u64,
+    /// Overruns so far (as the tick reported it).
+    pub overruns: u64,
+    wake: Histogram,
+    tet: Histogram,
+}
+
+impl Tally {
+    /// A tally for `n` channels.
+    pub fn new(n: usize) -> Tally {
+        Tally {
+            last_cmd_seq: vec![0; n],
+            commands: 0,
+            stale: 0,
+            ticks: 0,
+            overruns: 0,
+            wake: Histogram::new(),
+            tet: Histogram::new(),
+        }
+    }
+
+    /// Counts one tick.
+    pub fn observe(
+        &mut self,
+        inputs: &[ChannelInput],
+        status: &[ChannelStatus],
+        timing: TickTiming,
+    ) {
+        for (last, i) in self.last_cmd_seq.iter_mut().zip(inputs) {
+            if i.cmd.seq != *last {
+                *last = i.cmd.seq;
+                self.commands += 1;
+            }
+        }
+        self.stale = status
+            .iter()
+            .filter(|s| s.flags.contains(Flags::STALE))
+            .count();
+        self.ticks += 1;
+        self.overruns = timing.overruns;
+        self.wake.record(timing.wake_latency_ns.max(0) as u64);
+        self.tet.record(timing.tet_ns);
+    }
+
+    /// The status line of the interval since the last call (then restarts
+    /// the interval's histograms).
+    pub fn status_line(&mut self, elapsed: Duration) -> String {
+        let line = format!(
+            "[{:7.1} s] ticks {}  overruns {}  wake p99 {}  TET p99 {}  cmds {}  stale {}/{}",
+            elapsed.as_secs_f64(),
+            self.ticks,
+            self.overruns,
+            us(self.wake.quantile(0.99)),
+            us(self.tet.quantile(0.99)),
+            self.commands,
+            self.stale,
+            self.last_cmd_seq.len(),
+        );
+        self.wake.clear();
+        self.tet.clear();
+        line
+    }
+}
+
+/// Nanoseconds as `12.3 us`.
+pub fn us(ns: u64) -> String {
+    format!("{:.1} us", ns as f64 / 1e3)
+}
+
+/// The CSV log of a run.
+#[derive(Debug)]
+pub struct CsvLog {
+    w: BufWriter<File>,
+    /// Rows written.
+    pub rows: u64,
+    /// The first write error, if any (the run goes on, the log stops).
+    pub error: Option<String>,
+}
+
+impl CsvLog {
+    /// Creates the file and writes the header.
+    pub fn create(path: &std::path::Path, names: &[String]) -> std::io::Result<CsvLog> {
+        let mut w = BufWriter::new(File::create(path)?);
+        writeln!(w, "{}", csvout::header(names))?;
+        Ok(CsvLog {
+            w,
+            rows: 0,
+            error: None,
+        })
+    }
+
+    /// Writes one tick.
+    pub fn row(&mut self, tick: u64, dt_s: f64, status: &[ChannelStatus]) {
+        if self.error.is_some() {
+            return;
+        }
+        match csvout::write_row(&mut self.w, tick, dt_s, status) {
+            Ok(()) => self.rows += 1,
+            Err(e) => self.error = Some(e.to_string()),
+        }
+    }
+
+    /// Flushes the file.
+    pub fn finish(&mut self) {
+        if let Err(e) = self.w.flush()
+            && self.error.is_none()
+        {
+            self.error = Some(e.to_string());
+        }
+    }
+}
+
+/// What the monitor thread hands back when the run is over.
+#[derive(Debug)]
+pub struct MonitorReport {
+    /// The tally of every tick received.
+    pub tally: Tally,
+    /// The log, finished.
+    pub log: Option<CsvLog>,
+    /// Ticks the real-time side dropped because this ring was full.
+    pub dropped_ticks: u64,
+}
+
+/// Drains `rx` until the real-time side is gone: tallies and logs every
+/// tick and prints a status line on stderr once a second (unless `quiet`).
+pub fn spawn(
+    mut rx: OutputReceiver,
+    n: usize,
+    dt_s: f64,
+    mut log: Option<CsvLog>,
+    quiet: bool,
+) -> std::thread::JoinHandle<MonitorReport> {
+    std::thread::Builder::new()
+        .name("actemu-monitor".into())
+        .spawn(move || {
+            let start = Instant::now();
+            let mut next_status = Duration::from_secs(1);
+            let mut tally = Tally::new(n);
+            let mut inputs = vec![ChannelInput::default(); n];
+            let mut status = vec![ChannelStatus::default(); n];
+            let mut current: Option<(u64, TickTiming)> = None;
+            loop {
+                // Read "abandoned" before draining, so nothing pushed before
+                // the end is left behind.
+                let abandoned = rx.is_abandoned();
+                while let Some(r) = rx.pop() {
+                    match r {
+                        OutputRecord::Tick { tick, timing, .. } => current = Some((tick, timing)),
+                        OutputRecord::Channel {
+                            channel,
+                            input,
+                            status: s,
+                            ..
+                        } => {
+                            let ch = channel as usize;
+                            if ch < n {
+                                inputs[ch] = input;
+                                status[ch] = s;
+                            }
+                            if ch + 1 == n
+                                && let Some((tick, timing)) = current.take()
+                            {
+                                tally.observe(&inputs, &status, timing);
+                                if let Some(l) = &mut log {
+                                    l.row(tick, dt_s, &status);
+                                }
+                            }
+                        }
+                    }
+                }
+                let elapsed = start.elapsed();
+                if !quiet && elapsed >= next_status {
+                    eprintln!("{}", tally.status_line(elapsed));
+                    next_status += Duration::from_secs(1);
+                }
+                if abandoned {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            if let Some(l) = &mut log {
+                l.finish();
+            }
+            MonitorReport {
+                tally,
+                log,
+                dropped_ticks: rx.dropped_ticks(),
+            }
+        })
+        .expect("spawning the monitor thread")
+}
