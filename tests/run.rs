@@ -1,0 +1,242 @@
+//! `actemu run`: lockstep and real time with a duration, the second
+//! instance refused, SIGTERM stopping a run cleanly, the log.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use crate::util::{actemu, describe, shipped_with_name, temp_dir, write};
+
+/// A copy of a shipped rig under a name unique to this test and process.
+fn rig_copy(test: &str, file: &str, log: bool) -> (std::path::PathBuf, std::path::PathBuf, String) {
+    let dir = temp_dir(&format!("run-{test}"));
+    let name = format!("t-{test}-{}", std::process::id());
+    let mut text = shipped_with_name(file, &name);
+    if log {
+        // Replace the shipped [log] section if there is one.
+        if let Some(i) = text.find("\n[log]") {
+            text.truncate(i + 1);
+        }
+        text.push_str("\n[log]\nenabled = true\npath = \"run.csv\"\n");
+    }
+    let path = write(&dir, "rig.toml", &text);
+    (dir, path, name)
+}
+
+/// The `sim` output of `rig` with no input for `duration` s.
+fn sim_without_inputs(dir: &std::path::Path, rig: &std::path::Path, duration: &str) -> String {
+    let profile = write(dir, "empty.csv", "t\n");
+    let out = actemu()
+        .arg("sim")
+        .arg(rig)
+        .arg("--profile")
+        .arg(&profile)
+        .args(["--duration", duration])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn lockstep_run_with_a_duration_exits_0_with_a_summary_and_logs_what_sim_computes() {
+    let (dir, rig, _) = rig_copy("lockstep", "shuttle-ssme-tvc.toml", true);
+    let out = actemu()
+        .current_dir(&dir)
+        .arg("run")
+        .arg(&rig)
+        .args(["--lockstep", "--duration", "1.5"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(
+            "actemu run (lockstep): duration reached after 1500 ticks (1.5 s of model time"
+        ),
+        "{}",
+        describe(&out)
+    );
+    assert!(
+        stderr.contains("  log: run.csv (1500 ticks)"),
+        "{}",
+        describe(&out)
+    );
+    // No transport feeds this build, so the run is the rig without inputs:
+    // exactly what `sim` gives with an empty profile.
+    assert_eq!(
+        std::fs::read_to_string(dir.join("run.csv")).unwrap(),
+        sim_without_inputs(&dir, &rig, "1.5")
+    );
+}
+
+#[test]
+fn real_time_run_with_a_duration_exits_0_with_a_summary() {
+    let (dir, rig, _) = rig_copy("realtime", "stage1-ema-tvc.toml", true);
+    let out = actemu()
+        .current_dir(&dir)
+        .arg("run")
+        .arg(&rig)
+        .args(["--duration", "2"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    for expected in [
+        "real time, 2000 ticks",
+        "actemu run: duration reached after 2000 ticks (2 s of model time",
+        "  wake latency  p50 ",
+        "  TET           p50 ",
+        "  commands received 0, stale channels at the end 2",
+        "  log: run.csv (2000 ticks)",
+    ] {
+        assert!(
+            stderr.contains(expected),
+            "{expected:?}\n{}",
+            describe(&out)
+        );
+    }
+    // A status line each second.
+    assert!(
+        stderr
+            .lines()
+            .filter(|l| l.starts_with('[') && l.contains(" ticks ") && l.contains("wake p99"))
+            .count()
+            >= 1,
+        "{}",
+        describe(&out)
+    );
+    // The real-time log holds every tick, equal to the offline computation
+    // (the tick index is the time base; timing never enters the values).
+    assert_eq!(
+        std::fs::read_to_string(dir.join("run.csv")).unwrap(),
+        sim_without_inputs(&dir, &rig, "2")
+    );
+}
+
+/// Starts `actemu run` without a duration and waits until it runs.
+fn start_run(dir: &std::path::Path, rig: &std::path::Path) -> (Child, mpsc::Receiver<String>) {
+    let mut child = actemu()
+        .current_dir(dir)
+        .arg("run")
+        .arg(rig)
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    // The first status line means the loop is running.
+    loop {
+        let line = rx
+            .recv_timeout(Duration::from_secs(30))
+            .expect("actemu run prints a status line");
+        if line.starts_with('[') && line.contains(" ticks ") {
+            return (child, rx);
+        }
+    }
+}
+
+fn sigterm(child: &Child) {
+    // SAFETY: plain syscall on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+}
+
+fn rest(rx: &mpsc::Receiver<String>) -> String {
+    let mut s = String::new();
+    while let Ok(l) = rx.recv_timeout(Duration::from_secs(10)) {
+        s.push_str(&l);
+        s.push('\n');
+    }
+    s
+}
+
+#[test]
+fn a_second_instance_of_the_same_rig_is_refused() {
+    let (dir, rig, name) = rig_copy("second", "ema-rudder.toml", false);
+    let (mut first, rx) = start_run(&dir, &rig);
+    let out = actemu()
+        .current_dir(&dir)
+        .arg("run")
+        .arg(&rig)
+        .args(["--duration", "1"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(&format!(
+            "error: rig \"{name}\" is already running in process {}",
+            first.id()
+        )),
+        "{}",
+        describe(&out)
+    );
+    // The first instance is unharmed and still stops cleanly.
+    sigterm(&first);
+    let status = first.wait().unwrap();
+    assert!(status.success(), "{status:?}\n{}", rest(&rx));
+    // And once it is gone, the rig runs again.
+    let out = actemu()
+        .current_dir(&dir)
+        .arg("run")
+        .arg(&rig)
+        .args(["--lockstep", "--duration", "0.1"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+}
+
+#[test]
+fn sigterm_stops_a_run_cleanly_with_its_summary_and_log() {
+    let (dir, rig, _) = rig_copy("sigterm", "missile-fins.toml", true);
+    let (mut child, rx) = start_run(&dir, &rig);
+    sigterm(&child);
+    let status = child.wait().unwrap();
+    let stderr = rest(&rx);
+    assert!(status.success(), "{status:?}\n{stderr}");
+    assert!(
+        stderr.contains("actemu run: stopped by signal after "),
+        "{stderr}"
+    );
+    let ticks: usize = stderr
+        .split("stopped by signal after ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap();
+    assert!(ticks > 0);
+    assert!(
+        stderr.contains(&format!("  log: run.csv ({ticks} ticks)")),
+        "{stderr}"
+    );
+    // The log was flushed whole: a header and one row per tick, the last one complete.
+    let log = std::fs::read_to_string(dir.join("run.csv")).unwrap();
+    assert_eq!(log.lines().count(), 1 + ticks);
+    assert_eq!(log.lines().last().unwrap().split(',').count(), 2 + 4 * 4);
+}
+
+#[test]
+fn a_bad_duration_is_refused() {
+    let (dir, rig, _) = rig_copy("bad-duration", "ema-rudder.toml", false);
+    let out = actemu()
+        .current_dir(&dir)
+        .arg("run")
+        .arg(&rig)
+        .arg("--duration=-1")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr)
+            .contains("--duration must be a finite number of seconds > 0 (got -1)")
+    );
+}

@@ -1,0 +1,97 @@
+//! Helpers: the binary, temporary rig directories, shipped rigs.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The `actemu` binary under test.
+pub fn actemu() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_actemu"))
+}
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The shipped rig files.
+pub fn shipped_rigs() -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(repo().join("launch-configs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    v.sort();
+    v
+}
+
+/// A fresh directory for one test, with `models/` pointing at the shipped
+/// model files (so rigs written there use `file = "models/…"` as shipped).
+pub fn temp_dir(test: &str) -> PathBuf {
+    let d = std::env::temp_dir()
+        .join(format!("actemu-tests-{}", std::process::id()))
+        .join(test);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    std::os::unix::fs::symlink(repo().join("launch-configs/models"), d.join("models")).unwrap();
+    d
+}
+
+/// Writes `text` to `dir/name`.
+pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// A shipped rig's text with its `[rig] name` replaced (so tests running in
+/// parallel never share a rig lock).
+pub fn shipped_with_name(file: &str, name: &str) -> String {
+    let text = std::fs::read_to_string(repo().join("launch-configs").join(file)).unwrap();
+    let mut out = String::new();
+    let mut replaced = false;
+    for line in text.lines() {
+        if !replaced && line.starts_with("name = ") {
+            out.push_str(&format!("name = \"{name}\"\n"));
+            replaced = true;
+        } else {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    assert!(replaced);
+    out
+}
+
+/// stdout and stderr as text, with the exit status, for assertion messages.
+pub fn describe(o: &Output) -> String {
+    format!(
+        "status: {:?}\n--- stdout\n{}\n--- stderr\n{}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// Runs `actemu check` on `rig` from `dir`.
+pub fn check_in(dir: &Path, rig: &str) -> Output {
+    actemu()
+        .current_dir(dir)
+        .args(["check", rig])
+        .output()
+        .unwrap()
+}
+
+/// Parses a per-tick CSV: header and rows of cells.
+pub fn read_csv(text: &str) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    (header, rows)
+}
