@@ -116,6 +116,8 @@ fn real_time_run_with_a_duration_exits_0_with_a_summary() {
 }
 
 /// Starts `actemu run` without a duration and waits until it runs.
+// The caller waits for the child it gets back.
+#[allow(clippy::zombie_processes)]
 fn start_run(dir: &std::path::Path, rig: &std::path::Path) -> (Child, mpsc::Receiver<String>) {
     let mut child = actemu()
         .current_dir(dir)
