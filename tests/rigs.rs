@@ -6,14 +6,14 @@ use actemu_core::{
 };
 use actemu_models::read_inp;
 
-use crate::util::{actemu, describe, read_csv, repo, shipped_rigs, temp_dir, write};
+use crate::util::{cmd, describe, read_csv, root, shipped_rigs, temp_dir, write};
 
 #[test]
 fn every_shipped_rig_passes_check() {
     let rigs = shipped_rigs();
     assert_eq!(rigs.len(), 5, "{rigs:?}");
     for rig in rigs {
-        let out = actemu().arg("check").arg(&rig).output().unwrap();
+        let out = cmd().arg("check").arg(&rig).output().unwrap();
         assert!(
             out.status.success(),
             "{}: {}",
@@ -37,7 +37,7 @@ fn every_shipped_rig_simulates_a_step_as_shipped() {
             .map(|i| format!("{},{row}\n", i as f64 * 0.01))
             .collect();
         let profile = write(&dir, "step.csv", &format!("t,{}\n{rows}", header.join(",")));
-        let out = actemu()
+        let out = cmd()
             .arg("sim")
             .arg(&rig)
             .arg("--profile")
@@ -88,7 +88,7 @@ const ELEVON: &str = "Shuttle Elevon Actuator (with 2nd order filter)";
 
 /// The shuttle-elevons rig built by hand from its documented meaning.
 fn elevons_by_hand(dt: f64) -> actemu_core::LockstepRunner {
-    let inp = read_inp(repo().join("launch-configs/models/actor_models.inp")).unwrap();
+    let inp = read_inp(root().join("launch-configs/models/actor_models.inp")).unwrap();
     let model = inp.get(ELEVON).unwrap().build().unwrap();
     let spec = PlantSpec {
         nominal: model.ss.discretize(dt).unwrap(),
@@ -137,9 +137,9 @@ t, elevon_lo.cmd, elevon_lo.tl, elevon_li.cmd, elevon_ro.cmd, elevon_ro.tl
 fn sim_equals_a_hand_built_lockstep_runner_bit_for_bit() {
     let dir = temp_dir("rigs-sim-vs-hand");
     let profile = write(&dir, "p.csv", PROFILE);
-    let rig = repo().join("launch-configs/shuttle-elevons.toml");
+    let rig = root().join("launch-configs/shuttle-elevons.toml");
     let out_csv = dir.join("out.csv");
-    let out = actemu()
+    let out = cmd()
         .arg("sim")
         .arg(&rig)
         .arg("--profile")
@@ -232,9 +232,9 @@ fn sim_equals_a_hand_built_lockstep_runner_bit_for_bit() {
 fn sim_is_deterministic_across_runs() {
     let dir = temp_dir("rigs-sim-determinism");
     let profile = write(&dir, "p.csv", PROFILE);
-    let rig = repo().join("launch-configs/shuttle-elevons.toml");
+    let rig = root().join("launch-configs/shuttle-elevons.toml");
     let run = || {
-        let out = actemu()
+        let out = cmd()
             .arg("sim")
             .arg(&rig)
             .arg("--profile")
@@ -277,7 +277,7 @@ fn inline_parameters_and_degrees_give_the_same_rig_as_the_file_and_radians() {
                 &inline
             },
         );
-        let out = actemu()
+        let out = cmd()
             .arg("sim")
             .arg(&path)
             .arg("--profile")
@@ -294,7 +294,7 @@ fn inline_parameters_and_degrees_give_the_same_rig_as_the_file_and_radians() {
 #[test]
 fn profile_mistakes_name_the_line_and_column() {
     let dir = temp_dir("rigs-profile-errors");
-    let rig = repo().join("launch-configs/ema-rudder.toml");
+    let rig = root().join("launch-configs/ema-rudder.toml");
     for (text, expected) in [
         (
             "t,rudder.cmd,elevator.cmd\n",
@@ -314,7 +314,7 @@ fn profile_mistakes_name_the_line_and_column() {
         ),
     ] {
         let profile = write(&dir, "p.csv", text);
-        let out = actemu()
+        let out = cmd()
             .current_dir(&dir)
             .arg("sim")
             .arg(&rig)

@@ -6,7 +6,7 @@ use std::process::{Child, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
-use crate::util::{actemu, describe, shipped_with_name, temp_dir, write};
+use crate::util::{cmd, describe, shipped_with_name, temp_dir, write};
 
 /// A copy of a shipped rig under a name unique to this test and process.
 fn rig_copy(test: &str, file: &str, log: bool) -> (std::path::PathBuf, std::path::PathBuf, String) {
@@ -27,7 +27,7 @@ fn rig_copy(test: &str, file: &str, log: bool) -> (std::path::PathBuf, std::path
 /// The `sim` output of `rig` with no input for `duration` s.
 fn sim_without_inputs(dir: &std::path::Path, rig: &std::path::Path, duration: &str) -> String {
     let profile = write(dir, "empty.csv", "t\n");
-    let out = actemu()
+    let out = cmd()
         .arg("sim")
         .arg(rig)
         .arg("--profile")
@@ -42,7 +42,7 @@ fn sim_without_inputs(dir: &std::path::Path, rig: &std::path::Path, duration: &s
 #[test]
 fn lockstep_run_with_a_duration_exits_0_with_a_summary_and_logs_what_sim_computes() {
     let (dir, rig, _) = rig_copy("lockstep", "shuttle-ssme-tvc.toml", true);
-    let out = actemu()
+    let out = cmd()
         .current_dir(&dir)
         .arg("run")
         .arg(&rig)
@@ -74,7 +74,7 @@ fn lockstep_run_with_a_duration_exits_0_with_a_summary_and_logs_what_sim_compute
 #[test]
 fn real_time_run_with_a_duration_exits_0_with_a_summary() {
     let (dir, rig, _) = rig_copy("realtime", "stage1-ema-tvc.toml", true);
-    let out = actemu()
+    let out = cmd()
         .current_dir(&dir)
         .arg("run")
         .arg(&rig)
@@ -119,7 +119,7 @@ fn real_time_run_with_a_duration_exits_0_with_a_summary() {
 // The caller waits for the child it gets back.
 #[allow(clippy::zombie_processes)]
 fn start_run(dir: &std::path::Path, rig: &std::path::Path) -> (Child, mpsc::Receiver<String>) {
-    let mut child = actemu()
+    let mut child = cmd()
         .current_dir(dir)
         .arg("run")
         .arg(rig)
@@ -165,7 +165,7 @@ fn rest(rx: &mpsc::Receiver<String>) -> String {
 fn a_second_instance_of_the_same_rig_is_refused() {
     let (dir, rig, name) = rig_copy("second", "ema-rudder.toml", false);
     let (mut first, rx) = start_run(&dir, &rig);
-    let out = actemu()
+    let out = cmd()
         .current_dir(&dir)
         .arg("run")
         .arg(&rig)
@@ -187,7 +187,7 @@ fn a_second_instance_of_the_same_rig_is_refused() {
     let status = first.wait().unwrap();
     assert!(status.success(), "{status:?}\n{}", rest(&rx));
     // And once it is gone, the rig runs again.
-    let out = actemu()
+    let out = cmd()
         .current_dir(&dir)
         .arg("run")
         .arg(&rig)
@@ -229,7 +229,7 @@ fn sigterm_stops_a_run_cleanly_with_its_summary_and_log() {
 #[test]
 fn a_bad_duration_is_refused() {
     let (dir, rig, _) = rig_copy("bad-duration", "ema-rudder.toml", false);
-    let out = actemu()
+    let out = cmd()
         .current_dir(&dir)
         .arg("run")
         .arg(&rig)

@@ -1,7 +1,9 @@
-//! End-to-end tests of the `actemu` binary (one integration binary).
-
-mod util;
+//! End-to-end tests of the `actemu` binary: one integration test binary
+//! (ripgrep's layout), one module per area.
 
 mod cli;
+mod model_cli;
 mod rigs;
 mod run;
+mod shm;
+mod util;

@@ -1,21 +1,58 @@
-//! Helpers: the binary, temporary rig directories, shipped rigs.
+//! Running the `actemu` binary from tests.
+#![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// The `actemu` binary under test.
-pub fn actemu() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_actemu"))
+/// The repository root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The repository root.
-pub fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+/// The shipped model file.
+pub fn models_inp() -> PathBuf {
+    root().join("launch-configs/models/actor_models.inp")
+}
+
+/// `actemu <args>`, run from the repository root.
+pub fn actemu(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_actemu"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("actemu runs")
+}
+
+/// Stdout of a run that must succeed; shows stderr otherwise.
+pub fn ok(args: &[&str]) -> String {
+    let out = actemu(args);
+    assert!(
+        out.status.success(),
+        "actemu {args:?} failed ({}):\n--- stderr\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("utf-8 stdout")
+}
+
+/// Stderr of a run that must fail.
+pub fn fails(args: &[&str]) -> String {
+    let out = actemu(args);
+    assert!(
+        !out.status.success(),
+        "actemu {args:?} should fail but exited 0"
+    );
+    String::from_utf8(out.stderr).expect("utf-8 stderr")
+}
+
+/// The `actemu` binary under test, as a command to configure.
+pub fn cmd() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_actemu"))
 }
 
 /// The shipped rig files.
 pub fn shipped_rigs() -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(repo().join("launch-configs"))
+    let mut v: Vec<PathBuf> = std::fs::read_dir(root().join("launch-configs"))
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "toml"))
@@ -32,7 +69,7 @@ pub fn temp_dir(test: &str) -> PathBuf {
         .join(test);
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    std::os::unix::fs::symlink(repo().join("launch-configs/models"), d.join("models")).unwrap();
+    std::os::unix::fs::symlink(root().join("launch-configs/models"), d.join("models")).unwrap();
     d
 }
 
@@ -46,7 +83,7 @@ pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
 /// A shipped rig's text with its `[rig] name` replaced (so tests running in
 /// parallel never share a rig lock).
 pub fn shipped_with_name(file: &str, name: &str) -> String {
-    let text = std::fs::read_to_string(repo().join("launch-configs").join(file)).unwrap();
+    let text = std::fs::read_to_string(root().join("launch-configs").join(file)).unwrap();
     let mut out = String::new();
     let mut replaced = false;
     for line in text.lines() {
@@ -74,7 +111,7 @@ pub fn describe(o: &Output) -> String {
 
 /// Runs `actemu check` on `rig` from `dir`.
 pub fn check_in(dir: &Path, rig: &str) -> Output {
-    actemu()
+    cmd()
         .current_dir(dir)
         .args(["check", rig])
         .output()

@@ -57,6 +57,17 @@ pub fn run(a: &CheckArgs) -> anyhow::Result<ExitCode> {
         );
     }
     println!(
+        "  shm: {}",
+        if rig.shm.enabled {
+            format!(
+                "iceoryx2 services actemu/{}/{{command,load_torque,state}}",
+                rig.name
+            )
+        } else {
+            "off".into()
+        }
+    );
+    println!(
         "  log: {}",
         if rig.log.enabled {
             rig.log.path.display().to_string()

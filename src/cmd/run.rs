@@ -16,7 +16,7 @@ use crate::cmd::{load_rig, ticks_for};
 use crate::rig::LoadedRig;
 use crate::run::lock::RigLock;
 use crate::run::monitor::{self, CsvLog, Tally, us};
-use crate::run::transports;
+use crate::run::transports::{self, Transports};
 
 /// Exit code of a run halted by `overrun = "halt"`.
 const EXIT_HALTED: u8 = 3;
@@ -66,7 +66,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
     eprintln!("  lock: {}", lock.path().display());
     let mut bus = InputBus::new(names.len());
     let exec = Executive::new(rig.build_rig(), rig.sched);
-    let (exec, t) = transports::attach(exec, &mut bus, &rig);
+    let (exec, t) = transports::attach(exec, &mut bus, &rig, &stop);
     for line in &t.banner {
         eprintln!("  {line}");
     }
@@ -76,9 +76,9 @@ pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
         None => exec,
     };
     let code = if a.lockstep {
-        lockstep(exec, &rig, log, max_ticks, &stop, a.quiet)
+        lockstep(exec, &rig, log, max_ticks, &stop, a.quiet, &t)
     } else {
-        real_time(exec, &rig, log, &stop, a.quiet)?
+        real_time(exec, &rig, log, &stop, a.quiet, &t)?
     };
     drop(lock);
     Ok(code)
@@ -90,6 +90,7 @@ fn real_time(
     log: Option<CsvLog>,
     stop: &Arc<AtomicBool>,
     quiet: bool,
+    t: &Transports,
 ) -> anyhow::Result<ExitCode> {
     // The settings are applied again on the real-time thread; trying them
     // here first reports a refusal once, before the run, not after it.
@@ -115,6 +116,10 @@ fn real_time(
     let m = mon
         .join()
         .map_err(|_| anyhow::anyhow!("the monitor thread panicked"))?;
+    if let Some(e) = t.open_error() {
+        eprintln!("error: {e}");
+        return Ok(ExitCode::FAILURE);
+    }
     let outcome = match report.outcome {
         RunOutcome::Stopped => "stopped by signal",
         RunOutcome::TickLimit => "duration reached",
@@ -134,7 +139,14 @@ fn real_time(
     );
     eprintln!("  wake latency  {}", summary(&report.wake_latency));
     eprintln!("  TET           {}", summary(&report.tet));
-    summary_tail(rig, &m.tally, &report.rig, m.log.as_ref(), m.dropped_ticks);
+    summary_tail(
+        rig,
+        &m.tally,
+        &report.rig,
+        m.log.as_ref(),
+        m.dropped_ticks,
+        t,
+    );
     Ok(if report.outcome == RunOutcome::HaltedOnOverruns {
         ExitCode::from(EXIT_HALTED)
     } else {
@@ -149,9 +161,14 @@ fn lockstep(
     max_ticks: Option<u64>,
     stop: &AtomicBool,
     quiet: bool,
+    t: &Transports,
 ) -> ExitCode {
     let n = rig.actuators.len();
     let mut runner = exec.into_lockstep();
+    if let Some(e) = t.open_error() {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
     let mut tally = Tally::new(n);
     let started = Instant::now();
     let mut next_status = Duration::from_secs(1);
@@ -195,7 +212,7 @@ fn lockstep(
         ticks as f64 * rig.dt_s,
     );
     eprintln!("  TET           {}", summary(&runner.stats().tet.summary()));
-    summary_tail(rig, &tally, runner.rig(), log.as_ref(), 0);
+    summary_tail(rig, &tally, runner.rig(), log.as_ref(), 0, t);
     ExitCode::SUCCESS
 }
 
@@ -216,7 +233,11 @@ fn summary_tail(
     r: &actemu_core::Rig,
     log: Option<&CsvLog>,
     dropped: u64,
+    t: &Transports,
 ) {
+    for line in t.summary() {
+        eprintln!("  {line}");
+    }
     eprintln!(
         "  commands received {}, stale channels at the end {}",
         tally.commands, tally.stale

@@ -82,11 +82,27 @@ pub struct LogConfig {
     pub format: LogFormat,
 }
 
-/// `[shm]`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// `[shm]`: whether the iceoryx2 port opens, and the service limits given
+/// in the rig file (`None` = the port's default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct ShmConfig {
-    /// Open the iceoryx2 port (always false in a build without it).
+    /// Open the iceoryx2 port: on by default in a build with the `shm`
+    /// feature, off (and `[shm] enabled = true` refused) without it.
     pub enabled: bool,
+    /// `max_command_publishers`.
+    pub max_command_publishers: Option<usize>,
+    /// `max_load_torque_publishers`.
+    pub max_load_torque_publishers: Option<usize>,
+    /// `max_state_subscribers`.
+    pub max_state_subscribers: Option<usize>,
+    /// `max_nodes`.
+    pub max_nodes: Option<usize>,
+    /// `input_buffer_size`.
+    pub input_buffer_size: Option<usize>,
+    /// `state_buffer_size`.
+    pub state_buffer_size: Option<usize>,
+    /// `state_history_size`.
+    pub state_history_size: Option<usize>,
 }
 
 /// Reads and resolves a rig file.

@@ -119,18 +119,7 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
             );
         }
     }
-    let shm = match &file.shm {
-        Some(s) if s.get_ref().enabled => {
-            cx.err(
-                s.span(),
-                "shm",
-                NotAvailable,
-                "the [shm] iceoryx2 port is not available in this build (set enabled = false or remove the section)",
-            );
-            ShmConfig { enabled: false }
-        }
-        _ => ShmConfig { enabled: false },
-    };
+    let shm = shm_section(&mut cx, &file);
     let log = log_section(&mut cx, &file, rig.as_ref().map(|r| r.0.as_str()));
 
     if file.actuators.is_empty() {
@@ -328,6 +317,69 @@ fn rig_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<(String, f64, SchedCo
         overrun,
     };
     Some((name, period_ns as f64 * 1e-9, sched))
+}
+
+fn shm_section(cx: &mut Ctx<'_>, file: &RigFile) -> ShmConfig {
+    let Some(s) = &file.shm else {
+        return ShmConfig {
+            enabled: cfg!(feature = "shm"),
+            ..Default::default()
+        };
+    };
+    let l = s.get_ref();
+    if l.enabled && !cfg!(feature = "shm") {
+        cx.err(
+            s.span(),
+            "shm",
+            NotAvailable,
+            "the [shm] iceoryx2 port is not available in this build (built without the `shm` feature); set enabled = false",
+        );
+    }
+    let mut positive = |key: &str, v: &Option<Spanned<usize>>| -> Option<usize> {
+        let v = v.as_ref()?;
+        if *v.get_ref() == 0 {
+            cx.err(
+                v.span(),
+                format!("shm.{key}"),
+                EValue,
+                "must be >= 1 (got 0)",
+            );
+        }
+        Some(*v.get_ref())
+    };
+    let c = ShmConfig {
+        enabled: l.enabled && cfg!(feature = "shm"),
+        max_command_publishers: positive("max_command_publishers", &l.max_command_publishers),
+        max_load_torque_publishers: positive(
+            "max_load_torque_publishers",
+            &l.max_load_torque_publishers,
+        ),
+        max_state_subscribers: positive("max_state_subscribers", &l.max_state_subscribers),
+        max_nodes: positive("max_nodes", &l.max_nodes),
+        input_buffer_size: positive("input_buffer_size", &l.input_buffer_size),
+        state_buffer_size: positive("state_buffer_size", &l.state_buffer_size),
+        state_history_size: l.state_history_size.as_ref().map(|v| *v.get_ref()),
+    };
+    // The port's own default (8 in actemu-shm 0.1).
+    #[cfg(feature = "shm")]
+    let default_buffer = actemu_shm::ShmLimits::default().state_buffer_size;
+    #[cfg(not(feature = "shm"))]
+    let default_buffer = 8;
+    let buffer = c.state_buffer_size.unwrap_or(default_buffer);
+    if let Some(h) = &l.state_history_size
+        && *h.get_ref() > buffer
+    {
+        cx.err(
+            h.span(),
+            "shm.state_history_size",
+            EValue,
+            format!(
+                "must be <= state_buffer_size ({buffer}), got {}",
+                h.get_ref()
+            ),
+        );
+    }
+    c
 }
 
 fn log_section(cx: &mut Ctx<'_>, file: &RigFile, rig_name: Option<&str>) -> LogConfig {

@@ -315,13 +315,28 @@ pub struct LogSection {
     pub format: Option<Spanned<String>>,
 }
 
-/// `[shm]`.
+/// `[shm]`: on/off and the iceoryx2 service limits (defaults:
+/// `actemu_shm::ShmLimits::default()`).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ShmSection {
     /// Open the iceoryx2 port.
     #[serde(default = "yes")]
     pub enabled: bool,
+    /// Publishers allowed on `command`.
+    pub max_command_publishers: Option<Spanned<usize>>,
+    /// Publishers allowed on `load_torque`.
+    pub max_load_torque_publishers: Option<Spanned<usize>>,
+    /// Subscribers allowed on `state`.
+    pub max_state_subscribers: Option<Spanned<usize>>,
+    /// Nodes allowed per service.
+    pub max_nodes: Option<Spanned<usize>>,
+    /// Queue depth per publisher of the emulator's input subscribers.
+    pub input_buffer_size: Option<Spanned<usize>>,
+    /// Queue depth of each client's `state` subscriber.
+    pub state_buffer_size: Option<Spanned<usize>>,
+    /// States kept for a late-joining subscriber.
+    pub state_history_size: Option<Spanned<usize>>,
 }
 
 fn yes() -> bool {

@@ -3,4 +3,6 @@
 
 pub mod lock;
 pub mod monitor;
+#[cfg(feature = "shm")]
+pub mod shm;
 pub mod transports;
