@@ -100,7 +100,8 @@ fn the_state_stream_equals_sim_for_the_applied_inputs_bit_for_bit() {
             let s = client.send_command(&v).unwrap();
             sent.insert(s.seq, (v, s.t_ns));
             seqs.push(s.seq);
-            next_cmd += Duration::from_millis(20);
+            // Never two within 5 ms, even after this thread was descheduled.
+            next_cmd = (next_cmd + Duration::from_millis(20)).max(e + Duration::from_millis(5));
             i += 1;
         }
         if e >= next_load {
@@ -143,11 +144,31 @@ fn the_state_stream_equals_sim_for_the_applied_inputs_bit_for_bit() {
             applied.push((seq, s.tick));
         }
     }
-    assert_eq!(
-        applied.iter().map(|a| a.0).collect::<Vec<_>>(),
-        seqs,
-        "every command applied once, in order"
+    // Latest-value semantics: two commands arriving before the same tick's
+    // sample apply only the second. The script spaces them 5 ms or more, so
+    // that only happens when the emulator itself fell behind (overruns).
+    let applied_seqs: Vec<u64> = applied.iter().map(|a| a.0).collect();
+    assert!(
+        applied_seqs.windows(2).all(|w| w[0] < w[1]),
+        "applied in order: {applied_seqs:?}"
     );
+    let overruns: u64 = stderr
+        .split("\n  overruns ")
+        .nth(1)
+        .and_then(|s| s.split(',').next())
+        .and_then(|s| s.parse().ok())
+        .expect("the summary gives the overruns");
+    if overruns == 0 {
+        assert_eq!(
+            applied_seqs, seqs,
+            "every command applied once, in order\n{stderr}"
+        );
+    } else {
+        assert!(
+            applied_seqs.len() * 2 >= seqs.len(),
+            "{applied_seqs:?} of {seqs:?}\n{stderr}"
+        );
+    }
 
     // The applied inputs as a profile: a row at each tick where a command
     // was first applied or the sampled load torque changed.
