@@ -330,3 +330,37 @@ fn profile_mistakes_name_the_line_and_column() {
         let _ = profile;
     }
 }
+
+#[test]
+fn scheduled_failures_act_on_the_ticks_their_triggers_name() {
+    let dir = temp_dir("rigs-failure");
+    let rig = write(
+        &dir,
+        "rig.toml",
+        "[rig]\nname = \"f\"\nrate_hz = 1000\n[[actuator]]\nname = \"fin\"\nmodel = { file = \"models/actor_models.inp\", title = \"Missile Actuator\" }\nlimits = { min_deg = -20, max_deg = 20 }\n[[actuator.failure]]\nkind = \"stuck\"\nstart_s = 0.1\nend_tick = 200\n[[actuator.failure]]\nkind = \"hardover\"\ndirection = \"min\"\nstart_tick = 300\n",
+    );
+    let profile = write(&dir, "p.csv", "t,fin.cmd\n0,0.1\n");
+    let out = cmd()
+        .arg("sim")
+        .arg(&rig)
+        .arg("--profile")
+        .arg(&profile)
+        .arg("--duration=0.5")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let (_, rows) = read_csv(&String::from_utf8(out.stdout).unwrap());
+    let failure = |k: usize| rows[k][5].parse::<u32>().unwrap() & (1 << 4) != 0;
+    let delta = |k: usize| rows[k][2].parse::<f64>().unwrap();
+    assert!(
+        !failure(99)
+            && failure(100)
+            && failure(199)
+            && !failure(200)
+            && !failure(299)
+            && failure(300)
+    );
+    // Stuck latches δ; the hardover then drives it toward the lower limit.
+    assert_eq!(delta(100).to_bits(), delta(199).to_bits());
+    assert!(delta(499) < -0.1, "{}", delta(499));
+}
