@@ -1,0 +1,8 @@
+//! Running a rig: the instance lock, the monitor (status line, tally, log),
+//! and the transports attached to the executive.
+
+pub mod lock;
+pub mod monitor;
+#[cfg(feature = "shm")]
+pub mod shm;
+pub mod transports;
