@@ -1189,7 +1189,13 @@ fn failure(
             max_ticks: int(&s.max_ticks),
         },
     };
-    if let Err((field, expected, value)) = failure.validate() {
+    if let Err(actemu_core::ConfigError {
+        field,
+        expected,
+        value,
+        ..
+    }) = failure.validate()
+    {
         let span = params
             .iter()
             .find(|(n, _)| *n == field)
