@@ -321,3 +321,88 @@ fn a_second_emulator_is_refused_by_the_port_even_past_the_lock() {
     );
     stop(child, &rx);
 }
+
+/// The venv's Python with the `iceoryx2` package, or a loud skip (a failure
+/// when `ACTEMU_REQUIRE_PYTHON=1`, as in CI).
+fn python() -> Option<std::path::PathBuf> {
+    let py = std::env::var_os("ACTEMU_PYTHON")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| crate::util::root().join(".venv/bin/python"));
+    let ok = std::process::Command::new(&py)
+        .args(["-c", "import iceoryx2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if ok {
+        return Some(py);
+    }
+    let msg = format!(
+        "no Python with iceoryx2 at {} (run tools/test-all.sh, or set ACTEMU_PYTHON)",
+        py.display()
+    );
+    if std::env::var("ACTEMU_REQUIRE_PYTHON").as_deref() == Ok("1") {
+        panic!("ACTEMU_REQUIRE_PYTHON=1: {msg}");
+    }
+    eprintln!("SKIPPED: {msg}");
+    None
+}
+
+#[test]
+fn the_python_client_steps_a_running_rig_and_reads_the_echo() {
+    let Some(py) = python() else { return };
+    let (dir, rig, name) = rig_copy("py");
+    let (child, rx) = start(&dir, &rig);
+    let out = std::process::Command::new(&py)
+        .arg(crate::util::root().join("python/examples/step.py"))
+        .args([
+            "--rig",
+            &name,
+            "--channels",
+            "4",
+            "--channel",
+            "2",
+            "--step",
+            "0.125",
+        ])
+        .args([
+            "--load-torque",
+            "500",
+            "--duration",
+            "0.3",
+            "--every",
+            "50",
+            "--expect-echo",
+        ])
+        .output()
+        .unwrap();
+    let log = stop(child, &rx);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "step.py failed\n{}\n{stdout}\n--- actemu\n{log}",
+        describe(&out)
+    );
+    assert!(
+        stdout.contains("ECHO seq=1 ") && stdout.contains("load_torque=500.0"),
+        "{stdout}"
+    );
+    // The state stream printed after the echo: δ of the stepped channel
+    // moves towards the step and stays below it at first (20 deg/s rate
+    // limit, second-order servo).
+    let deltas: Vec<f64> = stdout
+        .lines()
+        .skip_while(|l| !l.trim_start().starts_with("tick"))
+        .skip(1)
+        .filter_map(|l| l.split_whitespace().nth(2)?.parse().ok())
+        .collect();
+    assert!(deltas.len() >= 3, "{stdout}");
+    assert!(
+        deltas.windows(2).all(|w| w[1] >= w[0]),
+        "δ must rise monotonically at first: {deltas:?}"
+    );
+    assert!(
+        deltas.last().unwrap() > &0.0 && deltas.last().unwrap() < &0.125,
+        "{deltas:?}"
+    );
+}

@@ -6,7 +6,7 @@ iceoryx2 and print the state stream.
         --channel 0 --step 0.1 --load-torque 500 --duration 0.5
 
 With --expect-echo it exits non-zero unless a state echoes the step's
-sequence number with the commanded value applied (used by the tests).
+sequence number with the load torque sent (used by the tests).
 """
 
 import argparse
@@ -51,7 +51,9 @@ def main() -> int:
     ch = echo.channels[a.channel]
     print(f"ECHO seq={ch.last_seq} tick={echo.tick} cmd_applied={ch.cmd_applied!r} "
           f"load_torque={ch.load_torque!r}")
-    if a.expect_echo and (ch.cmd_applied != a.step or ch.load_torque != a.load_torque):
+    # cmd_applied is the command after the rig's effects chain (a rate limit
+    # or a clip changes it); the sequence echo and the load torque are exact.
+    if a.expect_echo and (ch.last_seq != seq or ch.load_torque != a.load_torque):
         print("step.py: the echoed state does not carry the values sent", file=sys.stderr)
         return 1
 

@@ -30,6 +30,12 @@ fn python() -> Option<PathBuf> {
         .stderr(Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
+    if !ok && std::env::var("ACTEMU_REQUIRE_PYTHON").as_deref() == Ok("1") {
+        panic!(
+            "ACTEMU_REQUIRE_PYTHON=1 but no Python with iceoryx2 at {}",
+            p.display()
+        );
+    }
     if ok {
         Some(p)
     } else {
