@@ -10,6 +10,7 @@ use core::fmt;
 /// Per-channel configuration of the effects chain (see the crate docs for
 /// the order in which the stages run).
 #[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ChannelConfig {
     /// A name for reports and errors (e.g. `"elevon_left"`).
     pub name: String,
@@ -42,6 +43,7 @@ pub struct ChannelConfig {
 /// `±width/2` the output is 0, outside it the input shifted toward zero by
 /// `width/2` (continuous at the edges).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Deadband {
     /// Total width, rad, ≥ 0.
     pub width_rad: f64,
@@ -50,6 +52,7 @@ pub struct Deadband {
 /// JSBSim-style hysteresis (backlash) of total width `width_rad`: the output
 /// only moves once the input has moved `width/2` past it.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Hysteresis {
     /// Total width, rad, ≥ 0.
     pub width_rad: f64,
@@ -57,6 +60,7 @@ pub struct Hysteresis {
 
 /// Command position limits, rad; `min_rad < max_rad`.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PositionLimits {
     /// Lower limit, rad.
     pub min_rad: f64,
@@ -66,6 +70,7 @@ pub struct PositionLimits {
 
 /// Asymmetric command rate limit (magnitudes, both > 0).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RateLimit {
     /// Largest increase of the command per second, rad/s.
     pub up_rad_s: f64,
@@ -77,6 +82,7 @@ pub struct RateLimit {
 /// pre-allocated delay line for a [`Failure::Delayed`] of up to that many
 /// extra ticks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct TransportDelay {
     /// Delay in ticks (0 = none).
     pub ticks: u32,
@@ -86,6 +92,7 @@ pub struct TransportDelay {
 
 /// Mechanical stops on δ, rad; `min_rad < max_rad`.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Stops {
     /// Lower stop, rad.
     pub min_rad: f64,
@@ -95,6 +102,7 @@ pub struct Stops {
 
 /// Sensor path for each published output.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Sensor {
     /// On δ (rad).
     pub delta: SensorStage,
@@ -107,6 +115,7 @@ pub struct Sensor {
 /// One output's sensor model, applied in this order: bias, then seeded
 /// Gaussian noise, then quantization `round(v/q)·q`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct SensorStage {
     /// Added bias, output unit.
     pub bias: f64,
@@ -119,6 +128,7 @@ pub struct SensorStage {
 /// Command timeout: when no fresh command has arrived for `after_s`, the
 /// `action` happens and the channel is flagged [`Flags::STALE`](crate::Flags::STALE).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct CommandTimeout {
     /// Time without a fresh command before the action, s (> 0). Rounded up to
     /// whole ticks.
@@ -129,6 +139,7 @@ pub struct CommandTimeout {
 
 /// What a timed-out channel does.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum TimeoutAction {
     /// Keep the last valid command.
     Hold,
@@ -144,6 +155,7 @@ pub enum TimeoutAction {
 
 /// Which stop a hardover runs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum HardoverDir {
     /// The upper stop.
     Max,
@@ -153,6 +165,7 @@ pub enum HardoverDir {
 
 /// A failure mode and its parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Failure {
     /// The load freezes where it is: the plant state is frozen, δ latched,
     /// δ̇ = δ̈ = 0 (JSBSim #119: stuck latches the output, it does not zero it).
@@ -195,6 +208,7 @@ pub enum Failure {
 
 /// The kind of a [`Failure`], without parameters (for clearing).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum FailureKind {
     /// [`Failure::Stuck`].
     Stuck,
@@ -266,6 +280,7 @@ impl Failure {
 
 /// When a scheduled failure starts or ends.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Trigger {
     /// At this tick index.
     Tick(u64),
@@ -297,6 +312,7 @@ impl Trigger {
 /// [`Rig::set_failure`](crate::Rig::set_failure) or a
 /// [`FailureSender`](crate::FailureSender).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ScheduledFailure {
     /// The failure.
     pub failure: Failure,

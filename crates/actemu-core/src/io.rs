@@ -16,6 +16,7 @@
 //! whole ticks at a time with optional decimation; a full ring drops the tick
 //! and counts it, never waits.
 
+use crate::channel::FailureError;
 use crate::clock;
 use crate::config::{Failure, FailureKind};
 use crate::status::{ChannelStatus, TickTiming};
@@ -472,6 +473,7 @@ impl OutputReceiver {
 
 /// What to do to a channel's failures.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum FailureAction {
     /// Activate (or re-parameterise) a failure; onset is the tick it is applied.
     Set(Failure),
@@ -483,6 +485,7 @@ pub enum FailureAction {
 
 /// A failure command for one channel, sent from any thread.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct FailureCommand {
     /// Channel index.
     pub channel: u32,
@@ -525,6 +528,89 @@ impl FailureSender {
         self.producer
             .push(cmd)
             .map_err(|rtrb::PushError::Full(c)| c)
+    }
+}
+
+/// A failure command as the tick applied it: the tick index it acted at
+/// (onset) and whether the rig accepted it. Recorders log these so that a
+/// replay re-applies on-demand failures at exactly the same tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AppliedFailure {
+    /// The tick at whose start the command was applied (it acts from this
+    /// tick on).
+    pub tick: u64,
+    /// The command.
+    pub command: FailureCommand,
+    /// `Err` if the rig refused it (counted by the rig as well).
+    pub result: Result<(), FailureError>,
+}
+
+/// The real-time side of a failure log ([`failure_log`]).
+pub struct FailureLogSink {
+    producer: rtrb::Producer<AppliedFailure>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl core::fmt::Debug for FailureLogSink {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("FailureLogSink").finish()
+    }
+}
+
+/// The consumer side of a failure log (the MCAP recorder's thread).
+pub struct FailureLogReceiver {
+    consumer: rtrb::Consumer<AppliedFailure>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl core::fmt::Debug for FailureLogReceiver {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("FailureLogReceiver").finish()
+    }
+}
+
+/// A wait-free log of `capacity` applied failure commands: the executive
+/// pushes every command it drains from its failure queue
+/// ([`Executive::failure_log`](crate::Executive::failure_log)); a full log
+/// drops the entry and counts it.
+pub fn failure_log(capacity: usize) -> (FailureLogSink, FailureLogReceiver) {
+    let (producer, consumer) = rtrb::RingBuffer::new(capacity.max(1));
+    let dropped = Arc::new(AtomicU64::new(0));
+    (
+        FailureLogSink {
+            producer,
+            dropped: dropped.clone(),
+        },
+        FailureLogReceiver { consumer, dropped },
+    )
+}
+
+impl FailureLogSink {
+    /// Pushes one entry; false (and counted) if the log is full.
+    ///
+    /// # Real-time
+    /// Wait-free and allocation-free.
+    pub fn push(&mut self, entry: AppliedFailure) -> bool {
+        if self.producer.push(entry).is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+            return false;
+        }
+        true
+    }
+}
+
+impl FailureLogReceiver {
+    /// The next entry, if any.
+    pub fn pop(&mut self) -> Option<AppliedFailure> {
+        self.consumer.pop().ok()
+    }
+    /// Entries dropped because the log was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+    /// True once the real-time side is gone.
+    pub fn is_abandoned(&self) -> bool {
+        self.consumer.is_abandoned()
     }
 }
 

@@ -117,9 +117,10 @@ pub use crate::config::{
     TimeoutAction, TransportDelay, Trigger,
 };
 pub use crate::io::{
-    ChannelInput, FailureAction, FailureCommand, FailureReceiver, FailureSender, InputBus,
-    InputFrame, InputSampler, InputWriter, OutputReceiver, OutputRecord, OutputSink, Sample,
-    TickFrame, TickHook, WriteError, failure_queue, output_ring,
+    AppliedFailure, ChannelInput, FailureAction, FailureCommand, FailureLogReceiver,
+    FailureLogSink, FailureReceiver, FailureSender, InputBus, InputFrame, InputSampler,
+    InputWriter, OutputReceiver, OutputRecord, OutputSink, Sample, TickFrame, TickHook, WriteError,
+    failure_log, failure_queue, output_ring,
 };
 pub use crate::plant::{Plant, PlantError, PlantSpec};
 pub use crate::rig::{Rig, RigBuildError, RigBuilder};

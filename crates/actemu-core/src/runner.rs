@@ -5,7 +5,8 @@
 
 use crate::clock;
 use crate::io::{
-    ChannelInput, FailureReceiver, InputFrame, InputSampler, OutputSink, TickFrame, TickHook,
+    AppliedFailure, ChannelInput, FailureLogSink, FailureReceiver, InputFrame, InputSampler,
+    OutputSink, TickFrame, TickHook,
 };
 use crate::rig::Rig;
 use crate::sched::{OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup};
@@ -68,6 +69,7 @@ struct Engine {
     rig: Rig,
     sampler: Option<InputSampler>,
     failures: Option<FailureReceiver>,
+    failure_log: Option<FailureLogSink>,
     sinks: Vec<OutputSink>,
     hooks: Vec<Box<dyn TickHook>>,
     frame: InputFrame,
@@ -88,7 +90,14 @@ impl Engine {
             for _ in 0..rx.consumer.buffer().capacity() {
                 match rx.consumer.pop() {
                     Ok(cmd) => {
-                        let _ = self.rig.apply(cmd);
+                        let result = self.rig.apply(cmd);
+                        if let Some(log) = &mut self.failure_log {
+                            log.push(AppliedFailure {
+                                tick: self.rig.tick(),
+                                command: cmd,
+                                result,
+                            });
+                        }
                     }
                     Err(_) => break,
                 }
@@ -151,6 +160,7 @@ pub struct Executive {
     rig: Rig,
     sampler: Option<InputSampler>,
     failures: Option<FailureReceiver>,
+    failure_log: Option<FailureLogSink>,
     sinks: Vec<OutputSink>,
     factories: Vec<HookFactory>,
     sched: SchedConfig,
@@ -175,6 +185,7 @@ impl Executive {
             rig,
             sampler: None,
             failures: None,
+            failure_log: None,
             sinks: Vec::new(),
             factories: Vec::new(),
             sched,
@@ -189,6 +200,13 @@ impl Executive {
     /// Drains this failure queue at the start of every tick.
     pub fn failures(mut self, rx: FailureReceiver) -> Executive {
         self.failures = Some(rx);
+        self
+    }
+    /// Logs every failure command drained from the failure queue, with the
+    /// tick it was applied at, to this log (the MCAP recorder's, so that
+    /// replay re-applies it at the same tick).
+    pub fn failure_log(mut self, sink: FailureLogSink) -> Executive {
+        self.failure_log = Some(sink);
         self
     }
     /// Pushes every tick (as decimated) to this ring.
@@ -218,6 +236,7 @@ impl Executive {
                 rig: self.rig,
                 sampler: self.sampler,
                 failures: self.failures,
+                failure_log: self.failure_log,
                 sinks: self.sinks,
                 hooks,
                 frame: InputFrame::new(n),

@@ -1,0 +1,104 @@
+//! MCAP recording of every actemu tick, off the real-time thread, and the
+//! tools that read the logs back: `log info`, `log csv`, `log recover` and
+//! bit-exact `replay --verify`. This crate owns the `mcap` dependency; it
+//! does not parse rig configs or run the CLI (the `actemu` binary wires it).
+//!
+//! # Overview
+//! - [`Recorder::spawn`] → [`RecorderHandle`]: a thread that polls the
+//!   core's wait-free [`OutputReceiver`](actemu_core::OutputReceiver) (and
+//!   the executive's failure log) and writes MCAP; size the ring with
+//!   [`ring_capacity_ticks`]. [`LogWriter`] is the same writer driven
+//!   synchronously (lockstep `sim`).
+//! - [`RigRecord`] / [`ActuatorRecord`]: what the log stores about the rig
+//!   (config text, version, dt, seed, per actuator its channel config and
+//!   continuous and discrete matrices) and [`RigRecord::build_rig`], which
+//!   rebuilds the rig for replay.
+//! - [`log_info`], [`log_csv`], [`recover`], [`verify`]: the tools.
+//! - [`LogConfig`]: the rig TOML's `[log]` section.
+//!
+//! # Topics (all `ros2msg` schemas with dependencies appended, `cdr` encoding)
+//! | topic | type | content |
+//! |---|---|---|
+//! | `/<rig>/joint_states` | `sensor_msgs/msg/JointState` | names, δ, δ̇, effort = TL applied |
+//! | `/<rig>/dynamic_joint_states` | `control_msgs/msg/DynamicJointState` | per actuator `position, velocity, acceleration, command, load_torque, flags` |
+//! | `/<rig>/commands` | `std_msgs/msg/Float64MultiArray` | the sampled δc of the tick |
+//! | `/<rig>/load_torque` | `std_msgs/msg/Float64MultiArray` | the sampled TL of the tick |
+//! | `/<rig>/timing` | `actemu_msgs/msg/TickTiming` | wake latency, TET, overruns, drops |
+//! | `/<rig>/events` | `actemu_msgs/msg/Event` | failures set/cleared/active, timeouts, rejected input, overruns, drops, notes |
+//! | `/<rig>/actemu/tick` | `actemu_msgs/msg/Tick` | lossless: sampled inputs (value, seq, stamp) and full status of every channel |
+//!
+//! The `actemu_msgs` schemas are ordinary `ros2msg` text (see [`TickMsg`],
+//! [`TimingMsg`], [`EventMsg`]), so Foxglove and the `mcap-ros2-support`
+//! Python decoder read every topic. Message log time and publish time are
+//! `time_origin_ns + k·round(dt·1e9)`; the sequence is the tick index mod 2³².
+//!
+//! # Metadata records
+//! - `actemu`: `format` (`actemu-mcap/1`), `actemu_version`, `rig`, `dt_s`,
+//!   `period_ns`, `rate_hz`, `seed`, `time_origin_ns`, `n_actuators`,
+//!   `actuators` (JSON list), `topic_prefix`.
+//! - `actemu.rig_config`: `path`, `text` (the rig TOML as given).
+//! - `actemu.actuator.<i>`: `index`, `name`, `model`, `channel_config`
+//!   (JSON of [`actemu_core::ChannelConfig`]), `delta_state`,
+//!   `delta_dot_state`, `nominal` and `float` (JSON [`DiscreteRecord`]:
+//!   Φ, Γ, C, D row-major, dt), `continuous` and `continuous_float` (JSON
+//!   [`ContinuousRecord`]: A, B, C, D), `initial_state`.
+//! - `actemu.summary` (at finish, or written by [`recover`]): `ticks`,
+//!   `first_tick`, `last_tick`, `dropped_ticks`, `dropped_failures`,
+//!   `overruns`, `failure_commands`, `events`, `messages`, `finished_by`.
+//!
+//! JSON numbers are shortest round-trip, so every `f64` reads back bit for bit.
+//!
+//! # Example
+//! ```
+//! use actemu_core::{ChannelConfig, Executive, SchedConfig, failure_log, output_ring};
+//! use actemu_core::testing::servo_with_float;
+//! use actemu_mcap::{ActuatorRecord, LogConfig, LogWriter, RigRecord, verify};
+//! let dir = std::env::temp_dir().join(format!("actemu-mcap-doc-{}", std::process::id()));
+//! std::fs::create_dir_all(&dir)?;
+//! let path = dir.join("doc.mcap");
+//! let cfg = ChannelConfig { name: "elevon".into(), ..Default::default() };
+//! let plant = servo_with_float(1e-3, 60.0);
+//! let record = RigRecord::new("doc", 1e-3, 1).actuator(ActuatorRecord::new(&cfg, &plant));
+//! let (sink, mut rx) = output_ring(64, 1, 1);
+//! let (fsink, mut frx) = failure_log(16);
+//! let mut sim = Executive::new(record.build_rig()?, SchedConfig::new(1_000_000))
+//!     .output(sink).failure_log(fsink).into_lockstep();
+//! let mut log = LogWriter::create(&path, &LogConfig::default(), &record)?;
+//! let mut inputs = [actemu_core::ChannelInput::default()];
+//! for k in 0..100u64 {
+//!     inputs[0].cmd = actemu_core::Sample { value: 0.1, seq: k + 1, stamp_ns: k };
+//!     sim.step_with(&inputs);
+//!     log.drain(&mut rx, Some(&mut frx))?;
+//! }
+//! log.finish()?;
+//! assert!(verify(&path)?.passed());
+//! # std::fs::remove_dir_all(&dir)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![deny(missing_docs)]
+
+mod config;
+mod meta;
+mod msgs;
+mod reader;
+mod recorder;
+mod tools;
+mod writer;
+
+pub use crate::config::{LogCompression, LogConfig, LogConfigError, default_log_path};
+pub use crate::meta::{
+    ActuatorRecord, ContinuousRecord, DiscreteRecord, FORMAT, Matrix, MetaError, RigRecord,
+};
+pub use crate::msgs::{EventMsg, TickMsg, TimingMsg};
+pub use crate::reader::ReadError;
+pub use crate::recorder::{
+    Note, RING_RECORD_BYTES, Recorder, RecorderHandle, ring_capacity_ticks, ring_capacity_ticks_for,
+};
+pub use crate::tools::{
+    ChannelInfo, CsvError, FailureInfo, LogInfo, Mismatch, VerifyError, VerifyReport, VerifyStop,
+    csv_header, csv_row, log_csv, log_info, recorded_rig, recover, rewrite, verify,
+};
+pub use crate::writer::{
+    DYNAMIC_INTERFACES, LogWriter, RecordError, RecordOpenError, RecordSummary, RecorderStats,
+    Topics,
+};

@@ -1,0 +1,171 @@
+//! The recorder thread: polls the core's wait-free output ring (the tick
+//! never waits on it, never wakes it) and writes every tick to MCAP.
+
+use crate::config::LogConfig;
+use crate::meta::RigRecord;
+use crate::writer::{
+    LogWriter, RecordError, RecordOpenError, RecordSummary, RecorderStats, SharedStats,
+};
+use actemu_core::{FailureLogReceiver, OutputReceiver};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// Size in bytes of one record of the core's output ring (a tick header or
+/// one channel), for memory estimates.
+pub const RING_RECORD_BYTES: usize = core::mem::size_of::<actemu_core::OutputRecord>();
+
+/// The output-ring capacity, in ticks, that lets the recorder stall for
+/// `buffer_s` seconds at `rate_hz` without a drop: `ceil(rate·buffer_s)`,
+/// at least 1024 ticks, capped so the ring stays under 256 MiB
+/// ([`RING_RECORD_BYTES`] per record, `n_channels + 1` records per tick).
+pub fn ring_capacity_ticks_for(rate_hz: f64, n_channels: usize, buffer_s: f64) -> usize {
+    let want = (rate_hz.max(1.0) * buffer_s.max(0.0)).ceil() as usize;
+    let cap = (256usize << 20) / (RING_RECORD_BYTES * (n_channels + 1));
+    want.max(1024).min(cap.max(1024))
+}
+
+/// [`ring_capacity_ticks_for`] with the default buffer of 0.5 s: at 10 kHz
+/// and 64 channels, 5000 ticks (≈ 41 MB). The recorder's measured worst
+/// stall is far below that (see `benches/record.rs`).
+pub fn ring_capacity_ticks(rate_hz: f64, n_channels: usize) -> usize {
+    ring_capacity_ticks_for(rate_hz, n_channels, LogConfig::default().buffer_s)
+}
+
+/// A note from outside the tick (a port's rejected input, a CLI action),
+/// written as an event at the tick last written when it is received.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Note {
+    /// Event kind (e.g. `"rejected_input"`).
+    pub kind: String,
+    /// Channel index, `None` for the whole rig.
+    pub channel: Option<usize>,
+    /// A count.
+    pub count: u64,
+    /// Human-readable text.
+    pub detail: String,
+}
+
+/// Starts recorders.
+#[derive(Debug)]
+pub struct Recorder;
+
+impl Recorder {
+    /// Creates the log at `path` (metadata written at once) and starts the
+    /// `actemu-mcap` thread draining `outputs` (and, if given, the
+    /// executive's failure log) every `poll` period.
+    ///
+    /// `outputs` must come from an [`output_ring`](actemu_core::output_ring)
+    /// with decimation 1 (the log decimates its ROS topics itself; replay
+    /// needs every tick) sized with [`ring_capacity_ticks`].
+    pub fn spawn(
+        cfg: &LogConfig,
+        path: &Path,
+        rig: &RigRecord,
+        outputs: OutputReceiver,
+        failures: Option<FailureLogReceiver>,
+    ) -> Result<RecorderHandle, RecordOpenError> {
+        let writer = LogWriter::create(path, cfg, rig)?;
+        let shared = writer.shared();
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tx, notes) = mpsc::channel::<Note>();
+        // Poll at a quarter of the buffer, at most every 2 ms: the ring
+        // never gets near full, and the thread sleeps most of the time.
+        let poll = Duration::from_secs_f64((cfg.buffer_s / 4.0).min(0.002));
+        let stop2 = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("actemu-mcap".into())
+            .spawn(move || run(writer, outputs, failures, notes, stop2, poll))
+            .map_err(RecordOpenError::Spawn)?;
+        Ok(RecorderHandle {
+            path: path.to_path_buf(),
+            shared,
+            stop,
+            notes: tx,
+            thread: Some(thread),
+        })
+    }
+}
+
+fn run(
+    mut w: LogWriter,
+    mut rx: OutputReceiver,
+    mut failures: Option<FailureLogReceiver>,
+    notes: mpsc::Receiver<Note>,
+    stop: Arc<AtomicBool>,
+    poll: Duration,
+) -> Result<RecordSummary, RecordError> {
+    loop {
+        // Read the flags before draining: whatever was pushed before they
+        // were raised is drained below.
+        let stopping = stop.load(Ordering::Acquire) || rx.is_abandoned();
+        w.drain(&mut rx, failures.as_mut())?;
+        while let Ok(n) = notes.try_recv() {
+            let tick = w.stats().last_tick;
+            w.write_event(tick, &n.kind, n.channel, n.count, &n.detail, "")?;
+        }
+        if stopping {
+            break;
+        }
+        std::thread::sleep(poll);
+    }
+    if let Some(f) = failures.as_mut() {
+        while let Some(a) = f.pop() {
+            w.write_failure(a);
+        }
+    }
+    w.finish()
+}
+
+/// A running recorder.
+#[derive(Debug)]
+pub struct RecorderHandle {
+    path: PathBuf,
+    shared: Arc<SharedStats>,
+    stop: Arc<AtomicBool>,
+    notes: mpsc::Sender<Note>,
+    thread: Option<JoinHandle<Result<RecordSummary, RecordError>>>,
+}
+
+impl RecorderHandle {
+    /// The log file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+    /// Live counters (ticks written, drops, events) for the status line.
+    pub fn stats(&self) -> RecorderStats {
+        self.shared.snapshot()
+    }
+    /// Queues a note to be written as an event (non-blocking; dropped if the
+    /// recorder has ended).
+    pub fn note(&self, note: Note) {
+        let _ = self.notes.send(note);
+    }
+    /// A sender for notes, for other threads.
+    pub fn note_sender(&self) -> mpsc::Sender<Note> {
+        self.notes.clone()
+    }
+    /// Drains what the ring holds, finishes the log and joins the thread.
+    /// Call it after the executive has stopped (its ring is then abandoned
+    /// and nothing is lost); called earlier, ticks pushed afterwards are not
+    /// recorded.
+    pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
+        self.stop.store(true, Ordering::Release);
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) | None => Err(RecordError::Panicked),
+        }
+    }
+}
+
+impl Drop for RecorderHandle {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}

@@ -1,0 +1,784 @@
+//! The synchronous log writer: rig metadata, then per tick the event, tick,
+//! joint-state, command, load and timing messages. The [`Recorder`](crate::Recorder)
+//! thread runs one; `actemu sim` may drive one directly with
+//! [`LogWriter::drain`] between lockstep steps.
+
+use crate::config::LogConfig;
+use crate::meta::{MetaError, RigRecord};
+use crate::msgs::{Cdr, EventMsg, TickMsg, TimingMsg};
+use actemu_core::{
+    AppliedFailure, ChannelInput, ChannelStatus, FailureAction, FailureLogReceiver, Flags,
+    OutputReceiver, OutputRecord, TickTiming,
+};
+use actemu_msgs::RosMessage;
+use actemu_msgs::builtin_interfaces::Time;
+use actemu_msgs::control_msgs::DynamicJointState;
+use actemu_msgs::sensor_msgs::JointState;
+use actemu_msgs::std_msgs::Float64MultiArray;
+use std::collections::{BTreeMap, VecDeque};
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The interface names of `/<rig>/dynamic_joint_states`, per actuator.
+pub const DYNAMIC_INTERFACES: [&str; 6] = [
+    "position",
+    "velocity",
+    "acceleration",
+    "command",
+    "load_torque",
+    "flags",
+];
+
+/// The topics of a log, for rig prefix `p` = `/<rig>`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Topics {
+    /// `p/joint_states` — sensor_msgs/msg/JointState (δ, δ̇, effort = TL).
+    pub joint_states: String,
+    /// `p/dynamic_joint_states` — control_msgs/msg/DynamicJointState.
+    pub dynamic_joint_states: String,
+    /// `p/commands` — std_msgs/msg/Float64MultiArray, the sampled δc.
+    pub commands: String,
+    /// `p/load_torque` — std_msgs/msg/Float64MultiArray, the sampled TL.
+    pub load_torque: String,
+    /// `p/timing` — actemu_msgs/msg/TickTiming.
+    pub timing: String,
+    /// `p/events` — actemu_msgs/msg/Event.
+    pub events: String,
+    /// `p/actemu/tick` — actemu_msgs/msg/Tick (lossless, what replay reads).
+    pub tick: String,
+}
+
+impl Topics {
+    /// The topics under `prefix` (e.g. `"/hil"`).
+    pub fn new(prefix: &str) -> Topics {
+        Topics {
+            joint_states: format!("{prefix}/joint_states"),
+            dynamic_joint_states: format!("{prefix}/dynamic_joint_states"),
+            commands: format!("{prefix}/commands"),
+            load_torque: format!("{prefix}/load_torque"),
+            timing: format!("{prefix}/timing"),
+            events: format!("{prefix}/events"),
+            tick: format!("{prefix}/actemu/tick"),
+        }
+    }
+}
+
+/// Why a log could not be created.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecordOpenError {
+    /// The `[log]` section is invalid.
+    #[error(transparent)]
+    Config(#[from] crate::config::LogConfigError),
+    /// The file could not be created.
+    #[error("creating log {path}: {source}")]
+    Io {
+        /// The log file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The MCAP header, schemas or metadata could not be written.
+    #[error("writing log {path}: {source}")]
+    Mcap {
+        /// The log file.
+        path: PathBuf,
+        /// The MCAP error.
+        source: mcap::McapError,
+    },
+    /// The rig record cannot be stored reproducibly.
+    #[error("log {path}: {source}")]
+    Meta {
+        /// The log file.
+        path: PathBuf,
+        /// What is wrong.
+        source: MetaError,
+    },
+    /// The recorder thread could not be started.
+    #[error("starting the recorder thread: {0}")]
+    Spawn(std::io::Error),
+    /// The output ring's channel count differs from the rig record's.
+    #[error("recorded rig has {rig} actuators, the tick has {got} channels")]
+    Channels {
+        /// Actuators in the rig record.
+        rig: usize,
+        /// Channels in the tick.
+        got: usize,
+    },
+}
+
+/// Why recording failed mid-run (the file up to the last chunk stays readable).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecordError {
+    /// Writing failed.
+    #[error("writing log {path}: {source}")]
+    Mcap {
+        /// The log file.
+        path: PathBuf,
+        /// The MCAP error.
+        source: mcap::McapError,
+    },
+    /// A tick has a different number of channels than the rig record.
+    #[error("log {path}: tick {tick} has {got} channels, the rig {rig}")]
+    Channels {
+        /// The log file.
+        path: PathBuf,
+        /// Tick index.
+        tick: u64,
+        /// Channels in the tick.
+        got: usize,
+        /// Actuators in the rig record.
+        rig: usize,
+    },
+    /// The recorder thread panicked.
+    #[error("the recorder thread panicked")]
+    Panicked,
+}
+
+/// Live counters of a recorder, for the status line.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RecorderStats {
+    /// Ticks written.
+    pub ticks_written: u64,
+    /// Ticks the real-time side dropped because the ring was full.
+    pub dropped_ticks: u64,
+    /// Failure-log entries dropped because the failure log was full.
+    pub dropped_failures: u64,
+    /// Events written.
+    pub events: u64,
+    /// Overruns reported by the last tick written.
+    pub overruns: u64,
+    /// The last tick written (0 before the first).
+    pub last_tick: u64,
+}
+
+#[derive(Debug, Default)]
+pub(crate) struct SharedStats {
+    ticks_written: AtomicU64,
+    dropped_ticks: AtomicU64,
+    dropped_failures: AtomicU64,
+    events: AtomicU64,
+    overruns: AtomicU64,
+    last_tick: AtomicU64,
+}
+
+impl SharedStats {
+    pub(crate) fn snapshot(&self) -> RecorderStats {
+        RecorderStats {
+            ticks_written: self.ticks_written.load(Ordering::Relaxed),
+            dropped_ticks: self.dropped_ticks.load(Ordering::Relaxed),
+            dropped_failures: self.dropped_failures.load(Ordering::Relaxed),
+            events: self.events.load(Ordering::Relaxed),
+            overruns: self.overruns.load(Ordering::Relaxed),
+            last_tick: self.last_tick.load(Ordering::Relaxed),
+        }
+    }
+}
+
+/// What a finished log holds (also written as the `actemu.summary`
+/// metadata record).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RecordSummary {
+    /// The log file.
+    pub path: PathBuf,
+    /// Ticks written.
+    pub ticks: u64,
+    /// First tick written.
+    pub first_tick: Option<u64>,
+    /// Last tick written.
+    pub last_tick: Option<u64>,
+    /// Ticks dropped by the ring.
+    pub dropped_ticks: u64,
+    /// Failure-log entries dropped.
+    pub dropped_failures: u64,
+    /// Overruns of the run (as of the last tick).
+    pub overruns: u64,
+    /// Failure commands applied.
+    pub failure_commands: u64,
+    /// Events written.
+    pub events: u64,
+    /// Messages written.
+    pub messages: u64,
+}
+
+impl RecordSummary {
+    pub(crate) fn to_metadata(&self, finished_by: &str) -> BTreeMap<String, String> {
+        let opt = |v: Option<u64>| v.map(|v| v.to_string()).unwrap_or_default();
+        BTreeMap::from([
+            ("ticks".to_string(), self.ticks.to_string()),
+            ("first_tick".to_string(), opt(self.first_tick)),
+            ("last_tick".to_string(), opt(self.last_tick)),
+            ("dropped_ticks".to_string(), self.dropped_ticks.to_string()),
+            (
+                "dropped_failures".to_string(),
+                self.dropped_failures.to_string(),
+            ),
+            ("overruns".to_string(), self.overruns.to_string()),
+            (
+                "failure_commands".to_string(),
+                self.failure_commands.to_string(),
+            ),
+            ("events".to_string(), self.events.to_string()),
+            ("messages".to_string(), self.messages.to_string()),
+            ("finished_by".to_string(), finished_by.to_string()),
+        ])
+    }
+}
+
+struct Ids {
+    joint_states: u16,
+    dynamic: u16,
+    commands: u16,
+    load: u16,
+    timing: u16,
+    events: u16,
+    tick: u16,
+}
+
+/// One tick being assembled from the ring's records.
+struct Partial {
+    tick: u64,
+    t_s: f64,
+    timing: TickTiming,
+    filled: usize,
+}
+
+/// Writes one MCAP log: `LogWriter::create(..)?`, then [`write_tick`](LogWriter::write_tick)
+/// (or [`drain`](LogWriter::drain) a ring), then [`finish`](LogWriter::finish).
+///
+/// Chunks are compressed in memory and written whole (the MCAP writer's
+/// "no seeking" mode) straight to the file, so after a `kill -9` the file
+/// holds every complete chunk and [`recover`](crate::recover) restores it.
+pub struct LogWriter {
+    w: mcap::Writer<File>,
+    path: PathBuf,
+    ids: Ids,
+    names: Vec<String>,
+    period_ns: u64,
+    origin_ns: u64,
+    every: [u64; 5],
+    buf: Vec<u8>,
+    inputs: Vec<ChannelInput>,
+    status: Vec<ChannelStatus>,
+    partial: Option<Partial>,
+    prev_flags: Vec<Flags>,
+    last_overruns: u64,
+    last_dropped: u64,
+    pending_failures: VecDeque<AppliedFailure>,
+    summary: RecordSummary,
+    shared: Arc<SharedStats>,
+}
+
+impl core::fmt::Debug for LogWriter {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("LogWriter")
+            .field("path", &self.path)
+            .finish()
+    }
+}
+
+impl LogWriter {
+    /// Creates `path` and writes the header, the schemas, the channels and
+    /// the rig's metadata records.
+    pub fn create(
+        path: &Path,
+        cfg: &LogConfig,
+        rig: &RigRecord,
+    ) -> Result<LogWriter, RecordOpenError> {
+        cfg.validate()?;
+        let pb = path.to_path_buf();
+        let meta = rig
+            .to_checked_metadata()
+            .map_err(|source| RecordOpenError::Meta {
+                path: pb.clone(),
+                source,
+            })?;
+        let file = File::create(path).map_err(|source| RecordOpenError::Io {
+            path: pb.clone(),
+            source,
+        })?;
+        let mcap_err = |source| RecordOpenError::Mcap {
+            path: pb.clone(),
+            source,
+        };
+        let opts = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(concat!("actemu-mcap ", env!("CARGO_PKG_VERSION")))
+            .compression(cfg.compression.to_mcap())
+            .compression_level(cfg.compression_level)
+            // 0 = no zstd worker threads: compression runs on the recorder
+            // thread itself (mcap 0.26 `WriteOptions::compression_threads`).
+            .compression_threads(0)
+            .chunk_size(Some(cfg.chunk_size_bytes))
+            // Chunks are built in memory and written whole: the file never
+            // holds a half-patched chunk header, so a killed run stays
+            // readable up to its last chunk.
+            .disable_seeking(true);
+        let mut w = opts.create(file).map_err(mcap_err)?;
+        for (name, metadata) in meta {
+            w.write_metadata(&mcap::records::Metadata { name, metadata })
+                .map_err(mcap_err)?;
+        }
+        let topics = Topics::new(&rig.topic_prefix());
+        let mut chan = |topic: &str, name: &str, schema: &str| -> Result<u16, RecordOpenError> {
+            let s = w
+                .add_schema(name, "ros2msg", schema.as_bytes())
+                .map_err(mcap_err)?;
+            w.add_channel(s, topic, "cdr", &BTreeMap::new())
+                .map_err(mcap_err)
+        };
+        let ids = Ids {
+            events: chan(&topics.events, EventMsg::ROS_TYPE, EventMsg::SCHEMA)?,
+            tick: chan(&topics.tick, TickMsg::ROS_TYPE, TickMsg::SCHEMA)?,
+            joint_states: chan(
+                &topics.joint_states,
+                JointState::ROS_TYPE,
+                JointState::SCHEMA,
+            )?,
+            dynamic: chan(
+                &topics.dynamic_joint_states,
+                DynamicJointState::ROS_TYPE,
+                DynamicJointState::SCHEMA,
+            )?,
+            commands: chan(
+                &topics.commands,
+                Float64MultiArray::ROS_TYPE,
+                Float64MultiArray::SCHEMA,
+            )?,
+            load: chan(
+                &topics.load_torque,
+                Float64MultiArray::ROS_TYPE,
+                Float64MultiArray::SCHEMA,
+            )?,
+            timing: chan(&topics.timing, TimingMsg::ROS_TYPE, TimingMsg::SCHEMA)?,
+        };
+        // Header and metadata reach the disk now, before the first chunk.
+        w.flush().map_err(mcap_err)?;
+        let n = rig.actuators.len();
+        Ok(LogWriter {
+            w,
+            path: pb.clone(),
+            ids,
+            names: rig.names(),
+            period_ns: rig.period_ns(),
+            origin_ns: rig.time_origin_ns,
+            every: [
+                cfg.joint_states_every as u64,
+                cfg.dynamic_joint_states_every as u64,
+                cfg.commands_every as u64,
+                cfg.load_torque_every as u64,
+                cfg.timing_every as u64,
+            ],
+            buf: Vec::with_capacity(4096 + n * 512),
+            inputs: vec![ChannelInput::default(); n],
+            status: vec![ChannelStatus::default(); n],
+            partial: None,
+            prev_flags: vec![Flags::NONE; n],
+            last_overruns: 0,
+            last_dropped: 0,
+            pending_failures: VecDeque::new(),
+            summary: RecordSummary {
+                path: pb,
+                ticks: 0,
+                first_tick: None,
+                last_tick: None,
+                dropped_ticks: 0,
+                dropped_failures: 0,
+                overruns: 0,
+                failure_commands: 0,
+                events: 0,
+                messages: 0,
+            },
+            shared: Arc::new(SharedStats::default()),
+        })
+    }
+
+    /// The log file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Live counters.
+    pub fn stats(&self) -> RecorderStats {
+        self.shared.snapshot()
+    }
+
+    pub(crate) fn shared(&self) -> Arc<SharedStats> {
+        self.shared.clone()
+    }
+
+    fn err(&self, source: mcap::McapError) -> RecordError {
+        RecordError::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn log_time(&self, tick: u64) -> u64 {
+        self.origin_ns
+            .wrapping_add(tick.wrapping_mul(self.period_ns))
+    }
+
+    fn put(&mut self, channel_id: u16, tick: u64) -> Result<(), RecordError> {
+        let t = self.log_time(tick);
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: tick as u32,
+            log_time: t,
+            publish_time: t,
+        };
+        self.w
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|e| self.err(e))?;
+        self.summary.messages += 1;
+        Ok(())
+    }
+
+    /// Writes one event message at `tick`. `channel` is `None` for the whole rig.
+    pub fn write_event(
+        &mut self,
+        tick: u64,
+        kind: &str,
+        channel: Option<usize>,
+        count: u64,
+        detail: &str,
+        data: &str,
+    ) -> Result<(), RecordError> {
+        let stamp = Time::from_nanos(self.log_time(tick) as i64);
+        let actuator = channel
+            .and_then(|c| self.names.get(c))
+            .map(String::as_str)
+            .unwrap_or("");
+        let mut c = Cdr::new(&mut self.buf);
+        c.time(stamp);
+        c.u64(tick);
+        c.string(kind);
+        c.i32(channel.map(|c| c as i32).unwrap_or(-1));
+        c.string(actuator);
+        c.u64(count);
+        c.string(detail);
+        c.string(data);
+        self.put(self.ids.events, tick)?;
+        self.summary.events += 1;
+        self.shared
+            .events
+            .store(self.summary.events, Ordering::Relaxed);
+        Ok(())
+    }
+
+    /// Queues a failure command the tick applied; it is written as an event
+    /// just before the messages of its tick (or at [`finish`](LogWriter::finish)).
+    pub fn write_failure(&mut self, f: AppliedFailure) {
+        self.pending_failures.push_back(f);
+    }
+
+    fn flush_failures(&mut self, up_to_tick: Option<u64>) -> Result<(), RecordError> {
+        while let Some(f) = self.pending_failures.front().copied() {
+            if up_to_tick.is_some_and(|k| f.tick > k) {
+                break;
+            }
+            self.pending_failures.pop_front();
+            let kind = match (f.result, f.command.action) {
+                (Err(_), _) => "failure_refused",
+                (Ok(()), FailureAction::Set(_)) => "failure_set",
+                (Ok(()), FailureAction::Clear(_)) => "failure_cleared",
+                (Ok(()), FailureAction::ClearAll) => "failure_clear_all",
+            };
+            let detail = match f.result {
+                Ok(()) => format!("{:?}", f.command.action),
+                Err(e) => format!("{:?}: {e}", f.command.action),
+            };
+            let data = serde_json::to_string(&f.command).unwrap_or_default();
+            self.write_event(
+                f.tick,
+                kind,
+                Some(f.command.channel as usize),
+                1,
+                &detail,
+                &data,
+            )?;
+            self.summary.failure_commands += 1;
+        }
+        Ok(())
+    }
+
+    /// Writes one tick: pending failure events of ticks ≤ `tick`, events
+    /// for flag edges and overruns, then the tick, joint-state, command,
+    /// load and timing messages (each as decimated).
+    pub fn write_tick(
+        &mut self,
+        tick: u64,
+        t_s: f64,
+        timing: TickTiming,
+        inputs: &[ChannelInput],
+        status: &[ChannelStatus],
+    ) -> Result<(), RecordError> {
+        let n = self.names.len();
+        if inputs.len() != n || status.len() != n {
+            return Err(RecordError::Channels {
+                path: self.path.clone(),
+                tick,
+                got: status.len().min(inputs.len()),
+                rig: n,
+            });
+        }
+        self.flush_failures(Some(tick))?;
+        self.edge_events(tick, timing, status)?;
+        let stamp = Time::from_nanos(self.log_time(tick) as i64);
+        let dropped = self.summary.dropped_ticks;
+
+        let mut c = Cdr::new(&mut self.buf);
+        c.u64(tick);
+        c.f64(t_s);
+        c.i64(timing.wake_latency_ns);
+        c.u64(timing.tet_ns);
+        c.u64(timing.overruns);
+        c.u64(dropped);
+        c.f64s(n, |i| inputs[i].cmd.value);
+        c.u64s(n, |i| inputs[i].cmd.seq);
+        c.u64s(n, |i| inputs[i].cmd.stamp_ns);
+        c.f64s(n, |i| inputs[i].load.value);
+        c.u64s(n, |i| inputs[i].load.seq);
+        c.u64s(n, |i| inputs[i].load.stamp_ns);
+        c.f64s(n, |i| status[i].cmd_applied);
+        c.f64s(n, |i| status[i].load_torque);
+        c.f64s(n, |i| status[i].delta);
+        c.f64s(n, |i| status[i].delta_dot);
+        c.f64s(n, |i| status[i].delta_ddot);
+        c.u64s(n, |i| status[i].last_seq);
+        c.u32s(n, |i| status[i].flags.0);
+        self.put(self.ids.tick, tick)?;
+
+        let due = |every: u64| tick.is_multiple_of(every);
+        if due(self.every[0]) {
+            let mut c = Cdr::new(&mut self.buf);
+            c.time(stamp);
+            c.string("");
+            c.strings(&self.names);
+            c.f64s(n, |i| status[i].delta);
+            c.f64s(n, |i| status[i].delta_dot);
+            c.f64s(n, |i| status[i].load_torque);
+            self.put(self.ids.joint_states, tick)?;
+        }
+        if due(self.every[1]) {
+            let mut c = Cdr::new(&mut self.buf);
+            c.time(stamp);
+            c.string("");
+            c.strings(&self.names);
+            c.len(n);
+            for s in status {
+                c.strings(&DYNAMIC_INTERFACES);
+                let v = [
+                    s.delta,
+                    s.delta_dot,
+                    s.delta_ddot,
+                    s.cmd_applied,
+                    s.load_torque,
+                    s.flags.0 as f64,
+                ];
+                c.f64s(v.len(), |j| v[j]);
+            }
+            self.put(self.ids.dynamic, tick)?;
+        }
+        if due(self.every[2]) {
+            let mut c = Cdr::new(&mut self.buf);
+            c.len(0);
+            c.u32(0);
+            c.f64s(n, |i| inputs[i].cmd.value);
+            self.put(self.ids.commands, tick)?;
+        }
+        if due(self.every[3]) {
+            let mut c = Cdr::new(&mut self.buf);
+            c.len(0);
+            c.u32(0);
+            c.f64s(n, |i| inputs[i].load.value);
+            self.put(self.ids.load, tick)?;
+        }
+        if due(self.every[4]) {
+            let mut c = Cdr::new(&mut self.buf);
+            c.time(stamp);
+            c.u64(tick);
+            c.i64(timing.wake_latency_ns);
+            c.u64(timing.tet_ns);
+            c.u64(timing.overruns);
+            c.u64(dropped);
+            self.put(self.ids.timing, tick)?;
+        }
+        let s = &mut self.summary;
+        s.ticks += 1;
+        s.first_tick.get_or_insert(tick);
+        s.last_tick = Some(tick);
+        s.overruns = timing.overruns;
+        self.shared.ticks_written.store(s.ticks, Ordering::Relaxed);
+        self.shared.last_tick.store(tick, Ordering::Relaxed);
+        self.shared
+            .overruns
+            .store(timing.overruns, Ordering::Relaxed);
+        Ok(())
+    }
+
+    fn edge_events(
+        &mut self,
+        tick: u64,
+        timing: TickTiming,
+        status: &[ChannelStatus],
+    ) -> Result<(), RecordError> {
+        for (i, st) in status.iter().enumerate() {
+            let prev = self.prev_flags[i];
+            let now = st.flags;
+            self.prev_flags[i] = now;
+            for (flag, on, off) in [
+                (Flags::FAILURE, "failure_active", "failure_inactive"),
+                (Flags::STALE, "timeout", "timeout_cleared"),
+                (Flags::REJECTED, "rejected_input", ""),
+            ] {
+                let (was, is) = (prev.contains(flag), now.contains(flag));
+                if is && !was {
+                    self.write_event(tick, on, Some(i), 1, &format!("flags {:#x}", now.0), "")?;
+                } else if was && !is && !off.is_empty() {
+                    self.write_event(tick, off, Some(i), 1, &format!("flags {:#x}", now.0), "")?;
+                }
+            }
+        }
+        if timing.overruns > self.last_overruns {
+            let new = timing.overruns - self.last_overruns;
+            self.last_overruns = timing.overruns;
+            self.write_event(
+                tick,
+                "overrun",
+                None,
+                timing.overruns,
+                &format!("{new} new overrun(s), {} in total", timing.overruns),
+                "",
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Records that the ring has dropped `total` ticks so far (an event at
+    /// `tick` if the count grew).
+    pub fn note_dropped(&mut self, tick: u64, total: u64) -> Result<(), RecordError> {
+        if total > self.last_dropped {
+            let new = total - self.last_dropped;
+            self.last_dropped = total;
+            self.summary.dropped_ticks = total;
+            self.shared.dropped_ticks.store(total, Ordering::Relaxed);
+            self.write_event(
+                tick,
+                "dropped_ticks",
+                None,
+                total,
+                &format!(
+                    "the recorder ring dropped {new} tick(s) before this one, {total} in total"
+                ),
+                "",
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Drains everything available from `rx` (and `failures`) into the log;
+    /// returns the number of complete ticks written. Never blocks.
+    pub fn drain(
+        &mut self,
+        rx: &mut OutputReceiver,
+        mut failures: Option<&mut FailureLogReceiver>,
+    ) -> Result<u64, RecordError> {
+        let mut written = 0;
+        while let Some(rec) = rx.pop() {
+            match rec {
+                OutputRecord::Tick {
+                    tick,
+                    t_s,
+                    timing,
+                    n_channels,
+                } => {
+                    if n_channels as usize != self.names.len() {
+                        return Err(RecordError::Channels {
+                            path: self.path.clone(),
+                            tick,
+                            got: n_channels as usize,
+                            rig: self.names.len(),
+                        });
+                    }
+                    // Failures applied at this tick were pushed before this
+                    // header, so they are visible now.
+                    if let Some(f) = failures.as_deref_mut() {
+                        while let Some(a) = f.pop() {
+                            self.pending_failures.push_back(a);
+                        }
+                        let d = f.dropped();
+                        self.summary.dropped_failures = d;
+                        self.shared.dropped_failures.store(d, Ordering::Relaxed);
+                    }
+                    self.note_dropped(tick, rx.dropped_ticks())?;
+                    self.partial = Some(Partial {
+                        tick,
+                        t_s,
+                        timing,
+                        filled: 0,
+                    });
+                    if n_channels == 0 {
+                        self.complete()?;
+                        written += 1;
+                    }
+                }
+                OutputRecord::Channel {
+                    tick,
+                    channel,
+                    input,
+                    status,
+                } => {
+                    let Some(p) = &mut self.partial else { continue };
+                    if p.tick != tick || channel as usize >= self.inputs.len() {
+                        continue;
+                    }
+                    self.inputs[channel as usize] = input;
+                    self.status[channel as usize] = status;
+                    p.filled += 1;
+                    if p.filled == self.inputs.len() {
+                        self.complete()?;
+                        written += 1;
+                    }
+                }
+            }
+        }
+        Ok(written)
+    }
+
+    fn complete(&mut self) -> Result<(), RecordError> {
+        let Some(p) = self.partial.take() else {
+            return Ok(());
+        };
+        let inputs = std::mem::take(&mut self.inputs);
+        let status = std::mem::take(&mut self.status);
+        let r = self.write_tick(p.tick, p.t_s, p.timing, &inputs, &status);
+        self.inputs = inputs;
+        self.status = status;
+        r
+    }
+
+    /// Finishes the current chunk and pushes it to the OS (readable after
+    /// a crash from here on).
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.w.flush().map_err(|e| self.err(e))
+    }
+
+    /// Writes the remaining failure events and the `actemu.summary`
+    /// metadata record, then the MCAP summary section and footer.
+    pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
+        self.flush_failures(None)?;
+        let metadata = self.summary.to_metadata("recorder");
+        self.w
+            .write_metadata(&mcap::records::Metadata {
+                name: "actemu.summary".into(),
+                metadata,
+            })
+            .map_err(|e| self.err(e))?;
+        self.w.finish().map_err(|e| self.err(e))?;
+        Ok(self.summary.clone())
+    }
+}
