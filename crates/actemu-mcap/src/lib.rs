@@ -92,7 +92,8 @@ pub use crate::meta::{
 pub use crate::msgs::{EventMsg, TickMsg, TimingMsg};
 pub use crate::reader::ReadError;
 pub use crate::recorder::{
-    Note, RING_RECORD_BYTES, Recorder, RecorderHandle, ring_capacity_ticks, ring_capacity_ticks_for,
+    Note, RING_RECORD_BYTES, Recorder, RecorderHandle, ring_capacity_ticks,
+    ring_capacity_ticks_for, thread_cpu_ns,
 };
 pub use crate::tools::{
     ChannelInfo, CsvError, FailureInfo, LogInfo, Mismatch, VerifyError, VerifyReport, VerifyStop,

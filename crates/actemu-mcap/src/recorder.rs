@@ -98,6 +98,7 @@ fn run(
     stop: Arc<AtomicBool>,
     poll: Duration,
 ) -> Result<RecordSummary, RecordError> {
+    let cpu0 = thread_cpu_ns();
     loop {
         // Read the flags before draining: whatever was pushed before they
         // were raised is drained below.
@@ -117,7 +118,21 @@ fn run(
             w.write_failure(a);
         }
     }
-    w.finish()
+    w.finish_with_cpu(thread_cpu_ns().saturating_sub(cpu0))
+}
+
+/// CPU time of the calling thread, ns (CLOCK_THREAD_CPUTIME_ID).
+pub fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if r != 0 {
+        return 0;
+    }
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// A running recorder.

@@ -420,6 +420,7 @@ pub fn rewrite(
         failure_commands: 0,
         events: 0,
         messages: 0,
+        writer_cpu_ns: 0,
     };
     let mut buf = Vec::new();
     scan(input, |rec| {

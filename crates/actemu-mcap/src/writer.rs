@@ -202,6 +202,9 @@ pub struct RecordSummary {
     pub events: u64,
     /// Messages written.
     pub messages: u64,
+    /// CPU time of the recorder thread, ns (0 for a [`LogWriter`] driven
+    /// by the caller).
+    pub writer_cpu_ns: u64,
 }
 
 impl RecordSummary {
@@ -391,6 +394,7 @@ impl LogWriter {
                 failure_commands: 0,
                 events: 0,
                 messages: 0,
+                writer_cpu_ns: 0,
             },
             shared: Arc::new(SharedStats::default()),
         })
@@ -769,7 +773,15 @@ impl LogWriter {
 
     /// Writes the remaining failure events and the `actemu.summary`
     /// metadata record, then the MCAP summary section and footer.
-    pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
+    pub fn finish(self) -> Result<RecordSummary, RecordError> {
+        self.finish_with_cpu(0)
+    }
+
+    pub(crate) fn finish_with_cpu(
+        mut self,
+        writer_cpu_ns: u64,
+    ) -> Result<RecordSummary, RecordError> {
+        self.summary.writer_cpu_ns = writer_cpu_ns;
         self.flush_failures(None)?;
         let metadata = self.summary.to_metadata("recorder");
         self.w

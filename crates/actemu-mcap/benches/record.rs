@@ -1,0 +1,182 @@
+//! Sustained recording benchmark: 64 channels at 10 kHz, in lockstep (the
+//! writer driven between steps, as `actemu sim` does) and in real time (the
+//! executive on its deadline loop, the recorder thread polling the ring),
+//! for zstd, lz4 and none. Prints a table: ticks, drops, overruns, writer
+//! CPU share (recorder thread CPU time, CLOCK_THREAD_CPUTIME_ID, over the
+//! run's wall time, or for lockstep over the simulated time at the rated
+//! load), bytes per tick per channel.
+//!
+//! `cargo bench -p actemu-mcap --bench record` runs 3 s per case;
+//! `ACTEMU_BENCH_SECS=30` runs the full 30 s.
+
+use actemu_core::testing::random_model;
+use actemu_core::{ChannelConfig, ChannelInput, Executive, Sample, SchedConfig, output_ring};
+use actemu_mcap::{
+    ActuatorRecord, LogCompression, LogConfig, LogWriter, Recorder, RigRecord, ring_capacity_ticks,
+    thread_cpu_ns,
+};
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+const N: usize = 64;
+const RATE_HZ: f64 = 10_000.0;
+
+fn rig(dt: f64) -> RigRecord {
+    let mut r = RigRecord::new("bench", dt, 1).time_origin_ns(0);
+    for i in 0..N {
+        let cfg = ChannelConfig {
+            name: format!("ch{i:02}"),
+            ..Default::default()
+        };
+        r = r.actuator(ActuatorRecord::new(&cfg, &random_model(6, dt, i as u64)));
+    }
+    r
+}
+
+struct Row {
+    mode: &'static str,
+    comp: &'static str,
+    ticks: u64,
+    drops: u64,
+    overruns: u64,
+    cpu_share: f64,
+    bytes_per_tick_ch: f64,
+    wall_s: f64,
+}
+
+fn lockstep(comp: LogCompression, secs: f64, dir: &std::path::Path) -> Row {
+    let dt = 1.0 / RATE_HZ;
+    let rec = rig(dt);
+    let path = dir.join(format!("lockstep-{}.mcap", comp.as_str()));
+    let cfg = LogConfig {
+        compression: comp,
+        ..Default::default()
+    };
+    let (sink, mut rx) = output_ring(1024, N, 1);
+    let mut sim = Executive::new(rec.build_rig().unwrap(), SchedConfig::new(rec.period_ns()))
+        .output(sink)
+        .into_lockstep();
+    let mut log = LogWriter::create(&path, &cfg, &rec).unwrap();
+    let ticks = (secs * RATE_HZ) as u64;
+    let mut inputs = vec![ChannelInput::default(); N];
+    let mut cpu = 0u64;
+    let t0 = Instant::now();
+    for k in 0..ticks {
+        for (i, x) in inputs.iter_mut().enumerate() {
+            let v = 0.1 * ((k as f64) * 1e-3 + i as f64).sin();
+            x.cmd = Sample {
+                value: v,
+                seq: k + 1,
+                stamp_ns: k * 100_000,
+            };
+            x.load = Sample {
+                value: 2.0 * v,
+                seq: k + 1,
+                stamp_ns: k * 100_000,
+            };
+        }
+        sim.step_with(&inputs);
+        if k % 256 == 255 {
+            let c0 = thread_cpu_ns();
+            log.drain(&mut rx, None).unwrap();
+            cpu += thread_cpu_ns() - c0;
+        }
+    }
+    let c0 = thread_cpu_ns();
+    log.drain(&mut rx, None).unwrap();
+    let s = log.finish().unwrap();
+    cpu += thread_cpu_ns() - c0;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let bytes = std::fs::metadata(&path).unwrap().len();
+    let _ = std::fs::remove_file(&path);
+    Row {
+        mode: "lockstep",
+        comp: comp.as_str(),
+        ticks: s.ticks,
+        drops: rx.dropped_ticks(),
+        overruns: 0,
+        // Writer CPU needed per second of simulated time at 10 kHz.
+        cpu_share: cpu as f64 / 1e9 / (s.ticks as f64 * dt),
+        bytes_per_tick_ch: bytes as f64 / s.ticks as f64 / N as f64,
+        wall_s,
+    }
+}
+
+fn real_time(comp: LogCompression, secs: f64, dir: &std::path::Path) -> Row {
+    let dt = 1.0 / RATE_HZ;
+    let rec = rig(dt);
+    let path = dir.join(format!("rt-{}.mcap", comp.as_str()));
+    let cfg = LogConfig {
+        compression: comp,
+        ..Default::default()
+    };
+    let (sink, rx) = output_ring(ring_capacity_ticks(RATE_HZ, N), N, 1);
+    let recorder = Recorder::spawn(&cfg, &path, &rec, rx, None).unwrap();
+    let ticks = (secs * RATE_HZ) as u64;
+    let stop = AtomicBool::new(false);
+    let t0 = Instant::now();
+    let report = Executive::new(rec.build_rig().unwrap(), SchedConfig::new(rec.period_ns()))
+        .output(sink)
+        .max_ticks(ticks)
+        .run(&stop)
+        .unwrap();
+    let overruns = report.overruns;
+    drop(report);
+    let s = recorder.finish().unwrap();
+    let wall_s = t0.elapsed().as_secs_f64();
+    let bytes = std::fs::metadata(&path).unwrap().len();
+    let _ = std::fs::remove_file(&path);
+    Row {
+        mode: "real time",
+        comp: comp.as_str(),
+        ticks: s.ticks + s.dropped_ticks,
+        drops: s.dropped_ticks,
+        overruns,
+        cpu_share: s.writer_cpu_ns as f64 / 1e9 / wall_s,
+        bytes_per_tick_ch: bytes as f64 / s.ticks.max(1) as f64 / N as f64,
+        wall_s,
+    }
+}
+
+fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        return;
+    }
+    let secs: f64 = std::env::var("ACTEMU_BENCH_SECS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3.0);
+    let dir = std::env::temp_dir().join(format!("actemu-mcap-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut rows = Vec::new();
+    for comp in [
+        LogCompression::Zstd,
+        LogCompression::Lz4,
+        LogCompression::None,
+    ] {
+        rows.push(lockstep(comp, secs, &dir));
+        rows.push(real_time(comp, secs, &dir));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    println!(
+        "{N} channels at {RATE_HZ} Hz, {secs} s per case (ring {} ticks)",
+        ring_capacity_ticks(RATE_HZ, N)
+    );
+    println!(
+        "| mode | compression | ticks | drops | overruns | writer CPU share | bytes/tick/channel | wall s |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for r in rows {
+        println!(
+            "| {} | {} | {} | {} | {} | {:.1} % | {:.1} | {:.2} |",
+            r.mode,
+            r.comp,
+            r.ticks,
+            r.drops,
+            r.overruns,
+            100.0 * r.cpu_share,
+            r.bytes_per_tick_ch,
+            r.wall_s
+        );
+    }
+}
