@@ -696,6 +696,41 @@ mod tests {
     }
 
     #[test]
+    fn failure_log_records_each_applied_command_with_its_tick_and_result() {
+        use crate::testing::servo_with_float;
+        use crate::{ChannelConfig, Executive, RigBuilder, SchedConfig};
+        let rig = RigBuilder::new(1e-3)
+            .channel(ChannelConfig::default(), servo_with_float(1e-3, 60.0))
+            .build()
+            .unwrap();
+        let (mut tx, rx) = failure_queue(4);
+        let (sink, mut log) = failure_log(4);
+        let mut ls = Executive::new(rig, SchedConfig::new(1_000_000))
+            .failures(rx)
+            .failure_log(sink)
+            .into_lockstep();
+        ls.run(3);
+        tx.send(FailureCommand {
+            channel: 0,
+            action: FailureAction::Set(Failure::Stuck),
+        })
+        .unwrap();
+        tx.send(FailureCommand {
+            channel: 5,
+            action: FailureAction::ClearAll,
+        })
+        .unwrap();
+        ls.run(2);
+        let a = log.pop().unwrap();
+        assert_eq!((a.tick, a.command.channel, a.result), (3, 0, Ok(())));
+        let b = log.pop().unwrap();
+        assert_eq!(b.tick, 3);
+        assert!(b.result.is_err());
+        assert!(log.pop().is_none());
+        assert_eq!(log.dropped(), 0);
+    }
+
+    #[test]
     fn decimation_pushes_every_nth_tick() {
         let (mut sink, mut rx) = output_ring(16, 1, 4);
         let inputs = [ChannelInput::default(); 1];

@@ -118,6 +118,9 @@ fn run(
             w.write_failure(a);
         }
     }
+    // Drops after the last tick written are counted too.
+    let last = w.stats().last_tick;
+    w.note_dropped(last, rx.dropped_ticks())?;
     w.finish_with_cpu(thread_cpu_ns().saturating_sub(cpu0))
 }
 

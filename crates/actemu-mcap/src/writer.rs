@@ -750,6 +750,10 @@ impl LogWriter {
                 }
             }
         }
+        // Drops since the last header (the ring was full until now).
+        if let Some(k) = self.summary.last_tick {
+            self.note_dropped(k, rx.dropped_ticks())?;
+        }
         Ok(written)
     }
 
@@ -792,5 +796,197 @@ impl LogWriter {
             .map_err(|e| self.err(e))?;
         self.w.finish().map_err(|e| self.err(e))?;
         Ok(self.summary.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::meta::ActuatorRecord;
+    use crate::reader::{Item, read_log};
+    use actemu_core::testing::servo_with_float;
+    use actemu_core::{ChannelConfig, Sample};
+    use actemu_msgs::control_msgs::InterfaceValue;
+    use actemu_msgs::encode_cdr_le;
+    use actemu_msgs::std_msgs::{Header, MultiArrayLayout};
+
+    /// Every hand-encoded payload equals the serde encoder's bytes for the
+    /// same message (the serde structs are checked against Python's
+    /// decoders in actemu-msgs).
+    #[test]
+    fn hand_encoded_payloads_equal_the_serde_encoding_of_the_same_messages() {
+        let dir = std::env::temp_dir().join(format!("actemu-mcap-unit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bytes.mcap");
+        let names = ["left", "right_elevon"];
+        let mut rec = RigRecord::new("unit", 1e-3, 3).time_origin_ns(1_700_000_000_123_456_789);
+        for n in names {
+            let cfg = ChannelConfig {
+                name: n.into(),
+                ..Default::default()
+            };
+            rec = rec.actuator(ActuatorRecord::new(&cfg, &servo_with_float(1e-3, 60.0)));
+        }
+        let mut w = LogWriter::create(&path, &LogConfig::default(), &rec).unwrap();
+        let inputs = [
+            ChannelInput {
+                cmd: Sample {
+                    value: 0.25,
+                    seq: 9,
+                    stamp_ns: 99,
+                },
+                load: Sample {
+                    value: -4.5,
+                    seq: 8,
+                    stamp_ns: 98,
+                },
+            },
+            ChannelInput::default(),
+        ];
+        let status = [
+            ChannelStatus {
+                cmd_applied: 0.2,
+                load_torque: -4.5,
+                delta: 0.125,
+                delta_dot: 1.5,
+                delta_ddot: -30.0,
+                last_seq: 9,
+                flags: Flags(0x22),
+                _reserved: 0,
+            },
+            ChannelStatus {
+                delta: f64::from_bits(0x7ff8_dead_beef_0001),
+                ..Default::default()
+            },
+        ];
+        let timing = TickTiming {
+            wake_latency_ns: 1234,
+            tet_ns: 5678,
+            overruns: 2,
+        };
+        w.write_tick(7, 0.007, timing, &inputs, &status).unwrap();
+        w.finish().unwrap();
+
+        let stamp = Time::from_nanos(1_700_000_000_123_456_789 + 7_000_000);
+        let header = Header {
+            stamp,
+            frame_id: String::new(),
+        };
+        let names: Vec<String> = names.iter().map(|s| s.to_string()).collect();
+        let mut want: BTreeMap<String, Vec<u8>> = BTreeMap::new();
+        let mut enc = |topic: &str, f: &dyn Fn(&mut Vec<u8>)| {
+            let mut b = Vec::new();
+            f(&mut b);
+            want.insert(format!("/unit/{topic}"), b);
+        };
+        enc("joint_states", &|b| {
+            encode_cdr_le(
+                &JointState {
+                    header: header.clone(),
+                    name: names.clone(),
+                    position: status.iter().map(|s| s.delta).collect(),
+                    velocity: status.iter().map(|s| s.delta_dot).collect(),
+                    effort: status.iter().map(|s| s.load_torque).collect(),
+                },
+                b,
+            )
+            .unwrap()
+        });
+        enc("dynamic_joint_states", &|b| {
+            let iv = |s: &ChannelStatus| InterfaceValue {
+                interface_names: DYNAMIC_INTERFACES.iter().map(|s| s.to_string()).collect(),
+                values: vec![
+                    s.delta,
+                    s.delta_dot,
+                    s.delta_ddot,
+                    s.cmd_applied,
+                    s.load_torque,
+                    s.flags.0 as f64,
+                ],
+            };
+            encode_cdr_le(
+                &DynamicJointState {
+                    header: header.clone(),
+                    joint_names: names.clone(),
+                    interface_values: status.iter().map(iv).collect(),
+                },
+                b,
+            )
+            .unwrap()
+        });
+        for (topic, get) in [("commands", 0usize), ("load_torque", 1)] {
+            enc(topic, &|b| {
+                let data = inputs
+                    .iter()
+                    .map(|i| if get == 0 { i.cmd.value } else { i.load.value })
+                    .collect();
+                encode_cdr_le(
+                    &Float64MultiArray {
+                        layout: MultiArrayLayout::default(),
+                        data,
+                    },
+                    b,
+                )
+                .unwrap()
+            });
+        }
+        enc("timing", &|b| {
+            encode_cdr_le(
+                &TimingMsg {
+                    stamp,
+                    tick: 7,
+                    wake_latency_ns: 1234,
+                    tet_ns: 5678,
+                    overruns: 2,
+                    dropped_ticks: 0,
+                },
+                b,
+            )
+            .unwrap()
+        });
+        enc("events", &|b| {
+            encode_cdr_le(
+                &EventMsg {
+                    stamp,
+                    tick: 7,
+                    kind: "overrun".into(),
+                    channel: -1,
+                    actuator: String::new(),
+                    count: 2,
+                    detail: "2 new overrun(s), 2 in total".into(),
+                    data: String::new(),
+                },
+                b,
+            )
+            .unwrap()
+        });
+        let mut got: BTreeMap<String, Vec<u8>> = BTreeMap::new();
+        let mut tick_bytes = Vec::new();
+        read_log(&path, |item| {
+            if let Item::Message { topic, data, .. } = item {
+                if topic == "/unit/actemu/tick" {
+                    tick_bytes = data.to_vec();
+                } else {
+                    assert!(
+                        got.insert(topic.to_string(), data.to_vec()).is_none(),
+                        "one message per topic"
+                    );
+                }
+            }
+            Ok(true)
+        })
+        .unwrap();
+        assert_eq!(got, want);
+        let t: TickMsg = actemu_msgs::decode_cdr(&tick_bytes).unwrap();
+        assert_eq!(
+            t.delta[1].to_bits(),
+            0x7ff8_dead_beef_0001,
+            "NaN payload survives"
+        );
+        assert_eq!(
+            (t.cmd_seq[0], t.load_stamp_ns[0], t.flags[0]),
+            (9, 98, 0x22)
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

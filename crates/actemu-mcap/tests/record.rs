@@ -189,7 +189,10 @@ fn lockstep_log(dir: &Path, ticks: u64, cfg: &LogConfig) -> PathBuf {
     let s = recorder.finish().unwrap();
     assert_eq!(s.ticks, ticks);
     assert_eq!(s.dropped_ticks, 0);
-    assert_eq!(s.failure_commands, [500, 900, 1200].iter().filter(|&&k| k < ticks).count() as u64);
+    assert_eq!(
+        s.failure_commands,
+        [500, 900, 1200].iter().filter(|&&k| k < ticks).count() as u64
+    );
     path
 }
 
@@ -584,4 +587,88 @@ fn sigterm_mid_run_finishes_the_log_cleanly() {
         );
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn ring_drops_are_counted_logged_and_stop_replay_at_the_gap() {
+    let dir = tmp("drops");
+    let rec = rig_record(1e-3);
+    let n = rec.actuators.len();
+    let path = dir.join("drops.mcap");
+    // A 4-tick ring drained every 10 ticks: 6 of every 10 ticks are dropped.
+    let (sink, mut rx) = output_ring(4, n, 1);
+    let mut sim = Executive::new(rec.build_rig().unwrap(), SchedConfig::new(rec.period_ns()))
+        .output(sink)
+        .into_lockstep();
+    let mut log = actemu_mcap::LogWriter::create(&path, &LogConfig::default(), &rec).unwrap();
+    for k in 0..100 {
+        sim.step();
+        if k % 10 == 9 {
+            log.drain(&mut rx, None).unwrap();
+        }
+    }
+    assert_eq!(
+        log.stats().dropped_ticks,
+        60,
+        "ticks 4..=9 of every 10 dropped"
+    );
+    let s = log.finish().unwrap();
+    assert_eq!((s.ticks, s.dropped_ticks), (40, 60));
+    let info = log_info(&path).unwrap();
+    assert_eq!(info.dropped_ticks, 60);
+    assert!(
+        info.events.get("dropped_ticks").is_some_and(|&c| c >= 9),
+        "{info}"
+    );
+    let r = verify(&path).unwrap();
+    assert_eq!(
+        r.stopped,
+        Some(VerifyStop::Gap {
+            expected: 4,
+            found: 10
+        })
+    );
+    assert_eq!(r.ticks_checked, 4);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn decimated_topics_hold_every_nth_tick_and_the_log_still_replays() {
+    let dir = tmp("decimate");
+    let cfg = LogConfig {
+        joint_states_every: 10,
+        dynamic_joint_states_every: 5,
+        timing_every: 100,
+        ..Default::default()
+    };
+    let log = lockstep_log(&dir, 600, &cfg);
+    let info = log_info(&log).unwrap();
+    let count = |t: &str| {
+        info.channels
+            .iter()
+            .find(|c| c.topic == format!("/test_rig/{t}"))
+            .map(|c| c.messages)
+    };
+    assert_eq!(count("joint_states"), Some(60));
+    assert_eq!(count("dynamic_joint_states"), Some(120));
+    assert_eq!(count("timing"), Some(6));
+    assert_eq!(count("actemu/tick"), Some(600));
+    let r = verify(&log).unwrap();
+    assert!(r.passed(), "{r}");
+    assert_eq!(r.joint_states_checked, 60);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn log_config_reads_from_toml_and_rejects_unknown_keys() {
+    let c: LogConfig =
+        toml::from_str("compression = \"lz4\"\nchunk_size_bytes = 65536\njoint_states_every = 4\n")
+            .unwrap();
+    assert_eq!(c.compression, LogCompression::Lz4);
+    assert_eq!(c.chunk_size_bytes, 65536);
+    assert_eq!(c.joint_states_every, 4);
+    assert_eq!(c.commands_every, 1);
+    assert!(c.validate().is_ok());
+    let e = toml::from_str::<LogConfig>("compresion = \"lz4\"\n").unwrap_err();
+    assert!(e.to_string().contains("compresion"), "{e}");
 }
