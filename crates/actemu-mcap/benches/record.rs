@@ -1,16 +1,18 @@
 //! Sustained recording benchmark: 64 channels at 10 kHz, in lockstep (the
 //! writer driven between steps, as `actemu sim` does) and in real time (the
 //! executive on its deadline loop, the recorder thread polling the ring),
-//! for zstd, lz4 and none. Prints a table: ticks, drops, overruns, writer
-//! CPU share (recorder thread CPU time, CLOCK_THREAD_CPUTIME_ID, over the
-//! run's wall time, or for lockstep over the simulated time at the rated
-//! load), bytes per tick per channel.
+//! for zstd (levels 3 and 1), lz4 and none. Prints a table: ticks, drops,
+//! overruns, writer CPU share (writer CPU time, CLOCK_THREAD_CPUTIME_ID, per
+//! second of simulated time: the share of one core the recorder needs at the
+//! rated load), bytes per tick per channel, wall time.
 //!
 //! `cargo bench -p actemu-mcap --bench record` runs 3 s per case;
 //! `ACTEMU_BENCH_SECS=30` runs the full 30 s.
 
 use actemu_core::testing::random_model;
-use actemu_core::{ChannelConfig, ChannelInput, Executive, Sample, SchedConfig, output_ring};
+use actemu_core::{
+    ChannelConfig, ChannelInput, Executive, InputFrame, Sample, SchedConfig, TickHook, output_ring,
+};
 use actemu_mcap::{
     ActuatorRecord, LogCompression, LogConfig, LogWriter, Recorder, RigRecord, ring_capacity_ticks,
     thread_cpu_ns,
@@ -33,9 +35,37 @@ fn rig(dt: f64) -> RigRecord {
     r
 }
 
+/// The inputs of tick `k`, the same in both modes.
+fn input(k: u64, i: usize) -> ChannelInput {
+    let v = 0.1 * ((k as f64) * 1e-3 + i as f64).sin();
+    ChannelInput {
+        cmd: Sample {
+            value: v,
+            seq: k + 1,
+            stamp_ns: k * 100_000,
+        },
+        load: Sample {
+            value: 2.0 * v,
+            seq: k + 1,
+            stamp_ns: k * 100_000,
+        },
+    }
+}
+
+/// Feeds [`input`] inside the real-time tick (wait-free, no allocation).
+struct Feed;
+
+impl TickHook for Feed {
+    fn sample(&mut self, tick: u64, inputs: &mut InputFrame) {
+        for (i, x) in inputs.channels_mut().iter_mut().enumerate() {
+            *x = input(tick, i);
+        }
+    }
+}
+
 struct Row {
     mode: &'static str,
-    comp: &'static str,
+    comp: String,
     ticks: u64,
     drops: u64,
     overruns: u64,
@@ -44,10 +74,10 @@ struct Row {
     wall_s: f64,
 }
 
-fn lockstep(comp: LogCompression, secs: f64, dir: &std::path::Path) -> Row {
+fn lockstep(comp: LogCompression, level: u32, secs: f64, dir: &std::path::Path) -> Row {
     let dt = 1.0 / RATE_HZ;
     let rec = rig(dt);
-    let path = dir.join(format!("lockstep-{}.mcap", comp.as_str()));
+    let path = dir.join(format!("lockstep-{}-{level}.mcap", comp.as_str()));
     let cfg = LogConfig {
         compression: comp,
         ..Default::default()
@@ -91,7 +121,7 @@ fn lockstep(comp: LogCompression, secs: f64, dir: &std::path::Path) -> Row {
     let _ = std::fs::remove_file(&path);
     Row {
         mode: "lockstep",
-        comp: comp.as_str(),
+        comp: label(comp, level),
         ticks: s.ticks,
         drops: rx.dropped_ticks(),
         overruns: 0,
@@ -102,10 +132,10 @@ fn lockstep(comp: LogCompression, secs: f64, dir: &std::path::Path) -> Row {
     }
 }
 
-fn real_time(comp: LogCompression, secs: f64, dir: &std::path::Path) -> Row {
+fn real_time(comp: LogCompression, level: u32, secs: f64, dir: &std::path::Path) -> Row {
     let dt = 1.0 / RATE_HZ;
     let rec = rig(dt);
-    let path = dir.join(format!("rt-{}.mcap", comp.as_str()));
+    let path = dir.join(format!("rt-{}-{level}.mcap", comp.as_str()));
     let cfg = LogConfig {
         compression: comp,
         ..Default::default()
@@ -117,6 +147,7 @@ fn real_time(comp: LogCompression, secs: f64, dir: &std::path::Path) -> Row {
     let t0 = Instant::now();
     let report = Executive::new(rec.build_rig().unwrap(), SchedConfig::new(rec.period_ns()))
         .output(sink)
+        .hook(|| Box::new(Feed) as Box<dyn TickHook>)
         .max_ticks(ticks)
         .run(&stop)
         .unwrap();
@@ -128,13 +159,23 @@ fn real_time(comp: LogCompression, secs: f64, dir: &std::path::Path) -> Row {
     let _ = std::fs::remove_file(&path);
     Row {
         mode: "real time",
-        comp: comp.as_str(),
+        comp: label(comp, level),
         ticks: s.ticks + s.dropped_ticks,
         drops: s.dropped_ticks,
         overruns,
-        cpu_share: s.writer_cpu_ns as f64 / 1e9 / wall_s,
+        // Writer CPU per second of simulated time (= share of one core at
+        // the rated load; the same measure as in lockstep).
+        cpu_share: s.writer_cpu_ns as f64 / 1e9 / (s.ticks as f64 * dt),
         bytes_per_tick_ch: bytes as f64 / s.ticks.max(1) as f64 / N as f64,
         wall_s,
+    }
+}
+
+fn label(comp: LogCompression, level: u32) -> String {
+    match (comp, level) {
+        (LogCompression::Zstd, 0) => "zstd (level 3, default)".into(),
+        (c, 0) => c.as_str().into(),
+        (c, l) => format!("{} level {l}", c.as_str()),
     }
 }
 
@@ -149,13 +190,14 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("actemu-mcap-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let mut rows = Vec::new();
-    for comp in [
-        LogCompression::Zstd,
-        LogCompression::Lz4,
-        LogCompression::None,
+    for (comp, level) in [
+        (LogCompression::Zstd, 0),
+        (LogCompression::Zstd, 1),
+        (LogCompression::Lz4, 0),
+        (LogCompression::None, 0),
     ] {
-        rows.push(lockstep(comp, secs, &dir));
-        rows.push(real_time(comp, secs, &dir));
+        rows.push(lockstep(comp, level, secs, &dir));
+        rows.push(real_time(comp, level, secs, &dir));
     }
     let _ = std::fs::remove_dir_all(&dir);
     println!(

@@ -44,6 +44,7 @@ impl LogCompression {
 /// [log]
 /// path = "runs/hil.mcap"      # default: "<rig>-<UTC timestamp>.mcap" (see default_log_path)
 /// compression = "zstd"        # "zstd" (default) | "lz4" | "none"
+/// compression_level = 1       # default 1; 0 = the library default
 /// chunk_size_bytes = 1048576  # default 1 MiB (uncompressed); a kill -9 loses at most one chunk
 /// joint_states_every = 1      # decimation of /<rig>/joint_states, ticks (default 1)
 /// ```
@@ -57,7 +58,9 @@ pub struct LogConfig {
     /// Chunk compression (default zstd).
     pub compression: LogCompression,
     /// Compression level, 0 = the library default (zstd 3; LZ4 default);
-    /// zstd accepts up to 22 (default 0).
+    /// zstd accepts up to 22. Default 1: on actemu's tick data zstd level 1
+    /// gives the same file size as level 3 for about 25 % less writer CPU
+    /// (`benches/record.rs`, 64 channels at 10 kHz).
     pub compression_level: u32,
     /// Target uncompressed chunk size, bytes (default 1 MiB, 4 KiB..=256 MiB).
     pub chunk_size_bytes: u64,
@@ -82,7 +85,7 @@ impl Default for LogConfig {
             enabled: true,
             path: None,
             compression: LogCompression::Zstd,
-            compression_level: 0,
+            compression_level: 1,
             chunk_size_bytes: 1 << 20,
             joint_states_every: 1,
             dynamic_joint_states_every: 1,
@@ -120,12 +123,12 @@ impl LogConfig {
         let max_level = match self.compression {
             LogCompression::Zstd => 22,
             LogCompression::Lz4 => 16,
-            LogCompression::None => 0,
+            LogCompression::None => u32::MAX, // ignored
         };
         if self.compression_level > max_level {
             return err(
                 "compression_level",
-                "must be <= 22 for zstd, <= 16 for lz4, 0 for none",
+                "must be <= 22 for zstd, <= 16 for lz4",
                 self.compression_level.to_string(),
             );
         }

@@ -155,6 +155,38 @@ pub struct RecorderStats {
     pub last_tick: u64,
 }
 
+impl core::fmt::Display for RecorderStats {
+    /// For the status line: `log 12345 ticks, 0 dropped`.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "log {} ticks, {} dropped",
+            self.ticks_written, self.dropped_ticks
+        )
+    }
+}
+
+impl core::fmt::Display for RecordSummary {
+    /// What a run prints at its end.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let range = match (self.first_tick, self.last_tick) {
+            (Some(a), Some(b)) => format!(" (ticks {a}..={b})"),
+            _ => String::new(),
+        };
+        write!(
+            f,
+            "log written to {}: {} ticks{range}, {} dropped, {} overruns, {} failure commands, {} events, {} messages",
+            self.path.display(),
+            self.ticks,
+            self.dropped_ticks,
+            self.overruns,
+            self.failure_commands,
+            self.events,
+            self.messages
+        )
+    }
+}
+
 #[derive(Debug, Default)]
 pub(crate) struct SharedStats {
     ticks_written: AtomicU64,
