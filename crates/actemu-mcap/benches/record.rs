@@ -7,7 +7,8 @@
 //! rated load), bytes per tick per channel, wall time.
 //!
 //! `cargo bench -p actemu-mcap --bench record` runs 3 s per case;
-//! `ACTEMU_BENCH_SECS=30` runs the full 30 s.
+//! `ACTEMU_BENCH_SECS=30` runs the full 30 s; `ACTEMU_BENCH_ONLY=rt` or
+//! `=lockstep` runs one mode.
 
 use actemu_core::testing::random_model;
 use actemu_core::{
@@ -196,13 +197,20 @@ fn main() {
         (LogCompression::Lz4, 0),
         (LogCompression::None, 0),
     ] {
-        rows.push(lockstep(comp, level, secs, &dir));
-        rows.push(real_time(comp, level, secs, &dir));
+        let only = std::env::var("ACTEMU_BENCH_ONLY").unwrap_or_default();
+        if only != "rt" {
+            rows.push(lockstep(comp, level, secs, &dir));
+        }
+        if only != "lockstep" {
+            rows.push(real_time(comp, level, secs, &dir));
+        }
     }
     let _ = std::fs::remove_dir_all(&dir);
     println!(
-        "{N} channels at {RATE_HZ} Hz, {secs} s per case (ring {} ticks)",
-        ring_capacity_ticks(RATE_HZ, N)
+        "{N} channels at {RATE_HZ} Hz, {secs} s per case (ring {} ticks of {} records of {} B)",
+        ring_capacity_ticks(RATE_HZ, N),
+        N + 1,
+        actemu_mcap::RING_RECORD_BYTES
     );
     println!(
         "| mode | compression | ticks | drops | overruns | writer CPU share | bytes/tick/channel | wall s |"

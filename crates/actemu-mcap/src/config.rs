@@ -44,7 +44,7 @@ impl LogCompression {
 /// [log]
 /// path = "runs/hil.mcap"      # default: "<rig>-<UTC timestamp>.mcap" (see default_log_path)
 /// compression = "zstd"        # "zstd" (default) | "lz4" | "none"
-/// compression_level = 1       # default 1; 0 = the library default
+/// compression_level = 0       # default 0 = the library default (zstd 3)
 /// chunk_size_bytes = 1048576  # default 1 MiB (uncompressed); a kill -9 loses at most one chunk
 /// joint_states_every = 1      # decimation of /<rig>/joint_states, ticks (default 1)
 /// ```
@@ -58,9 +58,8 @@ pub struct LogConfig {
     /// Chunk compression (default zstd).
     pub compression: LogCompression,
     /// Compression level, 0 = the library default (zstd 3; LZ4 default);
-    /// zstd accepts up to 22. Default 1: on actemu's tick data zstd level 1
-    /// gives the same file size as level 3 for about 25 % less writer CPU
-    /// (`benches/record.rs`, 64 channels at 10 kHz).
+    /// zstd accepts up to 22 (default 0). On actemu's tick data zstd
+    /// levels 1 and 3 give the same file size (`benches/record.rs`).
     pub compression_level: u32,
     /// Target uncompressed chunk size, bytes (default 1 MiB, 4 KiB..=256 MiB).
     pub chunk_size_bytes: u64,
@@ -75,7 +74,7 @@ pub struct LogConfig {
     /// Write `/<rig>/timing` every n-th tick (default 1).
     pub timing_every: u32,
     /// How long the recorder may stall before the ring overflows, s
-    /// (default 0.5, 0.01..=10): sizes the ring with [`ring_capacity_ticks_for`](crate::ring_capacity_ticks_for).
+    /// (default 1.0, 0.01..=10): sizes the ring with [`ring_capacity_ticks_for`](crate::ring_capacity_ticks_for).
     pub buffer_s: f64,
 }
 
@@ -85,14 +84,14 @@ impl Default for LogConfig {
             enabled: true,
             path: None,
             compression: LogCompression::Zstd,
-            compression_level: 1,
+            compression_level: 0,
             chunk_size_bytes: 1 << 20,
             joint_states_every: 1,
             dynamic_joint_states_every: 1,
             commands_every: 1,
             load_torque_every: 1,
             timing_every: 1,
-            buffer_s: 0.5,
+            buffer_s: 1.0,
         }
     }
 }

@@ -28,9 +28,10 @@ pub fn ring_capacity_ticks_for(rate_hz: f64, n_channels: usize, buffer_s: f64) -
     want.max(1024).min(cap.max(1024))
 }
 
-/// [`ring_capacity_ticks_for`] with the default buffer of 0.5 s: at 10 kHz
-/// and 64 channels, 5000 ticks (≈ 41 MB). The recorder's measured worst
-/// stall is far below that (see `benches/record.rs`).
+/// [`ring_capacity_ticks_for`] with the default buffer of 1 s: at 10 kHz
+/// and 64 channels 10 000 ticks (≈ 90 MB; at 1 kHz and 8 channels ≈ 1.2 MB).
+/// A 0.5 s ring dropped ticks on a 2-core machine shared with parallel
+/// builds (the recorder thread starved), see `benches/record.rs`.
 pub fn ring_capacity_ticks(rate_hz: f64, n_channels: usize) -> usize {
     ring_capacity_ticks_for(rate_hz, n_channels, LogConfig::default().buffer_s)
 }

@@ -834,8 +834,9 @@ pub fn verify(path: &Path) -> Result<VerifyReport, VerifyError> {
     Ok(report)
 }
 
-/// The channel configs of a log, by actuator (for `actemu replay` to show
-/// or rebuild a rig).
+/// The rig record of a log (config text, version, dt, seed, per actuator
+/// its channel config and matrices), e.g. for `actemu replay` to show the
+/// rig or rebuild it with [`RigRecord::build_rig`].
 pub fn recorded_rig(path: &Path) -> Result<RigRecord, ReadError> {
     Ok(read_header(path)?.rig)
 }
