@@ -5,7 +5,8 @@
 
 use crate::clock;
 use crate::io::{
-    ChannelInput, FailureReceiver, InputFrame, InputSampler, OutputSink, TickFrame, TickHook,
+    AppliedFailure, ChannelInput, FailureLogSink, FailureReceiver, InputFrame, InputSampler,
+    OutputSink, TickFrame, TickHook,
 };
 use crate::rig::Rig;
 use crate::sched::{OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup};
@@ -67,7 +68,12 @@ pub struct RunReport {
 struct Engine {
     rig: Rig,
     sampler: Option<InputSampler>,
+<<<<<<< HEAD
     failures: Vec<FailureReceiver>,
+=======
+    failures: Option<FailureReceiver>,
+    failure_log: Option<FailureLogSink>,
+>>>>>>> mcap
     sinks: Vec<OutputSink>,
     hooks: Vec<Box<dyn TickHook>>,
     frame: InputFrame,
@@ -88,7 +94,14 @@ impl Engine {
             for _ in 0..rx.consumer.buffer().capacity() {
                 match rx.consumer.pop() {
                     Ok(cmd) => {
-                        let _ = self.rig.apply(cmd);
+                        let result = self.rig.apply(cmd);
+                        if let Some(log) = &mut self.failure_log {
+                            log.push(AppliedFailure {
+                                tick: self.rig.tick(),
+                                command: cmd,
+                                result,
+                            });
+                        }
                     }
                     Err(_) => break,
                 }
@@ -158,7 +171,12 @@ fn prefault_stack() {
 pub struct Executive {
     rig: Rig,
     sampler: Option<InputSampler>,
+<<<<<<< HEAD
     failures: Vec<FailureReceiver>,
+=======
+    failures: Option<FailureReceiver>,
+    failure_log: Option<FailureLogSink>,
+>>>>>>> mcap
     sinks: Vec<OutputSink>,
     factories: Vec<HookFactory>,
     sched: SchedConfig,
@@ -182,7 +200,12 @@ impl Executive {
         Executive {
             rig,
             sampler: None,
+<<<<<<< HEAD
             failures: Vec::new(),
+=======
+            failures: None,
+            failure_log: None,
+>>>>>>> mcap
             sinks: Vec::new(),
             factories: Vec::new(),
             sched,
@@ -198,6 +221,13 @@ impl Executive {
     /// per sending thread; each is single-producer).
     pub fn failures(mut self, rx: FailureReceiver) -> Executive {
         self.failures.push(rx);
+        self
+    }
+    /// Logs every failure command drained from the failure queue, with the
+    /// tick it was applied at, to this log (the MCAP recorder's, so that
+    /// replay re-applies it at the same tick).
+    pub fn failure_log(mut self, sink: FailureLogSink) -> Executive {
+        self.failure_log = Some(sink);
         self
     }
     /// Pushes every tick (as decimated) to this ring.
@@ -227,6 +257,7 @@ impl Executive {
                 rig: self.rig,
                 sampler: self.sampler,
                 failures: self.failures,
+                failure_log: self.failure_log,
                 sinks: self.sinks,
                 hooks,
                 frame: InputFrame::new(n),
