@@ -68,12 +68,8 @@ pub struct RunReport {
 struct Engine {
     rig: Rig,
     sampler: Option<InputSampler>,
-<<<<<<< HEAD
     failures: Vec<FailureReceiver>,
-=======
-    failures: Option<FailureReceiver>,
     failure_log: Option<FailureLogSink>,
->>>>>>> mcap
     sinks: Vec<OutputSink>,
     hooks: Vec<Box<dyn TickHook>>,
     frame: InputFrame,
@@ -171,12 +167,8 @@ fn prefault_stack() {
 pub struct Executive {
     rig: Rig,
     sampler: Option<InputSampler>,
-<<<<<<< HEAD
     failures: Vec<FailureReceiver>,
-=======
-    failures: Option<FailureReceiver>,
     failure_log: Option<FailureLogSink>,
->>>>>>> mcap
     sinks: Vec<OutputSink>,
     factories: Vec<HookFactory>,
     sched: SchedConfig,
@@ -200,12 +192,8 @@ impl Executive {
         Executive {
             rig,
             sampler: None,
-<<<<<<< HEAD
             failures: Vec::new(),
-=======
-            failures: None,
             failure_log: None,
->>>>>>> mcap
             sinks: Vec::new(),
             factories: Vec::new(),
             sched,
