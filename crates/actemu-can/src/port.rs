@@ -1,0 +1,697 @@
+//! The SocketCAN port: an RX task (frames → staged commands and load
+//! torques) and a TX task (output ring → state frames) on the runner's
+//! tokio runtime.
+
+use crate::config::{CanConfig, CanConfigError, CanMode};
+use crate::wire::{
+    self, CounterTracker, FD_ACTUATORS_PER_FRAME, LOAD_LEN, Mode, RejectClass, STATE_RECORD_LEN,
+    StateValues, WireFlags,
+};
+use actemu_core::{ChannelStatus, Flags, InputWriter, OutputReceiver, OutputRecord};
+use socketcan::tokio::CanFdSocket;
+use socketcan::{
+    CanAnyFrame, CanDataFrame, CanFdFrame, CanFilter, EmbeddedFrame, ExtendedId, Id, SocketOptions,
+    StandardId,
+};
+use std::io;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::time::Duration;
+use tokio::sync::Notify;
+
+/// Why the port could not start.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CanOpenError {
+    /// The `[can]` section is invalid.
+    #[error(transparent)]
+    Config(#[from] CanConfigError),
+    /// `names` does not match the input writer's channels.
+    #[error("{names} actuator names for {channels} input channels")]
+    Names {
+        /// Names given.
+        names: usize,
+        /// Channels of the input writer.
+        channels: usize,
+    },
+    /// `dt_s` is not finite and > 0.
+    #[error("dt_s must be finite and > 0 (got {0})")]
+    Dt(f64),
+    /// The interface does not exist.
+    #[error("can interface {interface:?} does not exist")]
+    NoSuchInterface {
+        /// The interface.
+        interface: String,
+    },
+    /// This kernel has no SocketCAN (`socket(AF_CAN)` fails with EAFNOSUPPORT).
+    #[error("can interface {interface:?}: this kernel has no SocketCAN (AF_CAN unsupported)")]
+    NoSocketCan {
+        /// The interface.
+        interface: String,
+    },
+    /// Any other socket error.
+    #[error("can interface {interface:?}: {what}: os error {errno}")]
+    Socket {
+        /// The interface.
+        interface: String,
+        /// What failed.
+        what: &'static str,
+        /// errno.
+        errno: i32,
+    },
+}
+
+/// Rejected frames of one actuator, by class.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RejectCounts {
+    /// [`RejectClass::Dlc`].
+    pub dlc: u64,
+    /// [`RejectClass::Counter`].
+    pub counter: u64,
+    /// [`RejectClass::OutOfRange`].
+    pub out_of_range: u64,
+    /// [`RejectClass::Invalid`].
+    pub invalid: u64,
+}
+
+impl RejectCounts {
+    /// All classes.
+    pub fn total(&self) -> u64 {
+        self.dlc + self.counter + self.out_of_range + self.invalid
+    }
+}
+
+/// Counters of one actuator.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ActuatorStats {
+    /// Command frames staged.
+    pub commands: u64,
+    /// Load-torque frames staged.
+    pub loads: u64,
+    /// Command frames accepted in mode HOLD (not staged).
+    pub holds: u64,
+    /// Rejected command and load frames.
+    pub rejected: RejectCounts,
+}
+
+/// The port's counters, for the status line and the log.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CanStats {
+    /// Frames read (after the kernel's id filter).
+    pub frames_rx: u64,
+    /// Frames with ids the protocol does not use, or remote/error frames.
+    pub ignored: u64,
+    /// State frames sent.
+    pub frames_tx: u64,
+    /// State frames dropped on a full TX queue (ENOBUFS / EAGAIN).
+    pub tx_nobufs: u64,
+    /// Other send errors (e.g. ENETDOWN).
+    pub tx_errors: u64,
+    /// Receive errors (e.g. ENETDOWN when the interface goes down).
+    pub rx_errors: u64,
+    /// Times the interface was seen going down (RX or TX side).
+    pub iface_down: u64,
+    /// Whether the interface currently works (last RX/TX succeeded).
+    pub iface_up: bool,
+    /// Ticks the output ring dropped (the TX task fell behind).
+    pub dropped_ticks: u64,
+    /// Ticks published (state frames built).
+    pub ticks_published: u64,
+    /// Per actuator, config order.
+    pub actuators: Vec<ActuatorStats>,
+}
+
+impl CanStats {
+    /// Rejected frames of all actuators.
+    pub fn rejected(&self) -> u64 {
+        self.actuators.iter().map(|a| a.rejected.total()).sum()
+    }
+}
+
+#[derive(Default)]
+struct ActCounters {
+    commands: AtomicU64,
+    loads: AtomicU64,
+    holds: AtomicU64,
+    rejected: [AtomicU64; 4],
+    reject_flag: AtomicU32,
+}
+
+#[derive(Default)]
+struct Shared {
+    frames_rx: AtomicU64,
+    ignored: AtomicU64,
+    frames_tx: AtomicU64,
+    tx_nobufs: AtomicU64,
+    tx_errors: AtomicU64,
+    rx_errors: AtomicU64,
+    iface_down: AtomicU64,
+    rx_down: AtomicBool,
+    tx_down: AtomicBool,
+    dropped_ticks: AtomicU64,
+    ticks_published: AtomicU64,
+    acts: Vec<ActCounters>,
+    stop: AtomicBool,
+    notify: Notify,
+}
+
+fn class_index(c: RejectClass) -> usize {
+    match c {
+        RejectClass::Dlc => 0,
+        RejectClass::Counter => 1,
+        RejectClass::OutOfRange => 2,
+        RejectClass::Invalid => 3,
+    }
+}
+
+/// The running port. Dropping it stops the tasks (as [`CanPortHandle::shutdown`]).
+#[derive(Debug)]
+pub struct CanPortHandle {
+    shared: Arc<Shared>,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+}
+
+impl core::fmt::Debug for Shared {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Shared")
+            .field("actuators", &self.acts.len())
+            .finish()
+    }
+}
+
+impl CanPortHandle {
+    /// A snapshot of the counters.
+    pub fn stats(&self) -> CanStats {
+        let s = &self.shared;
+        let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        CanStats {
+            frames_rx: l(&s.frames_rx),
+            ignored: l(&s.ignored),
+            frames_tx: l(&s.frames_tx),
+            tx_nobufs: l(&s.tx_nobufs),
+            tx_errors: l(&s.tx_errors),
+            rx_errors: l(&s.rx_errors),
+            iface_down: l(&s.iface_down),
+            iface_up: !s.rx_down.load(Ordering::Relaxed) && !s.tx_down.load(Ordering::Relaxed),
+            dropped_ticks: l(&s.dropped_ticks),
+            ticks_published: l(&s.ticks_published),
+            actuators: s
+                .acts
+                .iter()
+                .map(|a| ActuatorStats {
+                    commands: l(&a.commands),
+                    loads: l(&a.loads),
+                    holds: l(&a.holds),
+                    rejected: RejectCounts {
+                        dlc: l(&a.rejected[0]),
+                        counter: l(&a.rejected[1]),
+                        out_of_range: l(&a.rejected[2]),
+                        invalid: l(&a.rejected[3]),
+                    },
+                })
+                .collect(),
+        }
+    }
+
+    /// Whether both tasks have ended (after shutdown, or when the output
+    /// ring was abandoned: the TX task ends then, and stops the RX task).
+    pub fn is_finished(&self) -> bool {
+        self.tasks.iter().all(|t| t.is_finished())
+    }
+
+    /// Stops both tasks (they end at their next wake-up, within one tick
+    /// period or 100 ms) and returns the final counters. Does not block
+    /// the runtime; waits up to 1 s for the tasks.
+    pub fn shutdown(self) -> CanStats {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        self.shared.notify.notify_waiters();
+        for _ in 0..100 {
+            if self.is_finished() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        self.stats()
+    }
+}
+
+impl Drop for CanPortHandle {
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        self.shared.notify.notify_waiters();
+    }
+}
+
+fn open_error(interface: &str, what: &'static str, e: &io::Error) -> CanOpenError {
+    match e.raw_os_error() {
+        Some(libc::ENODEV) | Some(libc::ENXIO) => CanOpenError::NoSuchInterface {
+            interface: interface.into(),
+        },
+        Some(libc::EAFNOSUPPORT) => CanOpenError::NoSocketCan {
+            interface: interface.into(),
+        },
+        errno => CanOpenError::Socket {
+            interface: interface.into(),
+            what,
+            errno: errno.unwrap_or(0),
+        },
+    }
+}
+
+fn id_filter(cfg: &CanConfig, id: u32) -> CanFilter {
+    // Exact match on id, frame format (EFF) and data (not remote) frames.
+    if cfg.extended() {
+        CanFilter::new(
+            id | libc::CAN_EFF_FLAG,
+            libc::CAN_EFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG,
+        )
+    } else {
+        CanFilter::new(
+            id,
+            libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG,
+        )
+    }
+}
+
+fn open_rx(cfg: &CanConfig, n: usize) -> Result<CanFdSocket, CanOpenError> {
+    let iface = cfg.interface.as_str();
+    let sock = CanFdSocket::open(iface).map_err(|e| open_error(iface, "open", &e))?;
+    let mut filters = Vec::with_capacity(2 * n);
+    for i in 0..n as u32 {
+        filters.push(id_filter(cfg, cfg.command_base_id + i));
+        filters.push(id_filter(cfg, cfg.load_base_id + i));
+    }
+    sock.set_filters(&filters)
+        .map_err(|e| open_error(iface, "set_filters", &e))?;
+    Ok(sock)
+}
+
+fn open_tx(cfg: &CanConfig) -> Result<CanFdSocket, CanOpenError> {
+    let iface = cfg.interface.as_str();
+    let sock = CanFdSocket::open(iface).map_err(|e| open_error(iface, "open", &e))?;
+    // The TX socket never reads: let the kernel drop everything for it.
+    sock.set_filter_drop_all()
+        .map_err(|e| open_error(iface, "set_filter_drop_all", &e))?;
+    Ok(sock)
+}
+
+/// Starts the port on `handle`'s runtime: opens the interface (two raw
+/// sockets: RX with a kernel filter on the command and load ids, TX), then
+/// spawns the RX and TX tasks.
+///
+/// `names` are the actuators in config order (one per input channel);
+/// `dt_s` is the tick period (the TX task polls `outputs` at it, at
+/// tokio's 1 ms timer resolution at best). The runner should create the
+/// output ring with `every_n_ticks = cfg.state_every_n_ticks` (the port
+/// also skips ticks not on that grid).
+///
+/// # RX
+/// Per frame: id → actuator and kind (other ids are ignored and counted);
+/// then, in order, length ([`RejectClass::Dlc`]), reserved counter bits,
+/// the rolling counter ([`CounterTracker`]: [`RejectClass::Counter`]), the
+/// mode byte, the invalid marker and the range. A rejected frame is counted
+/// per actuator and class, logged (warn on the first of a class, debug
+/// after), never staged, and raises the REJECTED flag in that actuator's
+/// next `reject_flag_frames` state frames. An accepted command is staged
+/// with `stage_cmd_with(ch, δc, seq, now)` (seq from the counter, so the
+/// state frame's echo names it) and published at once.
+///
+/// # TX
+/// Drains the ring; for every complete tick on the decimation grid it
+/// sends the state frames. ENOBUFS/EAGAIN (a full TX queue) is counted and
+/// the frame dropped; other errors are counted, the interface is reported
+/// down (warn, once per episode) and every following tick tries again.
+///
+/// # Interface down
+/// A receive error (ENETDOWN when the link goes down) is counted and
+/// reported; the RX task reopens the socket every 100 ms until it works,
+/// while the real-time loop keeps running and the channels go stale
+/// through the core's command timeout.
+///
+/// # Errors
+/// [`CanOpenError`] for an invalid config, mismatched names, a bad `dt_s`,
+/// a missing interface, or a kernel without SocketCAN.
+pub fn spawn(
+    handle: &tokio::runtime::Handle,
+    cfg: &CanConfig,
+    names: &[String],
+    dt_s: f64,
+    inputs: InputWriter,
+    outputs: OutputReceiver,
+) -> Result<CanPortHandle, CanOpenError> {
+    cfg.validate(names.len())?;
+    if names.len() != inputs.n_channels() {
+        return Err(CanOpenError::Names {
+            names: names.len(),
+            channels: inputs.n_channels(),
+        });
+    }
+    if !(dt_s.is_finite() && dt_s > 0.0) {
+        return Err(CanOpenError::Dt(dt_s));
+    }
+    let n = names.len();
+    let _guard = handle.enter();
+    let rx_sock = open_rx(cfg, n)?;
+    let tx_sock = open_tx(cfg)?;
+    let shared = Arc::new(Shared {
+        acts: (0..n).map(|_| ActCounters::default()).collect(),
+        ..Default::default()
+    });
+    let rx = RxTask {
+        cfg: cfg.clone(),
+        names: names.to_vec(),
+        shared: shared.clone(),
+        inputs,
+        cmd_counters: vec![CounterTracker::new(cfg.counter_bits); n],
+        load_counters: vec![CounterTracker::new(cfg.counter_bits); n],
+    };
+    let tx = TxTask {
+        cfg: cfg.clone(),
+        names: names.to_vec(),
+        shared: shared.clone(),
+        outputs,
+        period: Duration::from_secs_f64(dt_s),
+        statuses: vec![ChannelStatus::default(); n],
+    };
+    let tasks = vec![handle.spawn(rx.run(rx_sock)), handle.spawn(tx.run(tx_sock))];
+    Ok(CanPortHandle { shared, tasks })
+}
+
+struct RxTask {
+    cfg: CanConfig,
+    names: Vec<String>,
+    shared: Arc<Shared>,
+    inputs: InputWriter,
+    cmd_counters: Vec<CounterTracker>,
+    load_counters: Vec<CounterTracker>,
+}
+
+enum Kind {
+    Command,
+    Load,
+}
+
+impl RxTask {
+    async fn run(mut self, mut sock: CanFdSocket) {
+        let s = self.shared.clone();
+        while !s.stop.load(Ordering::Relaxed) {
+            let r = tokio::select! {
+                r = sock.read_frame() => r,
+                _ = s.notify.notified() => continue,
+            };
+            match r {
+                Ok(frame) => {
+                    if s.rx_down.swap(false, Ordering::Relaxed) {
+                        tracing::info!(interface = %self.cfg.interface, "can interface receives again");
+                    }
+                    s.frames_rx.fetch_add(1, Ordering::Relaxed);
+                    self.on_frame(&frame);
+                }
+                Err(e) => {
+                    s.rx_errors.fetch_add(1, Ordering::Relaxed);
+                    if !s.rx_down.swap(true, Ordering::Relaxed) {
+                        s.iface_down.fetch_add(1, Ordering::Relaxed);
+                        tracing::warn!(interface = %self.cfg.interface, error = %e, "can receive failed; reopening every 100 ms");
+                    }
+                    // Reopen: after NETDEV_DOWN the old binding would do,
+                    // but after an unregister/re-create it would not.
+                    loop {
+                        if s.stop.load(Ordering::Relaxed) {
+                            return;
+                        }
+                        tokio::time::sleep(Duration::from_millis(100)).await;
+                        if let Ok(new) = open_rx(&self.cfg, self.names.len()) {
+                            sock = new;
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn classify<'f>(&self, frame: &'f CanAnyFrame) -> Option<(Kind, usize, &'f [u8])> {
+        let (id, data) = match frame {
+            CanAnyFrame::Normal(f) => (f.id(), f.data()),
+            CanAnyFrame::Fd(f) => (f.id(), f.data()),
+            _ => return None,
+        };
+        let raw = match (id, self.cfg.extended()) {
+            (Id::Standard(s), false) => s.as_raw() as u32,
+            (Id::Extended(e), true) => e.as_raw(),
+            _ => return None,
+        };
+        let n = self.names.len() as u32;
+        let c = &self.cfg;
+        if raw >= c.command_base_id && raw < c.command_base_id + n {
+            Some((Kind::Command, (raw - c.command_base_id) as usize, data))
+        } else if raw >= c.load_base_id && raw < c.load_base_id + n {
+            Some((Kind::Load, (raw - c.load_base_id) as usize, data))
+        } else {
+            None
+        }
+    }
+
+    fn reject(&self, ch: usize, kind: &Kind, class: RejectClass) {
+        let a = &self.shared.acts[ch];
+        let prev = a.rejected[class_index(class)].fetch_add(1, Ordering::Relaxed);
+        a.reject_flag
+            .store(self.cfg.reject_flag_frames, Ordering::Relaxed);
+        let what = match kind {
+            Kind::Command => "command",
+            Kind::Load => "load torque",
+        };
+        if prev == 0 {
+            tracing::warn!(actuator = %self.names[ch], %class, "can {what} frame rejected (first of its class; later ones are counted)");
+        } else {
+            tracing::debug!(actuator = %self.names[ch], %class, "can {what} frame rejected");
+        }
+    }
+
+    fn on_frame(&mut self, frame: &CanAnyFrame) {
+        let Some((kind, ch, data)) = self.classify(frame) else {
+            self.shared.ignored.fetch_add(1, Ordering::Relaxed);
+            return;
+        };
+        let cfg = &self.cfg;
+        let len = match kind {
+            Kind::Command => wire::command_len(cfg),
+            Kind::Load => LOAD_LEN,
+        };
+        if data.len() != len {
+            return self.reject(ch, &kind, RejectClass::Dlc);
+        }
+        let mask = if cfg.counter_bits == 8 { 0xFF } else { 0x0F };
+        if data[2] & !mask != 0 {
+            return self.reject(ch, &kind, RejectClass::OutOfRange);
+        }
+        let tracker = match kind {
+            Kind::Command => &mut self.cmd_counters[ch],
+            Kind::Load => &mut self.load_counters[ch],
+        };
+        let seq = match tracker.accept(data[2]) {
+            Ok(seq) => seq,
+            Err(c) => return self.reject(ch, &kind, c),
+        };
+        let now = actemu_core::clock::now_ns();
+        let a = &self.shared.acts[ch];
+        match kind {
+            Kind::Command => match wire::decode_command(cfg, data) {
+                Ok(c) if c.mode == Mode::Hold => {
+                    a.holds.fetch_add(1, Ordering::Relaxed);
+                }
+                Ok(c) => {
+                    if self.inputs.stage_cmd_with(ch, c.cmd_rad, seq, now).is_ok() {
+                        self.inputs.publish();
+                        a.commands.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                Err(class) => self.reject(ch, &kind, class),
+            },
+            Kind::Load => match wire::decode_load(cfg, data) {
+                Ok(l) => {
+                    if self.inputs.stage_load_with(ch, l.load, seq, now).is_ok() {
+                        self.inputs.publish();
+                        a.loads.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                Err(class) => self.reject(ch, &kind, class),
+            },
+        }
+    }
+}
+
+struct TxTask {
+    cfg: CanConfig,
+    names: Vec<String>,
+    shared: Arc<Shared>,
+    outputs: OutputReceiver,
+    period: Duration,
+    statuses: Vec<ChannelStatus>,
+}
+
+/// The wire flags of a core status (SATURATED, STALE, FAILURE, REJECTED;
+/// the core's RATE_LIMITED, POSITION_LIMITED and DROPOUT are not sent).
+pub fn wire_flags(f: Flags) -> WireFlags {
+    let mut w = WireFlags::default();
+    for (core, wire) in [
+        (Flags::SATURATED, WireFlags::SATURATED),
+        (Flags::STALE, WireFlags::STALE),
+        (Flags::FAILURE, WireFlags::FAILURE),
+        (Flags::REJECTED, WireFlags::REJECTED),
+    ] {
+        if f.contains(core) {
+            w |= wire;
+        }
+    }
+    w
+}
+
+/// The state record the port sends for one channel status at `tick`
+/// (before the port's own REJECTED hold is added).
+pub fn state_values(cfg: &CanConfig, tick: u64, status: &ChannelStatus) -> StateValues {
+    StateValues {
+        delta: status.delta,
+        delta_dot: status.delta_dot,
+        delta_ddot: status.delta_ddot,
+        flags: wire_flags(status.flags),
+        counter: ((tick / cfg.state_every_n_ticks.max(1) as u64) % 16) as u8,
+        echo: CounterTracker::echo_of(cfg.counter_bits, status.last_seq),
+    }
+}
+
+impl TxTask {
+    async fn run(mut self, sock: CanFdSocket) {
+        let s = self.shared.clone();
+        let mut iv = tokio::time::interval(self.period);
+        iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        let mut current: Option<(u64, u32)> = None;
+        let mut filled = 0u32;
+        while !s.stop.load(Ordering::Relaxed) {
+            tokio::select! {
+                _ = iv.tick() => {}
+                _ = s.notify.notified() => continue,
+            }
+            while let Some(rec) = self.outputs.pop() {
+                match rec {
+                    OutputRecord::Tick {
+                        tick, n_channels, ..
+                    } => {
+                        current = Some((tick, n_channels));
+                        filled = 0;
+                    }
+                    OutputRecord::Channel {
+                        tick,
+                        channel,
+                        status,
+                        ..
+                    } => {
+                        let Some((t, n)) = current else { continue };
+                        if t != tick {
+                            continue;
+                        }
+                        if let Some(slot) = self.statuses.get_mut(channel as usize) {
+                            *slot = status;
+                            filled += 1;
+                        }
+                        if filled == n {
+                            current = None;
+                            if tick.is_multiple_of(self.cfg.state_every_n_ticks.max(1) as u64) {
+                                self.publish(&sock, tick);
+                            }
+                        }
+                    }
+                }
+            }
+            s.dropped_ticks
+                .store(self.outputs.dropped_ticks(), Ordering::Relaxed);
+            if self.outputs.is_abandoned() {
+                break;
+            }
+        }
+        // The run ended (or shutdown): stop the RX task too.
+        s.stop.store(true, Ordering::Relaxed);
+        s.notify.notify_waiters();
+    }
+
+    fn record(&self, tick: u64, ch: usize, out: &mut [u8]) {
+        let mut v = state_values(&self.cfg, tick, &self.statuses[ch]);
+        let flag = &self.shared.acts[ch].reject_flag;
+        let left = flag.load(Ordering::Relaxed);
+        if left > 0 {
+            v.flags |= WireFlags::REJECTED;
+            let _ = flag.compare_exchange(left, left - 1, Ordering::Relaxed, Ordering::Relaxed);
+        }
+        wire::encode_state(&self.cfg, &v, out);
+    }
+
+    fn id(&self, offset: usize) -> Id {
+        let raw = self.cfg.state_base_id + offset as u32;
+        if self.cfg.extended() {
+            Id::Extended(ExtendedId::new(raw).unwrap_or(ExtendedId::ZERO))
+        } else {
+            Id::Standard(StandardId::new(raw as u16).unwrap_or(StandardId::ZERO))
+        }
+    }
+
+    fn publish(&mut self, sock: &CanFdSocket, tick: u64) {
+        self.shared.ticks_published.fetch_add(1, Ordering::Relaxed);
+        let n = self.names.len();
+        match self.cfg.mode {
+            CanMode::Classic => {
+                for ch in 0..n {
+                    let mut buf = [0u8; STATE_RECORD_LEN];
+                    self.record(tick, ch, &mut buf);
+                    if let Some(f) = CanDataFrame::new(self.id(ch), &buf) {
+                        self.send(sock, &f);
+                    }
+                }
+            }
+            CanMode::Fd => {
+                for j in 0..n.div_ceil(FD_ACTUATORS_PER_FRAME) {
+                    let mut buf = [0u8; 64];
+                    let first = j * FD_ACTUATORS_PER_FRAME;
+                    let last = (first + FD_ACTUATORS_PER_FRAME).min(n);
+                    for ch in first..last {
+                        let o = (ch - first) * STATE_RECORD_LEN;
+                        self.record(tick, ch, &mut buf[o..o + STATE_RECORD_LEN]);
+                    }
+                    let len = wire::fd_len((last - first) * STATE_RECORD_LEN).unwrap_or(64);
+                    if let Some(mut f) = CanFdFrame::new(self.id(j), &buf[..len]) {
+                        f.set_brs(self.cfg.brs);
+                        self.send(sock, &f);
+                    }
+                }
+            }
+        }
+    }
+
+    fn send<F: socketcan::frame::AsPtr + Into<CanAnyFrame> + Copy>(
+        &self,
+        sock: &CanFdSocket,
+        f: &F,
+    ) {
+        let s = &self.shared;
+        match sock.try_write_frame(f) {
+            Ok(()) => {
+                s.frames_tx.fetch_add(1, Ordering::Relaxed);
+                if s.tx_down.swap(false, Ordering::Relaxed) {
+                    tracing::info!(interface = %self.cfg.interface, "can interface sends again");
+                }
+            }
+            Err(e)
+                if e.raw_os_error() == Some(libc::ENOBUFS)
+                    || e.kind() == io::ErrorKind::WouldBlock =>
+            {
+                s.tx_nobufs.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(e) => {
+                s.tx_errors.fetch_add(1, Ordering::Relaxed);
+                if !s.tx_down.swap(true, Ordering::Relaxed) {
+                    s.iface_down.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!(interface = %self.cfg.interface, error = %e, "can send failed; retrying every tick");
+                }
+            }
+        }
+    }
+}
