@@ -119,6 +119,9 @@ pub struct CanConfig {
     /// Rate at which the peers send commands and load torques, Hz, for the
     /// bus budget and the DBC cycle times. Default `None`: the tick rate.
     pub command_rate_hz: Option<f64>,
+    /// How often per tick the TX task polls the output ring (the added
+    /// command→state latency is at most a tick / this). Default `2`.
+    pub tx_polls_per_tick: u32,
     /// Unit of TL written into the DBC (set it to the model's torque unit;
     /// nothing else uses it). Default `"Nm"`.
     pub load_unit: String,
@@ -144,6 +147,7 @@ impl Default for CanConfig {
             reject_flag_frames: 10,
             command_rate_hz: None,
             load_unit: "Nm".into(),
+            tx_polls_per_tick: 2,
         }
     }
 }

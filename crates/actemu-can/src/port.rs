@@ -9,10 +9,7 @@ use crate::wire::{
 };
 use actemu_core::{ChannelStatus, Flags, InputWriter, OutputReceiver, OutputRecord};
 use socketcan::tokio::CanFdSocket;
-use socketcan::{
-    CanAnyFrame, CanDataFrame, CanFdFrame, CanFilter, EmbeddedFrame, ExtendedId, Id, SocketOptions,
-    StandardId,
-};
+use socketcan::{CanAnyFrame, CanFilter, EmbeddedFrame, Id, SocketOptions};
 use std::io;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
@@ -286,9 +283,12 @@ fn open_rx(cfg: &CanConfig, n: usize) -> Result<CanFdSocket, CanOpenError> {
     Ok(sock)
 }
 
-fn open_tx(cfg: &CanConfig) -> Result<CanFdSocket, CanOpenError> {
+fn open_tx(cfg: &CanConfig) -> Result<socketcan::CanFdSocket, CanOpenError> {
     let iface = cfg.interface.as_str();
-    let sock = CanFdSocket::open(iface).map_err(|e| open_error(iface, "open", &e))?;
+    let sock = <socketcan::CanFdSocket as socketcan::Socket>::open(iface)
+        .map_err(|e| open_error(iface, "open", &e))?;
+    socketcan::Socket::set_nonblocking(&sock, true)
+        .map_err(|e| open_error(iface, "set_nonblocking", &e))?;
     // The TX socket never reads: let the kernel drop everything for it.
     sock.set_filter_drop_all()
         .map_err(|e| open_error(iface, "set_filter_drop_all", &e))?;
@@ -317,7 +317,9 @@ fn open_tx(cfg: &CanConfig) -> Result<CanFdSocket, CanOpenError> {
 /// state frame's echo names it) and published at once.
 ///
 /// # TX
-/// Drains the ring; for every complete tick on the decimation grid it
+/// A blocking task (`spawn_blocking`: its own thread of the runtime's
+/// blocking pool, since tokio's timer is too coarse) polls the ring
+/// `tx_polls_per_tick` times per tick with absolute sleeps, and for every complete tick on the decimation grid it
 /// sends the state frames. ENOBUFS/EAGAIN (a full TX queue) is counted and
 /// the frame dropped; other errors are counted, the interface is reported
 /// down (warn, once per episode) and every following tick tries again.
@@ -370,10 +372,15 @@ pub fn spawn(
         names: names.to_vec(),
         shared: shared.clone(),
         outputs,
-        period: Duration::from_secs_f64(dt_s),
+        poll_ns: ((dt_s * 1e9) / cfg.tx_polls_per_tick.max(1) as f64).max(20_000.0) as u64,
         statuses: vec![ChannelStatus::default(); n],
+        frames: vec![zero_frame(); n],
+        frames_cap: n,
     };
-    let tasks = vec![handle.spawn(rx.run(rx_sock)), handle.spawn(tx.run(tx_sock))];
+    let tasks = vec![
+        handle.spawn(rx.run(rx_sock)),
+        handle.spawn_blocking(move || tx.run(tx_sock)),
+    ];
     Ok(CanPortHandle { shared, tasks })
 }
 
@@ -526,8 +533,15 @@ struct TxTask {
     names: Vec<String>,
     shared: Arc<Shared>,
     outputs: OutputReceiver,
-    period: Duration,
+    poll_ns: u64,
     statuses: Vec<ChannelStatus>,
+    frames: Vec<libc::canfd_frame>,
+    frames_cap: usize,
+}
+
+fn zero_frame() -> libc::canfd_frame {
+    // SAFETY: canfd_frame is plain data; all-zero is a valid value.
+    unsafe { std::mem::zeroed() }
 }
 
 /// The wire flags of a core status (SATURATED, STALE, FAILURE, REJECTED;
@@ -561,17 +575,21 @@ pub fn state_values(cfg: &CanConfig, tick: u64, status: &ChannelStatus) -> State
 }
 
 impl TxTask {
-    async fn run(mut self, sock: CanFdSocket) {
+    fn run(mut self, sock: socketcan::CanFdSocket) {
         let s = self.shared.clone();
-        let mut iv = tokio::time::interval(self.period);
-        iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         let mut current: Option<(u64, u32)> = None;
         let mut filled = 0u32;
+        let mut next = actemu_core::clock::now_ns();
         while !s.stop.load(Ordering::Relaxed) {
-            tokio::select! {
-                _ = iv.tick() => {}
-                _ = s.notify.notified() => continue,
+            // Absolute sleeps (clock_nanosleep): tokio's timer has 1 ms
+            // resolution, and 10 ms on a HZ=100 kernel such as the UML
+            // guest's; a poll at a fraction of the tick bounds the latency.
+            next += self.poll_ns;
+            let now = actemu_core::clock::now_ns();
+            if next < now {
+                next = now;
             }
+            actemu_core::clock::sleep_until_ns(next);
             while let Some(rec) = self.outputs.pop() {
                 match rec {
                     OutputRecord::Tick {
@@ -625,73 +643,118 @@ impl TxTask {
         wire::encode_state(&self.cfg, &v, out);
     }
 
-    fn id(&self, offset: usize) -> Id {
+    fn raw_id(&self, offset: usize) -> u32 {
         let raw = self.cfg.state_base_id + offset as u32;
         if self.cfg.extended() {
-            Id::Extended(ExtendedId::new(raw).unwrap_or(ExtendedId::ZERO))
+            raw | libc::CAN_EFF_FLAG
         } else {
-            Id::Standard(StandardId::new(raw as u16).unwrap_or(StandardId::ZERO))
+            raw
         }
     }
 
-    fn publish(&mut self, sock: &CanFdSocket, tick: u64) {
+    fn publish(&mut self, sock: &socketcan::CanFdSocket, tick: u64) {
         self.shared.ticks_published.fetch_add(1, Ordering::Relaxed);
         let n = self.names.len();
-        match self.cfg.mode {
+        let mut frames = std::mem::take(&mut self.frames);
+        let mtu = match self.cfg.mode {
             CanMode::Classic => {
-                for ch in 0..n {
-                    let mut buf = [0u8; STATE_RECORD_LEN];
-                    self.record(tick, ch, &mut buf);
-                    if let Some(f) = CanDataFrame::new(self.id(ch), &buf) {
-                        self.send(sock, &f);
-                    }
+                for (ch, f) in frames.iter_mut().enumerate().take(n) {
+                    f.can_id = self.raw_id(ch);
+                    f.len = STATE_RECORD_LEN as u8;
+                    f.flags = 0;
+                    self.record(tick, ch, &mut f.data[..STATE_RECORD_LEN]);
                 }
+                frames.truncate(n);
+                libc::CAN_MTU
             }
             CanMode::Fd => {
-                for j in 0..n.div_ceil(FD_ACTUATORS_PER_FRAME) {
-                    let mut buf = [0u8; 64];
+                let m = n.div_ceil(FD_ACTUATORS_PER_FRAME);
+                for (j, f) in frames.iter_mut().enumerate().take(m) {
                     let first = j * FD_ACTUATORS_PER_FRAME;
                     let last = (first + FD_ACTUATORS_PER_FRAME).min(n);
+                    f.data = [0; 64];
                     for ch in first..last {
                         let o = (ch - first) * STATE_RECORD_LEN;
-                        self.record(tick, ch, &mut buf[o..o + STATE_RECORD_LEN]);
+                        self.record(tick, ch, &mut f.data[o..o + STATE_RECORD_LEN]);
                     }
-                    let len = wire::fd_len((last - first) * STATE_RECORD_LEN).unwrap_or(64);
-                    if let Some(mut f) = CanFdFrame::new(self.id(j), &buf[..len]) {
-                        f.set_brs(self.cfg.brs);
-                        self.send(sock, &f);
-                    }
+                    f.can_id = self.raw_id(j);
+                    f.len = wire::fd_len((last - first) * STATE_RECORD_LEN).unwrap_or(64) as u8;
+                    f.flags = if self.cfg.brs {
+                        libc::CANFD_BRS as u8
+                    } else {
+                        0
+                    };
                 }
+                frames.truncate(m);
+                libc::CANFD_MTU
             }
-        }
+        };
+        self.send_all(sock, &frames, mtu);
+        frames.resize(self.frames_cap, zero_frame());
+        self.frames = frames;
     }
 
-    fn send<F: socketcan::frame::AsPtr + Into<CanAnyFrame> + Copy>(
-        &self,
-        sock: &CanFdSocket,
-        f: &F,
+    /// Sends all frames with one `sendmmsg` (one syscall per tick, not
+    /// per frame: on the UML guest a syscall costs ~45 µs).
+    fn send_all(
+        &mut self,
+        sock: &socketcan::CanFdSocket,
+        frames: &[libc::canfd_frame],
+        mtu: usize,
     ) {
+        use std::os::fd::AsRawFd;
         let s = &self.shared;
-        match sock.try_write_frame(f) {
-            Ok(()) => {
-                s.frames_tx.fetch_add(1, Ordering::Relaxed);
+        let mut done = 0usize;
+        while done < frames.len() {
+            let rest = &frames[done..];
+            let mut iov: Vec<libc::iovec> = rest
+                .iter()
+                .map(|f| libc::iovec {
+                    iov_base: f as *const libc::canfd_frame as *mut libc::c_void,
+                    iov_len: mtu,
+                })
+                .collect();
+            let mut msgs: Vec<libc::mmsghdr> = iov
+                .iter_mut()
+                .map(|v| {
+                    // SAFETY: an all-zero mmsghdr is a valid empty header.
+                    let mut m: libc::mmsghdr = unsafe { std::mem::zeroed() };
+                    m.msg_hdr.msg_iov = v as *mut libc::iovec;
+                    m.msg_hdr.msg_iovlen = 1;
+                    m
+                })
+                .collect();
+            // SAFETY: msgs/iov point into `rest` and live across the call;
+            // the socket is bound (sendto without an address).
+            let r = unsafe {
+                libc::sendmmsg(
+                    sock.as_raw_fd(),
+                    msgs.as_mut_ptr(),
+                    msgs.len() as u32,
+                    libc::MSG_DONTWAIT,
+                )
+            };
+            if r > 0 {
+                done += r as usize;
+                s.frames_tx.fetch_add(r as u64, Ordering::Relaxed);
                 if s.tx_down.swap(false, Ordering::Relaxed) {
                     tracing::info!(interface = %self.cfg.interface, "can interface sends again");
                 }
+                continue;
             }
-            Err(e)
-                if e.raw_os_error() == Some(libc::ENOBUFS)
-                    || e.kind() == io::ErrorKind::WouldBlock =>
-            {
-                s.tx_nobufs.fetch_add(1, Ordering::Relaxed);
-            }
-            Err(e) => {
-                s.tx_errors.fetch_add(1, Ordering::Relaxed);
+            let e = io::Error::last_os_error();
+            let left = (frames.len() - done) as u64;
+            if e.raw_os_error() == Some(libc::ENOBUFS) || e.kind() == io::ErrorKind::WouldBlock {
+                // A full TX queue: drop this tick's remaining frames.
+                s.tx_nobufs.fetch_add(left, Ordering::Relaxed);
+            } else {
+                s.tx_errors.fetch_add(left, Ordering::Relaxed);
                 if !s.tx_down.swap(true, Ordering::Relaxed) {
                     s.iface_down.fetch_add(1, Ordering::Relaxed);
                     tracing::warn!(interface = %self.cfg.interface, error = %e, "can send failed; retrying every tick");
                 }
             }
+            break;
         }
     }
 }
