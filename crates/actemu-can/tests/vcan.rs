@@ -256,3 +256,189 @@ fn state_frames_flag_values_clamped_on_the_wire() {
     assert_eq!(d.raw[0], 32767);
     assert!(d.flags.contains(WireFlags::SATURATED));
 }
+
+// ---------------------------------------------------------------------------
+// Foreign peers: can-utils and Python (python-can + cantools).
+
+/// The venv's interpreter (`.venv` at the repository root, made from
+/// tests/requirements.txt), or `None` after a loud skip line; with
+/// `ACTEMU_REQUIRE_PYTHON=1` a missing venv fails the test instead.
+fn python(test: &str) -> Option<std::path::PathBuf> {
+    use std::io::Write;
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python3");
+    let ok = p.exists()
+        && std::process::Command::new(&p)
+            .args(["-c", "import can, cantools"])
+            .status()
+            .is_ok_and(|s| s.success());
+    if ok {
+        return Some(p);
+    }
+    let why = format!(
+        "{test}: no {} with python-can and cantools (python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-can/tests/requirements.txt)",
+        p.display()
+    );
+    if std::env::var("ACTEMU_REQUIRE_PYTHON").is_ok_and(|v| v == "1") {
+        panic!("{why}");
+    }
+    let _ = writeln!(std::io::stderr(), "SKIPPED (no python): {why}");
+    None
+}
+
+fn py_script(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/py")
+        .join(name)
+}
+
+fn temp_dir(tag: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("actemu-can-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// No vcan needed: for every protocol variant (byte order, 11/29-bit,
+/// classic/FD, counter width, mode byte), cantools loads the exported DBC
+/// and decodes the port's own encodings to the same physical values.
+#[test]
+fn dbc_loads_in_cantools_and_decodes_what_the_port_encodes() {
+    let Some(py) = python("dbc_loads_in_cantools_and_decodes_what_the_port_encodes") else {
+        return;
+    };
+    use actemu_can::{ByteOrder, CanMode, IdFormat, Mode, StateValues, encode_command};
+    let names: Vec<String> = (0..10).map(|i| format!("fin-{i}")).collect();
+    let mut variants = Vec::new();
+    for order in [ByteOrder::Little, ByteOrder::Big] {
+        for mode in [CanMode::Classic, CanMode::Fd] {
+            for ids in [IdFormat::Standard, IdFormat::Extended] {
+                variants.push(CanConfig {
+                    byte_order: order,
+                    mode,
+                    id_format: ids,
+                    counter_bits: if ids == IdFormat::Extended { 8 } else { 4 },
+                    mode_byte: order == ByteOrder::Big,
+                    ..Default::default()
+                });
+            }
+        }
+    }
+    let dir = temp_dir("dbc");
+    for (v, cfg) in variants.iter().enumerate() {
+        cfg.validate(names.len()).unwrap();
+        let dbc_path = dir.join(format!("v{v}.dbc"));
+        std::fs::write(&dbc_path, actemu_can::dbc(cfg, &names, 500.0)).unwrap();
+        // One command frame and one state frame (classic: actuator 3; FD:
+        // the frame of actuators 8 and 9), with values on odd LSBs.
+        let mut lines = String::new();
+        let hex = |b: &[u8]| b.iter().map(|x| format!("{x:02X}")).collect::<String>();
+        let (c, len) = encode_command(cfg, -0.1234, 5, Mode::Hold);
+        lines += &format!("{:X} {}\n", cfg.command_base_id + 3, hex(&c[..len]));
+        let state = |k: usize| StateValues {
+            delta: 0.0123 * k as f64 - 0.05,
+            delta_dot: -1.234 + k as f64,
+            delta_ddot: 321.1 * k as f64,
+            flags: WireFlags(k as u8 & 0xF),
+            counter: (k % 16) as u8,
+            echo: 200 + k as u8,
+        };
+        let mut expect = Vec::new();
+        match cfg.mode {
+            CanMode::Classic => {
+                let mut b = [0u8; 8];
+                encode_state(cfg, &state(3), &mut b);
+                lines += &format!("{:X} {}\n", cfg.state_base_id + 3, hex(&b));
+                expect.push(("fin_3", state(3)));
+            }
+            CanMode::Fd => {
+                let mut b = [0u8; 16];
+                encode_state(cfg, &state(8), &mut b[..8]);
+                encode_state(cfg, &state(9), &mut b[8..]);
+                lines += &format!("{:X} {}\n", cfg.state_base_id + 1, hex(&b));
+                expect.push(("fin_8", state(8)));
+                expect.push(("fin_9", state(9)));
+            }
+        }
+        let frames = dir.join(format!("v{v}.txt"));
+        std::fs::write(&frames, lines).unwrap();
+        let out = std::process::Command::new(&py)
+            .arg(py_script("decode_frames.py"))
+            .arg(&dbc_path)
+            .arg(&frames)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "variant {v}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8(out.stdout).unwrap();
+        let rows: Vec<&str> = text.lines().collect();
+        assert_eq!(rows.len(), 2, "variant {v}: {text}");
+        let get = |row: &str, sig: &str| -> f64 {
+            let key = format!("\"{sig}\": ");
+            let at = row
+                .find(&key)
+                .unwrap_or_else(|| panic!("variant {v}: {sig} in {row}"))
+                + key.len();
+            row[at..]
+                .split([',', '}'])
+                .next()
+                .unwrap()
+                .trim()
+                .parse()
+                .unwrap()
+        };
+        assert_eq!(
+            get(rows[0], "fin_3_delta_cmd"),
+            -1234.0 * 1e-4,
+            "variant {v}"
+        );
+        assert_eq!(get(rows[0], "fin_3_cmd_counter"), 5.0);
+        if cfg.mode_byte {
+            assert_eq!(get(rows[0], "fin_3_mode"), 1.0);
+        }
+        assert_eq!(
+            rows[1].contains("\"is_fd\": true"),
+            cfg.mode == CanMode::Fd,
+            "{}",
+            rows[1]
+        );
+        assert!(rows[0].contains("\"cycle_time\": 2"), "{}", rows[0]);
+        for (name, s) in expect {
+            let q = |x: f64, lsb: f64| (x / lsb).round() * lsb;
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+            let sc = &cfg.scaling;
+            assert!(
+                close(
+                    get(rows[1], &format!("{name}_delta")),
+                    q(s.delta, sc.delta_rad_per_lsb)
+                ),
+                "variant {v} {name}"
+            );
+            assert!(close(
+                get(rows[1], &format!("{name}_delta_dot")),
+                q(s.delta_dot, sc.delta_dot_rad_s_per_lsb)
+            ));
+            assert!(close(
+                get(rows[1], &format!("{name}_delta_ddot")),
+                q(s.delta_ddot, sc.delta_ddot_rad_s2_per_lsb)
+            ));
+            for (bit, flag) in ["saturated", "stale", "failure", "rejected"]
+                .iter()
+                .enumerate()
+            {
+                assert_eq!(
+                    get(rows[1], &format!("{name}_{flag}")),
+                    ((s.flags.0 >> bit) & 1) as f64,
+                    "variant {v} {name} {flag}"
+                );
+            }
+            assert_eq!(
+                get(rows[1], &format!("{name}_state_counter")),
+                s.counter as f64
+            );
+            assert_eq!(get(rows[1], &format!("{name}_cmd_echo")), s.echo as f64);
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
