@@ -442,3 +442,226 @@ fn dbc_loads_in_cantools_and_decodes_what_the_port_encodes() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn cansend(frame: &str) {
+    let ok = std::process::Command::new("cansend")
+        .args(["vcan0", frame])
+        .status()
+        .expect("cansend (apt-get install can-utils)")
+        .success();
+    assert!(ok, "cansend vcan0 {frame}");
+    // Let the port read it and a few ticks pass before the next frame.
+    std::thread::sleep(std::time::Duration::from_millis(30));
+}
+
+fn stop_gently(child: &mut std::process::Child) {
+    // SIGINT: candump flushes and exits.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+}
+
+/// cansend commands move an actuator, candump sees the state frames, and
+/// every rejection class is counted per actuator and class, flagged
+/// REJECTED in the following state frames, and never applied.
+#[test]
+fn cansend_moves_an_actuator_candump_sees_states_and_every_reject_class_is_counted() {
+    actemu_vcan::run_can_test(
+        "cansend_moves_an_actuator_candump_sees_states_and_every_reject_class_is_counted",
+        || {
+            let mut cfg = CanConfig::default();
+            cfg.scaling.cmd_max_abs_rad = Some(0.5);
+            let n = 2;
+            let chan = ChannelConfig::default();
+            // To a file: a pipe nobody reads during the run would fill
+            // (64 KiB) and block candump.
+            let dump_path = temp_dir("candump").join("dump.log");
+            let mut dump = std::process::Command::new("candump")
+                .args(["-L", "vcan0,300:7FE"])
+                .stdout(std::fs::File::create(&dump_path).unwrap())
+                .spawn()
+                .expect("candump (apt-get install can-utils)");
+            let run = start(&cfg, n, 1e-3, chan.clone(), 60_000, Some(50));
+            let cpu0 = process_cpu_s();
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            cansend("100#E80300"); // ch0 δc = 1000 LSB = 0.1 rad, counter 0: applied
+            std::thread::sleep(std::time::Duration::from_millis(300));
+            cansend("100#E803"); // length 2: dlc
+            cansend("100#E8030001"); // length 4 without mode byte: dlc
+            cansend("100#E80310"); // reserved counter bits: out of range
+            cansend("100#701701"); // 6000 LSB = 0.6 rad > 0.5, counter 1: out of range
+            cansend("100#008002"); // 0x8000, counter 2: invalid
+            cansend("100#E80302"); // counter 2 again: counter (repeat)
+            cansend("100#E80309"); // counter 9 after 2: counter (jump; resync)
+            cansend("123#E80300"); // an id the protocol does not use: ignored
+            cansend("300#E80300"); // a state id: ignored
+            cansend("100#D0070A"); // 2000 LSB = 0.2 rad, counter 10: applied
+            cansend("201#F40100"); // ch1 TL = 500 LSB = 5.0, counter 0: applied
+            cansend("201#F401"); // ch1 load, length 2: dlc
+            std::thread::sleep(std::time::Duration::from_millis(400));
+            let f = run.finish(cpu0);
+            // candump (normal priority) may lag the SCHED_FIFO rig on one CPU.
+            std::thread::sleep(std::time::Duration::from_millis(300));
+            stop_gently(&mut dump);
+            dump.wait().unwrap();
+            let dumped = std::fs::read_to_string(&dump_path).unwrap();
+            f.assert_lockstep_equal(n, 1e-3, &chan);
+            let a0 = f.stats.actuators[0];
+            let a1 = f.stats.actuators[1];
+            println!("{:?}", f.stats);
+            assert_eq!(a0.commands, 2);
+            assert_eq!(
+                (
+                    a0.rejected.dlc,
+                    a0.rejected.out_of_range,
+                    a0.rejected.invalid,
+                    a0.rejected.counter
+                ),
+                (2, 2, 1, 2)
+            );
+            assert_eq!((a1.loads, a1.rejected.dlc, a1.rejected.total()), (1, 1, 1));
+            // Only the two accepted commands were ever applied.
+            let mut applied: Vec<f64> = f.ticks.iter().map(|t| t.inputs[0].cmd.value).collect();
+            applied.dedup();
+            assert_eq!(applied, vec![0.0, 1000.0 * 1e-4, 2000.0 * 1e-4]);
+            let last = f.ticks.last().unwrap();
+            assert!(
+                (last.status[0].delta - 0.2).abs() < 2e-3,
+                "δ = {}",
+                last.status[0].delta
+            );
+            assert_eq!(last.inputs[1].load.value, 5.0);
+            assert_eq!(last.status[1].load_torque, 5.0);
+            // candump saw the state frames: echo 0 after the first command,
+            // 10 after the last; REJECTED raised after the rejects and
+            // cleared again.
+            let frames: Vec<(u32, Vec<u8>)> = dumped
+                .lines()
+                .filter_map(|l| l.split_whitespace().nth(2))
+                .filter_map(|f| f.split_once('#'))
+                .map(|(id, d)| {
+                    let data = (0..d.len() / 2)
+                        .map(|i| u8::from_str_radix(&d[2 * i..2 * i + 2], 16).unwrap())
+                        .collect();
+                    (u32::from_str_radix(id, 16).unwrap(), data)
+                })
+                .collect();
+            let ch0: Vec<actemu_can::DecodedState> = frames
+                .iter()
+                .filter(|(id, _)| *id == 0x300)
+                // (The last line may be cut short by the SIGINT.)
+                .filter_map(|(_, d)| decode_state(&cfg, d))
+                .collect();
+            println!(
+                "candump saw {} frames ({} of actuator 0)",
+                frames.len(),
+                ch0.len()
+            );
+            assert!(
+                ch0.len() > 500,
+                "candump saw {} state frames of actuator 0",
+                ch0.len()
+            );
+            assert!(frames.iter().any(|(id, _)| *id == 0x301));
+            let rejected = ch0
+                .iter()
+                .filter(|s| s.flags.contains(WireFlags::REJECTED))
+                .count();
+            assert!(rejected >= 10, "{rejected} frames flagged REJECTED");
+            let first_flag = ch0
+                .iter()
+                .position(|s| s.flags.contains(WireFlags::REJECTED))
+                .unwrap();
+            assert!(
+                ch0[first_flag..]
+                    .iter()
+                    .any(|s| !s.flags.contains(WireFlags::REJECTED) && s.echo == 10)
+            );
+            assert_eq!(ch0.last().unwrap().echo, 10);
+            assert!(ch0.iter().any(|s| s.echo == 0 && s.raw[0] > 900));
+        },
+    );
+}
+
+/// A Python peer (python-can + cantools, driven by the exported DBC)
+/// commands actuator 0 and decodes its states: the actuator moves to the
+/// command, the echo is the Python counter, and every decoded value is the
+/// DBC scaling of the raw frame.
+#[test]
+fn python_peer_drives_the_rig_through_the_exported_dbc() {
+    actemu_vcan::run_can_test(
+        "python_peer_drives_the_rig_through_the_exported_dbc",
+        || {
+            let Some(py) = python("python_peer_drives_the_rig_through_the_exported_dbc") else {
+                return;
+            };
+            let cfg = CanConfig::default();
+            let n = 2;
+            let chan = ChannelConfig::default();
+            let dir = temp_dir("pydrive");
+            let dbc_path = dir.join("rig.dbc");
+            std::fs::write(&dbc_path, actemu_can::dbc(&cfg, &names(n), 1000.0)).unwrap();
+            let run = start(&cfg, n, 1e-3, chan.clone(), 60_000, Some(50));
+            let cpu0 = process_cpu_s();
+            let out = std::process::Command::new(&py)
+                .arg(py_script("drive_rig.py"))
+                .args([dbc_path.to_str().unwrap(), "vcan0", "act0", "0.25", "1.5"])
+                .output()
+                .unwrap();
+            let f = run.finish(cpu0);
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            f.assert_lockstep_equal(n, 1e-3, &chan);
+            let text = String::from_utf8(out.stdout).unwrap();
+            let rows: Vec<&str> = text.lines().collect();
+            let summary = rows.last().unwrap();
+            println!(
+                "python: {} state frames decoded; {summary}; port {:?}",
+                rows.len() - 1,
+                f.stats
+            );
+            assert!(rows.len() > 50, "python decoded {} frames", rows.len() - 1);
+            assert_eq!(f.stats.actuators[0].rejected.total(), 0);
+            let get = |row: &str, key: &str| -> f64 {
+                let k = format!("\"{key}\": ");
+                let at = row.find(&k).unwrap() + k.len();
+                row[at..]
+                    .split([',', '}'])
+                    .next()
+                    .unwrap()
+                    .trim()
+                    .parse()
+                    .unwrap()
+            };
+            let sent = get(summary, "sent") as u64;
+            assert_eq!(f.stats.actuators[0].commands, sent);
+            for row in &rows[..rows.len() - 1] {
+                let raw_hex = row
+                    .split("\"raw\": \"")
+                    .nth(1)
+                    .unwrap()
+                    .split('"')
+                    .next()
+                    .unwrap();
+                let raw: Vec<u8> = (0..8)
+                    .map(|i| u8::from_str_radix(&raw_hex[2 * i..2 * i + 2], 16).unwrap())
+                    .collect();
+                let d = decode_state(&cfg, &raw).unwrap();
+                assert_eq!(get(row, "act0_delta"), d.values[0].unwrap());
+                assert_eq!(get(row, "act0_delta_dot"), d.values[1].unwrap());
+                assert_eq!(get(row, "act0_cmd_echo"), d.echo as f64);
+                assert_eq!(get(row, "act0_state_counter"), d.counter as f64);
+            }
+            let last = rows[rows.len() - 2];
+            assert!((get(last, "act0_delta") - 0.25).abs() < 2e-3, "{last}");
+            let last_counter = get(summary, "last_counter") as u8;
+            // The rig applied Python's last command (Python reads its queue with
+            // a lag on the one-CPU guest, so its last decoded echo may be older).
+            let last_seq = f.ticks.last().unwrap().status[0].last_seq;
+            assert_eq!(CounterTracker::echo_of(4, last_seq), last_counter);
+            assert_eq!(last_seq, sent, "counter 0 first: seq = commands sent");
+            let _ = std::fs::remove_dir_all(&dir);
+        },
+    );
+}
