@@ -325,10 +325,13 @@ fn open_tx(cfg: &CanConfig) -> Result<socketcan::CanFdSocket, CanOpenError> {
 /// down (warn, once per episode) and every following tick tries again.
 ///
 /// # Interface down
-/// A receive error (ENETDOWN when the link goes down) is counted and
-/// reported; the RX task reopens the socket every 100 ms until it works,
-/// while the real-time loop keeps running and the channels go stale
-/// through the core's command timeout.
+/// The TX side sees a link going down first (ENETDOWN on every send:
+/// counted, reported once per episode, retried every tick; `iface_up`
+/// turns true at the first send that works). A receive error is counted
+/// and reported; the RX task keeps its socket (a downed link keeps the
+/// binding) unless errors repeat 3 times in a row, then reopens it every
+/// 100 ms until that works. Meanwhile the real-time loop keeps running and
+/// the channels go stale through the core's command timeout.
 ///
 /// # Errors
 /// [`CanOpenError`] for an invalid config, mismatched names, a bad `dt_s`,
@@ -401,6 +404,7 @@ enum Kind {
 impl RxTask {
     async fn run(mut self, mut sock: CanFdSocket) {
         let s = self.shared.clone();
+        let mut consecutive = 0u32;
         while !s.stop.load(Ordering::Relaxed) {
             let r = tokio::select! {
                 r = sock.read_frame() => r,
@@ -408,20 +412,25 @@ impl RxTask {
             };
             match r {
                 Ok(frame) => {
-                    if s.rx_down.swap(false, Ordering::Relaxed) {
-                        tracing::info!(interface = %self.cfg.interface, "can interface receives again");
-                    }
+                    consecutive = 0;
                     s.frames_rx.fetch_add(1, Ordering::Relaxed);
                     self.on_frame(&frame);
                 }
                 Err(e) => {
                     s.rx_errors.fetch_add(1, Ordering::Relaxed);
-                    if !s.rx_down.swap(true, Ordering::Relaxed) {
+                    consecutive += 1;
+                    if consecutive == 1 {
                         s.iface_down.fetch_add(1, Ordering::Relaxed);
-                        tracing::warn!(interface = %self.cfg.interface, error = %e, "can receive failed; reopening every 100 ms");
+                        tracing::warn!(interface = %self.cfg.interface, error = %e, "can receive failed");
                     }
-                    // Reopen: after NETDEV_DOWN the old binding would do,
-                    // but after an unregister/re-create it would not.
+                    // A link going down reports ENETDOWN once and keeps the
+                    // binding (frames flow again when it is up), so read on.
+                    // Errors that persist (the interface was removed) need
+                    // a new socket: reopen every 100 ms until that works.
+                    if consecutive < 3 {
+                        continue;
+                    }
+                    s.rx_down.store(true, Ordering::Relaxed);
                     loop {
                         if s.stop.load(Ordering::Relaxed) {
                             return;
@@ -432,6 +441,9 @@ impl RxTask {
                             break;
                         }
                     }
+                    s.rx_down.store(false, Ordering::Relaxed);
+                    consecutive = 0;
+                    tracing::info!(interface = %self.cfg.interface, "can receive socket reopened");
                 }
             }
         }

@@ -151,6 +151,7 @@ fn run_pingpong(
     batches: u64,
     flood: Option<&str>,
     priority: Option<i32>,
+    extra: &str,
 ) -> (Finished, ClientLog) {
     let dt = 1e-3;
     let chan = ChannelConfig::default();
@@ -163,7 +164,7 @@ fn run_pingpong(
             .spawn()
             .expect("cangen (apt-get install can-utils)")
     });
-    let child = run_client(&format!("n={n};cmd_n={cmd_n};batches={batches}"));
+    let child = run_client(&format!("n={n};cmd_n={cmd_n};batches={batches};{extra}"));
     let out = child.wait_with_output().unwrap();
     if let Some(fl) = &mut flooder {
         let _ = fl.kill();
@@ -215,7 +216,7 @@ fn rust_client_commands_states_and_echo_match_lockstep() {
             }
             let n = 3;
             let batches = std::env::var("ACTEMU_TEST_BATCHES").map_or(400, |b| b.parse().unwrap());
-            let (f, log) = run_pingpong(&cfg, n, n, batches, None, Some(50));
+            let (f, log) = run_pingpong(&cfg, n, n, batches, None, Some(50), "");
             print_run("pingpong", &f, &log);
             let (frames, missed) = assert_states_match(&cfg, &f, &log, n);
             assert_eq!(
@@ -662,6 +663,207 @@ fn python_peer_drives_the_rig_through_the_exported_dbc() {
             assert_eq!(CounterTracker::echo_of(4, last_seq), last_counter);
             assert_eq!(last_seq, sent, "counter 0 first: seq = commands sent");
             let _ = std::fs::remove_dir_all(&dir);
+        },
+    );
+}
+
+/// A bus flood (`cangen` at full rate on actuator 2's command id, random
+/// payloads, 20000 frames: on the one-CPU guest an endless one would starve
+/// the client process) while a client commands actuators 0 and 1 every tick: the
+/// rig keeps ticking, the flood is rejected (or, where a random frame
+/// passes every check, applied to actuator 2 only), and actuators 0 and
+/// 1 get every command on time with states bit-identical to lockstep.
+#[test]
+fn a_bus_flood_on_the_command_ids_leaves_the_other_actuators_exact() {
+    actemu_vcan::run_can_test(
+        "a_bus_flood_on_the_command_ids_leaves_the_other_actuators_exact",
+        || {
+            let cfg = CanConfig::default();
+            let n = 3;
+            let (f, log) = run_pingpong(
+                &cfg,
+                n,
+                2,
+                150,
+                Some("vcan0 -I 102 -L 3 -D r -g 0 -p 1 -n 20000"),
+                Some(50),
+                "",
+            );
+            print_run("flood", &f, &log);
+            let (frames, missed) = assert_states_match(&cfg, &f, &log, n);
+            let (applied, superseded, late) = assert_commands_applied(&f, &log, 2);
+            let flood = f.stats.actuators[2];
+            println!(
+                "{frames} state frames matched ({missed} missed by the client); {applied} applied, {superseded} superseded, {late} late; flood on ch2: {} frames, {} rejected, {} applied",
+                f.stats.frames_rx,
+                flood.rejected.total(),
+                flood.commands
+            );
+            assert_eq!(late, 0);
+            assert!(
+                flood.rejected.total() > 1000,
+                "the flood reached the port: {flood:?}"
+            );
+            assert_eq!(f.stats.frames_tx, f.stats.ticks_published * n as u64);
+            // The rig kept its rate. On a real kernel: at most 1 % of the periods
+            // skipped. Not judged in the UML guest: there the vcan delivery of
+            // every flood frame runs in the guest kernel (not preemptible by the
+            // SCHED_FIFO loop, one CPU, ~50 us per syscall), so the figures are
+            // printed only.
+            println!(
+                "flood: {} ticks, {} periods skipped, {} overruns in {:.2} s",
+                f.report.ticks, f.report.skipped_periods, f.report.overruns, f.wall_s
+            );
+            if std::env::var("VCAN_VM_GUEST").as_deref() != Ok("uml") {
+                assert!(
+                    f.report.skipped_periods as f64 <= 0.01 * f.report.ticks as f64,
+                    "{} periods skipped in {} ticks",
+                    f.report.skipped_periods,
+                    f.report.ticks
+                );
+            }
+        },
+    );
+}
+
+/// A missing interface at start is a clear, typed error.
+#[test]
+fn a_missing_interface_is_a_clear_error() {
+    let check = |expect_no_such: bool| {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let mut bus = actemu_core::InputBus::new(1);
+        let (_sink, rx) = actemu_core::output_ring(4, 1, 1);
+        let cfg = CanConfig {
+            interface: "nosuchcan7".into(),
+            ..Default::default()
+        };
+        let e =
+            actemu_can::spawn(rt.handle(), &cfg, &names(1), 1e-3, bus.writer(), rx).unwrap_err();
+        println!("{e}");
+        match e {
+            actemu_can::CanOpenError::NoSuchInterface { interface } => {
+                assert_eq!(interface, "nosuchcan7")
+            }
+            actemu_can::CanOpenError::NoSocketCan { .. } if !expect_no_such => {}
+            e => panic!("unexpected: {e:?}"),
+        }
+    };
+    // Here: without AF_CAN the error says so; with it, the interface is missing.
+    check(false);
+    actemu_vcan::run_can_test("a_missing_interface_is_a_clear_error", || check(true));
+}
+
+fn ip(args: &str) {
+    let ok = std::process::Command::new("ip")
+        .args(args.split_whitespace())
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "ip {args}");
+}
+
+/// The interface goes down mid-run: the port reports it (counters, log),
+/// the real-time loop keeps running and the channel goes stale through the
+/// core's timeout; when the interface is back, commands and states flow
+/// again without a restart.
+#[test]
+fn an_interface_going_down_mid_run_is_reported_and_recovered() {
+    actemu_vcan::run_can_test(
+        "an_interface_going_down_mid_run_is_reported_and_recovered",
+        || {
+            let cfg = CanConfig::default();
+            let chan = ChannelConfig {
+                timeout: Some(actemu_core::CommandTimeout {
+                    after_s: 0.05,
+                    action: actemu_core::TimeoutAction::Hold,
+                }),
+                ..Default::default()
+            };
+            let run = start(&cfg, 1, 1e-3, chan.clone(), 60_000, Some(50));
+            let cpu0 = process_cpu_s();
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            cansend("100#E80300");
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            let before = run.stats();
+            ip("link set vcan0 down");
+            std::thread::sleep(std::time::Duration::from_millis(400));
+            let down = run.stats();
+            ip("link set vcan0 up");
+            std::thread::sleep(std::time::Duration::from_millis(300));
+            cansend("100#D00701");
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            let f = run.finish(cpu0);
+            println!("before {before:?}\ndown {down:?}\nend {:?}", f.stats);
+            f.assert_lockstep_equal(1, 1e-3, &chan);
+            assert!(before.iface_up && before.tx_errors == 0);
+            assert!(!down.iface_up, "reported down");
+            assert!(down.iface_down >= 1 && down.tx_errors > 0, "{down:?}");
+            assert!(f.stats.iface_up, "back up");
+            assert!(f.stats.frames_tx > down.frames_tx, "states flow again");
+            assert_eq!(
+                f.stats.actuators[0].commands, 2,
+                "the command after the outage was applied"
+            );
+            // The loop kept running through the outage and the channel went stale.
+            let stale: Vec<bool> = f
+                .ticks
+                .iter()
+                .map(|t| t.status[0].flags.contains(actemu_core::Flags::STALE))
+                .collect();
+            assert!(stale.iter().filter(|s| **s).count() > 300);
+            let back = f
+                .ticks
+                .iter()
+                .position(|t| t.inputs[0].cmd.value == 2000.0 * 1e-4)
+                .unwrap();
+            assert!(
+                !stale[back],
+                "fresh again at the first tick with the new command"
+            );
+            let last = f.ticks.last().unwrap();
+            assert_eq!(last.inputs[0].cmd.value, 2000.0 * 1e-4);
+        },
+    );
+}
+
+/// The 2-core timing budget: 8 actuators at 1 kHz, a client process
+/// commanding all of them every tick for 10 s, all on this machine's (the
+/// VM's) CPUs. See the crate README for the budget and tolerances.
+#[test]
+fn eight_actuators_at_1khz_for_10s_meet_the_timing_budget() {
+    actemu_vcan::run_can_test(
+        "eight_actuators_at_1khz_for_10s_meet_the_timing_budget",
+        || {
+            let cfg = CanConfig::default();
+            let n = 8;
+            let (f, log) = run_pingpong(&cfg, n, n, u64::MAX, None, Some(50), "seconds=10;quiet=1");
+            print_run("budget", &f, &log);
+            let (applied, superseded, late) = assert_commands_applied(&f, &log, n);
+            let per_tick_us = f.cpu_s / f.report.ticks as f64 * 1e6;
+            let batches = log.commands.len() / n;
+            println!(
+                "budget: {batches} command batches, {applied} commands applied, {superseded} superseded, {late} late; \
+             emulator CPU {:.3} s over {} ticks = {per_tick_us:.1} us/tick = {:.1} % of one core",
+                f.cpu_s,
+                f.report.ticks,
+                per_tick_us / 10.0
+            );
+            assert_eq!(late, 0);
+            assert!(batches > 100, "the client kept commanding");
+            // The CPU budget: 25 % of one core per tick (250 us at 1 kHz) on a
+            // real kernel. The UML guest (one CPU, HZ=100, ~50 us per syscall,
+            // see tools/vcan-vm/README.md) cannot hold it: there the figures
+            // are printed, not judged.
+            if std::env::var("VCAN_VM_GUEST").as_deref() != Ok("uml") {
+                assert!(
+                    per_tick_us <= 250.0,
+                    "{per_tick_us:.1} us/tick > 250 us (25 % of a core)"
+                );
+                assert!(f.report.skipped_periods as f64 <= 0.01 * f.report.ticks as f64);
+            }
         },
     );
 }

@@ -314,6 +314,8 @@ pub fn client_main(spec: &str) {
     let cmd_n: usize = kv(spec, "cmd_n").map_or(n, |v| v.parse().unwrap());
     let batches: u64 = kv(spec, "batches").unwrap().parse().unwrap();
     let quiet = kv(spec, "quiet").is_some();
+    let seconds: Option<f64> = kv(spec, "seconds").map(|v| v.parse().unwrap());
+    let t_start = actemu_core::clock::now_ns();
     let sock = CanFdSocket::open(iface).expect("client socket");
     sock.set_filters(&[socketcan::CanFilter::new(0x300, 0x700)])
         .unwrap();
@@ -340,6 +342,8 @@ pub fn client_main(spec: &str) {
         }
     }
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    // libtest has printed "test client_process ... " without a newline.
+    writeln!(out).unwrap();
     let mut pending: Vec<Option<(u8, u64)>> = vec![None; cmd_n];
     // Returns the actuator of a state frame.
     let on_state = |f: &CanAnyFrame,
@@ -398,7 +402,9 @@ pub fn client_main(spec: &str) {
         }
         // Drain what is already queued, so a burst of ticks is answered once.
         sock.set_nonblocking(true).unwrap();
-        while let Ok(f) = sock.read_frame() {
+        // (Bounded: a client slower than the bus would drain forever.)
+        for _ in 0..4 * n {
+            let Ok(f) = sock.read_frame() else { break };
             on_state(&f, &mut out, &mut pending);
         }
         sock.set_nonblocking(false).unwrap();
@@ -410,9 +416,7 @@ pub fn client_main(spec: &str) {
             let t = actemu_core::clock::now_ns();
             sock.write_frame(&f).expect("send command");
             *p = Some((c, t));
-            if !quiet {
-                writeln!(out, "C {ch} {j} {t}").unwrap();
-            }
+            writeln!(out, "C {ch} {j} {t}").unwrap();
             if j.is_multiple_of(10) {
                 let l = load_raw(j / 10, ch).to_le_bytes();
                 let id = StandardId::new(0x200 + ch as u16).unwrap();
@@ -422,7 +426,9 @@ pub fn client_main(spec: &str) {
             }
         }
         j += 1;
-        if j == batches {
+        let timed_out =
+            seconds.is_some_and(|s| (actemu_core::clock::now_ns() - t_start) as f64 * 1e-9 > s);
+        if j == batches || timed_out {
             tail_until = Some(actemu_core::clock::now_ns() + 30_000_000);
         }
     }
