@@ -9,8 +9,8 @@
 //! - [`spawn`] → [`CanPortHandle`] ([`CanPortHandle::stats`] → [`CanStats`]).
 //! - [`dbc`]: the protocol as a DBC file; [`bus_load`] → [`BusLoad`] and its
 //!   [`BusVerdict`].
-//! - The wire: [`encode_state`], [`decode_command`], [`CounterTracker`] …
-//!   (frame layout in [`wire`](crate::encode_state)'s docs below).
+//! - The wire, pure functions: [`encode_state`], [`decode_command`],
+//!   [`decode_load`], [`CounterTracker`] (layout below).
 //!
 //! # Frame layout (defaults: 11-bit ids, little endian, 4-bit counters)
 //!

@@ -35,6 +35,26 @@ fn assert_states_match(cfg: &CanConfig, f: &Finished, log: &ClientLog, n: usize)
         );
         b.to_vec()
     };
+    // On a channel with wire rejects the port ORs REJECTED into its next
+    // state frames (reject_flag_frames): that bit is the port's, not the
+    // core's, so it is compared apart from the rest.
+    let rejecting: Vec<bool> = f
+        .stats
+        .actuators
+        .iter()
+        .map(|a| a.rejected.total() > 0)
+        .collect();
+    let same = |ch: usize, a: &[u8], b: &[u8]| {
+        if !rejecting[ch] {
+            return a == b;
+        }
+        let mask = |d: &[u8]| {
+            let mut d = d.to_vec();
+            d[6] &= !WireFlags::REJECTED.0;
+            d
+        };
+        mask(a) == mask(b)
+    };
     let mut next = vec![0usize; n];
     let mut missed = 0u64;
     for (i, (id, data)) in log.states.iter().enumerate() {
@@ -42,7 +62,7 @@ fn assert_states_match(cfg: &CanConfig, f: &Finished, log: &ClientLog, n: usize)
         assert!(ch < n, "frame {i}: id {id:#x}");
         let from = next[ch];
         let k = (from..f.ticks.len())
-            .find(|&k| encode(k, ch) == *data)
+            .find(|&k| same(ch, &encode(k, ch), data))
             .unwrap_or_else(|| {
                 panic!("frame {i} (ch {ch}, {data:02X?}) is no recorded tick after {from}")
             });
