@@ -230,6 +230,7 @@ fn rust_client_commands_states_and_echo_match_lockstep() {
     actemu_vcan::run_can_test(
         "rust_client_commands_states_and_echo_match_lockstep",
         || {
+            let _serial = serial();
             let mut cfg = CanConfig::default();
             if let Ok(p) = std::env::var("ACTEMU_TEST_POLLS") {
                 cfg.tx_polls_per_tick = p.parse().unwrap();
@@ -488,6 +489,7 @@ fn cansend_moves_an_actuator_candump_sees_states_and_every_reject_class_is_count
     actemu_vcan::run_can_test(
         "cansend_moves_an_actuator_candump_sees_states_and_every_reject_class_is_counted",
         || {
+            let _serial = serial();
             let mut cfg = CanConfig::default();
             cfg.scaling.cmd_max_abs_rad = Some(0.5);
             let n = 2;
@@ -611,6 +613,7 @@ fn python_peer_drives_the_rig_through_the_exported_dbc() {
     actemu_vcan::run_can_test(
         "python_peer_drives_the_rig_through_the_exported_dbc",
         || {
+            let _serial = serial();
             let Some(py) = python("python_peer_drives_the_rig_through_the_exported_dbc") else {
                 return;
             };
@@ -698,6 +701,7 @@ fn a_bus_flood_on_the_command_ids_leaves_the_other_actuators_exact() {
     actemu_vcan::run_can_test(
         "a_bus_flood_on_the_command_ids_leaves_the_other_actuators_exact",
         || {
+            let _serial = serial();
             let cfg = CanConfig::default();
             let n = 3;
             let (f, log) = run_pingpong(
@@ -773,7 +777,10 @@ fn a_missing_interface_is_a_clear_error() {
     };
     // Here: without AF_CAN the error says so; with it, the interface is missing.
     check(false);
-    actemu_vcan::run_can_test("a_missing_interface_is_a_clear_error", || check(true));
+    actemu_vcan::run_can_test("a_missing_interface_is_a_clear_error", || {
+        let _serial = serial();
+        check(true)
+    });
 }
 
 fn ip(args: &str) {
@@ -794,6 +801,7 @@ fn an_interface_going_down_mid_run_is_reported_and_recovered() {
     actemu_vcan::run_can_test(
         "an_interface_going_down_mid_run_is_reported_and_recovered",
         || {
+            let _serial = serial();
             let cfg = CanConfig::default();
             let chan = ChannelConfig {
                 timeout: Some(actemu_core::CommandTimeout {
@@ -857,6 +865,7 @@ fn eight_actuators_at_1khz_for_10s_meet_the_timing_budget() {
     actemu_vcan::run_can_test(
         "eight_actuators_at_1khz_for_10s_meet_the_timing_budget",
         || {
+            let _serial = serial();
             let cfg = CanConfig::default();
             let n = 8;
             let (f, log) = run_pingpong(&cfg, n, n, u64::MAX, None, Some(50), "seconds=10;quiet=1");

@@ -13,6 +13,14 @@ use actemu_core::{
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
+/// Serializes the CAN test bodies of this binary: they all use vcan0 with
+/// the same ids, which is fine in the VM (one VM per test) but not on a
+/// host with vcan, where libtest runs tests in parallel.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// Natural frequency of channel `ch`'s servo (different per channel so
 /// that a channel mix-up shows).
 pub fn omega(ch: usize) -> f64 {
