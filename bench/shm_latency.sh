@@ -22,7 +22,7 @@ ACTEMU_BENCH_SAMPLES=$samples cargo bench -q -p actemu-shm --bench pingpong 2>/d
 
 for rate in 1000 10000; do
   name="shm-bench-$rate-$$"
-  sed -e "s/^name = .*/name = \"$name\"/" -e "s/^rate_hz = .*/rate_hz = $rate/" \
+  sed -e "0,/^name = .*/s//name = \"$name\"/" -e "s/^rate_hz = .*/rate_hz = $rate/" \
       -e "s#models/actor_models.inp#$PWD/launch-configs/models/actor_models.inp#" \
       -e '/^\[log\]/,$d' launch-configs/shuttle-elevons.toml > "$dir/rig-$rate.toml"
   taskset -c 0,1 target/release/actemu run "$dir/rig-$rate.toml" --duration 60 -q > "$dir/run-$rate.log" 2>&1 &
