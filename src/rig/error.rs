@@ -191,6 +191,15 @@ pub fn key_path_at(text: &str, span: Range<usize>) -> Option<String> {
         .map(|n| n.0.clone())
 }
 
+/// The span of the value of the dotted `key` (`ros2.states_qos.depth`), if
+/// the file spells it out.
+pub fn value_span_of(text: &str, key: &str) -> Option<Range<usize>> {
+    let doc = toml::de::DeTable::parse(text).ok()?;
+    let mut nodes = Vec::new();
+    collect_table(doc.get_ref(), "", &mut nodes);
+    nodes.into_iter().find(|n| n.0 == key).map(|n| n.2)
+}
+
 fn contains(outer: &Range<usize>, inner: &Range<usize>) -> bool {
     outer.start <= inner.start && inner.end <= outer.end && outer.start < outer.end
 }

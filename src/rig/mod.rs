@@ -47,6 +47,9 @@ pub struct LoadedRig {
     pub log: LogConfig,
     /// `[shm]`.
     pub shm: ShmConfig,
+    /// `[ros2]`, validated (`None`: no section, the port stays closed).
+    #[cfg(feature = "ros2")]
+    pub ros2: Option<actemu_ros2::Ros2Config>,
 }
 
 /// One channel of a [`LoadedRig`].

@@ -109,16 +109,25 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
         inp_cache: HashMap::new(),
     };
     let rig = rig_section(&mut cx, &file);
-    for (key, section) in [("can", &file.can), ("ros2", &file.ros2)] {
-        if let Some(s) = section {
-            cx.err(
-                s.span(),
-                key,
-                NotAvailable,
-                format!("the [{key}] transport is not available in this build"),
-            );
-        }
+    if let Some(s) = &file.can {
+        cx.err(
+            s.span(),
+            "can",
+            NotAvailable,
+            "the [can] transport is not available in this build",
+        );
     }
+    #[cfg(not(feature = "ros2"))]
+    if let Some(s) = &file.ros2 {
+        cx.err(
+            s.span(),
+            "ros2",
+            NotAvailable,
+            "the [ros2] transport is not available in this build (built without the `ros2` feature)",
+        );
+    }
+    #[cfg(feature = "ros2")]
+    let ros2 = ros2_section(&mut cx, &file);
     let shm = shm_section(&mut cx, &file);
     let log = log_section(&mut cx, &file, rig.as_ref().map(|r| r.0.as_str()));
 
@@ -195,7 +204,32 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
         actuators: actuators.into_iter().map(|(a, _)| a).collect(),
         log,
         shm,
+        #[cfg(feature = "ros2")]
+        ros2,
     })
+}
+
+/// `[ros2]`: deserialized (unknown keys and wrong types are reported by the
+/// TOML parser with their place), then `Ros2Config::validate`; its error
+/// names the key (`ros2.states_qos.depth`), located here in the file.
+#[cfg(feature = "ros2")]
+fn ros2_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<actemu_ros2::Ros2Config> {
+    let s = file.ros2.as_ref()?;
+    let c = s.get_ref().clone();
+    match c.validate() {
+        Ok(()) => Some(c),
+        Err(actemu_ros2::Ros2ConfigError::Invalid { key, expected, got }) => {
+            let path = format!("ros2.{key}");
+            let span = super::error::value_span_of(cx.loc.text, &path).unwrap_or(s.span());
+            cx.err(
+                span,
+                path,
+                EValue,
+                format!("must be {expected} (got {got})"),
+            );
+            None
+        }
+    }
 }
 
 /// Names safe as CSV column prefixes (`<name>.cmd`), ROS 2 topic parts and

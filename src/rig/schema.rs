@@ -25,7 +25,11 @@ pub struct RigFile {
     pub shm: Option<Spanned<ShmSection>>,
     /// `[can]`: reserved for the SocketCAN port (not in this build).
     pub can: Option<Spanned<toml::Value>>,
-    /// `[ros2]`: reserved for the ROS 2 port (not in this build).
+    /// `[ros2]`: the ROS 2 port (its keys are `actemu_ros2::Ros2Config`).
+    #[cfg(feature = "ros2")]
+    pub ros2: Option<Spanned<actemu_ros2::Ros2Config>>,
+    /// `[ros2]`: refused, this build has no ROS 2 port.
+    #[cfg(not(feature = "ros2"))]
     pub ros2: Option<Spanned<toml::Value>>,
 }
 

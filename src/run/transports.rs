@@ -4,11 +4,13 @@
 //! thread (`Executive::hook`), asynchronous ports with an `InputWriter` from
 //! the rig's [`InputBus`] and an `OutputReceiver` from `output_ring`.
 //!
-//! This build has the iceoryx2 port (feature `shm`, on by default). SEAM(can),
-//! SEAM(ros2), SEAM(mcap): `[can]`, `[ros2]` and `[log] format = "mcap"` are
-//! refused when the rig file is loaded ("not available in this build"); each
-//! plugs in here with `bus.writer()` and/or `output_ring(..)`, spawned on the
-//! runner's tokio runtime, and adds its counters to [`Transports::summary`].
+//! This build has the iceoryx2 port (feature `shm`, on by default) and the
+//! ROS 2 port (feature `ros2`, on by default: `[ros2]` in the rig file,
+//! spawned on the run's one tokio runtime, [`super::runtime`]). SEAM(can),
+//! SEAM(mcap): `[can]` and `[log] format = "mcap"` are refused when the rig
+//! file is loaded ("not available in this build"); each plugs in here with
+//! `bus.writer()` and/or `output_ring(..)`, spawned on the same runtime, and
+//! adds its counters to [`Transports::summary`] and [`Transports::status`].
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -24,7 +26,120 @@ pub struct Transports {
     pub banner: Vec<String>,
     #[cfg(feature = "shm")]
     shm: Option<ShmAttached>,
+    #[cfg(feature = "ros2")]
+    ros2: Ros2Attached,
+    /// The run's tokio runtime for the asynchronous ports (none started
+    /// unless one is enabled).
+    #[cfg(feature = "ros2")]
+    runtime: super::runtime::AsyncRuntime,
 }
+
+// ---- ros2 (feature `ros2`) -------------------------------------------------
+
+/// The ROS 2 port of a run: the handle (shared with the status line), the
+/// error that kept it from starting, the counters after shutdown.
+#[cfg(feature = "ros2")]
+#[derive(Debug, Default)]
+struct Ros2Attached {
+    port: Option<Arc<std::sync::Mutex<Option<actemu_ros2::PortHandle>>>>,
+    error: Option<String>,
+    last: Option<actemu_ros2::PortStats>,
+}
+
+/// Ticks of output ring for the ROS 2 port: the port drains it every
+/// `max(dt · state_decimation, 1 ms)` and needs ≥ 50 ms (actemu-ros2 docs);
+/// 250 ms (and ≥ 64 ticks) so that its task, descheduled on a loaded machine,
+/// still loses nothing. A full ring drops whole ticks and counts them
+/// (`ros2 ... ticks dropped` in the summary), the real-time thread never waits.
+#[cfg(feature = "ros2")]
+fn ros2_ring_ticks(rate_hz: f64) -> usize {
+    ((0.25 * rate_hz).ceil() as usize).max(64)
+}
+
+#[cfg(feature = "ros2")]
+fn attach_ros2(
+    mut exec: Executive,
+    bus: &mut InputBus,
+    rig: &LoadedRig,
+    lockstep: bool,
+    t: &mut Transports,
+) -> Executive {
+    let Some(cfg) = &rig.ros2 else {
+        return exec;
+    };
+    let handle = match t.runtime.get_or_start() {
+        Ok(h) => h,
+        Err(e) => {
+            t.ros2.error = Some(format!("ros2 port: cannot start the tokio runtime: {e}"));
+            return exec;
+        }
+    };
+    let names = rig.names();
+    let (sink, rx) = actemu_core::output_ring(ros2_ring_ticks(rig.rate_hz), names.len(), 1);
+    let (ftx, frx) = actemu_core::failure_queue(64);
+    // The network-safety guard inside `spawn` refuses before any DDS entity
+    // exists unless this is a private loopback-only network namespace.
+    match actemu_ros2::spawn(
+        &handle,
+        cfg,
+        &names,
+        rig.dt_s,
+        bus.writer(),
+        rx,
+        actemu_ros2::SpawnOptions {
+            failures: Some(ftx),
+            publish_clock: lockstep,
+        },
+    ) {
+        Ok(port) => {
+            let p = port.topic_prefix().to_string();
+            t.banner.push(format!(
+                "ros2: node {p} on DDS domain {}: subscribes {p}/commands, {p}/commands_named, {p}/load_torque, {p}/set_failure; publishes {p}/joint_states, {p}/dynamic_joint_states (every {} tick{}), /diagnostics{}",
+                cfg.domain_id,
+                cfg.state_decimation,
+                if cfg.state_decimation == 1 { "" } else { "s" },
+                if lockstep { ", /clock (model time)" } else { "" },
+            ));
+            t.ros2.port = Some(Arc::new(std::sync::Mutex::new(Some(port))));
+            exec = exec.output(sink).failures(frx);
+        }
+        Err(e) => t.ros2.error = Some(format!("ros2 port: {e}")),
+    }
+    exec
+}
+
+#[cfg(feature = "ros2")]
+fn ros2_status(s: &actemu_ros2::PortStats) -> String {
+    format!(
+        "ros2 cmds {} rejected {}",
+        s.commands + s.commands_named,
+        s.rejected_length + s.rejected_name + s.read_errors
+    )
+}
+
+#[cfg(feature = "ros2")]
+fn ros2_summary(s: &actemu_ros2::PortStats) -> String {
+    format!(
+        "ros2: {} command, {} named-command and {} load-torque messages accepted, {} rejected (wrong length {}, unknown or repeated name {}, unreadable {}); failure requests {} applied, {} refused; {} states published ({} ticks received, {} dropped by a full ring), {} publish errors, {} diagnostics, {} clocks",
+        s.commands,
+        s.commands_named,
+        s.load_torques,
+        s.rejected_length + s.rejected_name + s.read_errors,
+        s.rejected_length,
+        s.rejected_name,
+        s.read_errors,
+        s.failure_requests,
+        s.failure_rejected,
+        s.states_published,
+        s.ticks,
+        s.ticks_dropped,
+        s.publish_errors,
+        s.diagnostics,
+        s.clocks,
+    )
+}
+
+// ---- end ros2 ----------------------------------------------------------------
 
 #[cfg(feature = "shm")]
 #[derive(Debug)]
@@ -41,8 +156,9 @@ pub fn attach(
     bus: &mut InputBus,
     rig: &LoadedRig,
     stop: &Arc<AtomicBool>,
+    lockstep: bool,
 ) -> (Executive, Transports) {
-    let _ = (&bus, stop, rig);
+    let _ = (&bus, stop, rig, lockstep);
     let mut t = Transports::default();
     #[allow(unused_mut)]
     let mut exec = exec;
@@ -90,6 +206,10 @@ pub fn attach(
         ));
         t.shm = Some(ShmAttached { stats, errors: rx });
     }
+    #[cfg(feature = "ros2")]
+    {
+        exec = attach_ros2(exec, bus, rig, lockstep, &mut t);
+    }
     if t.banner.is_empty() {
         t.banner
             .push("transports: none enabled; actuators hold their initial commands".into());
@@ -98,6 +218,50 @@ pub fn attach(
 }
 
 impl Transports {
+    /// Why an asynchronous port (started in [`attach`]) could not start, if
+    /// one could not: the run must not begin.
+    pub fn startup_error(&self) -> Option<String> {
+        #[cfg(feature = "ros2")]
+        if let Some(e) = &self.ros2.error {
+            return Some(e.clone());
+        }
+        None
+    }
+
+    /// A probe for the status line: the asynchronous ports' counters now
+    /// (e.g. `ros2 cmds 12 rejected 0`), empty without such a port.
+    pub fn status(&self) -> impl Fn() -> String + Send + 'static {
+        #[cfg(feature = "ros2")]
+        let ros2 = self.ros2.port.clone();
+        move || {
+            #[allow(unused_mut)]
+            let mut parts: Vec<String> = Vec::new();
+            #[cfg(feature = "ros2")]
+            if let Some(p) = &ros2
+                && let Ok(g) = p.lock()
+                && let Some(h) = g.as_ref()
+            {
+                parts.push(ros2_status(&h.stats()));
+            }
+            parts.join("  ")
+        }
+    }
+
+    /// Stops the asynchronous ports (the executive has stopped), then their
+    /// runtime; keeps their final counters for [`Transports::summary`]. Call
+    /// it from outside the runtime (the ROS 2 port waits up to 2 s).
+    pub fn finish(&mut self) {
+        #[cfg(feature = "ros2")]
+        {
+            if let Some(p) = self.ros2.port.take()
+                && let Some(h) = p.lock().ok().and_then(|mut g| g.take())
+            {
+                self.ros2.last = Some(h.shutdown());
+            }
+            self.runtime.shutdown();
+        }
+    }
+
     /// Why a port failed to open on the real-time thread, if one did.
     pub fn open_error(&self) -> Option<String> {
         #[cfg(feature = "shm")]
@@ -128,6 +292,17 @@ impl Transports {
                 st.states_published.load(Relaxed),
                 st.state_publish_failures.load(Relaxed),
             ));
+        }
+        #[cfg(feature = "ros2")]
+        {
+            let now = self.ros2.last.or_else(|| {
+                let p = self.ros2.port.as_ref()?;
+                let g = p.lock().ok()?;
+                g.as_ref().map(|h| h.stats())
+            });
+            if let Some(s) = now {
+                lines.push(ros2_summary(&s));
+            }
         }
         lines
     }

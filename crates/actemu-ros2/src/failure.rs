@@ -183,9 +183,9 @@ pub fn parse_failure_request(
         w => return Err(FailureRequestError::UnknownFailure(w.into())),
     };
     if let FailureAction::Set(f) = &action
-        && let Err((field, expected, got)) = f.validate()
+        && let Err(e) = f.validate()
     {
-        return Err(bad(format!("{field} {expected} (got {got})")));
+        return Err(bad(format!("{} {} (got {})", e.field, e.expected, e.value)));
     }
     Ok(FailureRequest { channels, action })
 }
