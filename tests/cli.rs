@@ -433,14 +433,17 @@ fn transports_not_in_this_build_are_refused_by_name() {
         "can",
         "the [can] transport is not available in this build",
     );
-    let text = format!("{BASE}\n[ros2]\ndomain_id = 3\n");
-    expect_error(
-        "ros2",
-        &text,
-        "[ros2]",
-        "ros2",
-        "the [ros2] transport is not available in this build",
-    );
+    #[cfg(not(feature = "ros2"))]
+    {
+        let text = format!("{BASE}\n[ros2]\ndomain_id = 3\n");
+        expect_error(
+            "ros2",
+            &text,
+            "[ros2]",
+            "ros2",
+            "the [ros2] transport is not available in this build",
+        );
+    }
     let text = format!("{BASE}\n[log]\nformat = \"mcap\"\n");
     expect_error(
         "mcap",

@@ -4,6 +4,8 @@
 mod cli;
 mod model_cli;
 mod rigs;
+#[cfg(feature = "ros2")]
+mod ros2;
 mod run;
 mod shm;
 mod util;

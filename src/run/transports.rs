@@ -94,6 +94,15 @@ fn attach_ros2(
         Ok(port) => {
             let p = port.topic_prefix().to_string();
             t.banner.push(format!(
+                "ros2: header stamps are {} ns + model time ({})",
+                port.stamp_epoch_ns(),
+                if lockstep {
+                    "model time, as on /clock"
+                } else {
+                    "the wall clock at start"
+                }
+            ));
+            t.banner.insert(t.banner.len() - 1, format!(
                 "ros2: node {p} on DDS domain {}: subscribes {p}/commands, {p}/commands_named, {p}/load_torque, {p}/set_failure; publishes {p}/joint_states, {p}/dynamic_joint_states (every {} tick{}), /diagnostics{}",
                 cfg.domain_id,
                 cfg.state_decimation,

@@ -205,6 +205,9 @@ pub const DYNAMIC_INTERFACES: [&str; 7] = [
     "last_seq",
 ];
 
+/// Ticks one drain of the output ring handles at most (see `PortState::drain`).
+const MAX_TICKS_PER_DRAIN: u64 = 64;
+
 struct Pubs {
     joint_states: Publisher<sensor_msgs::JointState>,
     dynamic: Publisher<control_msgs::DynamicJointState>,
@@ -632,10 +635,17 @@ impl PortState {
         log::info!("ros2 port: failure request applied: {}", text.trim());
     }
 
-    /// Drains the output ring, publishing every decimated tick.
+    /// Drains the output ring, publishing every decimated tick; at most
+    /// [`MAX_TICKS_PER_DRAIN`] ticks per call, so that a producer faster than
+    /// the publishing (a free-running lockstep run) cannot keep the task in
+    /// here: `/clock` still goes out after each batch, and the next polls
+    /// drain the rest (64 ticks per 1 ms poll: a 10 kHz rig catches up six
+    /// times faster than it produces).
     fn drain(&mut self) {
         let ticks_before = self.counters.ticks.load(Ordering::Relaxed);
-        while let Some(r) = self.outputs.pop() {
+        while self.counters.ticks.load(Ordering::Relaxed) - ticks_before < MAX_TICKS_PER_DRAIN
+            && let Some(r) = self.outputs.pop()
+        {
             match r {
                 OutputRecord::Tick {
                     tick,
