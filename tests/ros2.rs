@@ -43,10 +43,15 @@ fn peer() -> PathBuf {
 /// The shuttle elevon rig (4 actuators, 1 kHz) with the iceoryx2 port off
 /// and `[ros2]` at `/hil/<node>`.
 fn rig_copy(test: &str, node: &str) -> (PathBuf, PathBuf) {
+    rig_copy_with(test, node, "")
+}
+
+/// [`rig_copy`] with more `[ros2]` keys.
+fn rig_copy_with(test: &str, node: &str, ros2_keys: &str) -> (PathBuf, PathBuf) {
     let dir = temp_dir(&format!("ros2-{test}"));
     let name = format!("t-ros2-{test}-{}", std::process::id());
     let text = format!(
-        "{}\n[shm]\nenabled = false\n\n[ros2]\nnamespace = \"/hil\"\nnode_name = \"{node}\"\ndiagnostics_period_s = 0.25\n",
+        "{}\n[shm]\nenabled = false\n\n[ros2]\nnamespace = \"/hil\"\nnode_name = \"{node}\"\ndiagnostics_period_s = 0.25\n{ros2_keys}",
         shipped_with_name("shuttle-elevons.toml", &name)
     );
     let path = write(&dir, "rig.toml", &text);
@@ -255,6 +260,17 @@ fn invalid_ros2_keys_are_refused_with_their_place() {
     );
 }
 
+/// Whether a change of echoed sequence number or load torque follows a gap
+/// in the received ticks (so its tick is unknown).
+fn input_hidden_by_a_gap(djs: &[Djs]) -> bool {
+    djs.windows(2).any(|w| {
+        let (a, b) = (&w[0], &w[1]);
+        b.tick != a.tick + 1
+            && (0..NAMES.len())
+                .any(|c| a.seq(c) != b.seq(c) || a.get(c, 4).to_bits() != b.get(c, 4).to_bits())
+    })
+}
+
 #[test]
 fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_show() {
     if !netns::rerun_test_in_netns(
@@ -263,18 +279,39 @@ fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_sh
         return;
     }
     let n = NAMES.len();
-    let (dir, rig) = rig_copy("e2e", "emu");
-    let (child, rx) = start(&dir, &rig, &[]);
-    let (epoch, _) = wait_epoch(&rx);
-    // 20 commands at 50 Hz, 3 named commands, 4 bad messages, a load
-    // torque, a failure set and cleared and a bad failure request.
-    let out = Command::new(peer())
-        .args(["scenario", "/hil/emu", &NAMES.join(","), "20", "50"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", describe(&out));
-    let stderr = stop(child, &rx);
-    let p = parse_peer(&String::from_utf8(out.stdout).unwrap(), epoch);
+    // Reliable states (and reliable readers in the peer): the comparison
+    // needs every tick where an input was applied.
+    let (dir, rig) = rig_copy_with(
+        "e2e",
+        "emu",
+        "states_qos = { reliability = \"reliable\", depth = 64 }\n",
+    );
+    // Still, a reliable writer never waits (a full window fails the publish,
+    // counted), so a sample can be lost on a loaded machine; where a lost one
+    // hides the tick an input was applied at, the applied inputs cannot be
+    // reconstructed, and the scenario runs again on a fresh run (up to 3
+    // times; the loss itself is not what this test checks).
+    let mut attempt = 0;
+    let (p, stderr) = loop {
+        attempt += 1;
+        let (child, rx) = start(&dir, &rig, &[]);
+        let (epoch, _) = wait_epoch(&rx);
+        // 20 commands at 50 Hz, 3 named commands, 4 bad messages, a load
+        // torque, a failure set and cleared and a bad failure request.
+        let out = Command::new(peer())
+            .env("ACTEMU_PEER_STATES_RELIABLE", "1")
+            .args(["scenario", "/hil/emu", &NAMES.join(","), "20", "50"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", describe(&out));
+        let stderr = stop(child, &rx);
+        let p = parse_peer(&String::from_utf8(out.stdout).unwrap(), epoch);
+        if attempt < 3 && input_hidden_by_a_gap(&p.djs) {
+            eprintln!("attempt {attempt}: a lost state hides when an input was applied; again");
+            continue;
+        }
+        break (p, stderr);
+    };
     assert!(p.names_ok, "joint names in config order");
     assert!(p.diag > 0, "no /diagnostics received");
     assert!(p.djs.len() > 500, "{} dynamic joint states", p.djs.len());
@@ -539,8 +576,15 @@ fn cyclone_dds_python_peer_against_actemu_run() {
     let Some(py) = python() else { return };
     let (dir, rig) = rig_copy("cyclone", "emu");
     let log = dir.join("run.csv");
-    let text = std::fs::read_to_string(&rig).unwrap()
-        + &format!("\n[log]\npath = {:?}\n", log.display().to_string());
+    // The shipped rig's `[log]` (off) switched on, into this directory.
+    let text = std::fs::read_to_string(&rig)
+        .unwrap()
+        .replace("[log]\nenabled = false\n", "[log]\nenabled = true\n")
+        .replace(
+            "path = \"shuttle-elevons.csv\"",
+            &format!("path = {:?}", log.display().to_string()),
+        );
+    assert!(text.contains("enabled = true"));
     std::fs::write(&rig, text).unwrap();
     let (child, rx) = start(&dir, &rig, &[]);
     wait_epoch(&rx);

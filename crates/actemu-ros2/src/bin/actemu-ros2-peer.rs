@@ -10,6 +10,9 @@
 //! actemu-ros2-peer ping     <prefix> <n_values> <n> <rate_hz>
 //! ```
 //!
+//! `ACTEMU_PEER_STATES_RELIABLE=1` makes the state readers reliable
+//! (keep-last 256), for an emulator with reliable `states_qos`.
+//!
 //! Output, one record per line (f64 as `to_bits` in hex so values compare
 //! bit for bit): `JS <stamp_ns> <pos…> <vel…> <eff…>`, `DJS <stamp_ns>
 //! <names_ok|names_bad> <recv_ns since start> <7 values per joint…>`, `DIAG <level> <name>`, `CLOCK <ns>`, `SENT …`, `LAT <ns>`,
@@ -148,9 +151,16 @@ async fn client(
     let named = pub_::<control_msgs::MultiDOFCommand>(node, prefix, "commands_named", qos_rel(10));
     let load = pub_::<std_msgs::Float64MultiArray>(node, prefix, "load_torque", qos_rel(10));
     let fail = pub_::<std_msgs::String>(node, prefix, "set_failure", qos_rel(10));
-    let js = sub_::<sensor_msgs::JointState>(node, prefix, "joint_states", qos_be(64));
+    // ACTEMU_PEER_STATES_RELIABLE=1: reliable state readers, for an
+    // emulator whose `states_qos` is reliable (a test that needs every tick).
+    let states_q = if std::env::var_os("ACTEMU_PEER_STATES_RELIABLE").is_some_and(|v| v == "1") {
+        qos_rel(256)
+    } else {
+        qos_be(64)
+    };
+    let js = sub_::<sensor_msgs::JointState>(node, prefix, "joint_states", states_q.clone());
     let djs =
-        sub_::<control_msgs::DynamicJointState>(node, prefix, "dynamic_joint_states", qos_be(64));
+        sub_::<control_msgs::DynamicJointState>(node, prefix, "dynamic_joint_states", states_q);
     let diag = sub_::<diagnostic_msgs::DiagnosticArray>(node, "/", "diagnostics", qos_rel(10));
     let clock = sub_::<rosgraph_msgs::Clock>(node, "/", "clock", qos_be(10));
     // Matching first, so nothing sent is lost to discovery.
