@@ -3,6 +3,12 @@
 //! `cargo build --release -p actemu-ros2 --bins --examples &&
 //!  target/release/examples/ros2_latency [n_messages]`
 //!
+//! `cargo build --release -p actemu -p actemu-ros2 --bins --examples &&
+//!  target/release/examples/ros2_latency [n_messages] --actemu target/release/actemu`
+//! measures a real `actemu run` process instead of the in-process rig: the
+//! shipped 4-actuator `shuttle-elevons.toml` (1 kHz) with `[shm]` off and
+//! `[ros2]` at `/bench/emu`, CPU per thread group from /proc/<pid>/task.
+//!
 //! Re-runs itself inside a private loopback-only network namespace, then, in
 //! that one namespace:
 //! 1. emulator: a 3-actuator rig at 1 kHz in real time (this process) with
@@ -35,9 +41,12 @@ fn peer_exe() -> std::path::PathBuf {
         .join("actemu-ros2-peer")
 }
 
-fn thread_cpu() -> HashMap<String, u64> {
+fn thread_cpu(task_dir: &str) -> HashMap<String, u64> {
     let mut m = HashMap::new();
-    for e in std::fs::read_dir("/proc/self/task").unwrap().flatten() {
+    let Ok(dir) = std::fs::read_dir(task_dir) else {
+        return m;
+    };
+    for e in dir.flatten() {
         let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else {
             continue;
         };
@@ -48,7 +57,7 @@ fn thread_cpu() -> HashMap<String, u64> {
         let ticks: u64 = f[11].parse::<u64>().unwrap() + f[12].parse::<u64>().unwrap();
         let group = if comm.starts_with("RustDDS") {
             "RustDDS threads".to_string()
-        } else if comm.starts_with("tokio") {
+        } else if comm.starts_with("tokio") || comm == "actemu-async" {
             "tokio worker (port + spinner)".to_string()
         } else if comm == "actemu-rt" {
             "actemu-rt (tick)".to_string()
@@ -70,77 +79,25 @@ fn pct(v: &mut [u64]) -> (f64, f64, f64, usize) {
 }
 
 fn main() {
-    let n: usize = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(2000);
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let n: usize = args.first().and_then(|s| s.parse().ok()).unwrap_or(2000);
     if std::env::var_os(netns::NETNS_ENV).is_none() {
         let st = netns::netns_command(std::env::current_exe().unwrap())
-            .arg(n.to_string())
+            .args(&args)
             .status()
             .unwrap();
         std::process::exit(st.code().unwrap_or(1));
     }
     netns::check_private_netns().unwrap();
-    let names: Vec<String> = ["rudder", "elevon_l", "elevon_r"]
-        .map(String::from)
-        .to_vec();
-    let nch = names.len();
-
-    // Phase 1: the emulator.
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .unwrap();
-    let mut b = RigBuilder::new(DT);
-    for _ in 0..nch {
-        b = b.channel(ChannelConfig::default(), servo_with_float(DT, 50.0));
-    }
-    let rig = b.build().unwrap();
-    let mut bus = InputBus::new(nch);
-    let (sink, rx) = output_ring(256, nch, 1);
-    let cfg = Ros2Config {
-        namespace: "/bench".into(),
-        node_name: "emu".into(),
-        ..Ros2Config::default()
+    let actemu = args
+        .iter()
+        .position(|a| a == "--actemu")
+        .map(|i| args[i + 1].clone());
+    let (names, out, wall, cpu0, cpu1, run_line) = match &actemu {
+        None => in_process(n),
+        Some(exe) => actemu_run(exe, n),
     };
-    let port = spawn(
-        rt.handle(),
-        &cfg,
-        &names,
-        DT,
-        bus.writer(),
-        rx,
-        SpawnOptions::default(),
-    )
-    .unwrap();
-    let stop = Arc::new(AtomicBool::new(false));
-    let exec = Executive::new(rig, SchedConfig::new(1_000_000))
-        .inputs(bus.into_sampler())
-        .output(sink)
-        .spawn(stop.clone())
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
-    let cpu0 = thread_cpu();
-    let t0 = Instant::now();
-    let out = Command::new(peer_exe())
-        .args([
-            "bench",
-            "/bench/emu",
-            &names.join(","),
-            &n.to_string(),
-            "1000",
-        ])
-        .stderr(Stdio::inherit())
-        .output()
-        .unwrap();
-    let wall = t0.elapsed().as_secs_f64();
-    let cpu1 = thread_cpu();
-    stop.store(true, Ordering::Relaxed);
-    let report = exec.join().unwrap().unwrap();
-    let stats = port.shutdown();
-    rt.shutdown_timeout(Duration::from_secs(1));
+    let nch = names.len();
     assert!(out.status.success());
     let stdout = String::from_utf8(out.stdout).unwrap();
     let mut sent: Vec<(u128, u64)> = Vec::new(); // (t_ns, value bits)
@@ -187,7 +144,12 @@ fn main() {
     let (r50, r99, rmax, rn) = pct(&mut raw_lat);
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!(
-        "\n## ROS 2 port latency, 1 kHz, {n} messages, 3 actuators (loadavg {})",
+        "\n## ROS 2 port latency, 1 kHz, {n} messages, {nch} actuators, {} (loadavg {})",
+        if actemu.is_some() {
+            "`actemu run` process"
+        } else {
+            "in-process rig"
+        },
         load.trim()
     );
     println!("| path | p50 µs | p99 µs | max µs | matched |");
@@ -200,6 +162,7 @@ fn main() {
     );
     let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
     println!("\n## emulator process CPU during phase 1 ({wall:.2} s wall)");
+    let cpu1 = cpu1;
     println!("| thread group | CPU % of one core |");
     println!("|---|---|");
     let mut keys: Vec<&String> = cpu1.keys().collect();
@@ -208,10 +171,154 @@ fn main() {
         let d = cpu1[k] - cpu0.get(k).copied().unwrap_or(0);
         println!("| {k} | {:.1} |", d as f64 / hz / wall * 100.0);
     }
-    println!(
-        "\nrun: {} ticks, {} overruns, wake latency p99 {} µs; port: {stats:?}",
+    println!("\n{run_line}");
+}
+
+type Phase1 = (
+    Vec<String>,
+    std::process::Output,
+    f64,
+    HashMap<String, u64>,
+    HashMap<String, u64>,
+    String,
+);
+
+fn bench_peer(names: &[String], n: usize) -> std::process::Output {
+    Command::new(peer_exe())
+        .args([
+            "bench",
+            "/bench/emu",
+            &names.join(","),
+            &n.to_string(),
+            "1000",
+        ])
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap()
+}
+
+/// Phase 1 against a rig in this process.
+fn in_process(n: usize) -> Phase1 {
+    let names: Vec<String> = ["rudder", "elevon_l", "elevon_r"]
+        .map(String::from)
+        .to_vec();
+    let nch = names.len();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let mut b = RigBuilder::new(DT);
+    for _ in 0..nch {
+        b = b.channel(ChannelConfig::default(), servo_with_float(DT, 50.0));
+    }
+    let rig = b.build().unwrap();
+    let mut bus = InputBus::new(nch);
+    let (sink, rx) = output_ring(256, nch, 1);
+    let cfg = Ros2Config {
+        namespace: "/bench".into(),
+        node_name: "emu".into(),
+        ..Ros2Config::default()
+    };
+    let port = spawn(
+        rt.handle(),
+        &cfg,
+        &names,
+        DT,
+        bus.writer(),
+        rx,
+        SpawnOptions::default(),
+    )
+    .unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let exec = Executive::new(rig, SchedConfig::new(1_000_000))
+        .inputs(bus.into_sampler())
+        .output(sink)
+        .spawn(stop.clone())
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let cpu0 = thread_cpu("/proc/self/task");
+    let t0 = Instant::now();
+    let out = bench_peer(&names, n);
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu1 = thread_cpu("/proc/self/task");
+    stop.store(true, Ordering::Relaxed);
+    let report = exec.join().unwrap().unwrap();
+    let stats = port.shutdown();
+    rt.shutdown_timeout(Duration::from_secs(1));
+    let line = format!(
+        "run: {} ticks, {} overruns, wake latency p99 {} µs; port: {stats:?}",
         report.ticks,
         report.overruns,
         report.wake_latency.p99 / 1000
     );
+    (names, out, wall, cpu0, cpu1, line)
+}
+
+/// Phase 1 against a real `actemu run` process (`exe`).
+fn actemu_run(exe: &str, n: usize) -> Phase1 {
+    use std::io::BufRead;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let dir = std::env::temp_dir().join(format!("actemu-ros2-bench-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::os::unix::fs::symlink(root.join("launch-configs/models"), dir.join("models")).unwrap();
+    let text = std::fs::read_to_string(root.join("launch-configs/shuttle-elevons.toml")).unwrap();
+    let text = text.replacen("name = \"shuttle-elevons\"", "name = \"bench-ros2\"", 1)
+        + "\n[shm]\nenabled = false\n\n[ros2]\nnamespace = \"/bench\"\nnode_name = \"emu\"\n";
+    std::fs::write(dir.join("rig.toml"), text).unwrap();
+    let names: Vec<String> = ["elevon_lo", "elevon_li", "elevon_ri", "elevon_ro"]
+        .map(String::from)
+        .to_vec();
+    let mut child = Command::new(exe)
+        .current_dir(&dir)
+        .args(["run", "rig.toml", "--quiet"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let err = child.stderr.take().unwrap();
+    std::thread::spawn(move || {
+        for l in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+            let _ = tx.send(l);
+        }
+    });
+    let mut log = Vec::new();
+    loop {
+        let l = rx
+            .recv_timeout(Duration::from_secs(30))
+            .unwrap_or_else(|_| panic!("actemu run did not start: {log:?}"));
+        let up = l.contains("ros2: header stamps");
+        log.push(l);
+        if up {
+            break;
+        }
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let task = format!("/proc/{}/task", child.id());
+    let cpu0 = thread_cpu(&task);
+    let t0 = Instant::now();
+    let out = bench_peer(&names, n);
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu1 = thread_cpu(&task);
+    // SAFETY: plain syscall on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    child.wait().unwrap();
+    while let Ok(l) = rx.recv_timeout(Duration::from_secs(5)) {
+        log.push(l);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let keep = |l: &&String| {
+        l.contains("actemu run:")
+            || l.contains("overruns")
+            || l.contains("wake latency")
+            || l.contains("ros2: ") && l.contains("accepted")
+    };
+    let line = log
+        .iter()
+        .filter(keep)
+        .cloned()
+        .collect::<Vec<_>>()
+        .join("\n");
+    (names, out, wall, cpu0, cpu1, line)
 }
