@@ -162,7 +162,6 @@ fn main() {
     );
     let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
     println!("\n## emulator process CPU during phase 1 ({wall:.2} s wall)");
-    let cpu1 = cpu1;
     println!("| thread group | CPU % of one core |");
     println!("|---|---|");
     let mut keys: Vec<&String> = cpu1.keys().collect();
