@@ -67,6 +67,18 @@ pub fn run(a: &CheckArgs) -> anyhow::Result<ExitCode> {
             "off".into()
         }
     );
+    #[cfg(feature = "ros2")]
+    println!(
+        "  ros2: {}",
+        match &rig.ros2 {
+            Some(c) => format!(
+                "node {} on DDS domain {} (starts only in a private loopback-only network namespace)",
+                c.topic_prefix(),
+                c.domain_id
+            ),
+            None => "off".into(),
+        }
+    );
     println!(
         "  log: {}",
         if rig.log.enabled {

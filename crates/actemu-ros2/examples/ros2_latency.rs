@@ -269,6 +269,8 @@ fn actemu_run(exe: &str, n: usize) -> Phase1 {
     let names: Vec<String> = ["elevon_lo", "elevon_li", "elevon_ri", "elevon_ro"]
         .map(String::from)
         .to_vec();
+    // The run's working directory is the rig's, so the path must not be relative.
+    let exe = std::fs::canonicalize(exe).expect("the --actemu binary exists");
     let mut child = Command::new(exe)
         .current_dir(&dir)
         .args(["run", "rig.toml", "--quiet"])
