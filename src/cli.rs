@@ -27,8 +27,62 @@ pub enum Command {
     /// status line each second and a summary at the end.
     Run(RunArgs),
     /// Run a rig offline, in lockstep, as fast as possible, driven by an
-    /// input profile (CSV); writes every tick as CSV.
+    /// input profile (CSV); writes every tick as CSV and/or MCAP (--log).
     Sim(SimArgs),
+    /// Read MCAP logs: summary, CSV export, recovery of a killed run's log.
+    #[cfg(feature = "mcap")]
+    #[command(subcommand)]
+    Log(LogCommand),
+    /// Re-run a log's recorded inputs through its recorded models in
+    /// lockstep and compare every output bit for bit.
+    #[cfg(feature = "mcap")]
+    Replay(ReplayArgs),
+}
+
+/// `actemu log …` (SEAM(mcap))
+#[cfg(feature = "mcap")]
+#[derive(Debug, Subcommand)]
+pub enum LogCommand {
+    /// Rig, duration, ticks, channels, drops, overruns and failures of a
+    /// log; says if the log is unfinished (a killed run: see `log recover`).
+    ///
+    /// Example: actemu log info hil-20261213T014315Z.mcap
+    Info {
+        /// The MCAP log.
+        log: PathBuf,
+    },
+    /// Write every recorded tick as CSV, with the columns of `sim --out`
+    /// (tick,t,<a>.delta,<a>.delta_dot,<a>.delta_ddot,<a>.flags,…).
+    ///
+    /// Example: actemu log csv run.mcap run.csv
+    Csv {
+        /// The MCAP log.
+        log: PathBuf,
+        /// The CSV file to write ("-" = stdout).
+        out: PathBuf,
+    },
+    /// Rewrite a log cut short (kill -9, power loss) into a finished file:
+    /// every complete chunk is kept, a summary is added.
+    ///
+    /// Example: actemu log recover killed.mcap recovered.mcap
+    Recover {
+        /// The damaged log.
+        input: PathBuf,
+        /// The finished log to write.
+        output: PathBuf,
+    },
+}
+
+/// `actemu replay`
+#[cfg(feature = "mcap")]
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The MCAP log.
+    pub log: PathBuf,
+    /// Compare every recorded output with the replayed one, bit for bit;
+    /// print the first differing tick and exit 1 on a mismatch.
+    #[arg(long)]
+    pub verify: bool,
 }
 
 /// `actemu check`
@@ -53,6 +107,10 @@ pub struct RunArgs {
     /// No status line each second (the summary is still printed).
     #[arg(long, short)]
     pub quiet: bool,
+    /// Record the run to this file (MCAP; CSV if it ends in .csv), whatever
+    /// the rig's [log] section says.
+    #[arg(long, value_name = "PATH")]
+    pub log: Option<PathBuf>,
 }
 
 /// `actemu sim`
@@ -70,6 +128,11 @@ pub struct SimArgs {
     /// Write the per-tick CSV here instead of stdout.
     #[arg(long, value_name = "OUT.csv")]
     pub out: Option<PathBuf>,
+    /// Also record the run as MCAP to this file (deterministic: the same
+    /// rig and profile give the same bytes). Without --out, no CSV is
+    /// written to stdout. A rig's enabled MCAP [log] records too.
+    #[arg(long, value_name = "PATH.mcap")]
+    pub log: Option<PathBuf>,
 }
 
 /// `actemu model …`

@@ -70,7 +70,11 @@ pub fn run(a: &CheckArgs) -> anyhow::Result<ExitCode> {
     println!(
         "  log: {}",
         if rig.log.enabled {
-            rig.log.path.display().to_string()
+            format!(
+                "{} ({:?})",
+                rig.log.resolve_path(&rig.name).display(),
+                rig.log.format
+            )
         } else {
             "none".into()
         }

@@ -7,6 +7,8 @@ use crate::cli::{Cli, Command};
 use crate::rig::{self, LoadedRig};
 
 mod check;
+#[cfg(feature = "mcap")]
+mod log;
 mod model;
 mod run;
 mod sim;
@@ -18,6 +20,10 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Check(a) => check::run(&a),
         Command::Run(a) => run::run(&a),
         Command::Sim(a) => sim::run(&a),
+        #[cfg(feature = "mcap")]
+        Command::Log(c) => log::run(c),
+        #[cfg(feature = "mcap")]
+        Command::Replay(a) => log::replay(&a),
     }
 }
 

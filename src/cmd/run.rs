@@ -13,7 +13,7 @@ use actemu_core::{Executive, InputBus, RunOutcome, Summary, apply_thread_setup, 
 
 use crate::cli::RunArgs;
 use crate::cmd::{load_rig, ticks_for};
-use crate::rig::LoadedRig;
+use crate::rig::{LoadedRig, LogFormat};
 use crate::run::lock::RigLock;
 use crate::run::monitor::{self, CsvLog, Tally, us};
 use crate::run::transports::{self, Transports};
@@ -42,15 +42,24 @@ pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
             .context("installing the signal handlers")?;
         signal_hook::flag::register(sig, stop.clone()).context("installing the signal handlers")?;
     }
+    let mut rig = rig;
+    if let Some(p) = &a.log {
+        rig.log.set_cli_path(p);
+    }
     let names = rig.names();
-    let log = if rig.log.enabled {
+    let log_path = rig.log.resolve_path(&rig.name);
+    let log = if rig.log.enabled && rig.log.format == LogFormat::Csv {
         Some(
-            CsvLog::create(&rig.log.path, &names)
-                .with_context(|| format!("creating the log {}", rig.log.path.display()))?,
+            CsvLog::create(&log_path, &names)
+                .with_context(|| format!("creating the log {}", log_path.display()))?,
         )
     } else {
         None
     };
+    // SEAM(mcap): the MCAP log, and the rig built from its record.
+    #[cfg(feature = "mcap")]
+    let mcap = (rig.log.enabled && rig.log.format == LogFormat::Mcap)
+        .then(|| crate::run::record::McapPlan::new(&rig, &log_path));
     eprintln!(
         "actemu run: rig {:?} from {}: {} actuator{} at {} Hz, {}{}",
         rig.name,
@@ -65,7 +74,14 @@ pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
     );
     eprintln!("  lock: {}", lock.path().display());
     let mut bus = InputBus::new(names.len());
-    let exec = Executive::new(rig.build_rig(), rig.sched);
+    #[cfg(feature = "mcap")]
+    let built = match &mcap {
+        Some(m) => m.record.build_rig()?,
+        None => rig.build_rig(),
+    };
+    #[cfg(not(feature = "mcap"))]
+    let built = rig.build_rig();
+    let exec = Executive::new(built, rig.sched);
     let (exec, t) = transports::attach(exec, &mut bus, &rig, &stop);
     for line in &t.banner {
         eprintln!("  {line}");
@@ -75,19 +91,41 @@ pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
         Some(n) => exec.max_ticks(n),
         None => exec,
     };
+    #[cfg(feature = "mcap")]
+    let (exec, mcap) = match mcap {
+        Some(m) => {
+            eprintln!("  log: MCAP to {}", m.path.display());
+            let (exec, rx, fl) = m.attach(exec, rig.rate_hz, names.len());
+            (exec, Some((m, rx, fl)))
+        }
+        None => (exec, None),
+    };
+    #[cfg(not(feature = "mcap"))]
+    let mcap = None::<()>;
     let code = if a.lockstep {
-        lockstep(exec, &rig, log, max_ticks, &stop, a.quiet, &t)
+        lockstep(exec, &rig, log, mcap, max_ticks, &stop, a.quiet, &t)?
     } else {
-        real_time(exec, &rig, log, &stop, a.quiet, &t)?
+        real_time(exec, &rig, log, mcap, &stop, a.quiet, &t)?
     };
     drop(lock);
     Ok(code)
 }
 
+/// SEAM(mcap): the MCAP log's plan with the recorder's ring and failure log.
+#[cfg(feature = "mcap")]
+type Mcap = Option<(
+    crate::run::record::McapPlan,
+    actemu_core::OutputReceiver,
+    actemu_core::FailureLogReceiver,
+)>;
+#[cfg(not(feature = "mcap"))]
+type Mcap = Option<()>;
+
 fn real_time(
     exec: Executive,
     rig: &LoadedRig,
     log: Option<CsvLog>,
+    mcap: Mcap,
     stop: &Arc<AtomicBool>,
     quiet: bool,
     t: &Transports,
@@ -106,7 +144,20 @@ fn real_time(
     // monitor can fill it (and then ticks are dropped and counted, never waited on).
     let capacity = (2.0 * rig.rate_hz) as usize;
     let (sink, rx) = output_ring(capacity, n, 1);
-    let mon = monitor::spawn(rx, n, rig.dt_s, log, quiet);
+    #[cfg(feature = "mcap")]
+    let recorder = match mcap {
+        Some((m, rrx, fl)) => Some(m.spawn(rrx, fl)?),
+        None => None,
+    };
+    #[cfg(not(feature = "mcap"))]
+    let _ = mcap;
+    #[cfg(feature = "mcap")]
+    let extra = recorder
+        .clone()
+        .map(|r| Box::new(move || r.stats().to_string()) as monitor::StatusExtra);
+    #[cfg(not(feature = "mcap"))]
+    let extra = None;
+    let mon = monitor::spawn(rx, n, rig.dt_s, log, quiet, extra);
     let started = Instant::now();
     let handle = exec.output(sink).spawn(stop.clone())?;
     let report = handle
@@ -116,6 +167,15 @@ fn real_time(
     let m = mon
         .join()
         .map_err(|_| anyhow::anyhow!("the monitor thread panicked"))?;
+    // The executive has stopped: the recorder drains what is left and
+    // finishes the file (summary, indexes, footer).
+    #[cfg(feature = "mcap")]
+    let mcap_line = recorder
+        .map(crate::run::record::finish)
+        .transpose()?
+        .map(|s| s.to_string());
+    #[cfg(not(feature = "mcap"))]
+    let mcap_line: Option<String> = None;
     if let Some(e) = t.open_error() {
         eprintln!("error: {e}");
         return Ok(ExitCode::FAILURE);
@@ -144,6 +204,7 @@ fn real_time(
         &m.tally,
         &report.rig,
         m.log.as_ref(),
+        mcap_line,
         m.dropped_ticks,
         t,
     );
@@ -154,21 +215,32 @@ fn real_time(
     })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn lockstep(
     exec: Executive,
     rig: &LoadedRig,
     mut log: Option<CsvLog>,
+    mcap: Mcap,
     max_ticks: Option<u64>,
     stop: &AtomicBool,
     quiet: bool,
     t: &Transports,
-) -> ExitCode {
+) -> anyhow::Result<ExitCode> {
     let n = rig.actuators.len();
     let mut runner = exec.into_lockstep();
     if let Some(e) = t.open_error() {
         eprintln!("error: {e}");
-        return ExitCode::FAILURE;
+        return Ok(ExitCode::FAILURE);
     }
+    // SEAM(mcap): in lockstep the loop drains the recorder's ring itself
+    // (every 256 ticks; the ring holds at least 1024), so nothing drops.
+    #[cfg(feature = "mcap")]
+    let mut mcap = match mcap {
+        Some((m, rx, fl)) => Some((m.writer()?, rx, fl)),
+        None => None,
+    };
+    #[cfg(not(feature = "mcap"))]
+    let _ = mcap;
     let mut tally = Tally::new(n);
     let started = Instant::now();
     let mut next_status = Duration::from_secs(1);
@@ -184,6 +256,12 @@ fn lockstep(
         }
         let status = runner.step();
         let timing = actemu_core::TickTiming::default();
+        #[cfg(feature = "mcap")]
+        if let Some((w, rx, fl)) = &mut mcap
+            && k % 256 == 255
+        {
+            w.drain(rx, Some(fl))?;
+        }
         if let Some(l) = &mut log {
             l.row(k, rig.dt_s, status);
         }
@@ -200,6 +278,16 @@ fn lockstep(
     if let Some(l) = &mut log {
         l.finish();
     }
+    #[cfg(feature = "mcap")]
+    let mcap_line = match mcap {
+        Some((mut w, mut rx, mut fl)) => {
+            w.drain(&mut rx, Some(&mut fl))?;
+            Some(w.finish()?.to_string())
+        }
+        None => None,
+    };
+    #[cfg(not(feature = "mcap"))]
+    let mcap_line: Option<String> = None;
     let ticks = runner.rig().tick();
     let wall = started.elapsed().as_secs_f64();
     eprintln!(
@@ -212,8 +300,8 @@ fn lockstep(
         ticks as f64 * rig.dt_s,
     );
     eprintln!("  TET           {}", summary(&runner.stats().tet.summary()));
-    summary_tail(rig, &tally, runner.rig(), log.as_ref(), 0, t);
-    ExitCode::SUCCESS
+    summary_tail(rig, &tally, runner.rig(), log.as_ref(), mcap_line, 0, t);
+    Ok(ExitCode::SUCCESS)
 }
 
 fn summary(s: &Summary) -> String {
@@ -232,6 +320,7 @@ fn summary_tail(
     tally: &Tally,
     r: &actemu_core::Rig,
     log: Option<&CsvLog>,
+    mcap_line: Option<String>,
     dropped: u64,
     t: &Transports,
 ) {
@@ -257,11 +346,15 @@ fn summary_tail(
             );
         }
     }
+    if let Some(line) = mcap_line {
+        eprintln!("  {line}");
+        return;
+    }
     match log {
         Some(l) => {
             eprintln!(
                 "  log: {} ({} ticks{}{})",
-                rig.log.path.display(),
+                rig.log.resolve_path(&rig.name).display(),
                 l.rows,
                 if dropped > 0 {
                     format!(", {dropped} ticks dropped by a full ring")

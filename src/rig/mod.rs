@@ -16,7 +16,9 @@ mod schema;
 
 use std::path::{Path, PathBuf};
 
-use actemu_core::{ChannelConfig, PlantSpec, Rig, RigBuilder, SchedConfig};
+#[cfg(not(feature = "mcap"))]
+use actemu_core::RigBuilder;
+use actemu_core::{ChannelConfig, PlantSpec, Rig, SchedConfig};
 use actemu_models::ActuatorModel;
 
 pub use error::{RigError, RigErrorKind, RigErrors};
@@ -31,6 +33,8 @@ pub const MAX_ACTUATORS: usize = 64;
 pub struct LoadedRig {
     /// The rig file.
     pub path: PathBuf,
+    /// The rig file's text, as read (recorded in the MCAP log).
+    pub text: String,
     /// `rig.name`.
     pub name: String,
     /// `rig.rate_hz`.
@@ -67,19 +71,60 @@ pub struct LoadedActuator {
 /// The log's format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LogFormat {
-    /// The `sim` output CSV, one row per tick.
+    /// The `sim --out` CSV, one row per tick (`format = "csv"`; no replay).
     Csv,
+    /// SEAM(mcap): the MCAP log of every tick (`format = "mcap"`, the
+    /// default in a build with the `mcap` feature).
+    #[cfg(feature = "mcap")]
+    Mcap,
 }
 
 /// `[log]`.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct LogConfig {
-    /// Record the run (false when there is no `[log]` section).
+    /// Record the run (false when there is no `[log]` section; `--log PATH`
+    /// turns it on).
     pub enabled: bool,
-    /// Where, relative to the working directory (default `<rig name>.csv`).
-    pub path: PathBuf,
+    /// Where, relative to the working directory; `None` = the default
+    /// ([`LogConfig::resolve_path`]).
+    pub path: Option<PathBuf>,
     /// The format.
     pub format: LogFormat,
+    /// SEAM(mcap): the MCAP recorder's settings (its `path` and `enabled`
+    /// are those above).
+    #[cfg(feature = "mcap")]
+    pub mcap: actemu_mcap::LogConfig,
+}
+
+impl LogConfig {
+    /// The file to write for rig `rig`: `path` if set, else `<rig>.csv`
+    /// (CSV) or `<rig>-<UTC timestamp>.mcap` in the working directory
+    /// (MCAP, `actemu_mcap::default_log_path`).
+    pub fn resolve_path(&self, rig: &str) -> PathBuf {
+        if let Some(p) = &self.path {
+            return p.clone();
+        }
+        match self.format {
+            LogFormat::Csv => PathBuf::from(format!("{rig}.csv")),
+            #[cfg(feature = "mcap")]
+            LogFormat::Mcap => self.mcap.resolve_path(Path::new(""), rig),
+        }
+    }
+
+    /// Applies `--log PATH`: on, to this file (the format follows the
+    /// extension: `.csv` is CSV, anything else MCAP when built in).
+    pub fn set_cli_path(&mut self, path: &Path) {
+        self.enabled = true;
+        self.path = Some(path.to_path_buf());
+        #[cfg(feature = "mcap")]
+        {
+            self.format = if path.extension().is_some_and(|e| e == "csv") {
+                LogFormat::Csv
+            } else {
+                LogFormat::Mcap
+            };
+        }
+    }
 }
 
 /// `[shm]`: whether the iceoryx2 port opens, and the service limits given
@@ -126,12 +171,42 @@ impl LoadedRig {
         self.actuators.iter().map(|a| a.name.clone()).collect()
     }
 
-    /// Builds a fresh rig (tick 0).
+    /// Builds a fresh rig (tick 0). With the `mcap` feature the rig is
+    /// built from [`LoadedRig::record`], the very record a log stores, so
+    /// replay rebuilds the same rig by construction.
     pub fn build_rig(&self) -> Rig {
-        let mut b = RigBuilder::new(self.dt_s).seed(self.seed);
-        for a in &self.actuators {
-            b = b.channel(a.config.clone(), a.plant.clone());
+        #[cfg(feature = "mcap")]
+        {
+            self.record()
+                .build_rig()
+                .expect("checked when the rig file was loaded")
         }
-        b.build().expect("checked when the rig file was loaded")
+        #[cfg(not(feature = "mcap"))]
+        {
+            let mut b = RigBuilder::new(self.dt_s).seed(self.seed);
+            for a in &self.actuators {
+                b = b.channel(a.config.clone(), a.plant.clone());
+            }
+            b.build().expect("checked when the rig file was loaded")
+        }
+    }
+
+    /// SEAM(mcap): what the MCAP log stores about this rig: the rig file's
+    /// path and text, dt, seed, and per actuator its channel config, model
+    /// title, continuous (nominal and float) and discrete matrices. The
+    /// time origin is now (CLOCK_REALTIME); `sim` sets it to 0.
+    #[cfg(feature = "mcap")]
+    pub fn record(&self) -> actemu_mcap::RigRecord {
+        let mut r = actemu_mcap::RigRecord::new(&self.name, self.dt_s, self.seed)
+            .config(self.path.display().to_string(), self.text.clone());
+        for a in &self.actuators {
+            let m = &a.model;
+            r = r.actuator(
+                actemu_mcap::ActuatorRecord::new(&a.config, &a.plant)
+                    .model(m.data.title.clone())
+                    .continuous(&m.ss, Some(&m.float_ss)),
+            );
+        }
+        r
     }
 }

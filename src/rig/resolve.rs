@@ -187,6 +187,7 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
     }
     Ok(LoadedRig {
         path: path.to_path_buf(),
+        text: text.to_string(),
         name,
         rate_hz: *file.rig.rate_hz.get_ref(),
         dt_s,
@@ -382,25 +383,33 @@ fn shm_section(cx: &mut Ctx<'_>, file: &RigFile) -> ShmConfig {
     c
 }
 
-fn log_section(cx: &mut Ctx<'_>, file: &RigFile, rig_name: Option<&str>) -> LogConfig {
-    let default_path = PathBuf::from(format!("{}.csv", rig_name.unwrap_or("actemu")));
+fn log_section(cx: &mut Ctx<'_>, file: &RigFile, _rig_name: Option<&str>) -> LogConfig {
+    #[cfg(feature = "mcap")]
+    const DEFAULT_FORMAT: LogFormat = LogFormat::Mcap;
+    #[cfg(not(feature = "mcap"))]
+    const DEFAULT_FORMAT: LogFormat = LogFormat::Csv;
     let Some(s) = &file.log else {
         return LogConfig {
             enabled: false,
-            path: default_path,
-            format: LogFormat::Csv,
+            path: None,
+            format: DEFAULT_FORMAT,
+            #[cfg(feature = "mcap")]
+            mcap: actemu_mcap::LogConfig::default(),
         };
     };
     let l = s.get_ref();
     let format = match &l.format {
-        None => LogFormat::Csv,
+        None => DEFAULT_FORMAT,
         Some(f) if f.get_ref() == "csv" => LogFormat::Csv,
+        #[cfg(feature = "mcap")]
+        Some(f) if f.get_ref() == "mcap" => LogFormat::Mcap,
+        #[cfg(not(feature = "mcap"))]
         Some(f) if f.get_ref() == "mcap" => {
             cx.err(
                 f.span(),
                 "log.format",
                 NotAvailable,
-                "the mcap recorder is not available in this build; use format = \"csv\"",
+                "the mcap recorder is not available in this build (feature `mcap`); use format = \"csv\"",
             );
             LogFormat::Csv
         }
@@ -409,27 +418,116 @@ fn log_section(cx: &mut Ctx<'_>, file: &RigFile, rig_name: Option<&str>) -> LogC
                 f.span(),
                 "log.format",
                 EValue,
-                format!(
-                    "expected \"csv\" (or \"mcap\" once the recorder is built in), got {:?}",
-                    f.get_ref()
-                ),
+                format!("expected \"mcap\" or \"csv\", got {:?}", f.get_ref()),
             );
-            LogFormat::Csv
+            DEFAULT_FORMAT
         }
     };
     let path = match &l.path {
         Some(p) if p.get_ref().is_empty() => {
             cx.err(p.span(), "log.path", EValue, "must not be empty");
-            default_path
+            None
         }
-        Some(p) => PathBuf::from(p.get_ref()),
-        None => default_path,
+        Some(p) => Some(PathBuf::from(p.get_ref())),
+        None => None,
     };
+    #[cfg(feature = "mcap")]
+    let mcap = mcap_log(cx, s, path.clone());
+    #[cfg(not(feature = "mcap"))]
+    for (key, given) in [
+        ("compression", l.compression.as_ref().map(|v| v.span())),
+        (
+            "compression_level",
+            l.compression_level.as_ref().map(|v| v.span()),
+        ),
+        (
+            "chunk_size_bytes",
+            l.chunk_size_bytes.as_ref().map(|v| v.span()),
+        ),
+        ("buffer_s", l.buffer_s.as_ref().map(|v| v.span())),
+    ] {
+        if let Some(span) = given {
+            cx.err(
+                span,
+                format!("log.{key}"),
+                NotAvailable,
+                "MCAP settings need the `mcap` feature, not in this build",
+            );
+        }
+    }
     LogConfig {
         enabled: l.enabled,
         path,
         format,
+        #[cfg(feature = "mcap")]
+        mcap,
     }
+}
+
+/// SEAM(mcap): the MCAP keys of `[log]` into `actemu_mcap::LogConfig`,
+/// checked by its `validate()`; an error points at the bad key's value
+/// (or at `[log]` for a key not given).
+#[cfg(feature = "mcap")]
+fn mcap_log(
+    cx: &mut Ctx<'_>,
+    s: &Spanned<super::schema::LogSection>,
+    path: Option<PathBuf>,
+) -> actemu_mcap::LogConfig {
+    use actemu_mcap::LogCompression;
+    let l = s.get_ref();
+    let mut c = actemu_mcap::LogConfig {
+        enabled: l.enabled,
+        path,
+        ..Default::default()
+    };
+    if let Some(v) = &l.compression {
+        c.compression = match v.get_ref().as_str() {
+            "zstd" => LogCompression::Zstd,
+            "lz4" => LogCompression::Lz4,
+            "none" => LogCompression::None,
+            other => {
+                cx.err(
+                    v.span(),
+                    "log.compression",
+                    EValue,
+                    format!("expected \"zstd\", \"lz4\" or \"none\", got {other:?}"),
+                );
+                LogCompression::Zstd
+            }
+        };
+    }
+    let mut spans: Vec<(&'static str, Range<usize>)> = Vec::new();
+    macro_rules! take {
+        ($($key:ident),*) => {$(
+            if let Some(v) = &l.$key {
+                c.$key = *v.get_ref();
+                spans.push((stringify!($key), v.span()));
+            }
+        )*};
+    }
+    take!(
+        compression_level,
+        chunk_size_bytes,
+        joint_states_every,
+        dynamic_joint_states_every,
+        commands_every,
+        load_torque_every,
+        timing_every,
+        buffer_s
+    );
+    if let Err(e) = c.validate() {
+        let span = spans
+            .iter()
+            .find(|(k, _)| *k == e.key)
+            .map_or(s.span(), |(_, sp)| sp.clone());
+        cx.err(
+            span,
+            format!("log.{}", e.key),
+            EValue,
+            format!("{} (got {})", e.expected, e.got),
+        );
+    }
+    c
 }
 
 fn actuator(

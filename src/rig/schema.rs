@@ -302,7 +302,9 @@ pub enum HardoverName {
     Min,
 }
 
-/// `[log]`.
+/// `[log]`: the run's record. SEAM(mcap): the keys after `format` mirror
+/// `actemu_mcap::LogConfig` (same names, same defaults) so each keeps its
+/// place for errors; [`super::resolve`] builds the `LogConfig` from them.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LogSection {
@@ -311,8 +313,26 @@ pub struct LogSection {
     pub enabled: bool,
     /// Where (relative to the working directory).
     pub path: Option<Spanned<String>>,
-    /// `"csv"` (this build); `"mcap"` once the recorder exists.
+    /// `"mcap"` (the default in a build with the `mcap` feature) or `"csv"`.
     pub format: Option<Spanned<String>>,
+    /// MCAP chunk compression: `"zstd"`, `"lz4"` or `"none"`.
+    pub compression: Option<Spanned<String>>,
+    /// MCAP compression level (0 = the library default).
+    pub compression_level: Option<Spanned<u32>>,
+    /// MCAP target uncompressed chunk size, bytes.
+    pub chunk_size_bytes: Option<Spanned<u64>>,
+    /// Decimation of `/<rig>/joint_states`, ticks.
+    pub joint_states_every: Option<Spanned<u32>>,
+    /// Decimation of `/<rig>/dynamic_joint_states`, ticks.
+    pub dynamic_joint_states_every: Option<Spanned<u32>>,
+    /// Decimation of `/<rig>/commands`, ticks.
+    pub commands_every: Option<Spanned<u32>>,
+    /// Decimation of `/<rig>/load_torque`, ticks.
+    pub load_torque_every: Option<Spanned<u32>>,
+    /// Decimation of `/<rig>/timing`, ticks.
+    pub timing_every: Option<Spanned<u32>>,
+    /// How long the recorder may stall before the ring overflows, s.
+    pub buffer_s: Option<Spanned<f64>>,
 }
 
 /// `[shm]`: on/off and the iceoryx2 service limits (defaults:

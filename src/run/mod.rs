@@ -3,6 +3,8 @@
 
 pub mod lock;
 pub mod monitor;
+#[cfg(feature = "mcap")]
+pub mod record;
 #[cfg(feature = "shm")]
 pub mod shm;
 pub mod transports;

@@ -95,6 +95,7 @@ pub fn us(ns: u64) -> String {
 #[derive(Debug)]
 pub struct CsvLog {
     w: BufWriter<File>,
+    line: String,
     /// Rows written.
     pub rows: u64,
     /// The first write error, if any (the run goes on, the log stops).
@@ -108,6 +109,7 @@ impl CsvLog {
         writeln!(w, "{}", csvout::header(names))?;
         Ok(CsvLog {
             w,
+            line: String::new(),
             rows: 0,
             error: None,
         })
@@ -118,7 +120,8 @@ impl CsvLog {
         if self.error.is_some() {
             return;
         }
-        match csvout::write_row(&mut self.w, tick, dt_s, status) {
+        csvout::row(&mut self.line, tick, dt_s, status);
+        match writeln!(self.w, "{}", self.line) {
             Ok(()) => self.rows += 1,
             Err(e) => self.error = Some(e.to_string()),
         }
@@ -145,14 +148,20 @@ pub struct MonitorReport {
     pub dropped_ticks: u64,
 }
 
+/// Extra text for the status line (e.g. the MCAP recorder's ticks and
+/// drops), asked for once a second.
+pub type StatusExtra = Box<dyn Fn() -> String + Send>;
+
 /// Drains `rx` until the real-time side is gone: tallies and logs every
-/// tick and prints a status line on stderr once a second (unless `quiet`).
+/// tick and prints a status line on stderr once a second (unless `quiet`),
+/// followed by `extra()` if given.
 pub fn spawn(
     mut rx: OutputReceiver,
     n: usize,
     dt_s: f64,
     mut log: Option<CsvLog>,
     quiet: bool,
+    extra: Option<StatusExtra>,
 ) -> std::thread::JoinHandle<MonitorReport> {
     std::thread::Builder::new()
         .name("actemu-monitor".into())
@@ -194,10 +203,17 @@ pub fn spawn(
                 }
                 let elapsed = start.elapsed();
                 if !quiet && elapsed >= next_status {
-                    eprintln!("{}", tally.status_line(elapsed));
+                    let more = extra
+                        .as_ref()
+                        .map(|f| format!("  {}", f()))
+                        .unwrap_or_default();
+                    eprintln!("{}{more}", tally.status_line(elapsed));
                     next_status += Duration::from_secs(1);
                 }
                 if abandoned {
+                    // The status closure may hold the recorder: release it
+                    // before the runner finishes the log.
+                    drop(extra);
                     break;
                 }
                 std::thread::sleep(Duration::from_millis(2));
