@@ -441,13 +441,22 @@ fn transports_not_in_this_build_are_refused_by_name() {
         "ros2",
         "the [ros2] transport is not available in this build",
     );
-    let text = format!("{BASE}\n[log]\nformat = \"mcap\"\n");
+    // SEAM(mcap): MCAP keys are checked with their place.
+    let text = format!("{BASE}\n[log]\nformat = \"mcap\"\nchunk_size_bytes = 777\n");
     expect_error(
-        "mcap",
+        "mcap-chunk",
         &text,
-        "\"mcap\"",
-        "log.format",
-        "the mcap recorder is not available in this build",
+        "777",
+        "log.chunk_size_bytes",
+        "must be in 4096..=268435456 (got 777)",
+    );
+    let text = format!("{BASE}\n[log]\ncompression = \"gzip\"\n");
+    expect_error(
+        "mcap-compression",
+        &text,
+        "\"gzip\"",
+        "log.compression",
+        "expected \"zstd\", \"lz4\" or \"none\", got \"gzip\"",
     );
 }
 

@@ -18,7 +18,7 @@ fn rig_copy(test: &str, file: &str, log: bool) -> (std::path::PathBuf, std::path
         if let Some(i) = text.find("\n[log]") {
             text.truncate(i + 1);
         }
-        text.push_str("\n[log]\nenabled = true\npath = \"run.csv\"\n");
+        text.push_str("\n[log]\nenabled = true\nformat = \"csv\"\npath = \"run.csv\"\n");
     }
     let path = write(&dir, "rig.toml", &text);
     (dir, path, name)

@@ -2,6 +2,8 @@
 //! (ripgrep's layout), one module per area.
 
 mod cli;
+#[cfg(feature = "mcap")]
+mod mcap;
 mod model_cli;
 mod rigs;
 mod run;

@@ -34,6 +34,7 @@ pub struct LoadedRig {
     /// The rig file.
     pub path: PathBuf,
     /// The rig file's text, as read (recorded in the MCAP log).
+    #[cfg_attr(not(feature = "mcap"), allow(dead_code))]
     pub text: String,
     /// `rig.name`.
     pub name: String,

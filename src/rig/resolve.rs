@@ -433,28 +433,8 @@ fn log_section(cx: &mut Ctx<'_>, file: &RigFile, _rig_name: Option<&str>) -> Log
     };
     #[cfg(feature = "mcap")]
     let mcap = mcap_log(cx, s, path.clone());
-    #[cfg(not(feature = "mcap"))]
-    for (key, given) in [
-        ("compression", l.compression.as_ref().map(|v| v.span())),
-        (
-            "compression_level",
-            l.compression_level.as_ref().map(|v| v.span()),
-        ),
-        (
-            "chunk_size_bytes",
-            l.chunk_size_bytes.as_ref().map(|v| v.span()),
-        ),
-        ("buffer_s", l.buffer_s.as_ref().map(|v| v.span())),
-    ] {
-        if let Some(span) = given {
-            cx.err(
-                span,
-                format!("log.{key}"),
-                NotAvailable,
-                "MCAP settings need the `mcap` feature, not in this build",
-            );
-        }
-    }
+    // Without the `mcap` feature the MCAP-only keys are read and ignored,
+    // so the shipped rigs (MCAP by default) still load and log CSV.
     LogConfig {
         enabled: l.enabled,
         path,

@@ -307,6 +307,7 @@ pub enum HardoverName {
 /// place for errors; [`super::resolve`] builds the `LogConfig` from them.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[cfg_attr(not(feature = "mcap"), allow(dead_code))]
 pub struct LogSection {
     /// Record the run.
     #[serde(default = "yes")]

@@ -1,0 +1,318 @@
+//! SEAM(mcap): the MCAP log end to end — `actemu sim --log` and `actemu run`
+//! (real time, a real iceoryx2 client process sending commands, a scheduled
+//! failure) write logs that the Python `mcap` + `mcap-ros2-support`
+//! packages decode on every channel, whose δ equals the CSV (`sim --out`,
+//! `log csv`), that `actemu replay --verify` reproduces bit for bit; an
+//! altered sample fails at its tick; SIGTERM finishes the log; `kill -9`
+//! leaves a readable file that `log recover` finishes.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use actemu_shm::ShmClient;
+
+use crate::util::{cmd, describe, read_csv, root, shipped_with_name, temp_dir, write};
+
+fn run_ok(c: &mut Command) -> Output {
+    let out = c.output().unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    out
+}
+
+/// The venv's Python with `mcap` and `mcap-ros2-support`, or a loud skip
+/// (a failure with `ACTEMU_REQUIRE_PYTHON=1`, as in CI).
+fn python() -> Option<PathBuf> {
+    let py = std::env::var_os("ACTEMU_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv/bin/python"));
+    let ok = Command::new(&py)
+        .args(["-c", "import mcap, mcap_ros2"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if ok {
+        return Some(py);
+    }
+    let msg = format!(
+        "no Python with mcap + mcap-ros2-support at {} (set ACTEMU_PYTHON)",
+        py.display()
+    );
+    if std::env::var("ACTEMU_REQUIRE_PYTHON").as_deref() == Ok("1") {
+        panic!("ACTEMU_REQUIRE_PYTHON=1: {msg}");
+    }
+    eprintln!("SKIPPED: {msg}");
+    None
+}
+
+/// Decodes every channel of `log` with Python and checks that the decoded
+/// joint_states δ series equals the CSV's δ columns bit for bit.
+fn python_decodes_and_matches_csv(log: &Path, csv: &str, dir: &Path) {
+    let Some(py) = python() else { return };
+    let out = run_ok(
+        Command::new(py)
+            .arg(root().join("crates/actemu-mcap/tests/decode_log.py"))
+            .arg(log)
+            .arg(dir),
+    );
+    let _ = out;
+    let counts = std::fs::read_to_string(dir.join("counts.json")).unwrap();
+    for topic in [
+        "joint_states",
+        "dynamic_joint_states",
+        "commands",
+        "load_torque",
+        "timing",
+        "events",
+        "actemu/tick",
+    ] {
+        assert!(
+            counts.contains(&format!("/{topic}\"")),
+            "{topic} not decoded: {counts}"
+        );
+    }
+    let js = std::fs::read_to_string(dir.join("joint_states.csv")).unwrap();
+    let (header, rows) = read_csv(csv);
+    let n = (header.len() - 2) / 4;
+    let js: Vec<&str> = js.lines().filter(|l| !l.is_empty()).collect();
+    assert_eq!(js.len(), rows.len(), "one joint_states message per CSV row");
+    for (line, row) in js.iter().zip(&rows) {
+        let cells: Vec<&str> = line.split(',').collect();
+        assert_eq!(cells[0], row[0], "sequence = tick");
+        for i in 0..n {
+            let py: f64 = cells[1 + i].parse().unwrap();
+            let rs: f64 = row[2 + 4 * i].parse().unwrap();
+            assert_eq!(py.to_bits(), rs.to_bits(), "tick {} actuator {i}", row[0]);
+        }
+    }
+}
+
+const PROFILE: &str =
+    "t,elevon_lo.cmd,elevon_ri.cmd,elevon_li.tl\n0,0.1,-0.05,0\n0.3,-0.2,0.02,500\n0.6,0,0,-300\n";
+
+#[test]
+fn sim_logs_are_byte_identical_decode_in_python_and_equal_the_csv_and_replay() {
+    let dir = temp_dir("mcap-sim");
+    let rig = root().join("launch-configs/shuttle-elevons.toml");
+    let profile = write(&dir, "p.csv", PROFILE);
+    let sim = |log: &str, out: Option<&str>| {
+        let mut c = cmd();
+        c.current_dir(&dir)
+            .arg("sim")
+            .arg(&rig)
+            .arg("--profile")
+            .arg(&profile)
+            .args(["--duration", "1.0", "--log", log]);
+        if let Some(o) = out {
+            c.args(["--out", o]);
+        }
+        run_ok(&mut c)
+    };
+    let a = sim("a.mcap", Some("a.csv"));
+    // With --log and no --out, no CSV on stdout.
+    let b = sim("b.mcap", None);
+    assert!(b.stdout.is_empty());
+    let _ = a;
+    let (ba, bb) = (
+        std::fs::read(dir.join("a.mcap")).unwrap(),
+        std::fs::read(dir.join("b.mcap")).unwrap(),
+    );
+    assert!(ba.len() > 1000);
+    assert!(ba == bb, "two sim runs of the same rig and profile differ");
+    run_ok(
+        cmd()
+            .current_dir(&dir)
+            .args(["log", "csv", "a.mcap", "a2.csv"]),
+    );
+    let csv = std::fs::read_to_string(dir.join("a.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1001);
+    assert!(
+        csv == std::fs::read_to_string(dir.join("a2.csv")).unwrap(),
+        "sim --out and log csv differ"
+    );
+    let v = run_ok(
+        cmd()
+            .current_dir(&dir)
+            .args(["replay", "a.mcap", "--verify"]),
+    );
+    let v = String::from_utf8_lossy(&v.stdout);
+    assert!(v.contains("OK, 1000 ticks"), "{v}");
+    python_decodes_and_matches_csv(&dir.join("a.mcap"), &csv, &dir);
+}
+
+fn start(dir: &Path, rig: &Path) -> (Child, mpsc::Receiver<String>) {
+    let mut child = cmd()
+        .current_dir(dir)
+        .arg("run")
+        .arg(rig)
+        .args(["--log", "run.mcap"])
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    (child, rx)
+}
+
+fn rest(rx: &mpsc::Receiver<String>) -> String {
+    let mut s = String::new();
+    while let Ok(l) = rx.recv_timeout(Duration::from_secs(10)) {
+        s.push_str(&l);
+        s.push('\n');
+    }
+    s
+}
+
+/// A copy of the elevons rig with a unique name, small chunks, and a
+/// scheduled stuck failure on the last actuator from 0.3 s to 0.6 s.
+fn rig_copy(test: &str) -> (PathBuf, PathBuf, String) {
+    let dir = temp_dir(&format!("mcap-{test}"));
+    let name = format!("t-{test}-{}", std::process::id());
+    let mut text = shipped_with_name("shuttle-elevons.toml", &name);
+    text = text.replace("chunk_size_bytes = 1048576", "chunk_size_bytes = 4096");
+    text.push_str("\n[shm]\nstate_buffer_size = 4096\n\n[[actuator.failure]]\nkind = \"stuck\"\nstart_s = 0.3\nend_s = 0.6\n");
+    let path = write(&dir, "rig.toml", &text);
+    (dir, path, name)
+}
+
+/// Sends a command script for `ms` milliseconds once the rig runs.
+fn drive(name: &str, ms: u64) {
+    let mut client =
+        ShmClient::open_with_timeout(name, 4, Duration::from_secs(30)).expect("the rig runs");
+    let t0 = Instant::now();
+    while client.receive_state().unwrap().is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(30), "no state received");
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    let start = Instant::now();
+    let mut i = 0u32;
+    while start.elapsed() < Duration::from_millis(ms) {
+        let x = 0.02 * (i % 7) as f64 - 0.05;
+        client.send_command(&[x, -x, 0.5 * x, 0.1]).unwrap();
+        client
+            .send_load_torque(&[100.0 * x, 0.0, 0.0, 50.0])
+            .unwrap();
+        while client.receive_state().unwrap().is_some() {}
+        std::thread::sleep(Duration::from_millis(7));
+        i += 1;
+    }
+}
+
+fn sigterm(child: &Child) {
+    // SAFETY: plain syscall on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+}
+
+#[test]
+fn a_real_time_run_log_verifies_decodes_and_an_altered_sample_fails_at_its_tick() {
+    let (dir, rig, name) = rig_copy("rt");
+    let (mut child, rx) = start(&dir, &rig);
+    drive(&name, 1000);
+    sigterm(&child);
+    let status = child.wait().unwrap();
+    let stderr = rest(&rx);
+    assert!(status.success(), "{status:?}\n{stderr}");
+    // The status line carries the recorder's counts; the summary says where the log went.
+    assert!(stderr.contains("log written to run.mcap"), "{stderr}");
+    let log = dir.join("run.mcap");
+    let info = run_ok(cmd().arg("log").arg("info").arg(&log));
+    let info = String::from_utf8_lossy(&info.stdout).to_string();
+    assert!(info.contains("state:      finished"), "{info}");
+    assert!(
+        info.contains("failure_active") && info.contains("elevon_ro"),
+        "the scheduled failure is in the log:\n{info}"
+    );
+    let v = run_ok(cmd().arg("replay").arg(&log).arg("--verify"));
+    let v = String::from_utf8_lossy(&v.stdout).to_string();
+    assert!(v.contains(": OK, "), "{v}");
+    // Commands really arrived during the run.
+    let csv_path = dir.join("run.csv");
+    run_ok(cmd().arg("log").arg("csv").arg(&log).arg(&csv_path));
+    let csv = std::fs::read_to_string(&csv_path).unwrap();
+    let (_, rows) = read_csv(&csv);
+    assert!(
+        rows.iter().any(|r| r[2].parse::<f64>().unwrap() != 0.0),
+        "δ moved"
+    );
+    python_decodes_and_matches_csv(&log, &csv, &dir);
+
+    // One output sample altered: verification fails at that tick, exit 1.
+    let k = rows[rows.len() / 2][0].parse::<u64>().unwrap();
+    let topic = format!("/{}/actemu/tick", name.replace('-', "_"));
+    let bad = dir.join("bad.mcap");
+    actemu_mcap::rewrite(
+        &log,
+        &bad,
+        &actemu_mcap::LogConfig::default(),
+        |t, seq, data| {
+            if t == topic && u64::from(seq) == k {
+                let mut m: actemu_mcap::TickMsg = actemu_msgs::decode_cdr(data).unwrap();
+                m.delta[1] = f64::from_bits(m.delta[1].to_bits() ^ 1);
+                actemu_msgs::encode_cdr_le(&m, data).unwrap();
+            }
+        },
+    )
+    .unwrap();
+    let out = cmd()
+        .arg("replay")
+        .arg(&bad)
+        .arg("--verify")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        s.contains(&format!(
+            "MISMATCH at tick {k} on elevon_li (channel 1) delta"
+        )),
+        "{s}"
+    );
+}
+
+#[test]
+fn kill_9_leaves_a_readable_log_that_recover_finishes_and_that_verifies() {
+    let (dir, rig, name) = rig_copy("kill9");
+    let (mut child, rx) = start(&dir, &rig);
+    drive(&name, 1500);
+    child.kill().unwrap(); // SIGKILL
+    let _ = child.wait();
+    let _ = rest(&rx);
+    let log = dir.join("run.mcap");
+    let info = cmd().arg("log").arg("info").arg(&log).output().unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&info.stdout),
+        String::from_utf8_lossy(&info.stderr)
+    );
+    assert!(text.contains("unfinished"), "{}", describe(&info));
+    let fixed = dir.join("fixed.mcap");
+    run_ok(cmd().args(["log", "recover"]).arg(&log).arg(&fixed));
+    let info = run_ok(cmd().arg("log").arg("info").arg(&fixed));
+    let info = String::from_utf8_lossy(&info.stdout).to_string();
+    assert!(info.contains("finished"), "{info}");
+    let v = run_ok(cmd().arg("replay").arg(&fixed).arg("--verify"));
+    let v = String::from_utf8_lossy(&v.stdout).to_string();
+    assert!(v.contains(": OK, "), "{v}");
+    // Most of the 1.5 s run survives (4 KiB chunks).
+    let ticks: u64 = v
+        .split("OK, ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(ticks > 500, "{v}");
+}
