@@ -9,6 +9,12 @@
 //! `cargo bench -p actemu-mcap --bench record` runs 3 s per case;
 //! `ACTEMU_BENCH_SECS=30` runs the full 30 s; `ACTEMU_BENCH_ONLY=rt` or
 //! `=lockstep` runs one mode.
+//!
+//! Real time, on a machine with 2 or more CPUs: the recorder thread is
+//! pinned to CPU 0 and the real-time thread to CPU 1 with SCHED_FIFO 80
+//! (refused settings are printed and the run goes on), so the writer's
+//! compression bursts never take the tick's core. `ACTEMU_BENCH_PIN=0`
+//! runs unpinned at normal priority (the earlier runs in `runs/`).
 
 use actemu_core::testing::random_model;
 use actemu_core::{
@@ -18,6 +24,7 @@ use actemu_mcap::{
     ActuatorRecord, LogCompression, LogConfig, LogWriter, Recorder, RigRecord, ring_capacity_ticks,
     thread_cpu_ns,
 };
+use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
@@ -142,16 +149,38 @@ fn real_time(comp: LogCompression, level: u32, secs: f64, dir: &std::path::Path)
         ..Default::default()
     };
     let (sink, rx) = output_ring(ring_capacity_ticks(RATE_HZ, N), N, 1);
+    let pin = std::env::var("ACTEMU_BENCH_PIN").as_deref() != Ok("0")
+        && std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2);
+    // The recorder thread inherits this thread's affinity when spawned.
+    let all = if pin {
+        Some(set_affinity(Some(0)))
+    } else {
+        None
+    };
     let recorder = Recorder::spawn(&cfg, &path, &rec, rx, None).unwrap();
+    if let Some(all) = all {
+        restore_affinity(&all);
+    }
     let ticks = (secs * RATE_HZ) as u64;
-    let stop = AtomicBool::new(false);
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut sched = SchedConfig::new(rec.period_ns());
+    if pin {
+        sched.cpu = Some(1);
+        sched.priority = Some(80);
+    }
     let t0 = Instant::now();
-    let report = Executive::new(rec.build_rig().unwrap(), SchedConfig::new(rec.period_ns()))
+    let report = Executive::new(rec.build_rig().unwrap(), sched)
         .output(sink)
         .hook(|| Box::new(Feed) as Box<dyn TickHook>)
         .max_ticks(ticks)
-        .run(&stop)
+        .spawn(stop)
+        .unwrap()
+        .join()
+        .unwrap()
         .unwrap();
+    for w in &report.warnings {
+        eprintln!("setup warning: {w}");
+    }
     let overruns = report.overruns;
     drop(report);
     let s = recorder.finish().unwrap();
@@ -169,6 +198,28 @@ fn real_time(comp: LogCompression, level: u32, secs: f64, dir: &std::path::Path)
         cpu_share: s.writer_cpu_ns as f64 / 1e9 / (s.ticks as f64 * dt),
         bytes_per_tick_ch: bytes as f64 / s.ticks.max(1) as f64 / N as f64,
         wall_s,
+    }
+}
+
+/// Pins the calling thread to `cpu`; returns the previous mask.
+fn set_affinity(cpu: Option<usize>) -> libc::cpu_set_t {
+    // SAFETY: plain syscalls on the calling thread with a zeroed, valid set.
+    unsafe {
+        let mut old: libc::cpu_set_t = core::mem::zeroed();
+        libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut old);
+        if let Some(c) = cpu {
+            let mut set: libc::cpu_set_t = core::mem::zeroed();
+            libc::CPU_SET(c, &mut set);
+            libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set);
+        }
+        old
+    }
+}
+
+fn restore_affinity(set: &libc::cpu_set_t) {
+    // SAFETY: as above.
+    unsafe {
+        libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), set);
     }
 }
 
