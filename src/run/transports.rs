@@ -6,11 +6,12 @@
 //!
 //! This build has the iceoryx2 port (feature `shm`, on by default) and the
 //! ROS 2 port (feature `ros2`, on by default: `[ros2]` in the rig file,
-//! spawned on the run's one tokio runtime, [`super::runtime`]). SEAM(can),
-//! SEAM(mcap): `[can]` and `[log] format = "mcap"` are refused when the rig
-//! file is loaded ("not available in this build"); each plugs in here with
-//! `bus.writer()` and/or `output_ring(..)`, spawned on the same runtime, and
-//! adds its counters to [`Transports::summary`] and [`Transports::status`].
+//! spawned on the run's one tokio runtime, [`super::runtime`]). The MCAP
+//! recorder is attached by `src/run/record.rs`, not here. SEAM(can): `[can]`
+//! is refused when the rig file is loaded ("not available in this build"); it
+//! plugs in here with `bus.writer()` and `output_ring(..)`, spawned on the
+//! same runtime, and adds its counters to [`Transports::summary`] and
+//! [`Transports::status`].
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
