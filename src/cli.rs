@@ -29,6 +29,28 @@ pub enum Command {
     /// Run a rig offline, in lockstep, as fast as possible, driven by an
     /// input profile (CSV); writes every tick as CSV.
     Sim(SimArgs),
+    /// The SocketCAN protocol of a rig: export its DBC.
+    #[cfg(feature = "can")]
+    #[command(subcommand)]
+    Can(CanCommand),
+}
+
+/// `actemu can …`
+#[cfg(feature = "can")]
+#[derive(Debug, Subcommand)]
+pub enum CanCommand {
+    /// Write the rig's CAN protocol ([can] section) as a DBC file to stdout:
+    /// `actemu can dbc RIG.toml > rig.dbc` (loads in cantools, SavvyCAN,
+    /// Vector tools; one message per command, load-torque and state frame).
+    Dbc(CanDbcArgs),
+}
+
+/// `actemu can dbc`
+#[cfg(feature = "can")]
+#[derive(Debug, Args)]
+pub struct CanDbcArgs {
+    /// The rig file (TOML), with a [can] section.
+    pub rig: PathBuf,
 }
 
 /// `actemu check`

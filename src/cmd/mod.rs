@@ -6,6 +6,8 @@ use std::process::ExitCode;
 use crate::cli::{Cli, Command};
 use crate::rig::{self, LoadedRig};
 
+#[cfg(feature = "can")]
+mod can;
 mod check;
 mod model;
 mod run;
@@ -18,6 +20,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Check(a) => check::run(&a),
         Command::Run(a) => run::run(&a),
         Command::Sim(a) => sim::run(&a),
+        #[cfg(feature = "can")]
+        Command::Can(c) => can::run(c),
     }
 }
 

@@ -66,7 +66,12 @@ pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
     eprintln!("  lock: {}", lock.path().display());
     let mut bus = InputBus::new(names.len());
     let exec = Executive::new(rig.build_rig(), rig.sched);
-    let (exec, t) = transports::attach(exec, &mut bus, &rig, &stop);
+    let (exec, mut t) = transports::attach(exec, &mut bus, &rig, &stop, a.lockstep);
+    if let Some(e) = t.startup_error() {
+        eprintln!("error: {e}");
+        t.finish();
+        return Ok(ExitCode::FAILURE);
+    }
     for line in &t.banner {
         eprintln!("  {line}");
     }
@@ -76,9 +81,9 @@ pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
         None => exec,
     };
     let code = if a.lockstep {
-        lockstep(exec, &rig, log, max_ticks, &stop, a.quiet, &t)
+        lockstep(exec, &rig, log, max_ticks, &stop, a.quiet, &mut t)
     } else {
-        real_time(exec, &rig, log, &stop, a.quiet, &t)?
+        real_time(exec, &rig, log, &stop, a.quiet, &mut t)?
     };
     drop(lock);
     Ok(code)
@@ -90,7 +95,7 @@ fn real_time(
     log: Option<CsvLog>,
     stop: &Arc<AtomicBool>,
     quiet: bool,
-    t: &Transports,
+    t: &mut Transports,
 ) -> anyhow::Result<ExitCode> {
     // The settings are applied again on the real-time thread; trying them
     // here first reports a refusal once, before the run, not after it.
@@ -106,13 +111,16 @@ fn real_time(
     // monitor can fill it (and then ticks are dropped and counted, never waited on).
     let capacity = (2.0 * rig.rate_hz) as usize;
     let (sink, rx) = output_ring(capacity, n, 1);
-    let mon = monitor::spawn(rx, n, rig.dt_s, log, quiet);
+    let mon = monitor::spawn(rx, n, rig.dt_s, log, quiet, Box::new(t.status()));
     let started = Instant::now();
     let handle = exec.output(sink).spawn(stop.clone())?;
     let report = handle
         .join()
-        .map_err(|_| anyhow::anyhow!("the real-time thread panicked"))??;
+        .map_err(|_| anyhow::anyhow!("the real-time thread panicked"));
     let wall = started.elapsed();
+    // The executive has stopped: the asynchronous ports go (outside their runtime).
+    t.finish();
+    let report = report??;
     let m = mon
         .join()
         .map_err(|_| anyhow::anyhow!("the monitor thread panicked"))?;
@@ -161,14 +169,16 @@ fn lockstep(
     max_ticks: Option<u64>,
     stop: &AtomicBool,
     quiet: bool,
-    t: &Transports,
+    t: &mut Transports,
 ) -> ExitCode {
     let n = rig.actuators.len();
     let mut runner = exec.into_lockstep();
     if let Some(e) = t.open_error() {
         eprintln!("error: {e}");
+        t.finish();
         return ExitCode::FAILURE;
     }
+    let status_extra = t.status();
     let mut tally = Tally::new(n);
     let started = Instant::now();
     let mut next_status = Duration::from_secs(1);
@@ -192,7 +202,12 @@ fn lockstep(
         if !quiet && k.is_multiple_of(1024) {
             let e = started.elapsed();
             if e >= next_status {
-                eprintln!("{}", tally.status_line(e));
+                let extra = status_extra();
+                if extra.is_empty() {
+                    eprintln!("{}", tally.status_line(e));
+                } else {
+                    eprintln!("{}  {extra}", tally.status_line(e));
+                }
                 next_status += Duration::from_secs(1);
             }
         }
@@ -200,6 +215,7 @@ fn lockstep(
     if let Some(l) = &mut log {
         l.finish();
     }
+    t.finish();
     let ticks = runner.rig().tick();
     let wall = started.elapsed().as_secs_f64();
     eprintln!(

@@ -47,6 +47,9 @@ pub struct LoadedRig {
     pub log: LogConfig,
     /// `[shm]`.
     pub shm: ShmConfig,
+    /// `[can]`, validated for this rig's actuator count (None: no section).
+    #[cfg(feature = "can")]
+    pub can: Option<actemu_can::CanConfig>,
 }
 
 /// One channel of a [`LoadedRig`].

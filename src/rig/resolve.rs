@@ -109,7 +109,13 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
         inp_cache: HashMap::new(),
     };
     let rig = rig_section(&mut cx, &file);
-    for (key, section) in [("can", &file.can), ("ros2", &file.ros2)] {
+    #[cfg(not(feature = "can"))]
+    let not_built = [("can", &file.can), ("ros2", &file.ros2)];
+    #[cfg(feature = "can")]
+    let not_built = [("ros2", &file.ros2)];
+    #[cfg(feature = "can")]
+    let can = can_section(&mut cx, &file);
+    for (key, section) in not_built {
         if let Some(s) = section {
             cx.err(
                 s.span(),
@@ -195,8 +201,45 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
         actuators: actuators.into_iter().map(|(a, _)| a).collect(),
         log,
         shm,
+        #[cfg(feature = "can")]
+        can,
     })
 }
+
+// ---- can (feature `can`) -----------------------------------------------------
+
+/// `[can]`: deserialized as `actemu_can::CanConfig` (unknown keys and wrong
+/// types are already errors with their place), then validated for the
+/// rig's actuator count; a semantic error points at the section.
+#[cfg(feature = "can")]
+fn can_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<actemu_can::CanConfig> {
+    use actemu_can::CanConfigError as E;
+    let s = file.can.as_ref()?;
+    let cfg = s.get_ref();
+    if let Err(e) = cfg.validate(file.actuators.len().max(1)) {
+        let key = match &e {
+            E::Interface(_) => "can.interface".to_string(),
+            E::Resolution { key, .. } | E::Range { key, .. } => format!("can.scaling.{key}"),
+            E::Bitrate { key } | E::IdRange { key, .. } => format!("can.{key}"),
+            E::IdOverlap { a, .. } => format!("can.{a}"),
+            E::Decimation => "can.state_every_n_ticks".into(),
+            E::CounterBits(_) => "can.counter_bits".into(),
+            E::CommandRate(_) => "can.command_rate_hz".into(),
+            _ => "can".into(),
+        };
+        // The crate's message starts with the key; the rig error names it already.
+        let msg = e.to_string();
+        let msg = msg
+            .strip_prefix(&format!("{key} "))
+            .map(str::to_string)
+            .unwrap_or(msg);
+        cx.err(s.span(), key, EValue, msg);
+        return None;
+    }
+    Some(cfg.clone())
+}
+
+// ---- end can -------------------------------------------------------------------
 
 /// Names safe as CSV column prefixes (`<name>.cmd`), ROS 2 topic parts and
 /// file names.

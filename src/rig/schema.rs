@@ -23,7 +23,11 @@ pub struct RigFile {
     pub log: Option<Spanned<LogSection>>,
     /// `[shm]`: the iceoryx2 shared-memory port.
     pub shm: Option<Spanned<ShmSection>>,
-    /// `[can]`: reserved for the SocketCAN port (not in this build).
+    /// `[can]`: the SocketCAN port, `actemu_can::CanConfig` (feature `can`).
+    #[cfg(feature = "can")]
+    pub can: Option<Spanned<actemu_can::CanConfig>>,
+    /// `[can]`: refused, this build has no SocketCAN port.
+    #[cfg(not(feature = "can"))]
     pub can: Option<Spanned<toml::Value>>,
     /// `[ros2]`: reserved for the ROS 2 port (not in this build).
     pub ros2: Option<Spanned<toml::Value>>,

@@ -3,6 +3,8 @@
 
 pub mod lock;
 pub mod monitor;
+#[cfg(feature = "can")]
+pub mod runtime;
 #[cfg(feature = "shm")]
 pub mod shm;
 pub mod transports;

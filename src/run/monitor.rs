@@ -146,13 +146,15 @@ pub struct MonitorReport {
 }
 
 /// Drains `rx` until the real-time side is gone: tallies and logs every
-/// tick and prints a status line on stderr once a second (unless `quiet`).
+/// tick and prints a status line on stderr once a second (unless `quiet`),
+/// followed by what `extra` says (the transports' counters), if anything.
 pub fn spawn(
     mut rx: OutputReceiver,
     n: usize,
     dt_s: f64,
     mut log: Option<CsvLog>,
     quiet: bool,
+    extra: Box<dyn Fn() -> String + Send>,
 ) -> std::thread::JoinHandle<MonitorReport> {
     std::thread::Builder::new()
         .name("actemu-monitor".into())
@@ -194,7 +196,12 @@ pub fn spawn(
                 }
                 let elapsed = start.elapsed();
                 if !quiet && elapsed >= next_status {
-                    eprintln!("{}", tally.status_line(elapsed));
+                    let x = extra();
+                    if x.is_empty() {
+                        eprintln!("{}", tally.status_line(elapsed));
+                    } else {
+                        eprintln!("{}  {x}", tally.status_line(elapsed));
+                    }
                     next_status += Duration::from_secs(1);
                 }
                 if abandoned {

@@ -4,11 +4,13 @@
 //! thread (`Executive::hook`), asynchronous ports with an `InputWriter` from
 //! the rig's [`InputBus`] and an `OutputReceiver` from `output_ring`.
 //!
-//! This build has the iceoryx2 port (feature `shm`, on by default). SEAM(can),
-//! SEAM(ros2), SEAM(mcap): `[can]`, `[ros2]` and `[log] format = "mcap"` are
-//! refused when the rig file is loaded ("not available in this build"); each
-//! plugs in here with `bus.writer()` and/or `output_ring(..)`, spawned on the
-//! runner's tokio runtime, and adds its counters to [`Transports::summary`].
+//! This build has the iceoryx2 port (feature `shm`, on by default) and the
+//! SocketCAN port (feature `can`, on by default: `[can]` in the rig file,
+//! spawned on the run's one tokio runtime, [`super::runtime`]). SEAM(ros2),
+//! SEAM(mcap): `[ros2]` and `[log] format = "mcap"` are refused when the rig
+//! file is loaded ("not available in this build"); each plugs in here with
+//! `bus.writer()` and/or `output_ring(..)`, spawned on the same runtime, and
+//! adds its counters to [`Transports::summary`] and [`Transports::status`].
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -24,7 +26,130 @@ pub struct Transports {
     pub banner: Vec<String>,
     #[cfg(feature = "shm")]
     shm: Option<ShmAttached>,
+    #[cfg(feature = "can")]
+    can: CanAttached,
+    /// The run's tokio runtime for the asynchronous ports (none started
+    /// unless one is enabled).
+    #[cfg(feature = "can")]
+    runtime: super::runtime::AsyncRuntime,
 }
+
+// ---- can (feature `can`) -------------------------------------------------------
+
+/// The CAN port of a run: the handle (shared with the status line), the
+/// error that kept it from starting, the counters after shutdown.
+#[cfg(feature = "can")]
+#[derive(Debug, Default)]
+struct CanAttached {
+    port: Option<Arc<std::sync::Mutex<Option<actemu_can::CanPortHandle>>>>,
+    error: Option<String>,
+    last: Option<actemu_can::CanStats>,
+}
+
+/// Ticks of output ring for the CAN port: it polls the ring
+/// `tx_polls_per_tick` times a tick; 250 ms (≥ 64 ticks) lets its thread be
+/// descheduled on a loaded 2-core machine without a loss. A full ring drops
+/// whole ticks and counts them (the summary's `dropped ticks`).
+#[cfg(feature = "can")]
+fn can_ring_ticks(rate_hz: f64) -> usize {
+    ((0.25 * rate_hz).ceil() as usize).max(64)
+}
+
+#[cfg(feature = "can")]
+fn attach_can(
+    mut exec: Executive,
+    bus: &mut InputBus,
+    rig: &LoadedRig,
+    t: &mut Transports,
+) -> Executive {
+    let Some(cfg) = &rig.can else {
+        return exec;
+    };
+    if let Some(p) = rig.sched.priority {
+        t.runtime.set_fifo_priority(super::runtime::fifo_below(p));
+    }
+    let handle = match t.runtime.get_or_start() {
+        Ok(h) => h,
+        Err(e) => {
+            t.can.error = Some(format!("can port: cannot start the tokio runtime: {e}"));
+            return exec;
+        }
+    };
+    let names = rig.names();
+    let (sink, rx) = actemu_core::output_ring(
+        can_ring_ticks(rig.rate_hz),
+        names.len(),
+        cfg.state_every_n_ticks,
+    );
+    match actemu_can::spawn(&handle, cfg, &names, rig.dt_s, bus.writer(), rx) {
+        Ok(port) => {
+            let n = names.len() as u32;
+            let ids = |base: u32, count: u32| format!("{base:#x}..={:#x}", base + count - 1);
+            t.banner.push(format!(
+                "can: {} ({}): commands {}, load torques {}, states {} every {} tick{} (`actemu can dbc {}` for the DBC)",
+                cfg.interface,
+                match cfg.mode {
+                    actemu_can::CanMode::Classic => "classic CAN",
+                    actemu_can::CanMode::Fd => "CAN FD",
+                },
+                ids(cfg.command_base_id, n),
+                ids(cfg.load_base_id, n),
+                ids(cfg.state_base_id, cfg.n_state_frames(names.len()) as u32),
+                cfg.state_every_n_ticks,
+                if cfg.state_every_n_ticks == 1 { "" } else { "s" },
+                rig.path.display(),
+            ));
+            t.can.port = Some(Arc::new(std::sync::Mutex::new(Some(port))));
+            exec = exec.output(sink);
+        }
+        Err(e) => t.can.error = Some(format!("can port: {e}")),
+    }
+    exec
+}
+
+#[cfg(feature = "can")]
+fn can_status(s: &actemu_can::CanStats) -> String {
+    format!(
+        "can rx {} rejected {} tx {} nobufs {}{}",
+        s.frames_rx,
+        s.rejected(),
+        s.frames_tx,
+        s.tx_nobufs,
+        if s.iface_up {
+            String::new()
+        } else {
+            "  IFACE DOWN".into()
+        }
+    )
+}
+
+#[cfg(feature = "can")]
+fn can_summary(s: &actemu_can::CanStats) -> String {
+    let sum = |f: fn(&actemu_can::ActuatorStats) -> u64| s.actuators.iter().map(f).sum::<u64>();
+    format!(
+        "can: {} frames received ({} commands, {} load torques, {} unknown ids ignored), {} rejected (dlc {}, counter {}, out of range {}, invalid {}), {} receive errors; {} frames sent ({} ticks), {} dropped on a full tx queue (ENOBUFS), {} send errors, interface down {} time{}{}, {} ticks dropped by a full ring",
+        s.frames_rx,
+        sum(|a| a.commands),
+        sum(|a| a.loads),
+        s.ignored,
+        s.rejected(),
+        sum(|a| a.rejected.dlc),
+        sum(|a| a.rejected.counter),
+        sum(|a| a.rejected.out_of_range),
+        sum(|a| a.rejected.invalid),
+        s.rx_errors,
+        s.frames_tx,
+        s.ticks_published,
+        s.tx_nobufs,
+        s.tx_errors,
+        s.iface_down,
+        if s.iface_down == 1 { "" } else { "s" },
+        if s.iface_up { "" } else { " (DOWN at the end)" },
+        s.dropped_ticks,
+    )
+}
+
+// ---- end can -----------------------------------------------------------------
 
 #[cfg(feature = "shm")]
 #[derive(Debug)]
@@ -41,8 +166,9 @@ pub fn attach(
     bus: &mut InputBus,
     rig: &LoadedRig,
     stop: &Arc<AtomicBool>,
+    lockstep: bool,
 ) -> (Executive, Transports) {
-    let _ = (&bus, stop, rig);
+    let _ = (&bus, stop, rig, lockstep);
     let mut t = Transports::default();
     #[allow(unused_mut)]
     let mut exec = exec;
@@ -90,6 +216,10 @@ pub fn attach(
         ));
         t.shm = Some(ShmAttached { stats, errors: rx });
     }
+    #[cfg(feature = "can")]
+    {
+        exec = attach_can(exec, bus, rig, &mut t);
+    }
     if t.banner.is_empty() {
         t.banner
             .push("transports: none enabled; actuators hold their initial commands".into());
@@ -98,6 +228,50 @@ pub fn attach(
 }
 
 impl Transports {
+    /// Why an asynchronous port (started in [`attach`]) could not start, if
+    /// one could not: the run must not begin.
+    pub fn startup_error(&self) -> Option<String> {
+        #[cfg(feature = "can")]
+        if let Some(e) = &self.can.error {
+            return Some(e.clone());
+        }
+        None
+    }
+
+    /// A probe for the status line: the asynchronous ports' counters now
+    /// (e.g. `can rx 12 rejected 0 tx 24 nobufs 0`), empty without such a port.
+    pub fn status(&self) -> impl Fn() -> String + Send + 'static {
+        #[cfg(feature = "can")]
+        let can = self.can.port.clone();
+        move || {
+            #[allow(unused_mut)]
+            let mut parts: Vec<String> = Vec::new();
+            #[cfg(feature = "can")]
+            if let Some(p) = &can
+                && let Ok(g) = p.lock()
+                && let Some(h) = g.as_ref()
+            {
+                parts.push(can_status(&h.stats()));
+            }
+            parts.join("  ")
+        }
+    }
+
+    /// Stops the asynchronous ports (the executive has stopped), then their
+    /// runtime; keeps their final counters for [`Transports::summary`]. Call
+    /// it from outside the runtime.
+    pub fn finish(&mut self) {
+        #[cfg(feature = "can")]
+        {
+            if let Some(p) = self.can.port.take()
+                && let Some(h) = p.lock().ok().and_then(|mut g| g.take())
+            {
+                self.can.last = Some(h.shutdown());
+            }
+            self.runtime.shutdown();
+        }
+    }
+
     /// Why a port failed to open on the real-time thread, if one did.
     pub fn open_error(&self) -> Option<String> {
         #[cfg(feature = "shm")]
@@ -128,6 +302,17 @@ impl Transports {
                 st.states_published.load(Relaxed),
                 st.state_publish_failures.load(Relaxed),
             ));
+        }
+        #[cfg(feature = "can")]
+        {
+            let now = self.can.last.clone().or_else(|| {
+                let p = self.can.port.as_ref()?;
+                let g = p.lock().ok()?;
+                g.as_ref().map(|h| h.stats())
+            });
+            if let Some(s) = now {
+                lines.push(can_summary(&s));
+            }
         }
         lines
     }
