@@ -1,6 +1,8 @@
 //! End-to-end tests of the `actemu` binary: one integration test binary
 //! (ripgrep's layout), one module per area.
 
+#[cfg(feature = "can")]
+mod can;
 mod cli;
 mod model_cli;
 mod rigs;

@@ -1,0 +1,840 @@
+//! `actemu run` with its SocketCAN port (`[can]`) on real Linux vcan, against
+//! real peer processes: a raw-socket Rust client (this test process), can-utils
+//! (`candump`, `cansend`) and Python (python-can + cantools with the DBC that
+//! `actemu can dbc` prints). Every vcan test body runs through
+//! `actemu_vcan::run_can_test`: natively where the host has vcan, inside the
+//! project's User-Mode-Linux micro-VM otherwise (this machine), else skipped
+//! loudly (a failure with `ACTEMU_REQUIRE_VCAN=1`). `actemu check`'s bus budget
+//! and the DBC's loading in cantools need no vcan.
+
+use std::collections::HashMap;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::{Duration, Instant};
+
+use actemu_can::{CanConfig, decode_state, dequantize, encode_command, encode_load, quantize};
+
+use crate::util::{cmd, describe, read_csv, root, shipped_with_name, temp_dir, write};
+
+/// The actuators of the rig the tests use (`stage1-ema-tvc.toml`).
+const NAMES: [&str; 2] = ["tvc_pitch", "tvc_yaw"];
+
+/// Serializes the vcan bodies: on a host with vcan they share vcan0 and its
+/// ids (in the VM every test has its own VM).
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The shipped Stage-1 TVC rig (2 actuators at 1 kHz) with a unique name,
+/// no iceoryx2 port, and `[can]` = `can` (TOML lines); `keep_timeout =
+/// false` drops the 50 ms command timeout (for peers that send one command).
+fn can_rig(test: &str, can: &str, keep_timeout: bool) -> (PathBuf, PathBuf) {
+    let dir = temp_dir(&format!("can-{test}"));
+    let name = format!("t-can-{test}-{}", std::process::id());
+    let mut text: String = shipped_with_name("stage1-ema-tvc.toml", &name)
+        .lines()
+        .filter(|l| keep_timeout || !l.starts_with("timeout"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    text.push_str(&format!("\n[shm]\nenabled = false\n\n[can]\n{can}\n"));
+    let path = write(&dir, "rig.toml", &text);
+    (dir, path)
+}
+
+// The caller waits for the child it gets back.
+#[allow(clippy::zombie_processes)]
+fn start(dir: &Path, rig: &Path) -> (Child, mpsc::Receiver<String>) {
+    let mut child = cmd()
+        .current_dir(dir)
+        .arg("run")
+        .arg(rig)
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    (child, rx)
+}
+
+/// SIGTERM, wait, and the whole stderr; the run must have exited 0.
+fn stop(mut child: Child, rx: &mpsc::Receiver<String>) -> String {
+    // SAFETY: plain syscall on our own child's pid.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let status = child.wait().unwrap();
+    let mut s = String::new();
+    while let Ok(l) = rx.recv_timeout(Duration::from_secs(10)) {
+        s.push_str(&l);
+        s.push('\n');
+    }
+    assert!(status.success(), "{status:?}\n{s}");
+    s
+}
+
+/// The number after `key` in the run's CAN summary line.
+fn summary_count(stderr: &str, key: &str) -> u64 {
+    let line = stderr
+        .lines()
+        .find(|l| l.trim_start().starts_with("can: ") && l.contains("frames received"))
+        .unwrap_or_else(|| panic!("no can summary in\n{stderr}"));
+    let at = line
+        .find(key)
+        .unwrap_or_else(|| panic!("{key:?} in {line}"));
+    line[..at]
+        .trim_end()
+        .rsplit([' ', '('])
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap_or_else(|_| panic!("{key:?} in {line}"))
+}
+
+fn raw_socket() -> socketcan::CanSocket {
+    use socketcan::{Socket, SocketOptions};
+    let sock = socketcan::CanSocket::open("vcan0").expect("vcan0");
+    sock.set_filters(&[socketcan::CanFilter::new(0x300, 0x7FE)])
+        .unwrap();
+    sock.set_read_timeout(Duration::from_millis(300)).unwrap();
+    {
+        use std::os::fd::AsRawFd;
+        let size: libc::c_int = 8 << 20;
+        // SAFETY: a valid int option on our own socket (FORCE needs root;
+        // else the plain option, capped at rmem_max).
+        unsafe {
+            let p = &size as *const libc::c_int as *const libc::c_void;
+            let l = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+            if libc::setsockopt(
+                sock.as_raw_fd(),
+                libc::SOL_SOCKET,
+                libc::SO_RCVBUFFORCE,
+                p,
+                l,
+            ) != 0
+            {
+                libc::setsockopt(sock.as_raw_fd(), libc::SOL_SOCKET, libc::SO_RCVBUF, p, l);
+            }
+        }
+    }
+    sock
+}
+
+fn send(sock: &socketcan::CanSocket, id: u32, data: &[u8]) {
+    use socketcan::{EmbeddedFrame, Socket, StandardId};
+    let f = socketcan::CanFrame::new(StandardId::new(id as u16).unwrap(), data).unwrap();
+    sock.write_frame(&f).expect("send");
+}
+
+/// One command burst of the script: per channel the counter and the raw δc.
+struct Sent {
+    /// State frames the reader had received when the burst was sent.
+    frames_seen: usize,
+    /// (counter, raw δc) per channel.
+    cmd: [(u8, i16); 2],
+    /// Raw TL per channel, sent right before the commands, if any.
+    load: Option<[i16; 2]>,
+}
+
+/// (1) The Rust client: commands and load torques in, every state frame out.
+/// The applied inputs are rebuilt from the state frames' echo and the sent
+/// commands; `actemu sim` on them gives, after the wire scaling, exactly the
+/// δ, δ̇, δ̈ on the wire, and the echo shows every command applied once, in
+/// order, at a tick after the last state the client had seen when it sent it.
+#[test]
+fn rust_client_states_equal_sim_for_the_applied_inputs() {
+    actemu_vcan::run_can_test(
+        "can::rust_client_states_equal_sim_for_the_applied_inputs",
+        || {
+            let _serial = serial();
+            let cfg = CanConfig::default();
+            let (dir, rig) = can_rig("e2e", "interface = \"vcan0\"", true);
+            // The reader: every state frame from tick 0 on (it opens before the run).
+            let rx_sock = raw_socket();
+            let frames: Arc<Mutex<Vec<(u32, [u8; 8])>>> = Arc::default();
+            let seen = Arc::new(AtomicUsize::new(0));
+            let done = Arc::new(AtomicBool::new(false));
+            let reader = {
+                let (frames, seen, done) = (frames.clone(), seen.clone(), done.clone());
+                std::thread::spawn(move || {
+                    use socketcan::{EmbeddedFrame, Frame, Socket};
+                    loop {
+                        match rx_sock.read_frame() {
+                            Ok(f) => {
+                                let mut d = [0u8; 8];
+                                assert_eq!(f.data().len(), 8, "state frame length");
+                                d.copy_from_slice(f.data());
+                                let mut g = frames.lock().unwrap();
+                                g.push((f.raw_id(), d));
+                                seen.store(g.len(), Ordering::Release);
+                            }
+                            Err(_) if done.load(Ordering::Acquire) => break,
+                            Err(_) => {}
+                        }
+                    }
+                })
+            };
+            let tx_sock = {
+                use socketcan::Socket;
+                socketcan::CanSocket::open("vcan0").unwrap()
+            };
+            let (child, lines) = start(&dir, &rig);
+            let t0 = Instant::now();
+            while seen.load(Ordering::Acquire) < 4 {
+                assert!(t0.elapsed() < Duration::from_secs(30), "no state frames");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            // The script: a command burst every 20 ms (loads before every
+            // third), 150 ms of silence in the middle (the 50 ms timeout
+            // sends the nozzles to neutral), values inside the ±10° limits.
+            let mut sent: Vec<Sent> = Vec::new();
+            let mut load_counter = 0u8;
+            let start_t = Instant::now();
+            let mut next = Duration::ZERO;
+            let mut j = 0u32;
+            while start_t.elapsed() < Duration::from_millis(1200) {
+                let e = start_t.elapsed();
+                if e < next {
+                    std::thread::sleep(Duration::from_micros(200));
+                    continue;
+                }
+                // Never two bursts within 5 ms, even after this thread was descheduled.
+                next = (next + Duration::from_millis(20)).max(e + Duration::from_millis(5));
+                if e > Duration::from_millis(500) && e < Duration::from_millis(650) {
+                    continue;
+                }
+                let frames_seen = seen.load(Ordering::Acquire);
+                let x = 0.02 * (j % 7) as f64 - 0.05;
+                let v = [x, -0.7 * x + 0.01];
+                let load = j.is_multiple_of(3).then(|| {
+                    let tl = [10.0 * (j % 5) as f64 - 20.0, 7.5 * (j % 4) as f64];
+                    for (ch, tl) in tl.iter().enumerate() {
+                        send(
+                            &tx_sock,
+                            0x200 + ch as u32,
+                            &encode_load(&cfg, *tl, load_counter),
+                        );
+                    }
+                    load_counter = (load_counter + 1) % 16;
+                    tl.map(|t| quantize(t, cfg.scaling.load_per_lsb).0)
+                });
+                // Counters from 1: the echo is 0 before any command.
+                let c = ((j + 1) % 16) as u8;
+                let mut cmd = [(0, 0); 2];
+                for ch in 0..2 {
+                    let (b, len) = encode_command(&cfg, v[ch], c, actemu_can::Mode::Active);
+                    send(&tx_sock, 0x100 + ch as u32, &b[..len]);
+                    cmd[ch] = (c, quantize(v[ch], cfg.scaling.cmd_rad_per_lsb).0);
+                }
+                sent.push(Sent {
+                    frames_seen,
+                    cmd,
+                    load,
+                });
+                j += 1;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+            let stderr = stop(child, &lines);
+            done.store(true, Ordering::Release);
+            reader.join().unwrap();
+            let frames = frames.lock().unwrap().clone();
+            assert_eq!(summary_count(&stderr, "rejected"), 0, "{stderr}");
+            assert_eq!(
+                summary_count(&stderr, "commands,"),
+                2 * sent.len() as u64,
+                "{stderr}"
+            );
+
+            // Ticks from the 4-bit state counters (tick 0 first: the reader
+            // opened before the run).
+            let mut per_ch: Vec<Vec<(u64, usize, actemu_can::DecodedState)>> = vec![vec![]; 2];
+            let mut gaps = 0u64;
+            for (i, (id, d)) in frames.iter().enumerate() {
+                let ch = (id - cfg.state_base_id) as usize;
+                let s = decode_state(&cfg, d).unwrap();
+                let tick = match per_ch[ch].last() {
+                    None => {
+                        assert_eq!(s.counter, 0, "the first state frame is tick 0");
+                        0
+                    }
+                    Some((k, _, p)) => {
+                        let step = (s.counter + 16 - p.counter) % 16;
+                        let step = if step == 0 { 16 } else { step as u64 };
+                        gaps += step - 1;
+                        k + step
+                    }
+                };
+                per_ch[ch].push((tick, i, s));
+            }
+            // The echo: every burst applied once, in order, after the client
+            // sent it (a tick after the last state it had seen then).
+            let mut applied: Vec<Vec<Option<u64>>> = vec![vec![None; sent.len()]; 2];
+            for ch in 0..2 {
+                let mut next_cmd = 0usize;
+                for w in per_ch[ch].windows(2) {
+                    let (prev, (k, _, s)) = (&w[0].2, &w[1]);
+                    if s.echo == prev.echo {
+                        continue;
+                    }
+                    assert!(
+                        next_cmd < sent.len(),
+                        "ch {ch}: echo {} at tick {k} after the last command",
+                        s.echo
+                    );
+                    assert_eq!(
+                        s.echo, sent[next_cmd].cmd[ch].0,
+                        "ch {ch} tick {k}: command {next_cmd} applied in order, none superseded\n{stderr}"
+                    );
+                    // The last state frame the client had when it sent the
+                    // burst: the command applies at a later tick.
+                    let before = sent[next_cmd].frames_seen;
+                    let seen_tick = per_ch[ch]
+                        .iter()
+                        .take_while(|f| f.1 < before)
+                        .last()
+                        .map_or(0, |f| f.0);
+                    assert!(
+                        *k > seen_tick,
+                        "ch {ch}: command {next_cmd} applied at {k}, sent after tick {seen_tick}"
+                    );
+                    applied[ch][next_cmd] = Some(*k);
+                    next_cmd += 1;
+                }
+                assert_eq!(
+                    next_cmd,
+                    sent.len(),
+                    "ch {ch}: every command applied\n{stderr}"
+                );
+            }
+
+            // The applied inputs as an `actemu sim` profile. A load frame is
+            // sent right before its burst's commands, so it applied at the
+            // command's tick or (the tick's sample falling between the
+            // frames) one earlier: start with the command's tick and move a
+            // load one tick earlier when the first mismatch says so.
+            let mut load_tick: Vec<[u64; 2]> = Vec::new();
+            let mut load_of: Vec<(usize, [i16; 2])> = Vec::new();
+            for (b, s) in sent.iter().enumerate() {
+                if let Some(l) = s.load {
+                    load_tick.push([applied[0][b].unwrap(), applied[1][b].unwrap()]);
+                    load_of.push((b, l));
+                }
+            }
+            let mut shifted = vec![[false; 2]; load_tick.len()];
+            let last_tick = per_ch.iter().map(|c| c.last().unwrap().0).min().unwrap();
+            let mut attempts = 0;
+            let mut compared;
+            loop {
+                attempts += 1;
+                let mut rows: HashMap<u64, [[Option<f64>; 2]; 2]> = HashMap::new();
+                for (b, s) in sent.iter().enumerate() {
+                    for ch in 0..2 {
+                        let k = applied[ch][b].unwrap();
+                        rows.entry(k).or_default()[ch][0] =
+                            dequantize(s.cmd[ch].1, cfg.scaling.cmd_rad_per_lsb);
+                    }
+                }
+                for (m, (_, l)) in load_of.iter().enumerate() {
+                    for ch in 0..2 {
+                        rows.entry(load_tick[m][ch]).or_default()[ch][1] =
+                            dequantize(l[ch], cfg.scaling.load_per_lsb);
+                    }
+                }
+                let mut ticks: Vec<u64> = rows.keys().copied().collect();
+                ticks.sort();
+                let mut profile = format!("t,{0}.cmd,{1}.cmd,{0}.tl,{1}.tl\n", NAMES[0], NAMES[1]);
+                let cell = |v: Option<f64>| v.map(|v| format!("{v}")).unwrap_or_default();
+                for k in ticks {
+                    let r = rows[&k];
+                    profile.push_str(&format!(
+                        "{},{},{},{},{}\n",
+                        k as f64 * 1e-3,
+                        cell(r[0][0]),
+                        cell(r[1][0]),
+                        cell(r[0][1]),
+                        cell(r[1][1])
+                    ));
+                }
+                let p = write(&dir, "applied.csv", &profile);
+                let out = cmd()
+                    .arg("sim")
+                    .arg(&rig)
+                    .arg("--profile")
+                    .arg(&p)
+                    .arg(format!("--duration={}", (last_tick + 1) as f64 * 1e-3))
+                    .output()
+                    .unwrap();
+                assert!(out.status.success(), "{}", describe(&out));
+                let (_, sim) = read_csv(&String::from_utf8(out.stdout).unwrap());
+                assert_eq!(sim.len() as u64, last_tick + 1);
+                // The first mismatch, in tick order.
+                let mut mismatch: Option<(u64, usize, String)> = None;
+                compared = 0;
+                for ch in 0..2 {
+                    for (k, _, s) in &per_ch[ch] {
+                        let Some(row) = sim.get(*k as usize) else {
+                            continue;
+                        };
+                        let v = |j: usize| row[2 + 4 * ch + j].parse::<f64>().unwrap();
+                        let sc = &cfg.scaling;
+                        let want = [
+                            quantize(v(0), sc.delta_rad_per_lsb).0,
+                            quantize(v(1), sc.delta_dot_rad_s_per_lsb).0,
+                            quantize(v(2), sc.delta_ddot_rad_s2_per_lsb).0,
+                        ];
+                        compared += 1;
+                        if want != s.raw && mismatch.as_ref().is_none_or(|m| *k < m.0) {
+                            mismatch = Some((
+                                *k,
+                                ch,
+                                format!("tick {k} ch {ch}: wire {:?}, sim {want:?}", s.raw),
+                            ));
+                        }
+                    }
+                }
+                let Some((km, ch, what)) = mismatch else {
+                    break;
+                };
+                let fix = (0..load_tick.len()).find(|&m| {
+                    !shifted[m][ch] && (load_tick[m][ch] == km || load_tick[m][ch] == km + 1)
+                });
+                let Some(m) = fix else {
+                    panic!(
+                        "{what} (no load to place a tick earlier; after {attempts} sims)\n{stderr}"
+                    )
+                };
+                load_tick[m][ch] -= 1;
+                shifted[m][ch] = true;
+            }
+            let moved = shifted.iter().flatten().filter(|s| **s).count();
+            println!(
+                "can e2e: {} state frames ({} ticks missed by the client), {} bursts, {} loads ({} applied a tick before their command), {compared} states equal to sim after {attempts} sim run(s)",
+                frames.len(),
+                gaps,
+                sent.len(),
+                load_of.len(),
+                moved
+            );
+            assert!(compared > 1000, "compared {compared}");
+            // The rig reports the counters in its status line and summary.
+            assert!(stderr.contains("can rx "), "status line\n{stderr}");
+            let _ = std::fs::remove_dir_all(&dir);
+        },
+    );
+}
+
+/// (2) can-utils: `candump` sees the state frames of `actemu run`, and one
+/// `cansend` command moves an actuator (its echo and δ on the wire).
+#[test]
+fn candump_sees_states_and_cansend_moves_an_actuator() {
+    actemu_vcan::run_can_test(
+        "can::candump_sees_states_and_cansend_moves_an_actuator",
+        || {
+            let _serial = serial();
+            let cfg = CanConfig::default();
+            let (dir, rig) = can_rig(
+                "canutils",
+                "interface = \"vcan0\"\nstate_every_n_ticks = 10",
+                false,
+            );
+            // To a file, not a pipe: a full pipe would block candump.
+            let dump_path = dir.join("dump.log");
+            let mut dump = std::process::Command::new("candump")
+                .args(["-L", "vcan0,300:7FE"])
+                .stdout(std::fs::File::create(&dump_path).unwrap())
+                .spawn()
+                .expect("candump (apt-get install can-utils)");
+            let (child, lines) = start(&dir, &rig);
+            // Wait for the run's first state frame in the dump.
+            let t0 = Instant::now();
+            while !std::fs::read_to_string(&dump_path).unwrap().contains("#") {
+                assert!(
+                    t0.elapsed() < Duration::from_secs(30),
+                    "candump saw nothing"
+                );
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            // tvc_yaw δc = 1000 LSB = 0.1 rad, counter 1.
+            let ok = std::process::Command::new("cansend")
+                .args(["vcan0", "101#E80301"])
+                .status()
+                .expect("cansend (apt-get install can-utils)")
+                .success();
+            assert!(ok, "cansend");
+            // 0.1 rad at the 15°/s rate limit takes 0.38 s.
+            std::thread::sleep(Duration::from_millis(1200));
+            let stderr = stop(child, &lines);
+            // SAFETY: plain syscall on our own child's pid; SIGINT flushes candump.
+            unsafe { libc::kill(dump.id() as i32, libc::SIGINT) };
+            dump.wait().unwrap();
+            assert_eq!(summary_count(&stderr, "commands,"), 1, "{stderr}");
+            assert_eq!(summary_count(&stderr, "rejected"), 0, "{stderr}");
+            let text = std::fs::read_to_string(&dump_path).unwrap();
+            // `(ts) vcan0 301#DATA`
+            let states = |id: &str| -> Vec<actemu_can::DecodedState> {
+                text.lines()
+                    .filter_map(|l| l.split_whitespace().nth(2))
+                    .filter_map(|f| f.strip_prefix(&format!("{id}#")))
+                    .map(|h| {
+                        let b: Vec<u8> = (0..h.len() / 2)
+                            .map(|i| u8::from_str_radix(&h[2 * i..2 * i + 2], 16).unwrap())
+                            .collect();
+                        decode_state(&cfg, &b).unwrap()
+                    })
+                    .collect()
+            };
+            let yaw = states("301");
+            let pitch = states("300");
+            assert!(
+                yaw.len() > 20 && pitch.len() > 20,
+                "candump: {} / {} frames",
+                yaw.len(),
+                pitch.len()
+            );
+            let last = yaw.last().unwrap();
+            assert_eq!(last.echo, 1, "the yaw state echoes cansend's counter");
+            assert!(
+                (last.values[0].unwrap() - 0.1).abs() < 2e-3,
+                "yaw moved to 0.1 rad: {:?}",
+                last.values
+            );
+            // Decimated by 10: the state counter steps by one per frame.
+            assert!(
+                yaw.windows(2)
+                    .all(|w| w[1].counter == (w[0].counter + 1) % 16)
+            );
+            assert_eq!(pitch.last().unwrap().values[0], Some(0.0), "pitch holds 0");
+            let _ = std::fs::remove_dir_all(&dir);
+        },
+    );
+}
+
+/// The venv's interpreter (`ACTEMU_PYTHON`, else `.venv/bin/python3` at the
+/// repository root — the venv's own path, which is a real interpreter, not
+/// the pyenv shim, so it also works inside the VM), or `None` after a loud
+/// skip line; with `ACTEMU_REQUIRE_PYTHON=1` a missing one fails instead.
+fn python(test: &str) -> Option<PathBuf> {
+    let p = std::env::var_os("ACTEMU_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv/bin/python3"));
+    let ok = p.exists()
+        && std::process::Command::new(&p)
+            .args(["-c", "import can, cantools"])
+            .status()
+            .is_ok_and(|s| s.success());
+    if ok {
+        return Some(p);
+    }
+    let why = format!(
+        "{test}: no {} with python-can and cantools (python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-can/tests/requirements.txt)",
+        p.display()
+    );
+    if std::env::var("ACTEMU_REQUIRE_PYTHON").is_ok_and(|v| v == "1") {
+        panic!("{why}");
+    }
+    eprintln!("SKIPPED (no python): {why}");
+    None
+}
+
+fn json_number(row: &str, key: &str) -> f64 {
+    let k = format!("\"{key}\": ");
+    let at = row.find(&k).unwrap_or_else(|| panic!("{key} in {row}")) + k.len();
+    row[at..]
+        .split([',', '}'])
+        .next()
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap()
+}
+
+/// (3) Python: python-can + cantools with the DBC `actemu can dbc` prints
+/// drive `actemu run` and decode its states (the CAN crate's peer script).
+#[test]
+fn python_drives_actemu_run_through_the_printed_dbc() {
+    actemu_vcan::run_can_test(
+        "can::python_drives_actemu_run_through_the_printed_dbc",
+        || {
+            let _serial = serial();
+            let Some(py) = python("python_drives_actemu_run_through_the_printed_dbc") else {
+                return;
+            };
+            let cfg = CanConfig::default();
+            let (dir, rig) = can_rig("python", "interface = \"vcan0\"", false);
+            let out = cmd().args(["can", "dbc"]).arg(&rig).output().unwrap();
+            assert!(out.status.success(), "{}", describe(&out));
+            let dbc_path = write(&dir, "rig.dbc", &String::from_utf8(out.stdout).unwrap());
+            let (child, lines) = start(&dir, &rig);
+            // The banner says the port is up before Python starts.
+            let t0 = Instant::now();
+            loop {
+                let l = lines
+                    .recv_timeout(Duration::from_secs(30))
+                    .expect("run started");
+                if l.contains("can: vcan0") {
+                    break;
+                }
+                assert!(t0.elapsed() < Duration::from_secs(30));
+            }
+            let out = std::process::Command::new(&py)
+                .arg(root().join("crates/actemu-can/tests/py/drive_rig.py"))
+                .arg(&dbc_path)
+                .args(["vcan0", "tvc_pitch", "0.1", "1.5"])
+                .output()
+                .unwrap();
+            let stderr = stop(child, &lines);
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let text = String::from_utf8(out.stdout).unwrap();
+            let rows: Vec<&str> = text.lines().collect();
+            let summary = rows.last().unwrap();
+            assert!(rows.len() > 50, "python decoded {} frames", rows.len() - 1);
+            let sent = json_number(summary, "sent") as u64;
+            assert_eq!(summary_count(&stderr, "commands,"), sent, "{stderr}");
+            assert_eq!(summary_count(&stderr, "rejected"), 0, "{stderr}");
+            for row in &rows[..rows.len() - 1] {
+                let hex = row
+                    .split("\"raw\": \"")
+                    .nth(1)
+                    .unwrap()
+                    .split('"')
+                    .next()
+                    .unwrap();
+                let raw: Vec<u8> = (0..8)
+                    .map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap())
+                    .collect();
+                let d = decode_state(&cfg, &raw).unwrap();
+                assert_eq!(json_number(row, "tvc_pitch_delta"), d.values[0].unwrap());
+                assert_eq!(
+                    json_number(row, "tvc_pitch_delta_dot"),
+                    d.values[1].unwrap()
+                );
+                assert_eq!(json_number(row, "tvc_pitch_cmd_echo"), d.echo as f64);
+            }
+            let last = rows[rows.len() - 2];
+            assert!(
+                (json_number(last, "tvc_pitch_delta") - 0.1).abs() < 2e-3,
+                "{last}"
+            );
+            let _ = std::fs::remove_dir_all(&dir);
+        },
+    );
+}
+
+/// (4) `actemu check` prints the worst-case bus budget, warns above 70 % and
+/// refuses above 100 % (naming `[can]`); `[can]` errors come in the rig
+/// error format; the DBC of `actemu can dbc` loads in cantools. No vcan.
+#[test]
+fn check_budgets_the_bus_and_the_dbc_loads_in_cantools() {
+    // The shipped example, uncommented. Worst case by hand (ISO 11898-1,
+    // 11-bit data frame of s bytes: 34 + 8s stuffable bits, one stuff bit
+    // per 4 after the first, 13 fixed): command and load (3 bytes)
+    // 34+24+13+⌊57/4⌋ = 85 bits, state (8 bytes) 34+64+13+⌊97/4⌋ = 135 bits.
+    // 2 actuators · 1000 Hz · 2 · 85 + 2 · 500 Hz · 135 = 475 000 bit/s.
+    let dir = temp_dir("can-check");
+    let shipped =
+        std::fs::read_to_string(root().join("launch-configs/stage1-ema-tvc.toml")).unwrap();
+    let mut in_can = false;
+    let uncommented: String = shipped
+        .lines()
+        .map(|l| {
+            if l == "# [can]" {
+                in_can = true;
+            }
+            let l = if in_can {
+                l.strip_prefix("# ").unwrap_or(l)
+            } else {
+                l
+            };
+            format!("{l}\n")
+        })
+        .collect();
+    assert!(in_can, "the shipped rig has a commented [can] example");
+    let rig = write(&dir, "ok.toml", &uncommented);
+    let out = cmd()
+        .current_dir(&dir)
+        .arg("check")
+        .arg(&rig)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("47.5 %"), "{stdout}");
+    assert!(
+        !String::from_utf8_lossy(&out.stderr).contains("warning"),
+        "{}",
+        describe(&out)
+    );
+
+    let with = |file: &str, extra: &str| {
+        let text = format!(
+            "{}\n[shm]\nenabled = false\n\n[can]\n{extra}\n",
+            shipped_with_name("stage1-ema-tvc.toml", "t-can-check")
+        );
+        let p = write(&dir, file, &text);
+        cmd()
+            .current_dir(&dir)
+            .arg("check")
+            .arg(&p)
+            .output()
+            .unwrap()
+    };
+    // 600 kbit/s: 475 000 / 600 000 = 79.2 %: a warning, exit 0.
+    let out = with(
+        "warn.toml",
+        "bitrate_bps = 600_000\nstate_every_n_ticks = 2",
+    );
+    assert!(out.status.success(), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("warning:") && err.contains("[can]") && err.contains("79.2 %"),
+        "{err}"
+    );
+    // Every tick's states at 500 kbit/s: (340 000 + 270 000) / 500 000 = 122 %.
+    let out = with("refuse.toml", "bitrate_bps = 500_000");
+    assert!(!out.status.success(), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("error:") && err.contains("[can]") && err.contains("122.0 %"),
+        "{err}"
+    );
+    // CAN FD with bit-rate switch carries the same rig with room to spare.
+    let out = with("fd.toml", "mode = \"fd\"\nbitrate_bps = 500_000");
+    assert!(out.status.success(), "{}", describe(&out));
+    // Errors in the rig error format: file:line:col: key: message.
+    let out = with("bad.toml", "counter_bits = 5");
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.toml:") && err.contains(": can.counter_bits: must be 4 or 8"),
+        "{err}"
+    );
+    let out = with("unknown.toml", "bitrate = 1");
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("bitrate"),
+        "{}",
+        describe(&out)
+    );
+
+    // `actemu can dbc`: --help, a rig without [can], and cantools.
+    let out = cmd().args(["can", "dbc", "--help"]).output().unwrap();
+    assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("DBC"));
+    let plain = write(
+        &dir,
+        "plain.toml",
+        &shipped_with_name("stage1-ema-tvc.toml", "t-can-plain"),
+    );
+    let out = cmd()
+        .current_dir(&dir)
+        .args(["can", "dbc"])
+        .arg(&plain)
+        .output()
+        .unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("[can]"));
+    let out = cmd()
+        .current_dir(&dir)
+        .args(["can", "dbc"])
+        .arg(&rig)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let dbc = write(&dir, "rig.dbc", &String::from_utf8(out.stdout).unwrap());
+    let Some(py) = python("check_budgets_the_bus_and_the_dbc_loads_in_cantools") else {
+        return;
+    };
+    // A state frame the port would send, decoded by cantools.
+    let cfg: CanConfig = toml::from_str("state_every_n_ticks = 2").unwrap();
+    let mut b = [0u8; 8];
+    actemu_can::encode_state(
+        &cfg,
+        &actemu_can::StateValues {
+            delta: -0.0123,
+            delta_dot: 0.456,
+            delta_ddot: -78.9,
+            flags: actemu_can::WireFlags::STALE,
+            counter: 5,
+            echo: 9,
+        },
+        &mut b,
+    );
+    let hex: String = b.iter().map(|x| format!("{x:02x}")).collect();
+    let script = format!(
+        "import cantools\n\
+         db = cantools.database.load_file({dbc:?})\n\
+         for m in sorted(db.messages, key=lambda m: m.frame_id):\n\
+         \x20   print(hex(m.frame_id), m.name, m.length)\n\
+         s = db.get_message_by_name('tvc_yaw_STATE').decode(bytes.fromhex('{hex}'), decode_choices=False)\n\
+         print(s['tvc_yaw_delta'], s['tvc_yaw_delta_dot'], s['tvc_yaw_delta_ddot'], s['tvc_yaw_state_counter'], s['tvc_yaw_cmd_echo'])\n"
+    );
+    let out = std::process::Command::new(&py)
+        .args(["-c", &script])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(
+        &lines[..6],
+        &[
+            "0x100 tvc_pitch_CMD 3",
+            "0x101 tvc_yaw_CMD 3",
+            "0x200 tvc_pitch_LOAD 3",
+            "0x201 tvc_yaw_LOAD 3",
+            "0x300 tvc_pitch_STATE 8",
+            "0x301 tvc_yaw_STATE 8",
+        ],
+        "{text}"
+    );
+    let v: Vec<f64> = lines[6]
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    assert_eq!(
+        v,
+        vec![-123.0 * 1e-4, 456.0 * 1e-3, -789.0 * 0.1, 5.0, 9.0],
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// (5) A missing interface at start: exit 1 with an error naming it, before
+/// any tick (here without AF_CAN, and on vcan where only the name is wrong).
+#[test]
+fn a_missing_interface_is_a_clear_error() {
+    let check = || {
+        let (dir, rig) = can_rig("missing", "interface = \"nosuchcan7\"", true);
+        let out = cmd()
+            .current_dir(&dir)
+            .arg("run")
+            .arg(&rig)
+            .arg("--duration=1")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
+        assert!(
+            err.contains("error: can port: can interface \"nosuchcan7\""),
+            "{err}"
+        );
+        assert!(!err.contains("ticks ("), "the run never started: {err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    };
+    check();
+    actemu_vcan::run_can_test("can::a_missing_interface_is_a_clear_error", || {
+        let _serial = serial();
+        check()
+    });
+}
