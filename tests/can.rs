@@ -135,6 +135,9 @@ fn send(sock: &socketcan::CanSocket, id: u32, data: &[u8]) {
     sock.write_frame(&f).expect("send");
 }
 
+/// A state frame as received: id and payload.
+type StateFrame = (u32, [u8; 8]);
+
 /// One command burst of the script: per channel the counter and the raw δc.
 struct Sent {
     /// State frames the reader had received when the burst was sent.
@@ -151,6 +154,7 @@ struct Sent {
 /// δ, δ̇, δ̈ on the wire, and the echo shows every command applied once, in
 /// order, at a tick after the last state the client had seen when it sent it.
 #[test]
+#[allow(clippy::needless_range_loop)]
 fn rust_client_states_equal_sim_for_the_applied_inputs() {
     actemu_vcan::run_can_test(
         "can::rust_client_states_equal_sim_for_the_applied_inputs",
@@ -160,11 +164,13 @@ fn rust_client_states_equal_sim_for_the_applied_inputs() {
             let (dir, rig) = can_rig("e2e", "interface = \"vcan0\"", true);
             // The reader: every state frame from tick 0 on (it opens before the run).
             let rx_sock = raw_socket();
-            let frames: Arc<Mutex<Vec<(u32, [u8; 8])>>> = Arc::default();
+            let frames: Arc<Mutex<Vec<StateFrame>>> = Arc::default();
             let seen = Arc::new(AtomicUsize::new(0));
             let done = Arc::new(AtomicBool::new(false));
+            let echo: Arc<[std::sync::atomic::AtomicU8; 2]> = Arc::default();
             let reader = {
-                let (frames, seen, done) = (frames.clone(), seen.clone(), done.clone());
+                let (frames, seen, done, echo) =
+                    (frames.clone(), seen.clone(), done.clone(), echo.clone());
                 std::thread::spawn(move || {
                     use socketcan::{EmbeddedFrame, Frame, Socket};
                     loop {
@@ -173,6 +179,8 @@ fn rust_client_states_equal_sim_for_the_applied_inputs() {
                                 let mut d = [0u8; 8];
                                 assert_eq!(f.data().len(), 8, "state frame length");
                                 d.copy_from_slice(f.data());
+                                let ch = (f.raw_id() & 1) as usize;
+                                echo[ch].store(d[7], Ordering::Release);
                                 let mut g = frames.lock().unwrap();
                                 g.push((f.raw_id(), d));
                                 seen.store(g.len(), Ordering::Release);
@@ -193,25 +201,22 @@ fn rust_client_states_equal_sim_for_the_applied_inputs() {
                 assert!(t0.elapsed() < Duration::from_secs(30), "no state frames");
                 std::thread::sleep(Duration::from_millis(1));
             }
-            // The script: a command burst every 20 ms (loads before every
-            // third), 150 ms of silence in the middle (the 50 ms timeout
-            // sends the nozzles to neutral), values inside the ±10° limits.
+            // The script, paced by the rig's own ticks (the one-CPU guest
+            // runs the rig far slower than real time): a command burst, then
+            // wait for its echo on both channels and 20 more ticks; loads
+            // before every third burst; after burst 20, 150 ticks of silence
+            // (the 50 ms timeout sends the nozzles to neutral). Values stay
+            // inside the ±10° limits.
+            let wait_frames = |n: usize| {
+                let t0 = Instant::now();
+                while seen.load(Ordering::Acquire) < n {
+                    assert!(t0.elapsed() < Duration::from_secs(30), "states stopped");
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+            };
             let mut sent: Vec<Sent> = Vec::new();
             let mut load_counter = 0u8;
-            let start_t = Instant::now();
-            let mut next = Duration::ZERO;
-            let mut j = 0u32;
-            while start_t.elapsed() < Duration::from_millis(1200) {
-                let e = start_t.elapsed();
-                if e < next {
-                    std::thread::sleep(Duration::from_micros(200));
-                    continue;
-                }
-                // Never two bursts within 5 ms, even after this thread was descheduled.
-                next = (next + Duration::from_millis(20)).max(e + Duration::from_millis(5));
-                if e > Duration::from_millis(500) && e < Duration::from_millis(650) {
-                    continue;
-                }
+            for j in 0..40u32 {
                 let frames_seen = seen.load(Ordering::Acquire);
                 let x = 0.02 * (j % 7) as f64 - 0.05;
                 let v = [x, -0.7 * x + 0.01];
@@ -240,7 +245,16 @@ fn rust_client_states_equal_sim_for_the_applied_inputs() {
                     cmd,
                     load,
                 });
-                j += 1;
+                let t0 = Instant::now();
+                while echo.iter().any(|e| e.load(Ordering::Acquire) != c) {
+                    assert!(
+                        t0.elapsed() < Duration::from_secs(30),
+                        "burst {j} never echoed"
+                    );
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                let quiet_ticks = if j == 20 { 150 } else { 20 };
+                wait_frames(seen.load(Ordering::Acquire) + 2 * quiet_ticks);
             }
             std::thread::sleep(Duration::from_millis(100));
             let stderr = stop(child, &lines);
@@ -316,11 +330,12 @@ fn rust_client_states_equal_sim_for_the_applied_inputs() {
                 );
             }
 
-            // The applied inputs as an `actemu sim` profile. A load frame is
-            // sent right before its burst's commands, so it applied at the
-            // command's tick or (the tick's sample falling between the
-            // frames) one earlier: start with the command's tick and move a
-            // load one tick earlier when the first mismatch says so.
+            // The applied inputs as an `actemu sim` profile. Commands: at the
+            // tick their echo appeared. A load frame carries no echo and is
+            // sent right before its burst's commands, but the one-CPU guest
+            // may deschedule the client between the two writes for several
+            // ticks: start with the command's tick and move a load earlier
+            // (within its window) to where the first mismatch says it was.
             let mut load_tick: Vec<[u64; 2]> = Vec::new();
             let mut load_of: Vec<(usize, [i16; 2])> = Vec::new();
             for (b, s) in sent.iter().enumerate() {
@@ -404,20 +419,43 @@ fn rust_client_states_equal_sim_for_the_applied_inputs() {
                 let Some((km, ch, what)) = mismatch else {
                     break;
                 };
+                // A load frame applied at the first mismatch or earlier, but
+                // after the previous burst's command: the load of burst b is
+                // sent after burst b−1 was echoed and before b's commands.
                 let fix = (0..load_tick.len()).find(|&m| {
-                    !shifted[m][ch] && (load_tick[m][ch] == km || load_tick[m][ch] == km + 1)
+                    let b = load_of[m].0;
+                    let lo = if b == 0 {
+                        0
+                    } else {
+                        applied[ch][b - 1].unwrap()
+                    };
+                    lo < km && km <= load_tick[m][ch] && load_tick[m][ch] <= applied[ch][b].unwrap()
                 });
                 let Some(m) = fix else {
                     panic!(
-                        "{what} (no load to place a tick earlier; after {attempts} sims)\n{stderr}"
+                        "{what} (no load frame can explain it; after {attempts} sims)\ncommands applied at {:?}\nloads at {load_tick:?}\n{stderr}",
+                        applied[ch]
                     )
                 };
-                load_tick[m][ch] -= 1;
+                // δ̈ feeds through from TL: the first mismatch is the load's
+                // own tick; if that was already assumed, it is the tick before.
+                let b = load_of[m].0;
+                let lo = if b == 0 {
+                    0
+                } else {
+                    applied[ch][b - 1].unwrap()
+                };
+                load_tick[m][ch] = if load_tick[m][ch] == km && km - 1 > lo {
+                    km - 1
+                } else {
+                    km
+                };
+                assert!(attempts < 4 * load_tick.len() + 4, "{what}: no convergence");
                 shifted[m][ch] = true;
             }
             let moved = shifted.iter().flatten().filter(|s| **s).count();
             println!(
-                "can e2e: {} state frames ({} ticks missed by the client), {} bursts, {} loads ({} applied a tick before their command), {compared} states equal to sim after {attempts} sim run(s)",
+                "can e2e: {} state frames ({} ticks missed by the client), {} bursts, {} loads ({} applied before their command's tick), {compared} states equal to sim after {attempts} sim run(s)",
                 frames.len(),
                 gaps,
                 sent.len(),

@@ -425,14 +425,17 @@ fn rig_level_values_are_checked() {
 
 #[test]
 fn transports_not_in_this_build_are_refused_by_name() {
-    let text = format!("{BASE}\n[can]\ninterface = \"vcan0\"\n");
-    expect_error(
-        "can",
-        &text,
-        "[can]",
-        "can",
-        "the [can] transport is not available in this build",
-    );
+    #[cfg(not(feature = "can"))]
+    {
+        let text = format!("{BASE}\n[can]\ninterface = \"vcan0\"\n");
+        expect_error(
+            "can",
+            &text,
+            "[can]",
+            "can",
+            "the [can] transport is not available in this build",
+        );
+    }
     let text = format!("{BASE}\n[ros2]\ndomain_id = 3\n");
     expect_error(
         "ros2",
