@@ -6,6 +6,8 @@ mod can;
 mod cli;
 mod model_cli;
 mod rigs;
+#[cfg(feature = "ros2")]
+mod ros2;
 mod run;
 mod shm;
 mod util;

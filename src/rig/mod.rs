@@ -50,6 +50,9 @@ pub struct LoadedRig {
     /// `[can]`, validated for this rig's actuator count (None: no section).
     #[cfg(feature = "can")]
     pub can: Option<actemu_can::CanConfig>,
+    /// `[ros2]`, validated (`None`: no section, the port stays closed).
+    #[cfg(feature = "ros2")]
+    pub ros2: Option<actemu_ros2::Ros2Config>,
 }
 
 /// One channel of a [`LoadedRig`].

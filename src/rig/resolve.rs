@@ -110,21 +110,27 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
     };
     let rig = rig_section(&mut cx, &file);
     #[cfg(not(feature = "can"))]
-    let not_built = [("can", &file.can), ("ros2", &file.ros2)];
-    #[cfg(feature = "can")]
-    let not_built = [("ros2", &file.ros2)];
+    if let Some(s) = &file.can {
+        cx.err(
+            s.span(),
+            "can",
+            NotAvailable,
+            "the [can] transport is not available in this build (built without the `can` feature)",
+        );
+    }
+    #[cfg(not(feature = "ros2"))]
+    if let Some(s) = &file.ros2 {
+        cx.err(
+            s.span(),
+            "ros2",
+            NotAvailable,
+            "the [ros2] transport is not available in this build (built without the `ros2` feature)",
+        );
+    }
+    #[cfg(feature = "ros2")]
+    let ros2 = ros2_section(&mut cx, &file);
     #[cfg(feature = "can")]
     let can = can_section(&mut cx, &file);
-    for (key, section) in not_built {
-        if let Some(s) = section {
-            cx.err(
-                s.span(),
-                key,
-                NotAvailable,
-                format!("the [{key}] transport is not available in this build"),
-            );
-        }
-    }
     let shm = shm_section(&mut cx, &file);
     let log = log_section(&mut cx, &file, rig.as_ref().map(|r| r.0.as_str()));
 
@@ -201,16 +207,42 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
         actuators: actuators.into_iter().map(|(a, _)| a).collect(),
         log,
         shm,
+        #[cfg(feature = "ros2")]
+        ros2,
         #[cfg(feature = "can")]
         can,
     })
+}
+
+/// `[ros2]`: deserialized (unknown keys and wrong types are reported by the
+/// TOML parser with their place), then `Ros2Config::validate`; its error
+/// names the key (`ros2.states_qos.depth`), located here in the file.
+#[cfg(feature = "ros2")]
+fn ros2_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<actemu_ros2::Ros2Config> {
+    let s = file.ros2.as_ref()?;
+    let c = s.get_ref().clone();
+    match c.validate() {
+        Ok(()) => Some(c),
+        Err(actemu_ros2::Ros2ConfigError::Invalid { key, expected, got }) => {
+            let path = format!("ros2.{key}");
+            let span = super::error::value_span_of(cx.loc.text, &path).unwrap_or(s.span());
+            cx.err(
+                span,
+                path,
+                EValue,
+                format!("must be {expected} (got {got})"),
+            );
+            None
+        }
+    }
 }
 
 // ---- can (feature `can`) -----------------------------------------------------
 
 /// `[can]`: deserialized as `actemu_can::CanConfig` (unknown keys and wrong
 /// types are already errors with their place), then validated for the
-/// rig's actuator count; a semantic error points at the section.
+/// rig's actuator count; a semantic error points at the key's value (at
+/// the section when the key is not spelled out, e.g. an id overlap).
 #[cfg(feature = "can")]
 fn can_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<actemu_can::CanConfig> {
     use actemu_can::CanConfigError as E;
@@ -233,7 +265,8 @@ fn can_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<actemu_can::CanConfig
             .strip_prefix(&format!("{key} "))
             .map(str::to_string)
             .unwrap_or(msg);
-        cx.err(s.span(), key, EValue, msg);
+        let span = super::error::value_span_of(cx.loc.text, &key).unwrap_or(s.span());
+        cx.err(span, key, EValue, msg);
         return None;
     }
     Some(cfg.clone())

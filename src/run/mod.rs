@@ -3,7 +3,7 @@
 
 pub mod lock;
 pub mod monitor;
-#[cfg(feature = "can")]
+#[cfg(any(feature = "ros2", feature = "can"))]
 pub mod runtime;
 #[cfg(feature = "shm")]
 pub mod shm;

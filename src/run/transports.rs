@@ -4,11 +4,12 @@
 //! thread (`Executive::hook`), asynchronous ports with an `InputWriter` from
 //! the rig's [`InputBus`] and an `OutputReceiver` from `output_ring`.
 //!
-//! This build has the iceoryx2 port (feature `shm`, on by default) and the
-//! SocketCAN port (feature `can`, on by default: `[can]` in the rig file,
-//! spawned on the run's one tokio runtime, [`super::runtime`]). SEAM(ros2),
-//! SEAM(mcap): `[ros2]` and `[log] format = "mcap"` are refused when the rig
-//! file is loaded ("not available in this build"); each plugs in here with
+//! This build has the iceoryx2 port (feature `shm`, on by default), the
+//! ROS 2 port (feature `ros2`, on by default: `[ros2]` in the rig file) and
+//! the SocketCAN port (feature `can`, on by default: `[can]`), the last two
+//! spawned on the run's one tokio runtime, [`super::runtime`]. SEAM(mcap):
+//! `[log] format = "mcap"` is refused when the rig file is loaded ("not
+//! available in this build"); it plugs in here with
 //! `bus.writer()` and/or `output_ring(..)`, spawned on the same runtime, and
 //! adds its counters to [`Transports::summary`] and [`Transports::status`].
 
@@ -26,11 +27,13 @@ pub struct Transports {
     pub banner: Vec<String>,
     #[cfg(feature = "shm")]
     shm: Option<ShmAttached>,
+    #[cfg(feature = "ros2")]
+    ros2: Ros2Attached,
     #[cfg(feature = "can")]
     can: CanAttached,
     /// The run's tokio runtime for the asynchronous ports (none started
     /// unless one is enabled).
-    #[cfg(feature = "can")]
+    #[cfg(any(feature = "ros2", feature = "can"))]
     runtime: super::runtime::AsyncRuntime,
 }
 
@@ -65,9 +68,6 @@ fn attach_can(
     let Some(cfg) = &rig.can else {
         return exec;
     };
-    if let Some(p) = rig.sched.priority {
-        t.runtime.set_fifo_priority(super::runtime::fifo_below(p));
-    }
     let handle = match t.runtime.get_or_start() {
         Ok(h) => h,
         Err(e) => {
@@ -151,6 +151,122 @@ fn can_summary(s: &actemu_can::CanStats) -> String {
 
 // ---- end can -----------------------------------------------------------------
 
+// ---- ros2 (feature `ros2`) -------------------------------------------------
+
+/// The ROS 2 port of a run: the handle (shared with the status line), the
+/// error that kept it from starting, the counters after shutdown.
+#[cfg(feature = "ros2")]
+#[derive(Debug, Default)]
+struct Ros2Attached {
+    port: Option<Arc<std::sync::Mutex<Option<actemu_ros2::PortHandle>>>>,
+    error: Option<String>,
+    last: Option<actemu_ros2::PortStats>,
+}
+
+/// Ticks of output ring for the ROS 2 port: the port drains it every
+/// `max(dt · state_decimation, 1 ms)` and needs ≥ 50 ms (actemu-ros2 docs);
+/// 250 ms (and ≥ 64 ticks) so that its task, descheduled on a loaded machine,
+/// still loses nothing. A full ring drops whole ticks and counts them
+/// (`ros2 ... ticks dropped` in the summary), the real-time thread never waits.
+#[cfg(feature = "ros2")]
+fn ros2_ring_ticks(rate_hz: f64) -> usize {
+    ((0.25 * rate_hz).ceil() as usize).max(64)
+}
+
+#[cfg(feature = "ros2")]
+fn attach_ros2(
+    mut exec: Executive,
+    bus: &mut InputBus,
+    rig: &LoadedRig,
+    lockstep: bool,
+    t: &mut Transports,
+) -> Executive {
+    let Some(cfg) = &rig.ros2 else {
+        return exec;
+    };
+    let handle = match t.runtime.get_or_start() {
+        Ok(h) => h,
+        Err(e) => {
+            t.ros2.error = Some(format!("ros2 port: cannot start the tokio runtime: {e}"));
+            return exec;
+        }
+    };
+    let names = rig.names();
+    let (sink, rx) = actemu_core::output_ring(ros2_ring_ticks(rig.rate_hz), names.len(), 1);
+    let (ftx, frx) = actemu_core::failure_queue(64);
+    // The network-safety guard inside `spawn` refuses before any DDS entity
+    // exists unless this is a private loopback-only network namespace.
+    match actemu_ros2::spawn(
+        &handle,
+        cfg,
+        &names,
+        rig.dt_s,
+        bus.writer(),
+        rx,
+        actemu_ros2::SpawnOptions {
+            failures: Some(ftx),
+            publish_clock: lockstep,
+        },
+    ) {
+        Ok(port) => {
+            let p = port.topic_prefix().to_string();
+            t.banner.push(format!(
+                "ros2: header stamps are {} ns + model time ({})",
+                port.stamp_epoch_ns(),
+                if lockstep {
+                    "model time, as on /clock"
+                } else {
+                    "the wall clock at start"
+                }
+            ));
+            t.banner.insert(t.banner.len() - 1, format!(
+                "ros2: node {p} on DDS domain {}: subscribes {p}/commands, {p}/commands_named, {p}/load_torque, {p}/set_failure; publishes {p}/joint_states, {p}/dynamic_joint_states (every {} tick{}), /diagnostics{}",
+                cfg.domain_id,
+                cfg.state_decimation,
+                if cfg.state_decimation == 1 { "" } else { "s" },
+                if lockstep { ", /clock (model time)" } else { "" },
+            ));
+            t.ros2.port = Some(Arc::new(std::sync::Mutex::new(Some(port))));
+            exec = exec.output(sink).failures(frx);
+        }
+        Err(e) => t.ros2.error = Some(format!("ros2 port: {e}")),
+    }
+    exec
+}
+
+#[cfg(feature = "ros2")]
+fn ros2_status(s: &actemu_ros2::PortStats) -> String {
+    format!(
+        "ros2 cmds {} rejected {}",
+        s.commands + s.commands_named,
+        s.rejected_length + s.rejected_name + s.read_errors
+    )
+}
+
+#[cfg(feature = "ros2")]
+fn ros2_summary(s: &actemu_ros2::PortStats) -> String {
+    format!(
+        "ros2: {} command, {} named-command and {} load-torque messages accepted, {} rejected (wrong length {}, unknown or repeated name {}, unreadable {}); failure requests {} applied, {} refused; {} states published ({} ticks received, {} dropped by a full ring), {} publish errors, {} diagnostics, {} clocks",
+        s.commands,
+        s.commands_named,
+        s.load_torques,
+        s.rejected_length + s.rejected_name + s.read_errors,
+        s.rejected_length,
+        s.rejected_name,
+        s.read_errors,
+        s.failure_requests,
+        s.failure_rejected,
+        s.states_published,
+        s.ticks,
+        s.ticks_dropped,
+        s.publish_errors,
+        s.diagnostics,
+        s.clocks,
+    )
+}
+
+// ---- end ros2 ----------------------------------------------------------------
+
 #[cfg(feature = "shm")]
 #[derive(Debug)]
 struct ShmAttached {
@@ -216,6 +332,16 @@ pub fn attach(
         ));
         t.shm = Some(ShmAttached { stats, errors: rx });
     }
+    // A rig with a SCHED_FIFO loop gets its async ports' threads FIFO
+    // 10 below it (set before the runtime starts; see runtime::fifo_below).
+    #[cfg(any(feature = "ros2", feature = "can"))]
+    if let Some(p) = rig.sched.priority {
+        t.runtime.set_fifo_priority(super::runtime::fifo_below(p));
+    }
+    #[cfg(feature = "ros2")]
+    {
+        exec = attach_ros2(exec, bus, rig, lockstep, &mut t);
+    }
     #[cfg(feature = "can")]
     {
         exec = attach_can(exec, bus, rig, &mut t);
@@ -231,6 +357,10 @@ impl Transports {
     /// Why an asynchronous port (started in [`attach`]) could not start, if
     /// one could not: the run must not begin.
     pub fn startup_error(&self) -> Option<String> {
+        #[cfg(feature = "ros2")]
+        if let Some(e) = &self.ros2.error {
+            return Some(e.clone());
+        }
         #[cfg(feature = "can")]
         if let Some(e) = &self.can.error {
             return Some(e.clone());
@@ -239,13 +369,22 @@ impl Transports {
     }
 
     /// A probe for the status line: the asynchronous ports' counters now
-    /// (e.g. `can rx 12 rejected 0 tx 24 nobufs 0`), empty without such a port.
+    /// (e.g. `ros2 cmds 12 rejected 0`), empty without such a port.
     pub fn status(&self) -> impl Fn() -> String + Send + 'static {
+        #[cfg(feature = "ros2")]
+        let ros2 = self.ros2.port.clone();
         #[cfg(feature = "can")]
         let can = self.can.port.clone();
         move || {
             #[allow(unused_mut)]
             let mut parts: Vec<String> = Vec::new();
+            #[cfg(feature = "ros2")]
+            if let Some(p) = &ros2
+                && let Ok(g) = p.lock()
+                && let Some(h) = g.as_ref()
+            {
+                parts.push(ros2_status(&h.stats()));
+            }
             #[cfg(feature = "can")]
             if let Some(p) = &can
                 && let Ok(g) = p.lock()
@@ -259,17 +398,22 @@ impl Transports {
 
     /// Stops the asynchronous ports (the executive has stopped), then their
     /// runtime; keeps their final counters for [`Transports::summary`]. Call
-    /// it from outside the runtime.
+    /// it from outside the runtime (the ROS 2 port waits up to 2 s).
     pub fn finish(&mut self) {
-        #[cfg(feature = "can")]
+        #[cfg(feature = "ros2")]
+        if let Some(p) = self.ros2.port.take()
+            && let Some(h) = p.lock().ok().and_then(|mut g| g.take())
         {
-            if let Some(p) = self.can.port.take()
-                && let Some(h) = p.lock().ok().and_then(|mut g| g.take())
-            {
-                self.can.last = Some(h.shutdown());
-            }
-            self.runtime.shutdown();
+            self.ros2.last = Some(h.shutdown());
         }
+        #[cfg(feature = "can")]
+        if let Some(p) = self.can.port.take()
+            && let Some(h) = p.lock().ok().and_then(|mut g| g.take())
+        {
+            self.can.last = Some(h.shutdown());
+        }
+        #[cfg(any(feature = "ros2", feature = "can"))]
+        self.runtime.shutdown();
     }
 
     /// Why a port failed to open on the real-time thread, if one did.
@@ -302,6 +446,17 @@ impl Transports {
                 st.states_published.load(Relaxed),
                 st.state_publish_failures.load(Relaxed),
             ));
+        }
+        #[cfg(feature = "ros2")]
+        {
+            let now = self.ros2.last.or_else(|| {
+                let p = self.ros2.port.as_ref()?;
+                let g = p.lock().ok()?;
+                g.as_ref().map(|h| h.stats())
+            });
+            if let Some(s) = now {
+                lines.push(ros2_summary(&s));
+            }
         }
         #[cfg(feature = "can")]
         {
