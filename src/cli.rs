@@ -37,6 +37,10 @@ pub enum Command {
     /// lockstep and compare every output bit for bit.
     #[cfg(feature = "mcap")]
     Replay(ReplayArgs),
+    /// The SocketCAN protocol of a rig: export its DBC.
+    #[cfg(feature = "can")]
+    #[command(subcommand)]
+    Can(CanCommand),
 }
 
 /// `actemu log …` (SEAM(mcap))
@@ -83,6 +87,24 @@ pub struct ReplayArgs {
     /// print the first differing tick and exit 1 on a mismatch.
     #[arg(long)]
     pub verify: bool,
+}
+
+/// `actemu can …`
+#[cfg(feature = "can")]
+#[derive(Debug, Subcommand)]
+pub enum CanCommand {
+    /// Write the rig's CAN protocol ([can] section) as a DBC file to stdout:
+    /// `actemu can dbc RIG.toml > rig.dbc` (loads in cantools, SavvyCAN,
+    /// Vector tools; one message per command, load-torque and state frame).
+    Dbc(CanDbcArgs),
+}
+
+/// `actemu can dbc`
+#[cfg(feature = "can")]
+#[derive(Debug, Args)]
+pub struct CanDbcArgs {
+    /// The rig file (TOML), with a [can] section.
+    pub rig: PathBuf,
 }
 
 /// `actemu check`

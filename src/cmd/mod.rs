@@ -6,6 +6,8 @@ use std::process::ExitCode;
 use crate::cli::{Cli, Command};
 use crate::rig::{self, LoadedRig};
 
+#[cfg(feature = "can")]
+mod can;
 mod check;
 #[cfg(feature = "mcap")]
 mod log;
@@ -24,6 +26,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Log(c) => log::run(c),
         #[cfg(feature = "mcap")]
         Command::Replay(a) => log::replay(&a),
+        #[cfg(feature = "can")]
+        Command::Can(c) => can::run(c),
     }
 }
 

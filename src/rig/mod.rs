@@ -52,6 +52,9 @@ pub struct LoadedRig {
     pub log: LogConfig,
     /// `[shm]`.
     pub shm: ShmConfig,
+    /// `[can]`, validated for this rig's actuator count (None: no section).
+    #[cfg(feature = "can")]
+    pub can: Option<actemu_can::CanConfig>,
     /// `[ros2]`, validated (`None`: no section, the port stays closed).
     #[cfg(feature = "ros2")]
     pub ros2: Option<actemu_ros2::Ros2Config>,

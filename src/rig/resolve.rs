@@ -109,12 +109,13 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
         inp_cache: HashMap::new(),
     };
     let rig = rig_section(&mut cx, &file);
+    #[cfg(not(feature = "can"))]
     if let Some(s) = &file.can {
         cx.err(
             s.span(),
             "can",
             NotAvailable,
-            "the [can] transport is not available in this build",
+            "the [can] transport is not available in this build (built without the `can` feature)",
         );
     }
     #[cfg(not(feature = "ros2"))]
@@ -128,6 +129,8 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
     }
     #[cfg(feature = "ros2")]
     let ros2 = ros2_section(&mut cx, &file);
+    #[cfg(feature = "can")]
+    let can = can_section(&mut cx, &file);
     let shm = shm_section(&mut cx, &file);
     let log = log_section(&mut cx, &file, rig.as_ref().map(|r| r.0.as_str()));
 
@@ -207,6 +210,8 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
         shm,
         #[cfg(feature = "ros2")]
         ros2,
+        #[cfg(feature = "can")]
+        can,
     })
 }
 
@@ -232,6 +237,43 @@ fn ros2_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<actemu_ros2::Ros2Con
         }
     }
 }
+
+// ---- can (feature `can`) -----------------------------------------------------
+
+/// `[can]`: deserialized as `actemu_can::CanConfig` (unknown keys and wrong
+/// types are already errors with their place), then validated for the
+/// rig's actuator count; a semantic error points at the key's value (at
+/// the section when the key is not spelled out, e.g. an id overlap).
+#[cfg(feature = "can")]
+fn can_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<actemu_can::CanConfig> {
+    use actemu_can::CanConfigError as E;
+    let s = file.can.as_ref()?;
+    let cfg = s.get_ref();
+    if let Err(e) = cfg.validate(file.actuators.len().max(1)) {
+        let key = match &e {
+            E::Interface(_) => "can.interface".to_string(),
+            E::Resolution { key, .. } | E::Range { key, .. } => format!("can.scaling.{key}"),
+            E::Bitrate { key } | E::IdRange { key, .. } => format!("can.{key}"),
+            E::IdOverlap { a, .. } => format!("can.{a}"),
+            E::Decimation => "can.state_every_n_ticks".into(),
+            E::CounterBits(_) => "can.counter_bits".into(),
+            E::CommandRate(_) => "can.command_rate_hz".into(),
+            _ => "can".into(),
+        };
+        // The crate's message starts with the key; the rig error names it already.
+        let msg = e.to_string();
+        let msg = msg
+            .strip_prefix(&format!("{key} "))
+            .map(str::to_string)
+            .unwrap_or(msg);
+        let span = super::error::value_span_of(cx.loc.text, &key).unwrap_or(s.span());
+        cx.err(span, key, EValue, msg);
+        return None;
+    }
+    Some(cfg.clone())
+}
+
+// ---- end can -------------------------------------------------------------------
 
 /// Names safe as CSV column prefixes (`<name>.cmd`), ROS 2 topic parts and
 /// file names.

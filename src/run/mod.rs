@@ -5,7 +5,7 @@ pub mod lock;
 pub mod monitor;
 #[cfg(feature = "mcap")]
 pub mod record;
-#[cfg(feature = "ros2")]
+#[cfg(any(feature = "ros2", feature = "can"))]
 pub mod runtime;
 #[cfg(feature = "shm")]
 pub mod shm;

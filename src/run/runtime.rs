@@ -10,9 +10,26 @@ use std::io;
 #[derive(Debug, Default)]
 pub struct AsyncRuntime {
     rt: Option<tokio::runtime::Runtime>,
+    fifo: Option<i32>,
+}
+
+/// The SCHED_FIFO priority of the runtime's threads when the real-time loop
+/// runs at `rt_priority`: 10 below it (at least 1). The CAN port's author
+/// measured its RX task starving behind a FIFO loop on a 2-core machine when
+/// the runtime stayed SCHED_OTHER; below the loop it can never delay a tick.
+pub fn fifo_below(rt_priority: i32) -> i32 {
+    (rt_priority - 10).max(1)
 }
 
 impl AsyncRuntime {
+    /// Gives every thread the runtime starts (worker and blocking pool)
+    /// SCHED_FIFO at `priority`; call before the first
+    /// [`AsyncRuntime::get_or_start`]. A refusal (no CAP_SYS_NICE / rtprio
+    /// limit) leaves the thread SCHED_OTHER, as the loop's own setup would.
+    pub fn set_fifo_priority(&mut self, priority: i32) {
+        self.fifo = Some(priority);
+    }
+
     /// The handle, starting the runtime on the first call.
     pub fn get_or_start(&mut self) -> io::Result<tokio::runtime::Handle> {
         if self.rt.is_none() {
@@ -22,11 +39,12 @@ impl AsyncRuntime {
             // (tokio-spawned endpoints never matching) does not occur with a
             // multi-thread runtime and entities created outside it
             // (actemu-ros2's docs).
-            let rt = tokio::runtime::Builder::new_multi_thread()
-                .worker_threads(1)
-                .thread_name("actemu-async")
-                .enable_all()
-                .build()?;
+            let mut b = tokio::runtime::Builder::new_multi_thread();
+            b.worker_threads(1).thread_name("actemu-async").enable_all();
+            if let Some(p) = self.fifo {
+                b.on_thread_start(move || set_fifo(p));
+            }
+            let rt = b.build()?;
             self.rt = Some(rt);
         }
         Ok(self.rt.as_ref().expect("just made").handle().clone())
@@ -38,5 +56,17 @@ impl AsyncRuntime {
         if let Some(rt) = self.rt.take() {
             rt.shutdown_timeout(std::time::Duration::from_secs(1));
         }
+    }
+}
+
+/// SCHED_FIFO at `priority` for the calling thread; failure is ignored (the
+/// loop's own setup reports a refused real-time priority once).
+fn set_fifo(priority: i32) {
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: plain syscall on the calling thread with a valid parameter.
+    unsafe {
+        libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param);
     }
 }

@@ -4,14 +4,11 @@
 //! thread (`Executive::hook`), asynchronous ports with an `InputWriter` from
 //! the rig's [`InputBus`] and an `OutputReceiver` from `output_ring`.
 //!
-//! This build has the iceoryx2 port (feature `shm`, on by default) and the
-//! ROS 2 port (feature `ros2`, on by default: `[ros2]` in the rig file,
-//! spawned on the run's one tokio runtime, [`super::runtime`]). The MCAP
-//! recorder is attached by `src/run/record.rs`, not here. SEAM(can): `[can]`
-//! is refused when the rig file is loaded ("not available in this build"); it
-//! plugs in here with `bus.writer()` and `output_ring(..)`, spawned on the
-//! same runtime, and adds its counters to [`Transports::summary`] and
-//! [`Transports::status`].
+//! This build has the iceoryx2 port (feature `shm`, on by default), the
+//! ROS 2 port (feature `ros2`, on by default: `[ros2]` in the rig file) and
+//! the SocketCAN port (feature `can`, on by default: `[can]`), the last two
+//! spawned on the run's one tokio runtime, [`super::runtime`]. The MCAP
+//! recorder is attached by `src/run/record.rs`, not here.
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -29,11 +26,127 @@ pub struct Transports {
     shm: Option<ShmAttached>,
     #[cfg(feature = "ros2")]
     ros2: Ros2Attached,
+    #[cfg(feature = "can")]
+    can: CanAttached,
     /// The run's tokio runtime for the asynchronous ports (none started
     /// unless one is enabled).
-    #[cfg(feature = "ros2")]
+    #[cfg(any(feature = "ros2", feature = "can"))]
     runtime: super::runtime::AsyncRuntime,
 }
+
+// ---- can (feature `can`) -------------------------------------------------------
+
+/// The CAN port of a run: the handle (shared with the status line), the
+/// error that kept it from starting, the counters after shutdown.
+#[cfg(feature = "can")]
+#[derive(Debug, Default)]
+struct CanAttached {
+    port: Option<Arc<std::sync::Mutex<Option<actemu_can::CanPortHandle>>>>,
+    error: Option<String>,
+    last: Option<actemu_can::CanStats>,
+}
+
+/// Ticks of output ring for the CAN port: it polls the ring
+/// `tx_polls_per_tick` times a tick; 250 ms (≥ 64 ticks) lets its thread be
+/// descheduled on a loaded 2-core machine without a loss. A full ring drops
+/// whole ticks and counts them (the summary's `dropped ticks`).
+#[cfg(feature = "can")]
+fn can_ring_ticks(rate_hz: f64) -> usize {
+    ((0.25 * rate_hz).ceil() as usize).max(64)
+}
+
+#[cfg(feature = "can")]
+fn attach_can(
+    mut exec: Executive,
+    bus: &mut InputBus,
+    rig: &LoadedRig,
+    t: &mut Transports,
+) -> Executive {
+    let Some(cfg) = &rig.can else {
+        return exec;
+    };
+    let handle = match t.runtime.get_or_start() {
+        Ok(h) => h,
+        Err(e) => {
+            t.can.error = Some(format!("can port: cannot start the tokio runtime: {e}"));
+            return exec;
+        }
+    };
+    let names = rig.names();
+    let (sink, rx) = actemu_core::output_ring(
+        can_ring_ticks(rig.rate_hz),
+        names.len(),
+        cfg.state_every_n_ticks,
+    );
+    match actemu_can::spawn(&handle, cfg, &names, rig.dt_s, bus.writer(), rx) {
+        Ok(port) => {
+            let n = names.len() as u32;
+            let ids = |base: u32, count: u32| format!("{base:#x}..={:#x}", base + count - 1);
+            t.banner.push(format!(
+                "can: {} ({}): commands {}, load torques {}, states {} every {} tick{} (`actemu can dbc {}` for the DBC)",
+                cfg.interface,
+                match cfg.mode {
+                    actemu_can::CanMode::Classic => "classic CAN",
+                    actemu_can::CanMode::Fd => "CAN FD",
+                },
+                ids(cfg.command_base_id, n),
+                ids(cfg.load_base_id, n),
+                ids(cfg.state_base_id, cfg.n_state_frames(names.len()) as u32),
+                cfg.state_every_n_ticks,
+                if cfg.state_every_n_ticks == 1 { "" } else { "s" },
+                rig.path.display(),
+            ));
+            t.can.port = Some(Arc::new(std::sync::Mutex::new(Some(port))));
+            exec = exec.output(sink);
+        }
+        Err(e) => t.can.error = Some(format!("can port: {e}")),
+    }
+    exec
+}
+
+#[cfg(feature = "can")]
+fn can_status(s: &actemu_can::CanStats) -> String {
+    format!(
+        "can rx {} rejected {} tx {} nobufs {}{}",
+        s.frames_rx,
+        s.rejected(),
+        s.frames_tx,
+        s.tx_nobufs,
+        if s.iface_up {
+            String::new()
+        } else {
+            "  IFACE DOWN".into()
+        }
+    )
+}
+
+#[cfg(feature = "can")]
+fn can_summary(s: &actemu_can::CanStats) -> String {
+    let sum = |f: fn(&actemu_can::ActuatorStats) -> u64| s.actuators.iter().map(f).sum::<u64>();
+    format!(
+        "can: {} frames received ({} commands, {} load torques, {} unknown ids ignored), {} rejected (dlc {}, counter {}, out of range {}, invalid {}), {} receive errors; {} frames sent ({} ticks), {} dropped on a full tx queue (ENOBUFS), {} send errors, interface down {} time{}{}, {} ticks dropped by a full ring",
+        s.frames_rx,
+        sum(|a| a.commands),
+        sum(|a| a.loads),
+        s.ignored,
+        s.rejected(),
+        sum(|a| a.rejected.dlc),
+        sum(|a| a.rejected.counter),
+        sum(|a| a.rejected.out_of_range),
+        sum(|a| a.rejected.invalid),
+        s.rx_errors,
+        s.frames_tx,
+        s.ticks_published,
+        s.tx_nobufs,
+        s.tx_errors,
+        s.iface_down,
+        if s.iface_down == 1 { "" } else { "s" },
+        if s.iface_up { "" } else { " (DOWN at the end)" },
+        s.dropped_ticks,
+    )
+}
+
+// ---- end can -----------------------------------------------------------------
 
 // ---- ros2 (feature `ros2`) -------------------------------------------------
 
@@ -216,9 +329,19 @@ pub fn attach(
         ));
         t.shm = Some(ShmAttached { stats, errors: rx });
     }
+    // A rig with a SCHED_FIFO loop gets its async ports' threads FIFO
+    // 10 below it (set before the runtime starts; see runtime::fifo_below).
+    #[cfg(any(feature = "ros2", feature = "can"))]
+    if let Some(p) = rig.sched.priority {
+        t.runtime.set_fifo_priority(super::runtime::fifo_below(p));
+    }
     #[cfg(feature = "ros2")]
     {
         exec = attach_ros2(exec, bus, rig, lockstep, &mut t);
+    }
+    #[cfg(feature = "can")]
+    {
+        exec = attach_can(exec, bus, rig, &mut t);
     }
     if t.banner.is_empty() {
         t.banner
@@ -235,6 +358,10 @@ impl Transports {
         if let Some(e) = &self.ros2.error {
             return Some(e.clone());
         }
+        #[cfg(feature = "can")]
+        if let Some(e) = &self.can.error {
+            return Some(e.clone());
+        }
         None
     }
 
@@ -243,6 +370,8 @@ impl Transports {
     pub fn status(&self) -> impl Fn() -> String + Send + 'static {
         #[cfg(feature = "ros2")]
         let ros2 = self.ros2.port.clone();
+        #[cfg(feature = "can")]
+        let can = self.can.port.clone();
         move || {
             #[allow(unused_mut)]
             let mut parts: Vec<String> = Vec::new();
@@ -253,6 +382,13 @@ impl Transports {
             {
                 parts.push(ros2_status(&h.stats()));
             }
+            #[cfg(feature = "can")]
+            if let Some(p) = &can
+                && let Ok(g) = p.lock()
+                && let Some(h) = g.as_ref()
+            {
+                parts.push(can_status(&h.stats()));
+            }
             parts.join("  ")
         }
     }
@@ -262,14 +398,19 @@ impl Transports {
     /// it from outside the runtime (the ROS 2 port waits up to 2 s).
     pub fn finish(&mut self) {
         #[cfg(feature = "ros2")]
+        if let Some(p) = self.ros2.port.take()
+            && let Some(h) = p.lock().ok().and_then(|mut g| g.take())
         {
-            if let Some(p) = self.ros2.port.take()
-                && let Some(h) = p.lock().ok().and_then(|mut g| g.take())
-            {
-                self.ros2.last = Some(h.shutdown());
-            }
-            self.runtime.shutdown();
+            self.ros2.last = Some(h.shutdown());
         }
+        #[cfg(feature = "can")]
+        if let Some(p) = self.can.port.take()
+            && let Some(h) = p.lock().ok().and_then(|mut g| g.take())
+        {
+            self.can.last = Some(h.shutdown());
+        }
+        #[cfg(any(feature = "ros2", feature = "can"))]
+        self.runtime.shutdown();
     }
 
     /// Why a port failed to open on the real-time thread, if one did.
@@ -312,6 +453,17 @@ impl Transports {
             });
             if let Some(s) = now {
                 lines.push(ros2_summary(&s));
+            }
+        }
+        #[cfg(feature = "can")]
+        {
+            let now = self.can.last.clone().or_else(|| {
+                let p = self.can.port.as_ref()?;
+                let g = p.lock().ok()?;
+                g.as_ref().map(|h| h.stats())
+            });
+            if let Some(s) = now {
+                lines.push(can_summary(&s));
             }
         }
         lines
