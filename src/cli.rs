@@ -1,4 +1,8 @@
 //! The command-line grammar.
+// The doc comments in this module are clap's --help text, written for a
+// terminal: `[can]`, `<a>.delta` are literal text there, not rustdoc links
+// or HTML.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
 
 use std::path::PathBuf;
 
