@@ -310,6 +310,17 @@ fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_sh
             eprintln!("attempt {attempt}: a lost state hides when an input was applied; again");
             continue;
         }
+        // The peer's state readers may match after its first commands went
+        // out (discovery on a loaded machine): then the start of the input
+        // history is unknown, and the scenario runs again.
+        if attempt < 3
+            && p.djs
+                .first()
+                .is_some_and(|f| (0..n).any(|c| f.seq(c) != 0 || f.get(c, 4) != 0.0))
+        {
+            eprintln!("attempt {attempt}: the first state already had inputs applied; again");
+            continue;
+        }
         break (p, stderr);
     };
     assert!(p.names_ok, "joint names in config order");
@@ -576,15 +587,16 @@ fn cyclone_dds_python_peer_against_actemu_run() {
     let Some(py) = python() else { return };
     let (dir, rig) = rig_copy("cyclone", "emu");
     let log = dir.join("run.csv");
-    // The shipped rig's `[log]` (off) switched on, into this directory.
-    let text = std::fs::read_to_string(&rig)
-        .unwrap()
-        .replace("[log]\nenabled = false\n", "[log]\nenabled = true\n")
-        .replace(
-            "path = \"shuttle-elevons.csv\"",
-            &format!("path = {:?}", log.display().to_string()),
-        );
-    assert!(text.contains("enabled = true"));
+    // The shipped rig's `[log]` (MCAP) replaced by a CSV log in this
+    // directory, read back below.
+    let text = std::fs::read_to_string(&rig).unwrap();
+    let (i, j) = (text.find("\n[log]").unwrap(), text.find("\n[shm]").unwrap());
+    let text = format!(
+        "{}\n[log]\nenabled = true\nformat = \"csv\"\npath = {:?}\n{}",
+        &text[..i + 1],
+        log.display().to_string(),
+        &text[j..]
+    );
     std::fs::write(&rig, text).unwrap();
     let (child, rx) = start(&dir, &rig, &[]);
     wait_epoch(&rx);

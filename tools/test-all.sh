@@ -54,6 +54,6 @@ fi
 # --- tests ---------------------------------------------------------------
 step "cargo test --workspace"
 # shellcheck disable=SC2086
-cargo test --workspace --all-features ${CARGO_TEST_ARGS:-}
+cargo test --workspace --all-features --no-fail-fast ${CARGO_TEST_ARGS:-}
 # The benches are type-checked by clippy --all-targets above; building them
 # would cost a whole release build of the workspace.
