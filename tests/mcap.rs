@@ -6,7 +6,6 @@
 //! altered sample fails at its tick; SIGTERM finishes the log; `kill -9`
 //! leaves a readable file that `log recover` finishes.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::mpsc;
@@ -144,25 +143,7 @@ fn sim_logs_are_byte_identical_decode_in_python_and_equal_the_csv_and_replay() {
 }
 
 fn start(dir: &Path, rig: &Path) -> (Child, mpsc::Receiver<String>) {
-    let mut child = cmd()
-        .current_dir(dir)
-        .arg("run")
-        .arg(rig)
-        .args(["--log", "run.mcap"])
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    (child, rx)
+    crate::util::spawn_run(dir, rig, &["--log", "run.mcap"])
 }
 
 fn rest(rx: &mpsc::Receiver<String>) -> String {

@@ -16,7 +16,6 @@
 #![allow(clippy::needless_range_loop)]
 
 use std::collections::HashMap;
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
@@ -62,25 +61,7 @@ fn rig_copy_with(test: &str, node: &str, ros2_keys: &str) -> (PathBuf, PathBuf) 
 // The caller waits for the child it gets back.
 #[allow(clippy::zombie_processes)]
 fn start(dir: &Path, rig: &Path, args: &[&str]) -> (Child, mpsc::Receiver<String>) {
-    let mut child = cmd()
-        .current_dir(dir)
-        .arg("run")
-        .arg(rig)
-        .args(args)
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    (child, rx)
+    crate::util::spawn_run(dir, rig, args)
 }
 
 /// Waits for the banner line giving the stamps' epoch (the port is up),
@@ -103,17 +84,8 @@ fn wait_epoch(rx: &mpsc::Receiver<String>) -> (i64, String) {
 }
 
 /// SIGTERM, then the rest of stderr; the run must exit 0.
-fn stop(mut child: Child, rx: &mpsc::Receiver<String>) -> String {
-    // SAFETY: plain syscall on our own child's pid.
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    let status = child.wait().unwrap();
-    let mut s = String::new();
-    while let Ok(l) = rx.recv_timeout(Duration::from_secs(10)) {
-        s.push_str(&l);
-        s.push('\n');
-    }
-    assert!(status.success(), "{status:?}\n{s}");
-    s
+fn stop(child: Child, rx: &mpsc::Receiver<String>) -> String {
+    crate::util::stop_run(child, rx)
 }
 
 fn bits(s: &str) -> f64 {

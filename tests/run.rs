@@ -1,8 +1,7 @@
 //! `actemu run`: lockstep and real time with a duration, the second
 //! instance refused, SIGTERM stopping a run cleanly, the log.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Stdio};
+use std::process::Child;
 use std::sync::mpsc;
 use std::time::Duration;
 
@@ -119,23 +118,7 @@ fn real_time_run_with_a_duration_exits_0_with_a_summary() {
 // The caller waits for the child it gets back.
 #[allow(clippy::zombie_processes)]
 fn start_run(dir: &std::path::Path, rig: &std::path::Path) -> (Child, mpsc::Receiver<String>) {
-    let mut child = cmd()
-        .current_dir(dir)
-        .arg("run")
-        .arg(rig)
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
+    let (child, rx) = crate::util::spawn_run(dir, rig, &[]);
     // The first status line means the loop is running.
     loop {
         let line = rx

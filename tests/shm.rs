@@ -5,7 +5,6 @@
 //! refused without harm.
 
 use std::collections::HashMap;
-use std::io::{BufRead, BufReader};
 use std::process::{Child, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -30,37 +29,11 @@ fn rig_copy(test: &str) -> (std::path::PathBuf, std::path::PathBuf, String) {
 // The caller waits for the child it gets back.
 #[allow(clippy::zombie_processes)]
 fn start(dir: &std::path::Path, rig: &std::path::Path) -> (Child, mpsc::Receiver<String>) {
-    let mut child = cmd()
-        .current_dir(dir)
-        .arg("run")
-        .arg(rig)
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    (child, rx)
+    crate::util::spawn_run(dir, rig, &[])
 }
 
-fn stop(mut child: Child, rx: &mpsc::Receiver<String>) -> String {
-    // SAFETY: plain syscall on our own child's pid.
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    let status = child.wait().unwrap();
-    let mut s = String::new();
-    while let Ok(l) = rx.recv_timeout(Duration::from_secs(10)) {
-        s.push_str(&l);
-        s.push('\n');
-    }
-    assert!(status.success(), "{status:?}\n{s}");
-    s
+fn stop(child: Child, rx: &mpsc::Receiver<String>) -> String {
+    crate::util::stop_run(child, rx)
 }
 
 #[test]
