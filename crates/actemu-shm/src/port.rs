@@ -527,61 +527,22 @@ impl ShmPort {
     pub fn poll(&mut self, mut on_input: impl FnMut(Input)) -> PollStats {
         let mut stats = PollStats::default();
         let n = self.n_channels;
-        let allowed = channel_mask(n);
-        for _ in 0..self.command_drain_limit {
-            match self.command_sub.receive() {
-                Ok(Some(sample)) => {
-                    let m: &Command = sample.payload();
-                    if m.n_channels as usize != n {
-                        stats.rejected_channel_count += 1;
-                    } else if m.valid_mask & !allowed != 0 {
-                        stats.rejected_mask += 1;
-                    } else {
-                        stats.commands += 1;
-                        for_each_bit(m.valid_mask, |channel| {
-                            on_input(Input::Command {
-                                channel,
-                                value: m.values[channel],
-                                seq: m.seq,
-                                t_ns: m.t_ns,
-                            })
-                        });
-                    }
-                }
-                Ok(None) => break,
-                Err(_) => {
-                    stats.receive_errors += 1;
-                    break;
-                }
-            }
-        }
-        for _ in 0..self.load_drain_limit {
-            match self.load_sub.receive() {
-                Ok(Some(sample)) => {
-                    let m: &LoadTorque = sample.payload();
-                    if m.n_channels as usize != n {
-                        stats.rejected_channel_count += 1;
-                    } else if m.valid_mask & !allowed != 0 {
-                        stats.rejected_mask += 1;
-                    } else {
-                        stats.load_torques += 1;
-                        for_each_bit(m.valid_mask, |channel| {
-                            on_input(Input::LoadTorque {
-                                channel,
-                                value: m.values[channel],
-                                seq: m.seq,
-                                t_ns: m.t_ns,
-                            })
-                        });
-                    }
-                }
-                Ok(None) => break,
-                Err(_) => {
-                    stats.receive_errors += 1;
-                    break;
-                }
-            }
-        }
+        let commands = drain(
+            &self.command_sub,
+            self.command_drain_limit,
+            n,
+            &mut stats,
+            &mut on_input,
+        );
+        stats.commands += commands;
+        let loads = drain(
+            &self.load_sub,
+            self.load_drain_limit,
+            n,
+            &mut stats,
+            &mut on_input,
+        );
+        stats.load_torques += loads;
         let c = &mut self.counters;
         c.commands += u64::from(stats.commands);
         c.load_torques += u64::from(stats.load_torques);
@@ -684,6 +645,80 @@ fn for_each_bit(mut mask: u64, mut f: impl FnMut(usize)) {
         f(i);
         mask &= mask - 1;
     }
+}
+
+/// The two payloads clients publish. They share one layout, so one drain
+/// loop ([`drain`]) serves both services.
+trait InputPayload: ZeroCopySend + core::fmt::Debug {
+    /// The sender's channel count and validity mask.
+    fn header(&self) -> (u32, u64);
+    /// The input of one valid channel.
+    fn input(&self, channel: usize) -> Input;
+}
+
+impl InputPayload for Command {
+    fn header(&self) -> (u32, u64) {
+        (self.n_channels, self.valid_mask)
+    }
+    fn input(&self, channel: usize) -> Input {
+        Input::Command {
+            channel,
+            value: self.values[channel],
+            seq: self.seq,
+            t_ns: self.t_ns,
+        }
+    }
+}
+
+impl InputPayload for LoadTorque {
+    fn header(&self) -> (u32, u64) {
+        (self.n_channels, self.valid_mask)
+    }
+    fn input(&self, channel: usize) -> Input {
+        Input::LoadTorque {
+            channel,
+            value: self.values[channel],
+            seq: self.seq,
+            t_ns: self.t_ns,
+        }
+    }
+}
+
+/// Receives at most `limit` samples from `sub` without blocking: a message
+/// whose channel count is not `n` or whose mask names a channel ≥ `n` is
+/// dropped whole and counted in `stats`; every valid channel of the others
+/// goes to `on_input`. Returns the number of messages accepted.
+fn drain<T: InputPayload>(
+    sub: &Subscriber<ipc::Service, T, ()>,
+    limit: usize,
+    n: usize,
+    stats: &mut PollStats,
+    on_input: &mut impl FnMut(Input),
+) -> u32 {
+    let allowed = channel_mask(n);
+    let mut accepted = 0;
+    for _ in 0..limit {
+        match sub.receive() {
+            Ok(Some(sample)) => {
+                let m: &T = sample.payload();
+                let (count, mask) = m.header();
+                if count as usize != n {
+                    stats.rejected_channel_count += 1;
+                } else if mask & !allowed != 0 {
+                    stats.rejected_mask += 1;
+                } else {
+                    accepted += 1;
+                    for_each_bit(mask, |channel| on_input(m.input(channel)));
+                }
+            }
+            Ok(None) => break,
+            Err(_) => {
+                stats.receive_errors += 1;
+                break;
+            }
+        }
+    }
+    accepted
 }
 
 #[cfg(test)]
