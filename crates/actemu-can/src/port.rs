@@ -280,7 +280,38 @@ fn open_rx(cfg: &CanConfig, n: usize) -> Result<CanFdSocket, CanOpenError> {
     }
     sock.set_filters(&filters)
         .map_err(|e| open_error(iface, "set_filters", &e))?;
+    enlarge_receive_buffer(&sock);
     Ok(sock)
+}
+
+/// Bytes of socket receive buffer the RX socket asks for: the default
+/// (~200 KiB, a few hundred CAN frames) overflows under a full-rate flood
+/// while the RX task waits for a CPU, and a frame the kernel drops there
+/// shows up as a rolling-counter jump and a rejected command.
+const RX_BUFFER_BYTES: libc::c_int = 8 << 20;
+
+/// Best effort: `SO_RCVBUFFORCE` (root: past `rmem_max`), else `SO_RCVBUF`
+/// (capped by `rmem_max`); a refusal leaves the default, which only matters
+/// under floods.
+fn enlarge_receive_buffer(sock: &CanFdSocket) {
+    use std::os::fd::AsRawFd;
+    let fd = sock.as_raw_fd();
+    let size = RX_BUFFER_BYTES;
+    for opt in [libc::SO_RCVBUFFORCE, libc::SO_RCVBUF] {
+        // SAFETY: setsockopt on our own open socket with a c_int option value.
+        let r = unsafe {
+            libc::setsockopt(
+                fd,
+                libc::SOL_SOCKET,
+                opt,
+                (&size as *const libc::c_int).cast(),
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        };
+        if r == 0 {
+            return;
+        }
+    }
 }
 
 fn open_tx(cfg: &CanConfig) -> Result<socketcan::CanFdSocket, CanOpenError> {
