@@ -13,6 +13,14 @@ use clap::{Args, Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "actemu", version, about, long_about = None, propagate_version = true)]
 pub struct Cli {
+    /// More diagnostics on stderr (-v info, -vv debug, -vvv trace);
+    /// RUST_LOG, if set, decides instead.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+    /// Less on stderr: errors only, and no status line each second (the
+    /// run's summary is still printed).
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
@@ -130,9 +138,6 @@ pub struct RunArgs {
     /// feed inputs; nothing sleeps).
     #[arg(long)]
     pub lockstep: bool,
-    /// No status line each second (the summary is still printed).
-    #[arg(long, short)]
-    pub quiet: bool,
     /// Record the run to this file (MCAP; CSV if it ends in .csv), whatever
     /// the rig's [log] section says.
     #[arg(long, value_name = "PATH")]

@@ -1,12 +1,8 @@
-//! The `actemu` command line: parse, run, exit code. Everything else lives
-//! in the modules below and in the library crates.
+//! The `actemu` command line: parse, call the library crates, print, exit
+//! code. The logic lives in `actemu-runtime` and the crates below it.
 
 mod cli;
 mod cmd;
-mod csvout;
-mod profile;
-mod rig;
-mod run;
 
 use std::process::ExitCode;
 
@@ -14,11 +10,33 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
+    init_logging(cli.verbose, cli.quiet);
     match cmd::run(cli) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            actemu_runtime::Exit::Failed.into()
         }
     }
+}
+
+/// Installs the `tracing` subscriber on stderr: warnings by default, `-v`
+/// info, `-vv` debug, `-vvv` trace, `-q` errors only; `RUST_LOG` decides
+/// when set. What the ports log (tracing, and RustDDS through `log`)
+/// reaches the terminal; the real-time thread logs nothing.
+fn init_logging(verbose: u8, quiet: bool) {
+    use tracing_subscriber::EnvFilter;
+    let level = match (quiet, verbose) {
+        (true, _) => "error",
+        (false, 0) => "warn",
+        (false, 1) => "info",
+        (false, 2) => "debug",
+        _ => "trace",
+    };
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(level));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(true)
+        .try_init();
 }

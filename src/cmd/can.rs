@@ -4,7 +4,9 @@ use std::io::Write;
 use std::process::ExitCode;
 
 use crate::cli::CanCommand;
-use crate::cmd::{EXIT_BAD_RIG, load_rig};
+use actemu_runtime::Exit;
+
+use crate::cmd::load_rig;
 
 /// Runs `can …`.
 pub fn run(c: CanCommand) -> anyhow::Result<ExitCode> {
@@ -14,12 +16,12 @@ pub fn run(c: CanCommand) -> anyhow::Result<ExitCode> {
                 Ok(r) => r,
                 Err(code) => return Ok(code),
             };
-            let Some(cfg) = &rig.can else {
+            let Some(cfg) = rig.port_config::<actemu_can::CanConfig>() else {
                 eprintln!(
                     "error: {}: [can]: the rig has no [can] section, so no CAN protocol to export",
                     a.rig.display()
                 );
-                return Ok(ExitCode::from(EXIT_BAD_RIG));
+                return Ok(Exit::BadInput.into());
             };
             let text = actemu_can::dbc(cfg, &rig.names(), rig.rate_hz);
             let mut out = std::io::stdout().lock();
@@ -29,7 +31,7 @@ pub fn run(c: CanCommand) -> anyhow::Result<ExitCode> {
                 .and_then(|_| out.flush())
                 .is_err()
             {
-                return Ok(ExitCode::FAILURE);
+                return Ok(Exit::Failed.into());
             }
             Ok(ExitCode::SUCCESS)
         }

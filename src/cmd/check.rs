@@ -2,6 +2,8 @@
 
 use std::process::ExitCode;
 
+use actemu_runtime::Exit;
+
 use crate::cli::CheckArgs;
 use crate::cmd::load_rig;
 
@@ -56,29 +58,26 @@ pub fn run(a: &CheckArgs) -> anyhow::Result<ExitCode> {
             extras.join(", ")
         );
     }
-    println!(
-        "  shm: {}",
-        if rig.shm.enabled {
-            format!(
-                "iceoryx2 services actemu/{}/{{command,load_torque,state}}",
-                rig.name
-            )
-        } else {
-            "off".into()
+    let info = rig.info(false);
+    let mut refused = false;
+    for spec in &rig.ports {
+        let r = spec.check(&info);
+        for l in &r.lines {
+            println!("  {l}");
         }
-    );
-    #[cfg(feature = "ros2")]
-    println!(
-        "  ros2: {}",
-        match &rig.ros2 {
-            Some(c) => format!(
-                "node {} on DDS domain {} (starts only in a private loopback-only network namespace)",
-                c.topic_prefix(),
-                c.domain_id
-            ),
-            None => "off".into(),
+        for w in &r.warnings {
+            eprintln!("warning: {}: {w}", a.rig.display());
         }
-    );
+        for e in &r.errors {
+            eprintln!("error: {}: {e}", a.rig.display());
+            refused = true;
+        }
+    }
+    for (section, _) in actemu_runtime::ports::KNOWN_SECTIONS {
+        if rig.port(section).is_none() {
+            println!("  {section}: off");
+        }
+    }
     println!(
         "  log: {}",
         if rig.log.enabled {
@@ -91,85 +90,9 @@ pub fn run(a: &CheckArgs) -> anyhow::Result<ExitCode> {
             "none".into()
         }
     );
-    #[cfg(feature = "can")]
-    if let Some(cfg) = &rig.can
-        && !can_budget(a, &rig, cfg)
-    {
-        return Ok(ExitCode::from(crate::cmd::EXIT_BAD_RIG));
-    }
-    Ok(ExitCode::SUCCESS)
+    Ok(if refused {
+        Exit::BadInput.into()
+    } else {
+        Exit::Ok.into()
+    })
 }
-
-// ---- can (feature `can`) -----------------------------------------------------
-
-/// Prints the `[can]` port and its worst-case bus load (per message kind
-/// and total, bit stuffing at its worst); false (with an error naming
-/// `[can]`) above 100 %, a warning above 70 %.
-#[cfg(feature = "can")]
-fn can_budget(a: &CheckArgs, rig: &crate::rig::LoadedRig, cfg: &actemu_can::CanConfig) -> bool {
-    use actemu_can::{BusVerdict, CanMode, bus_load};
-    let n = rig.actuators.len();
-    let load = bus_load(cfg, n, rig.rate_hz);
-    let bus = match cfg.mode {
-        CanMode::Classic => format!("classic CAN at {} kbit/s", cfg.bitrate_bps / 1000),
-        CanMode::Fd if cfg.brs => format!(
-            "CAN FD at {}/{} kbit/s (bit-rate switch)",
-            cfg.bitrate_bps / 1000,
-            cfg.data_bitrate_bps / 1000
-        ),
-        CanMode::Fd => format!(
-            "CAN FD at {} kbit/s (no bit-rate switch)",
-            cfg.bitrate_bps / 1000
-        ),
-    };
-    println!(
-        "  can: {} on {}, {}-bit ids, states every {} tick{}",
-        cfg.interface,
-        bus,
-        if cfg.extended() { 29 } else { 11 },
-        cfg.state_every_n_ticks,
-        if cfg.state_every_n_ticks == 1 {
-            ""
-        } else {
-            "s"
-        },
-    );
-    println!("  can bus load (worst-case bit stuffing):");
-    for m in &load.messages {
-        println!(
-            "    {:<8} {:>2} bytes  {:>9.1} frames/s  {:>7.2} us/frame  {:>6.1} %",
-            m.kind,
-            m.payload_bytes,
-            m.frames_per_s,
-            m.frame_time_s * 1e6,
-            100.0 * m.frames_per_s * m.frame_time_s
-        );
-    }
-    println!(
-        "    total             {:>9.1} frames/s                {:>6.1} %",
-        load.frames_per_s,
-        100.0 * load.load
-    );
-    match load.verdict() {
-        BusVerdict::Ok => true,
-        BusVerdict::Warn => {
-            eprintln!(
-                "warning: {}: [can]: bus load {:.1} % is above {:.0} %: little margin for other traffic (decimate the states with can.state_every_n_ticks, or use CAN FD)",
-                a.rig.display(),
-                100.0 * load.load,
-                100.0 * actemu_can::WARN_LOAD
-            );
-            true
-        }
-        BusVerdict::Refuse => {
-            eprintln!(
-                "error: {}: [can]: bus load {:.1} % exceeds 100 %: the bus cannot carry this rig (decimate the states with can.state_every_n_ticks, lower can.command_rate_hz, raise the bit rate, or use CAN FD)",
-                a.rig.display(),
-                100.0 * load.load
-            );
-            false
-        }
-    }
-}
-
-// ---- end can -------------------------------------------------------------------

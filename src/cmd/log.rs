@@ -1,4 +1,4 @@
-//! SEAM(mcap): `actemu log info|csv|recover` and `actemu replay`, thin
+//! `actemu log info|csv|recover` and `actemu replay`, thin
 //! wrappers over the `actemu-mcap` tools.
 
 use std::fs::File;
@@ -7,11 +7,9 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 
-use crate::cli::{LogCommand, ReplayArgs};
+use actemu_runtime::Exit;
 
-/// Exit code of `replay --verify` when a recorded output differs (or the
-/// log cannot be replayed to its end).
-pub const EXIT_MISMATCH: u8 = 1;
+use crate::cli::{LogCommand, ReplayArgs};
 
 /// Runs `log …`.
 pub fn run(c: LogCommand) -> anyhow::Result<ExitCode> {
@@ -54,12 +52,12 @@ pub fn run(c: LogCommand) -> anyhow::Result<ExitCode> {
 
 /// Runs `replay`: re-runs the log and prints the verification report;
 /// with `--verify` a mismatch (or a log that cannot be replayed) exits
-/// [`EXIT_MISMATCH`].
+/// [`Exit::Failed`].
 pub fn replay(a: &ReplayArgs) -> anyhow::Result<ExitCode> {
     let report = actemu_mcap::verify(&a.log)?;
     println!("{report}");
     Ok(if a.verify && !report.passed() {
-        ExitCode::from(EXIT_MISMATCH)
+        Exit::Failed.into()
     } else {
         ExitCode::SUCCESS
     })

@@ -3,8 +3,9 @@
 use std::path::Path;
 use std::process::ExitCode;
 
+use actemu_runtime::{Exit, LoadedRig, rig};
+
 use crate::cli::{Cli, Command};
-use crate::rig::{self, LoadedRig};
 
 #[cfg(feature = "can")]
 mod can;
@@ -17,10 +18,11 @@ mod sim;
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    let quiet = cli.quiet;
     match cli.command {
         Command::Model(m) => model::run(m),
         Command::Check(a) => check::run(&a),
-        Command::Run(a) => run::run(&a),
+        Command::Run(a) => run::run(&a, quiet),
         Command::Sim(a) => sim::run(&a),
         #[cfg(feature = "mcap")]
         Command::Log(c) => log::run(c),
@@ -30,9 +32,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Can(c) => can::run(c),
     }
 }
-
-/// Exit code of a rig file that does not load.
-pub const EXIT_BAD_RIG: u8 = 2;
 
 /// Loads a rig file, or prints every error on stderr and gives the exit code.
 pub fn load_rig(path: &Path) -> Result<LoadedRig, ExitCode> {
@@ -46,7 +45,7 @@ pub fn load_rig(path: &Path) -> Result<LoadedRig, ExitCode> {
             path.display(),
             if n == 1 { "" } else { "s" }
         );
-        ExitCode::from(EXIT_BAD_RIG)
+        Exit::BadInput.into()
     })
 }
 

@@ -4,25 +4,23 @@
 
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
 use actemu_core::{Executive, InputBus, RunOutcome, Summary, apply_thread_setup, output_ring};
+use actemu_runtime::lock::RigLock;
+use actemu_runtime::monitor::{self, CsvLog, Tally, us};
+use actemu_runtime::ports::Ports;
+use actemu_runtime::rig::{LoadedRig, LogFormat};
+use actemu_runtime::{Exit, FromPorts, Lockstep, LockstepEnd, TickSink};
 
 use crate::cli::RunArgs;
 use crate::cmd::{load_rig, ticks_for};
-use crate::rig::{LoadedRig, LogFormat};
-use crate::run::lock::RigLock;
-use crate::run::monitor::{self, CsvLog, Tally, us};
-use crate::run::transports::{self, Transports};
-
-/// Exit code of a run halted by `overrun = "halt"`.
-const EXIT_HALTED: u8 = 3;
 
 /// Runs `run`.
-pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
+pub fn run(a: &RunArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     let rig = match load_rig(&a.rig) {
         Ok(r) => r,
         Err(code) => return Ok(code),
@@ -32,7 +30,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
         Ok(l) => l,
         Err(e) => {
             eprintln!("error: {e}");
-            return Ok(ExitCode::FAILURE);
+            return Ok(Exit::Failed.into());
         }
     };
     let stop = Arc::new(AtomicBool::new(false));
@@ -56,10 +54,10 @@ pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
     } else {
         None
     };
-    // SEAM(mcap): the MCAP log, and the rig built from its record.
+    // The MCAP log, and the rig built from its record.
     #[cfg(feature = "mcap")]
     let mcap = (rig.log.enabled && rig.log.format == LogFormat::Mcap)
-        .then(|| crate::run::record::McapPlan::new(&rig, &log_path));
+        .then(|| actemu_runtime::record::McapPlan::new(&rig, &log_path));
     eprintln!(
         "actemu run: rig {:?} from {}: {} actuator{} at {} Hz, {}{}",
         rig.name,
@@ -82,12 +80,14 @@ pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
     #[cfg(not(feature = "mcap"))]
     let built = rig.build_rig();
     let exec = Executive::new(built, rig.sched);
-    let (exec, mut t) = transports::attach(exec, &mut bus, &rig, &stop, a.lockstep);
-    if let Some(e) = t.startup_error() {
-        eprintln!("error: {e}");
-        t.finish();
-        return Ok(ExitCode::FAILURE);
-    }
+    let (exec, mut t) = match Ports::open(&rig.ports, exec, &mut bus, &rig.info(a.lockstep), &stop)
+    {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return Ok(Exit::Failed.into());
+        }
+    };
     for line in &t.banner {
         eprintln!("  {line}");
     }
@@ -108,18 +108,18 @@ pub fn run(a: &RunArgs) -> anyhow::Result<ExitCode> {
     #[cfg(not(feature = "mcap"))]
     let mcap = None::<()>;
     let code = if a.lockstep {
-        lockstep(exec, &rig, log, mcap, max_ticks, &stop, a.quiet, &mut t)?
+        lockstep(exec, &rig, log, mcap, max_ticks, &stop, quiet, &mut t)?
     } else {
-        real_time(exec, &rig, log, mcap, &stop, a.quiet, &mut t)?
+        real_time(exec, &rig, log, mcap, &stop, quiet, &mut t)?
     };
     drop(lock);
     Ok(code)
 }
 
-/// SEAM(mcap): the MCAP log's plan with the recorder's ring and failure log.
+/// The MCAP log's plan with the recorder's ring and failure log.
 #[cfg(feature = "mcap")]
 type Mcap = Option<(
-    crate::run::record::McapPlan,
+    actemu_runtime::record::McapPlan,
     actemu_core::OutputReceiver,
     actemu_core::FailureLogReceiver,
 )>;
@@ -133,7 +133,7 @@ fn real_time(
     mcap: Mcap,
     stop: &Arc<AtomicBool>,
     quiet: bool,
-    t: &mut Transports,
+    t: &mut Ports,
 ) -> anyhow::Result<ExitCode> {
     // The settings are applied again on the real-time thread; trying them
     // here first reports a refusal once, before the run, not after it.
@@ -157,7 +157,7 @@ fn real_time(
     #[cfg(not(feature = "mcap"))]
     let _ = mcap;
     // The status line's tail: the transports' counters, then the recorder's.
-    let transports_status = t.status();
+    let transports_status = t.status_probe();
     #[cfg(feature = "mcap")]
     let recorder_status = recorder.clone();
     let extra = Box::new(move || {
@@ -177,8 +177,8 @@ fn real_time(
         .join()
         .map_err(|_| anyhow::anyhow!("the real-time thread panicked"));
     let wall = started.elapsed();
-    // The executive has stopped: the asynchronous ports go (outside their runtime).
-    t.finish();
+    // The executive has stopped: the ports go (outside their runtimes).
+    t.shutdown();
     let report = report??;
     let m = mon
         .join()
@@ -187,14 +187,14 @@ fn real_time(
     // finishes the file (summary, indexes, footer).
     #[cfg(feature = "mcap")]
     let mcap_line = recorder
-        .map(crate::run::record::finish)
+        .map(actemu_runtime::record::finish)
         .transpose()?
         .map(|s| s.to_string());
     #[cfg(not(feature = "mcap"))]
     let mcap_line: Option<String> = None;
     if let Some(e) = t.open_error() {
         eprintln!("error: {e}");
-        return Ok(ExitCode::FAILURE);
+        return Ok(Exit::Failed.into());
     }
     let outcome = match report.outcome {
         RunOutcome::Stopped => "stopped by signal",
@@ -225,9 +225,9 @@ fn real_time(
         t,
     );
     Ok(if report.outcome == RunOutcome::HaltedOnOverruns {
-        ExitCode::from(EXIT_HALTED)
+        Exit::Halted.into()
     } else {
-        ExitCode::SUCCESS
+        Exit::Ok.into()
     })
 }
 
@@ -235,97 +235,106 @@ fn real_time(
 fn lockstep(
     exec: Executive,
     rig: &LoadedRig,
-    mut log: Option<CsvLog>,
+    log: Option<CsvLog>,
     mcap: Mcap,
     max_ticks: Option<u64>,
     stop: &AtomicBool,
     quiet: bool,
-    t: &mut Transports,
+    t: &mut Ports,
 ) -> anyhow::Result<ExitCode> {
     let n = rig.actuators.len();
-    let mut runner = exec.into_lockstep();
+    let mut driver = Lockstep::from_executive(exec);
     if let Some(e) = t.open_error() {
         eprintln!("error: {e}");
-        t.finish();
-        return Ok(ExitCode::FAILURE);
+        t.shutdown();
+        return Ok(Exit::Failed.into());
     }
-    let status_extra = t.status();
-    // SEAM(mcap): in lockstep the loop drains the recorder's ring itself
-    // (every 256 ticks; the ring holds at least 1024), so nothing drops.
+    let status_extra = t.status_probe();
     #[cfg(feature = "mcap")]
     let mut mcap = match mcap {
-        Some((m, rx, fl)) => Some((m.writer()?, rx, fl)),
+        Some((m, rx, failures)) => Some(actemu_runtime::record::RingLog {
+            writer: m.writer()?,
+            rx,
+            failures,
+        }),
         None => None,
     };
     #[cfg(not(feature = "mcap"))]
     let _ = mcap;
+    let mut csv = log.map(|l| CsvTick(l, rig.dt_s));
     let mut tally = Tally::new(n);
     let started = Instant::now();
     let mut next_status = Duration::from_secs(1);
-    let mut stopped = false;
-    loop {
-        if stop.load(Ordering::Relaxed) {
-            stopped = true;
-            break;
+    let end = {
+        let mut sinks: Vec<&mut dyn TickSink> = vec![&mut tally];
+        if let Some(c) = &mut csv {
+            sinks.push(c);
         }
-        let k = runner.rig().tick();
-        if max_ticks.is_some_and(|m| k >= m) {
-            break;
-        }
-        let status = runner.step();
-        let timing = actemu_core::TickTiming::default();
         #[cfg(feature = "mcap")]
-        if let Some((w, rx, fl)) = &mut mcap
-            && k % 256 == 255
-        {
-            w.drain(rx, Some(fl))?;
+        if let Some(m) = &mut mcap {
+            sinks.push(m);
         }
-        if let Some(l) = &mut log {
-            l.row(k, rig.dt_s, status);
-        }
-        let inputs = runner.inputs().channels();
-        tally.observe(inputs, runner.rig().status(), timing);
-        if !quiet && k.is_multiple_of(1024) {
-            let e = started.elapsed();
-            if e >= next_status {
-                let extra = status_extra();
-                if extra.is_empty() {
-                    eprintln!("{}", tally.status_line(e));
-                } else {
-                    eprintln!("{}  {extra}", tally.status_line(e));
+        let mut progress = |k: u64| {
+            if !quiet && k.is_multiple_of(1024) {
+                let e = started.elapsed();
+                if e >= next_status {
+                    let extra = status_extra();
+                    eprintln!("[{:7.1} s] tick {k}  {extra}", e.as_secs_f64());
+                    next_status += Duration::from_secs(1);
                 }
-                next_status += Duration::from_secs(1);
             }
-        }
-    }
+        };
+        driver
+            .run(
+                &mut FromPorts,
+                &mut sinks,
+                max_ticks,
+                Some(stop),
+                &mut progress,
+            )
+            .map_err(|e| anyhow::anyhow!(e))?
+    };
+    let mut log = csv.map(|c| c.0);
     if let Some(l) = &mut log {
         l.finish();
     }
-    t.finish();
+    t.shutdown();
     #[cfg(feature = "mcap")]
     let mcap_line = match mcap {
-        Some((mut w, mut rx, mut fl)) => {
-            w.drain(&mut rx, Some(&mut fl))?;
-            Some(w.finish()?.to_string())
-        }
+        Some(m) => Some(m.finish()?.to_string()),
         None => None,
     };
     #[cfg(not(feature = "mcap"))]
     let mcap_line: Option<String> = None;
-    let ticks = runner.rig().tick();
+    let ticks = driver.tick();
     let wall = started.elapsed().as_secs_f64();
     eprintln!(
         "actemu run (lockstep): {} after {ticks} ticks ({} s of model time, {wall:.3} s wall)",
-        if stopped {
+        if end == LockstepEnd::Stopped {
             "stopped by signal"
         } else {
             "duration reached"
         },
         ticks as f64 * rig.dt_s,
     );
-    eprintln!("  TET           {}", summary(&runner.stats().tet.summary()));
-    summary_tail(rig, &tally, runner.rig(), log.as_ref(), mcap_line, 0, t);
-    Ok(ExitCode::SUCCESS)
+    eprintln!("  TET           {}", summary(&driver.stats().tet.summary()));
+    summary_tail(rig, &tally, driver.rig(), log.as_ref(), mcap_line, 0, t);
+    Ok(Exit::Ok.into())
+}
+
+/// The run's CSV log as a lockstep sink.
+struct CsvTick(CsvLog, f64);
+
+impl TickSink for CsvTick {
+    fn tick(
+        &mut self,
+        k: u64,
+        _: &[actemu_core::ChannelInput],
+        status: &[actemu_core::ChannelStatus],
+    ) -> Result<(), actemu_runtime::SinkError> {
+        self.0.row(k, self.1, status);
+        Ok(())
+    }
 }
 
 fn summary(s: &Summary) -> String {
@@ -346,10 +355,10 @@ fn summary_tail(
     log: Option<&CsvLog>,
     mcap_line: Option<String>,
     dropped: u64,
-    t: &Transports,
+    t: &Ports,
 ) {
-    for line in t.summary() {
-        eprintln!("  {line}");
+    for r in t.reports() {
+        eprintln!("  {}", r.summary);
     }
     eprintln!(
         "  commands received {}, stale channels at the end {}",

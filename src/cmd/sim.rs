@@ -13,11 +13,11 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use actemu_core::Executive;
+use actemu_runtime::csvout::CsvSink;
+use actemu_runtime::{Exit, Lockstep, TickSink, profile};
 
 use crate::cli::SimArgs;
 use crate::cmd::{load_rig, ticks_for};
-use crate::{csvout, profile};
 
 /// Runs `sim`.
 pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
@@ -30,7 +30,7 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         Ok(p) => p,
         Err(e) => {
             eprintln!("error: {e}");
-            return Ok(ExitCode::from(crate::cmd::EXIT_BAD_RIG));
+            return Ok(Exit::BadInput.into());
         }
     };
     let dt = rig.dt_s;
@@ -45,32 +45,28 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         );
     }
     // CSV to --out, else to stdout unless an MCAP log is the output.
-    let mut out: Option<Box<dyn Write>> = match &a.out {
+    let out: Option<Box<dyn Write>> = match &a.out {
         Some(p) => Some(Box::new(BufWriter::new(
             File::create(p).with_context(|| format!("creating {}", p.display()))?,
         ))),
         None if a.log.is_some() => None,
         None => Some(Box::new(BufWriter::new(std::io::stdout().lock()))),
     };
-    // SEAM(mcap): the rig is built from the record the log stores.
-    #[cfg(feature = "mcap")]
-    let record = rig.record().time_origin_ns(0);
+    let mut csv = out.map(|o| CsvSink::new(o, &names, dt)).transpose()?;
     #[cfg(feature = "mcap")]
     let mut mcap = match &a.log {
-        Some(p) => Some(
-            actemu_mcap::LogWriter::create(p, &rig.log.mcap, &record)
-                .with_context(|| format!("creating the log {}", p.display()))?,
-        ),
+        Some(p) => Some(actemu_runtime::record::DirectLog::new(
+            actemu_runtime::record::McapPlan::new(&rig, p)
+                .time_origin_ns(0)
+                .writer()?,
+            dt,
+        )),
         None => None,
     };
     #[cfg(not(feature = "mcap"))]
     if a.log.is_some() {
         anyhow::bail!("--log needs the `mcap` feature, not in this build");
     }
-    #[cfg(feature = "mcap")]
-    let built = record.build_rig()?;
-    #[cfg(not(feature = "mcap"))]
-    let built = rig.build_rig();
     let bar = std::io::stderr().is_terminal().then(|| {
         let pb = indicatif::ProgressBar::new(n);
         pb.set_style(
@@ -82,44 +78,31 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         pb
     });
     let started = Instant::now();
-    if let Some(out) = &mut out {
-        writeln!(out, "{}", csvout::header(&names))?;
-    }
-    let mut runner = Executive::new(built, rig.sched).into_lockstep();
+    let mut sim = Lockstep::new(&rig);
     let mut stager = profile::Stager::new(&profile, names.len(), dt);
-    let mut line = String::new();
-    for k in 0..n {
-        let inputs = stager.inputs(k);
-        let status = runner.step_with(inputs);
-        if let Some(out) = &mut out {
-            csvout::row(&mut line, k, dt, status);
-            writeln!(out, "{line}")?;
-        }
-        #[cfg(feature = "mcap")]
-        if let Some(log) = &mut mcap {
-            // Timing 0: lockstep has no deadlines, and a measured TET would
-            // make two runs' logs differ.
-            log.write_tick(
-                k,
-                k as f64 * dt,
-                actemu_core::TickTiming::default(),
-                runner.inputs().channels(),
-                runner.rig().status(),
-            )?;
-        }
+    let mut sinks: Vec<&mut dyn TickSink> = Vec::new();
+    if let Some(c) = &mut csv {
+        sinks.push(c);
+    }
+    #[cfg(feature = "mcap")]
+    if let Some(m) = &mut mcap {
+        sinks.push(m);
+    }
+    sim.run(&mut stager, &mut sinks, Some(n), None, &mut |k| {
         if let Some(pb) = &bar
             && k.is_multiple_of(4096)
         {
             pb.set_position(k);
         }
+    })
+    .map_err(|e| anyhow::anyhow!(e))?;
+    drop(sinks);
+    if let Some(c) = csv {
+        c.finish()?;
     }
-    if let Some(out) = &mut out {
-        out.flush()?;
-    }
-    drop(out);
     #[cfg(feature = "mcap")]
     let log_line = match mcap {
-        Some(log) => format!("; {}", log.finish()?),
+        Some(log) => format!("; {}", log.writer.finish()?),
         None => String::new(),
     };
     #[cfg(not(feature = "mcap"))]
@@ -138,5 +121,5 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
             (None, None) => "stdout".to_string(),
         }
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(Exit::Ok.into())
 }

@@ -45,6 +45,7 @@ mod budget;
 mod config;
 mod dbc;
 mod port;
+mod section;
 mod wire;
 
 pub use crate::budget::{

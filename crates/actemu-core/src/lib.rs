@@ -99,8 +99,10 @@ mod chain_tests;
 mod channel;
 pub mod clock;
 mod config;
+mod csv;
 mod io;
 mod plant;
+mod port;
 mod rig;
 mod rng;
 mod runner;
@@ -116,6 +118,7 @@ pub use crate::config::{
     Hysteresis, PositionLimits, RateLimit, ScheduledFailure, Sensor, SensorStage, Stops,
     TimeoutAction, TransportDelay, Trigger,
 };
+pub use crate::csv::{csv_header, csv_row};
 pub use crate::io::{
     AppliedFailure, ChannelInput, FailureAction, FailureCommand, FailureLogReceiver,
     FailureLogSink, FailureReceiver, FailureSender, InputBus, InputFrame, InputSampler,
@@ -123,11 +126,18 @@ pub use crate::io::{
     failure_log, failure_queue, output_ring,
 };
 pub use crate::plant::{Plant, PlantError, PlantSpec};
+pub use crate::port::{
+    CheckReport, Counter, Health, Port, PortConfig, PortContext, PortOpenError, PortReport,
+    PortSpec, RigInfo, SectionError, default_ring_ticks, fifo_below,
+};
 pub use crate::rig::{Rig, RigBuildError, RigBuilder};
 pub use crate::rng::{Rng, SplitMix64};
 pub use crate::runner::{
     Executive, HookFactory, LockstepRunner, RunOutcome, RunReport, TimingStats,
 };
-pub use crate::sched::{OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup};
+pub use crate::sched::{
+    OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup,
+    set_current_thread_fifo,
+};
 pub use crate::stats::{Histogram, Summary};
 pub use crate::status::{ChannelStatus, Flags, TickTiming};

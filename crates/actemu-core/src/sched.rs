@@ -179,16 +179,22 @@ pub fn apply_thread_setup(cfg: &SchedConfig) -> Vec<SetupWarning> {
             });
         }
     }
-    if let Some(priority) = cfg.priority {
-        let param = libc::sched_param {
-            sched_priority: priority,
-        };
-        // SAFETY: valid param; pthread_self is the calling thread.
-        let r =
-            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
-        if r != 0 {
-            warnings.push(SetupWarning::Priority { priority, errno: r });
-        }
+    if let Some(priority) = cfg.priority
+        && let Err(errno) = set_current_thread_fifo(priority)
+    {
+        warnings.push(SetupWarning::Priority { priority, errno });
     }
     warnings
+}
+
+/// Gives the calling thread SCHED_FIFO at `priority`; `Err(errno)` if the
+/// kernel refused (no CAP_SYS_NICE, rtprio limit), and the thread keeps its
+/// policy.
+pub fn set_current_thread_fifo(priority: i32) -> Result<(), i32> {
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: valid param; pthread_self is the calling thread.
+    let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    if r == 0 { Ok(()) } else { Err(r) }
 }

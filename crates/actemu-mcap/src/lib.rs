@@ -97,7 +97,7 @@ pub use crate::recorder::{
 };
 pub use crate::tools::{
     ChannelInfo, CsvError, FailureInfo, LogInfo, Mismatch, VerifyError, VerifyReport, VerifyStop,
-    csv_header, csv_row, log_csv, log_info, recorded_rig, recover, rewrite, verify,
+    log_csv, log_info, recorded_rig, recover, rewrite, verify,
 };
 pub use crate::writer::{
     DYNAMIC_INTERFACES, LogWriter, RecordError, RecordOpenError, RecordSummary, RecorderStats,

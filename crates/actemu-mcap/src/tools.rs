@@ -5,7 +5,10 @@ use crate::meta::RigRecord;
 use crate::msgs::{EventMsg, TickMsg};
 use crate::reader::{ChannelFacts, Item, ReadError, decode_tick, read_header, read_log, scan};
 use crate::writer::{RecordOpenError, RecordSummary, Topics};
-use actemu_core::{ChannelInput, ChannelStatus, Executive, FailureCommand, Sample, SchedConfig};
+use actemu_core::{
+    ChannelInput, ChannelStatus, Executive, FailureCommand, Sample, SchedConfig, csv_header,
+    csv_row,
+};
 use actemu_msgs::sensor_msgs::JointState;
 use mcap::records::Record;
 use std::collections::BTreeMap;
@@ -239,35 +242,6 @@ pub fn log_info(path: &Path) -> Result<LogInfo, ReadError> {
     })
 }
 
-/// The CSV header of `actemu sim --out` and `actemu log csv`:
-/// `tick,t,<a>.delta,<a>.delta_dot,<a>.delta_ddot,<a>.flags` per actuator.
-pub fn csv_header(names: &[String]) -> String {
-    let mut s = String::from("tick,t");
-    for n in names {
-        for c in ["delta", "delta_dot", "delta_ddot", "flags"] {
-            s.push_str(&format!(",{n}.{c}"));
-        }
-    }
-    s
-}
-
-/// Writes one CSV row (no newline) for tick `tick` at `t_s`: floats in
-/// shortest round-trip form (Rust's `Display` for `f64`), flags as an
-/// unsigned integer. `actemu sim --out` should write its rows with this
-/// function so the two CSVs are identical.
-pub fn csv_row(out: &mut String, tick: u64, t_s: f64, status: &[ChannelStatus]) {
-    use fmt::Write as _;
-    out.clear();
-    let _ = write!(out, "{tick},{t_s}");
-    for s in status {
-        let _ = write!(
-            out,
-            ",{},{},{},{}",
-            s.delta, s.delta_dot, s.delta_ddot, s.flags.0
-        );
-    }
-}
-
 /// Why `log csv` failed.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -281,7 +255,7 @@ pub enum CsvError {
 }
 
 /// `actemu log csv LOG OUT.csv`: one row per recorded tick with the columns
-/// of [`csv_header`]; returns the number of rows.
+/// of [`actemu_core::csv_header`]; returns the number of rows.
 pub fn log_csv(path: &Path, out: &mut dyn Write) -> Result<u64, CsvError> {
     let h = read_header(path)?;
     let topic = Topics::new(&h.rig.topic_prefix()).tick;

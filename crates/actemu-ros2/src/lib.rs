@@ -68,6 +68,7 @@ mod config;
 mod failure;
 pub mod netns;
 mod port;
+mod section;
 
 pub use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError};
 pub use crate::failure::{FailureRequest, FailureRequestError, parse_failure_request};

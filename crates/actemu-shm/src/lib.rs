@@ -112,6 +112,7 @@ mod limits;
 mod names;
 mod payload;
 mod port;
+mod section;
 
 pub use actemu_core::{ChannelStatus, Flags};
 
@@ -129,6 +130,7 @@ pub use crate::{
         STATE_TYPE_NAME, State, StateChannel, channel_mask,
     },
     port::{ConnectedClients, Input, PollStats, PortOpenError, PublishError, ShmCounters, ShmPort},
+    section::{ShmSection, ShmSpec},
 };
 
 /// Sets iceoryx2's log level for this process (its default prints warnings

@@ -46,3 +46,30 @@ impl Default for ShmLimits {
         }
     }
 }
+
+impl ShmLimits {
+    /// Checks the limits: every count ≥ 1 and the state history within the
+    /// state buffer; `Err((field, value))` names the first bad one.
+    pub fn validate(&self) -> Result<(), (&'static str, usize)> {
+        let fields = [
+            ("max_command_publishers", self.max_command_publishers),
+            (
+                "max_load_torque_publishers",
+                self.max_load_torque_publishers,
+            ),
+            ("max_state_subscribers", self.max_state_subscribers),
+            ("max_nodes", self.max_nodes),
+            ("input_buffer_size", self.input_buffer_size),
+            ("state_buffer_size", self.state_buffer_size),
+        ];
+        for (field, value) in fields {
+            if value == 0 {
+                return Err((field, value));
+            }
+        }
+        if self.state_history_size > self.state_buffer_size {
+            return Err(("state_history_size", self.state_history_size));
+        }
+        Ok(())
+    }
+}

@@ -258,26 +258,8 @@ impl core::fmt::Debug for ShmPort {
 }
 
 fn check_limits(l: &ShmLimits) -> Result<(), PortOpenError> {
-    let fields = [
-        ("max_command_publishers", l.max_command_publishers),
-        ("max_load_torque_publishers", l.max_load_torque_publishers),
-        ("max_state_subscribers", l.max_state_subscribers),
-        ("max_nodes", l.max_nodes),
-        ("input_buffer_size", l.input_buffer_size),
-        ("state_buffer_size", l.state_buffer_size),
-    ];
-    for (field, value) in fields {
-        if value == 0 {
-            return Err(PortOpenError::InvalidLimits { field, value });
-        }
-    }
-    if l.state_history_size > l.state_buffer_size {
-        return Err(PortOpenError::InvalidLimits {
-            field: "state_history_size",
-            value: l.state_history_size,
-        });
-    }
-    Ok(())
+    l.validate()
+        .map_err(|(field, value)| PortOpenError::InvalidLimits { field, value })
 }
 
 impl ShmPort {

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 
 use actemu_core::{
     ChannelConfig, CommandTimeout, Deadband, Failure, HardoverDir, Hysteresis, OverrunPolicy,
-    PlantSpec, PositionLimits, RateLimit, RigBuilder, SchedConfig, ScheduledFailure, Sensor,
-    SensorStage, Stops, TimeoutAction, TransportDelay, Trigger,
+    PlantSpec, PortSpec, PositionLimits, RateLimit, RigBuilder, RigInfo, SchedConfig,
+    ScheduledFailure, Sensor, SensorStage, Stops, TimeoutAction, TransportDelay, Trigger,
 };
 use actemu_models::{
     ActuatorData, ActuatorKind, ActuatorModel, ActuatorParams, Compensator, InpFile, read_inp,
@@ -23,7 +23,8 @@ use super::schema::{
     Overrun, RangeSection, RateSection, RigFile, SensorStageSection, TimeoutActionName,
     WidthSection,
 };
-use super::{LoadedActuator, LoadedRig, LogConfig, LogFormat, MAX_ACTUATORS, ShmConfig};
+use super::{LoadedActuator, LoadedRig, LogConfig, LogFormat, MAX_ACTUATORS};
+use crate::ports::{KNOWN_SECTIONS, REGISTRY, SectionLoadError};
 
 use RigErrorKind::{Model as EModel, NotAvailable, Value as EValue};
 
@@ -108,30 +109,8 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
         errors: Vec::new(),
         inp_cache: HashMap::new(),
     };
+    top_level_keys(&mut cx);
     let rig = rig_section(&mut cx, &file);
-    #[cfg(not(feature = "can"))]
-    if let Some(s) = &file.can {
-        cx.err(
-            s.span(),
-            "can",
-            NotAvailable,
-            "the [can] transport is not available in this build (built without the `can` feature)",
-        );
-    }
-    #[cfg(not(feature = "ros2"))]
-    if let Some(s) = &file.ros2 {
-        cx.err(
-            s.span(),
-            "ros2",
-            NotAvailable,
-            "the [ros2] transport is not available in this build (built without the `ros2` feature)",
-        );
-    }
-    #[cfg(feature = "ros2")]
-    let ros2 = ros2_section(&mut cx, &file);
-    #[cfg(feature = "can")]
-    let can = can_section(&mut cx, &file);
-    let shm = shm_section(&mut cx, &file);
     let log = log_section(&mut cx, &file, rig.as_ref().map(|r| r.0.as_str()));
 
     if file.actuators.is_empty() {
@@ -176,6 +155,24 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
             actuators.push((act, a.span()));
         }
     }
+    let ports = match &rig {
+        Some((name, dt_s, sched)) => {
+            let info = RigInfo {
+                name: name.clone(),
+                actuators: file
+                    .actuators
+                    .iter()
+                    .map(|a| a.get_ref().name.get_ref().clone())
+                    .collect(),
+                dt_s: *dt_s,
+                rate_hz: *file.rig.rate_hz.get_ref(),
+                lockstep: false,
+                rt_priority: sched.priority,
+            };
+            port_sections(&mut cx, &info)
+        }
+        None => Vec::new(),
+    };
     if !cx.errors.is_empty() {
         return Err(RigErrors(cx.errors));
     }
@@ -207,73 +204,79 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
         sched,
         actuators: actuators.into_iter().map(|(a, _)| a).collect(),
         log,
-        shm,
-        #[cfg(feature = "ros2")]
-        ros2,
-        #[cfg(feature = "can")]
-        can,
+        ports,
     })
 }
 
-/// `[ros2]`: deserialized (unknown keys and wrong types are reported by the
-/// TOML parser with their place), then `Ros2Config::validate`; its error
-/// names the key (`ros2.states_qos.depth`), located here in the file.
-#[cfg(feature = "ros2")]
-fn ros2_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<actemu_ros2::Ros2Config> {
-    let s = file.ros2.as_ref()?;
-    let c = s.get_ref().clone();
-    match c.validate() {
-        Ok(()) => Some(c),
-        Err(actemu_ros2::Ros2ConfigError::Invalid { key, expected, got }) => {
-            let path = format!("ros2.{key}");
-            let span = super::error::value_span_of(cx.loc.text, &path).unwrap_or(s.span());
-            cx.err(
-                span,
-                path,
-                EValue,
-                format!("must be {expected} (got {got})"),
-            );
-            None
+/// The top-level tables of the rig file: `[rig]`, `[[actuator]]`,
+/// `[log]`, and one per port of the registry; any other is an error at its
+/// key (a port this build lacks is named as such).
+fn top_level_keys(cx: &mut Ctx<'_>) {
+    let Ok(doc) = toml::de::DeTable::parse(cx.loc.text) else {
+        return;
+    };
+    let mut unknown = Vec::new();
+    for (k, _) in doc.get_ref().iter() {
+        let key = k.get_ref();
+        if matches!(key.as_ref(), "rig" | "actuator" | "log")
+            || REGISTRY.iter().any(|p| p.section == key.as_ref())
+        {
+            continue;
+        }
+        unknown.push((k.span(), key.to_string()));
+    }
+    for (span, key) in unknown {
+        let msg = match KNOWN_SECTIONS.iter().find(|(s, _)| *s == key) {
+            Some((_, what)) => {
+                format!(
+                    "[{key}]: {what} is not available in this build (built without the `{key}` feature)"
+                )
+            }
+            None => {
+                let mut known = vec!["rig", "actuator", "log"];
+                known.extend(REGISTRY.iter().map(|p| p.section));
+                format!(
+                    "unknown section [{key}]; expected one of: {}",
+                    known.join(", ")
+                )
+            }
+        };
+        let kind = if KNOWN_SECTIONS.iter().any(|(s, _)| *s == key) {
+            NotAvailable
+        } else {
+            RigErrorKind::Schema
+        };
+        cx.err(span, key, kind, msg);
+    }
+}
+
+/// Every port section of the registry, read (each error with its place)
+/// and resolved for the rig.
+fn port_sections(cx: &mut Ctx<'_>, info: &RigInfo) -> Vec<Box<dyn PortSpec>> {
+    let mut specs = Vec::new();
+    for kind in REGISTRY {
+        match kind.load(cx.loc.text, info) {
+            Ok(Some(spec)) => specs.push(spec),
+            Ok(None) => {}
+            Err(SectionLoadError::Schema(e)) => {
+                let e = cx.loc.toml_error(&e);
+                cx.errors.push(e);
+            }
+            Err(SectionLoadError::Invalid(e)) => {
+                let key = if e.key.is_empty() {
+                    kind.section.to_string()
+                } else {
+                    format!("{}.{}", kind.section, e.key)
+                };
+                let span = super::error::value_span_of(cx.loc.text, &key)
+                    .or_else(|| super::error::value_span_of(cx.loc.text, kind.section))
+                    .unwrap_or(0..0);
+                cx.err(span, key, EValue, e.message);
+            }
         }
     }
+    specs
 }
-
-// ---- can (feature `can`) -----------------------------------------------------
-
-/// `[can]`: deserialized as `actemu_can::CanConfig` (unknown keys and wrong
-/// types are already errors with their place), then validated for the
-/// rig's actuator count; a semantic error points at the key's value (at
-/// the section when the key is not spelled out, e.g. an id overlap).
-#[cfg(feature = "can")]
-fn can_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<actemu_can::CanConfig> {
-    use actemu_can::CanConfigError as E;
-    let s = file.can.as_ref()?;
-    let cfg = s.get_ref();
-    if let Err(e) = cfg.validate(file.actuators.len().max(1)) {
-        let key = match &e {
-            E::Interface(_) => "can.interface".to_string(),
-            E::Resolution { key, .. } | E::Range { key, .. } => format!("can.scaling.{key}"),
-            E::Bitrate { key } | E::IdRange { key, .. } => format!("can.{key}"),
-            E::IdOverlap { a, .. } => format!("can.{a}"),
-            E::Decimation => "can.state_every_n_ticks".into(),
-            E::CounterBits(_) => "can.counter_bits".into(),
-            E::CommandRate(_) => "can.command_rate_hz".into(),
-            _ => "can".into(),
-        };
-        // The crate's message starts with the key; the rig error names it already.
-        let msg = e.to_string();
-        let msg = msg
-            .strip_prefix(&format!("{key} "))
-            .map(str::to_string)
-            .unwrap_or(msg);
-        let span = super::error::value_span_of(cx.loc.text, &key).unwrap_or(s.span());
-        cx.err(span, key, EValue, msg);
-        return None;
-    }
-    Some(cfg.clone())
-}
-
-// ---- end can -------------------------------------------------------------------
 
 /// Names safe as CSV column prefixes (`<name>.cmd`), ROS 2 topic parts and
 /// file names.
@@ -394,69 +397,6 @@ fn rig_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<(String, f64, SchedCo
         overrun,
     };
     Some((name, period_ns as f64 * 1e-9, sched))
-}
-
-fn shm_section(cx: &mut Ctx<'_>, file: &RigFile) -> ShmConfig {
-    let Some(s) = &file.shm else {
-        return ShmConfig {
-            enabled: cfg!(feature = "shm"),
-            ..Default::default()
-        };
-    };
-    let l = s.get_ref();
-    if l.enabled && !cfg!(feature = "shm") {
-        cx.err(
-            s.span(),
-            "shm",
-            NotAvailable,
-            "the [shm] iceoryx2 port is not available in this build (built without the `shm` feature); set enabled = false",
-        );
-    }
-    let mut positive = |key: &str, v: &Option<Spanned<usize>>| -> Option<usize> {
-        let v = v.as_ref()?;
-        if *v.get_ref() == 0 {
-            cx.err(
-                v.span(),
-                format!("shm.{key}"),
-                EValue,
-                "must be >= 1 (got 0)",
-            );
-        }
-        Some(*v.get_ref())
-    };
-    let c = ShmConfig {
-        enabled: l.enabled && cfg!(feature = "shm"),
-        max_command_publishers: positive("max_command_publishers", &l.max_command_publishers),
-        max_load_torque_publishers: positive(
-            "max_load_torque_publishers",
-            &l.max_load_torque_publishers,
-        ),
-        max_state_subscribers: positive("max_state_subscribers", &l.max_state_subscribers),
-        max_nodes: positive("max_nodes", &l.max_nodes),
-        input_buffer_size: positive("input_buffer_size", &l.input_buffer_size),
-        state_buffer_size: positive("state_buffer_size", &l.state_buffer_size),
-        state_history_size: l.state_history_size.as_ref().map(|v| *v.get_ref()),
-    };
-    // The port's own default (8 in actemu-shm 0.1).
-    #[cfg(feature = "shm")]
-    let default_buffer = actemu_shm::ShmLimits::default().state_buffer_size;
-    #[cfg(not(feature = "shm"))]
-    let default_buffer = 8;
-    let buffer = c.state_buffer_size.unwrap_or(default_buffer);
-    if let Some(h) = &l.state_history_size
-        && *h.get_ref() > buffer
-    {
-        cx.err(
-            h.span(),
-            "shm.state_history_size",
-            EValue,
-            format!(
-                "must be <= state_buffer_size ({buffer}), got {}",
-                h.get_ref()
-            ),
-        );
-    }
-    c
 }
 
 fn log_section(cx: &mut Ctx<'_>, file: &RigFile, _rig_name: Option<&str>) -> LogConfig {

@@ -10,9 +10,9 @@ use std::collections::BTreeMap;
 use serde::Deserialize;
 use toml::Spanned;
 
-/// The whole rig file.
+/// The whole rig file (unknown top-level tables are refused by
+/// `resolve`, against the port registry).
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct RigFile {
     /// `[rig]`: name, rate, schedule.
     pub rig: RigSection,
@@ -21,20 +21,9 @@ pub struct RigFile {
     pub actuators: Vec<Spanned<ActuatorSection>>,
     /// `[log]`: where the run's record goes.
     pub log: Option<Spanned<LogSection>>,
-    /// `[shm]`: the iceoryx2 shared-memory port.
-    pub shm: Option<Spanned<ShmSection>>,
-    /// `[can]`: the SocketCAN port, `actemu_can::CanConfig` (feature `can`).
-    #[cfg(feature = "can")]
-    pub can: Option<Spanned<actemu_can::CanConfig>>,
-    /// `[can]`: refused, this build has no SocketCAN port.
-    #[cfg(not(feature = "can"))]
-    pub can: Option<Spanned<toml::Value>>,
-    /// `[ros2]`: the ROS 2 port (its keys are `actemu_ros2::Ros2Config`).
-    #[cfg(feature = "ros2")]
-    pub ros2: Option<Spanned<actemu_ros2::Ros2Config>>,
-    /// `[ros2]`: refused, this build has no ROS 2 port.
-    #[cfg(not(feature = "ros2"))]
-    pub ros2: Option<Spanned<toml::Value>>,
+    // The port sections (`[shm]`, `[ros2]`, `[can]`, …) are read by the
+    // port registry (`crate::ports`), each by its own crate's type; the
+    // top-level keys are checked against it in `resolve`.
 }
 
 /// `[rig]`.
@@ -342,30 +331,6 @@ pub struct LogSection {
     pub timing_every: Option<Spanned<u32>>,
     /// How long the recorder may stall before the ring overflows, s.
     pub buffer_s: Option<Spanned<f64>>,
-}
-
-/// `[shm]`: on/off and the iceoryx2 service limits (defaults:
-/// `actemu_shm::ShmLimits::default()`).
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ShmSection {
-    /// Open the iceoryx2 port.
-    #[serde(default = "yes")]
-    pub enabled: bool,
-    /// Publishers allowed on `command`.
-    pub max_command_publishers: Option<Spanned<usize>>,
-    /// Publishers allowed on `load_torque`.
-    pub max_load_torque_publishers: Option<Spanned<usize>>,
-    /// Subscribers allowed on `state`.
-    pub max_state_subscribers: Option<Spanned<usize>>,
-    /// Nodes allowed per service.
-    pub max_nodes: Option<Spanned<usize>>,
-    /// Queue depth per publisher of the emulator's input subscribers.
-    pub input_buffer_size: Option<Spanned<usize>>,
-    /// Queue depth of each client's `state` subscriber.
-    pub state_buffer_size: Option<Spanned<usize>>,
-    /// States kept for a late-joining subscriber.
-    pub state_history_size: Option<Spanned<usize>>,
 }
 
 fn yes() -> bool {

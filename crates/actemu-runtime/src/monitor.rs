@@ -11,8 +11,6 @@ use actemu_core::{
     ChannelInput, ChannelStatus, Flags, Histogram, OutputReceiver, OutputRecord, TickTiming,
 };
 
-use crate::csvout;
-
 /// Running counts over a run, and the timing of the current status interval.
 #[derive(Debug)]
 pub struct Tally {
@@ -106,7 +104,7 @@ impl CsvLog {
     /// Creates the file and writes the header.
     pub fn create(path: &std::path::Path, names: &[String]) -> std::io::Result<CsvLog> {
         let mut w = BufWriter::new(File::create(path)?);
-        writeln!(w, "{}", csvout::header(names))?;
+        writeln!(w, "{}", actemu_core::csv_header(names))?;
         Ok(CsvLog {
             w,
             line: String::new(),
@@ -120,7 +118,7 @@ impl CsvLog {
         if self.error.is_some() {
             return;
         }
-        csvout::row(&mut self.line, tick, dt_s, status);
+        actemu_core::csv_row(&mut self.line, tick, tick as f64 * dt_s, status);
         match writeln!(self.w, "{}", self.line) {
             Ok(()) => self.rows += 1,
             Err(e) => self.error = Some(e.to_string()),
@@ -230,4 +228,16 @@ pub fn spawn(
             }
         })
         .expect("spawning the monitor thread")
+}
+
+impl crate::lockstep::TickSink for Tally {
+    fn tick(
+        &mut self,
+        _k: u64,
+        inputs: &[ChannelInput],
+        status: &[ChannelStatus],
+    ) -> Result<(), crate::lockstep::SinkError> {
+        self.observe(inputs, status, TickTiming::default());
+        Ok(())
+    }
 }

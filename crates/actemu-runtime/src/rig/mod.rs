@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 #[cfg(not(feature = "mcap"))]
 use actemu_core::RigBuilder;
-use actemu_core::{ChannelConfig, PlantSpec, Rig, SchedConfig};
+use actemu_core::{ChannelConfig, PlantSpec, PortSpec, Rig, RigInfo, SchedConfig};
 use actemu_models::ActuatorModel;
 
 pub use error::{RigError, RigErrorKind, RigErrors};
@@ -29,7 +29,7 @@ pub const MAX_ACTUATORS: usize = 64;
 
 /// A rig file read, checked and resolved: everything needed to build and
 /// run the rig.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct LoadedRig {
     /// The rig file.
     pub path: PathBuf,
@@ -50,14 +50,9 @@ pub struct LoadedRig {
     pub actuators: Vec<LoadedActuator>,
     /// `[log]`.
     pub log: LogConfig,
-    /// `[shm]`.
-    pub shm: ShmConfig,
-    /// `[can]`, validated for this rig's actuator count (None: no section).
-    #[cfg(feature = "can")]
-    pub can: Option<actemu_can::CanConfig>,
-    /// `[ros2]`, validated (`None`: no section, the port stays closed).
-    #[cfg(feature = "ros2")]
-    pub ros2: Option<actemu_ros2::Ros2Config>,
+    /// The ports the rig opens (`[shm]`, `[ros2]`, `[can]`, …), validated,
+    /// in registry order.
+    pub ports: Vec<Box<dyn PortSpec>>,
 }
 
 /// One channel of a [`LoadedRig`].
@@ -134,29 +129,6 @@ impl LogConfig {
     }
 }
 
-/// `[shm]`: whether the iceoryx2 port opens, and the service limits given
-/// in the rig file (`None` = the port's default).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct ShmConfig {
-    /// Open the iceoryx2 port: on by default in a build with the `shm`
-    /// feature, off (and `[shm] enabled = true` refused) without it.
-    pub enabled: bool,
-    /// `max_command_publishers`.
-    pub max_command_publishers: Option<usize>,
-    /// `max_load_torque_publishers`.
-    pub max_load_torque_publishers: Option<usize>,
-    /// `max_state_subscribers`.
-    pub max_state_subscribers: Option<usize>,
-    /// `max_nodes`.
-    pub max_nodes: Option<usize>,
-    /// `input_buffer_size`.
-    pub input_buffer_size: Option<usize>,
-    /// `state_buffer_size`.
-    pub state_buffer_size: Option<usize>,
-    /// `state_history_size`.
-    pub state_history_size: Option<usize>,
-}
-
 /// Reads and resolves a rig file.
 pub fn load(path: &Path) -> Result<LoadedRig, RigErrors> {
     let text = std::fs::read_to_string(path).map_err(|e| {
@@ -176,6 +148,34 @@ impl LoadedRig {
     /// The actuator names, in channel order.
     pub fn names(&self) -> Vec<String> {
         self.actuators.iter().map(|a| a.name.clone()).collect()
+    }
+
+    /// What the rig's ports know of it, for a run in lockstep or not.
+    pub fn info(&self, lockstep: bool) -> RigInfo {
+        RigInfo {
+            name: self.name.clone(),
+            actuators: self.names(),
+            dt_s: self.dt_s,
+            rate_hz: self.rate_hz,
+            lockstep,
+            rt_priority: self.sched.priority,
+        }
+    }
+
+    /// The validated config of the port configured by `C` (e.g.
+    /// `actemu_can::CanConfig`), if the rig opens it.
+    pub fn port_config<C: PortSpec>(&self) -> Option<&C> {
+        self.ports
+            .iter()
+            .find_map(|p| (p.as_ref() as &dyn std::any::Any).downcast_ref::<C>())
+    }
+
+    /// The port of section `section`, if the rig opens it.
+    pub fn port(&self, section: &str) -> Option<&dyn PortSpec> {
+        self.ports
+            .iter()
+            .find(|p| p.section() == section)
+            .map(|p| p.as_ref())
     }
 
     /// Builds a fresh rig (tick 0). With the `mcap` feature the rig is

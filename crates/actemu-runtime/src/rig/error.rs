@@ -193,7 +193,6 @@ pub fn key_path_at(text: &str, span: Range<usize>) -> Option<String> {
 
 /// The span of the value of the dotted `key` (`ros2.states_qos.depth`), if
 /// the file spells it out.
-#[cfg(any(feature = "ros2", feature = "can"))]
 pub fn value_span_of(text: &str, key: &str) -> Option<Range<usize>> {
     let doc = toml::de::DeTable::parse(text).ok()?;
     let mut nodes = Vec::new();

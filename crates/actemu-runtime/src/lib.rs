@@ -1,0 +1,50 @@
+//! What a program embedding actemu needs between a rig file and a running
+//! emulator: the rig-file loader with its spanned errors, the input profile
+//! reader, the CSV writer, the port registry, the run monitor, the instance
+//! lock, and one lockstep driver that `actemu run --lockstep`, `actemu sim`
+//! and `actemu replay` all use. It parses no command line and prints
+//! nothing: the `actemu` binary does that.
+//!
+//! # Overview
+//! - [`rig::load`] → [`LoadedRig`]: a rig file read, validated (every
+//!   mistake as `file:line:col: key: message`) and resolved into the core's
+//!   types, with its ports' validated sections.
+//! - [`ports::Ports`]: the ports of a rig opened on an
+//!   [`Executive`](actemu_core::Executive), through the [`ports::REGISTRY`].
+//! - [`Lockstep`]: the rig stepped without a wall clock from an
+//!   [`InputSource`] (a [`profile::Profile`], the ports, a recorded log),
+//!   every tick handed to [`TickSink`]s (CSV, MCAP, the monitor's tally).
+//!
+//! # Example
+//! Load a shipped rig, step it in lockstep with inputs, read δ, δ̇, δ̈:
+//! ```
+//! use actemu_runtime::{Lockstep, rig};
+//! let rig = rig::load("../../launch-configs/shuttle-elevons.toml".as_ref())?;
+//! let mut sim = Lockstep::new(&rig);
+//! let mut inputs = sim.inputs();
+//! for k in 0..100u64 {
+//!     inputs.set_cmd(0, 0.05, k + 1, 0); // 0.05 rad on channel 0, new seq each tick
+//!     inputs.set_load(0, 1000.0, k + 1, 0); // hinge load torque, the model's unit
+//!     sim.step(&inputs);
+//! }
+//! let s = &sim.status()[0];
+//! println!("delta {} rad, rate {} rad/s, accel {} rad/s^2", s.delta, s.delta_dot, s.delta_ddot);
+//! assert!(s.delta > 0.0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![deny(missing_docs)]
+
+pub mod csvout;
+mod exit;
+pub mod lock;
+mod lockstep;
+pub mod monitor;
+pub mod ports;
+pub mod profile;
+#[cfg(feature = "mcap")]
+pub mod record;
+pub mod rig;
+
+pub use crate::exit::Exit;
+pub use crate::lockstep::{FromPorts, InputSource, Lockstep, LockstepEnd, SinkError, TickSink};
+pub use crate::rig::{LoadedRig, RigError, RigErrors};

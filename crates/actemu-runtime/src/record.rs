@@ -1,0 +1,188 @@
+//! The MCAP log of a run. In real time the recorder runs on its own thread,
+//! fed by its own output ring (decimation 1, sized with
+//! `ring_capacity_ticks_for(rate, n, log.buffer_s)`) and the executive's
+//! failure log, so every on-demand failure command is logged with the tick
+//! it was applied at and replay re-applies it there. In lockstep the driver
+//! writes the log itself through a [`TickSink`].
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use actemu_core::{
+    ChannelInput, ChannelStatus, Executive, FailureLogReceiver, OutputReceiver, TickTiming,
+    failure_log, output_ring,
+};
+use actemu_mcap::{
+    LogWriter, RecordError, RecordOpenError, RecordSummary, Recorder, RecorderHandle, RigRecord,
+};
+
+use crate::lockstep::{SinkError, TickSink};
+use crate::rig::LoadedRig;
+
+/// Capacity of the failure log (applied failure commands waiting for the
+/// recorder).
+const FAILURE_LOG_CAPACITY: usize = 256;
+
+/// A log that cannot be created or finished, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The log could not be created.
+    #[error("creating the log {}: {source}", path.display())]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: Box<RecordOpenError>,
+    },
+    /// Writing or finishing the log failed.
+    #[error("writing the log {}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: Box<RecordError>,
+    },
+    /// The recorder is still shared (a status probe outlived the run).
+    #[error("the log's recorder is still shared")]
+    Shared,
+}
+
+/// A log to be recorded: the file, the `[log]` settings, the rig record.
+#[derive(Debug)]
+pub struct McapPlan {
+    /// The file.
+    pub path: PathBuf,
+    cfg: actemu_mcap::LogConfig,
+    /// What the log stores about the rig; the run's rig is built from it.
+    pub record: RigRecord,
+}
+
+impl McapPlan {
+    /// The plan for `rig` writing `path`.
+    pub fn new(rig: &LoadedRig, path: &Path) -> McapPlan {
+        McapPlan {
+            path: path.to_path_buf(),
+            cfg: rig.log.mcap.clone(),
+            record: rig.record(),
+        }
+    }
+
+    /// The same plan with the log's time origin at `ns` (0 for `sim`, so
+    /// that two runs' logs are byte-identical).
+    pub fn time_origin_ns(mut self, ns: u64) -> McapPlan {
+        self.record = self.record.time_origin_ns(ns);
+        self
+    }
+
+    /// Gives the executive the recorder's output ring and the failure log;
+    /// returns the receiving ends.
+    pub fn attach(
+        &self,
+        exec: Executive,
+        rate_hz: f64,
+        n: usize,
+    ) -> (Executive, OutputReceiver, FailureLogReceiver) {
+        let cap = actemu_mcap::ring_capacity_ticks_for(rate_hz, n, self.cfg.buffer_s);
+        let (sink, rx) = output_ring(cap, n, 1);
+        let (fs, fl) = failure_log(FAILURE_LOG_CAPACITY);
+        (exec.output(sink).failure_log(fs), rx, fl)
+    }
+
+    /// Real time: starts the recorder thread.
+    pub fn spawn(
+        &self,
+        rx: OutputReceiver,
+        fl: FailureLogReceiver,
+    ) -> Result<Arc<RecorderHandle>, LogError> {
+        let h = Recorder::spawn(&self.cfg, &self.path, &self.record, rx, Some(fl)).map_err(
+            |source| LogError::Create {
+                path: self.path.clone(),
+                source: Box::new(source),
+            },
+        )?;
+        Ok(Arc::new(h))
+    }
+
+    /// Lockstep: a writer the driver feeds itself.
+    pub fn writer(&self) -> Result<LogWriter, LogError> {
+        LogWriter::create(&self.path, &self.cfg, &self.record).map_err(|source| LogError::Create {
+            path: self.path.clone(),
+            source: Box::new(source),
+        })
+    }
+}
+
+/// Finishes the recorder once every other holder (the monitor) is gone.
+pub fn finish(h: Arc<RecorderHandle>) -> Result<RecordSummary, LogError> {
+    let h = Arc::try_unwrap(h).map_err(|_| LogError::Shared)?;
+    h.finish().map_err(|source| LogError::Write {
+        path: PathBuf::new(),
+        source: Box::new(source),
+    })
+}
+
+/// Lockstep with ports: the driver drains the recorder's ring itself every
+/// 256 ticks (the ring holds at least 1024), so nothing drops, and the
+/// failure log keeps on-demand failures at their ticks.
+#[derive(Debug)]
+pub struct RingLog {
+    /// The writer.
+    pub writer: LogWriter,
+    /// The recorder's ring.
+    pub rx: OutputReceiver,
+    /// The executive's failure log.
+    pub failures: FailureLogReceiver,
+}
+
+impl RingLog {
+    /// Drains what is left and finishes the file.
+    pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
+        self.writer.drain(&mut self.rx, Some(&mut self.failures))?;
+        self.writer.finish()
+    }
+}
+
+impl TickSink for RingLog {
+    fn tick(&mut self, k: u64, _: &[ChannelInput], _: &[ChannelStatus]) -> Result<(), SinkError> {
+        if k % 256 == 255 {
+            self.writer.drain(&mut self.rx, Some(&mut self.failures))?;
+        }
+        Ok(())
+    }
+}
+
+/// Offline (`sim`): every tick written as it is stepped, with timing 0, so
+/// that the same rig and inputs give byte-identical logs.
+#[derive(Debug)]
+pub struct DirectLog {
+    /// The writer.
+    pub writer: LogWriter,
+    dt_s: f64,
+}
+
+impl DirectLog {
+    /// Writes ticks of period `dt_s` to `writer`.
+    pub fn new(writer: LogWriter, dt_s: f64) -> DirectLog {
+        DirectLog { writer, dt_s }
+    }
+}
+
+impl TickSink for DirectLog {
+    fn tick(
+        &mut self,
+        k: u64,
+        inputs: &[ChannelInput],
+        status: &[ChannelStatus],
+    ) -> Result<(), SinkError> {
+        // Timing 0: lockstep has no deadlines, and a measured TET would make
+        // two runs' logs differ.
+        self.writer.write_tick(
+            k,
+            k as f64 * self.dt_s,
+            TickTiming::default(),
+            inputs,
+            status,
+        )?;
+        Ok(())
+    }
+}
