@@ -14,7 +14,7 @@ use actemu_runtime::lock::RigLock;
 use actemu_runtime::monitor::{self, CsvLog, Tally, us};
 use actemu_runtime::ports::Ports;
 use actemu_runtime::rig::{LoadedRig, LogFormat};
-use actemu_runtime::{Exit, FromPorts, Lockstep, LockstepEnd, TickSink};
+use actemu_runtime::{Exit, FromPorts, LockstepEnd, TickSink};
 
 use crate::cli::RunArgs;
 use crate::cmd::{load_rig, ticks_for};
@@ -243,7 +243,7 @@ fn lockstep(
     t: &mut Ports,
 ) -> anyhow::Result<ExitCode> {
     let n = rig.actuators.len();
-    let mut driver = Lockstep::from_executive(exec);
+    let mut driver = exec.into_lockstep();
     if let Some(e) = t.open_error() {
         eprintln!("error: {e}");
         t.shutdown();
@@ -285,7 +285,7 @@ fn lockstep(
             }
         };
         driver
-            .run(
+            .run_from(
                 &mut FromPorts,
                 &mut sinks,
                 max_ticks,
@@ -306,7 +306,7 @@ fn lockstep(
     };
     #[cfg(not(feature = "mcap"))]
     let mcap_line: Option<String> = None;
-    let ticks = driver.tick();
+    let ticks = driver.rig().tick();
     let wall = started.elapsed().as_secs_f64();
     eprintln!(
         "actemu run (lockstep): {} after {ticks} ticks ({} s of model time, {wall:.3} s wall)",

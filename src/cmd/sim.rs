@@ -14,7 +14,7 @@ use std::time::Instant;
 use anyhow::Context;
 
 use actemu_runtime::csvout::CsvSink;
-use actemu_runtime::{Exit, Lockstep, TickSink, profile};
+use actemu_runtime::{Exit, TickSink, profile};
 
 use crate::cli::SimArgs;
 use crate::cmd::{load_rig, ticks_for};
@@ -78,7 +78,7 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         pb
     });
     let started = Instant::now();
-    let mut sim = Lockstep::new(&rig);
+    let mut sim = rig.lockstep();
     let mut stager = profile::Stager::new(&profile, names.len(), dt);
     let mut sinks: Vec<&mut dyn TickSink> = Vec::new();
     if let Some(c) = &mut csv {
@@ -88,7 +88,7 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
     if let Some(m) = &mut mcap {
         sinks.push(m);
     }
-    sim.run(&mut stager, &mut sinks, Some(n), None, &mut |k| {
+    sim.run_from(&mut stager, &mut sinks, Some(n), None, &mut |k| {
         if let Some(pb) = &bar
             && k.is_multiple_of(4096)
         {

@@ -101,6 +101,7 @@ pub mod clock;
 mod config;
 mod csv;
 mod io;
+mod lockstep;
 mod plant;
 mod port;
 mod rig;
@@ -125,6 +126,7 @@ pub use crate::io::{
     InputWriter, OutputReceiver, OutputRecord, OutputSink, Sample, TickFrame, TickHook, WriteError,
     failure_log, failure_queue, output_ring,
 };
+pub use crate::lockstep::{FromPorts, InputSource, LockstepEnd, SinkError, TickSink};
 pub use crate::plant::{Plant, PlantError, PlantSpec};
 pub use crate::port::{
     CheckReport, Counter, Health, Port, PortConfig, PortContext, PortOpenError, PortReport,

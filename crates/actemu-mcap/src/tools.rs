@@ -742,7 +742,7 @@ pub fn verify(path: &Path) -> Result<VerifyReport, VerifyError> {
             // the executive's failure queue does.
             pending.retain(|&(k, cmd)| {
                 if k <= m.tick {
-                    let _ = runner.rig_mut().apply(cmd);
+                    let _ = runner.apply(cmd);
                     report.failures_applied += 1;
                     false
                 } else {

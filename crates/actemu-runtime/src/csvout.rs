@@ -6,7 +6,7 @@ use std::io::Write;
 
 use actemu_core::{ChannelInput, ChannelStatus, csv_header, csv_row};
 
-use crate::lockstep::{SinkError, TickSink};
+use actemu_core::{SinkError, TickSink};
 
 /// Writes every tick it is given as one CSV row.
 pub struct CsvSink<W: Write> {

@@ -11,21 +11,22 @@
 //!   types, with its ports' validated sections.
 //! - [`ports::Ports`]: the ports of a rig opened on an
 //!   [`Executive`](actemu_core::Executive), through the [`ports::REGISTRY`].
-//! - [`Lockstep`]: the rig stepped without a wall clock from an
-//!   [`InputSource`] (a [`profile::Profile`], the ports, a recorded log),
+//! - [`LoadedRig::lockstep`] → [`LockstepRunner`], the one lockstep
+//!   driver (in `actemu-core`): the rig stepped without a wall clock from
+//!   an [`InputSource`] (a [`profile::Stager`], the ports, a recorded log),
 //!   every tick handed to [`TickSink`]s (CSV, MCAP, the monitor's tally).
 //!
 //! # Example
 //! Load a shipped rig, step it in lockstep with inputs, read δ, δ̇, δ̈:
 //! ```
-//! use actemu_runtime::{Lockstep, rig};
+//! use actemu_runtime::{InputFrame, rig};
 //! let rig = rig::load("../../launch-configs/shuttle-elevons.toml".as_ref())?;
-//! let mut sim = Lockstep::new(&rig);
-//! let mut inputs = sim.inputs();
+//! let mut sim = rig.lockstep();
+//! let mut inputs = InputFrame::new(rig.actuators.len());
 //! for k in 0..100u64 {
 //!     inputs.set_cmd(0, 0.05, k + 1, 0); // 0.05 rad on channel 0, new seq each tick
 //!     inputs.set_load(0, 1000.0, k + 1, 0); // hinge load torque, the model's unit
-//!     sim.step(&inputs);
+//!     sim.step_with(inputs.channels());
 //! }
 //! let s = &sim.status()[0];
 //! println!("delta {} rad, rate {} rad/s, accel {} rad/s^2", s.delta, s.delta_dot, s.delta_ddot);
@@ -37,7 +38,6 @@
 pub mod csvout;
 mod exit;
 pub mod lock;
-mod lockstep;
 pub mod monitor;
 pub mod ports;
 pub mod profile;
@@ -46,5 +46,8 @@ pub mod record;
 pub mod rig;
 
 pub use crate::exit::Exit;
-pub use crate::lockstep::{FromPorts, InputSource, Lockstep, LockstepEnd, SinkError, TickSink};
 pub use crate::rig::{LoadedRig, RigError, RigErrors};
+pub use actemu_core::{
+    ChannelStatus, FromPorts, InputFrame, InputSource, LockstepEnd, LockstepRunner, SinkError,
+    TickSink,
+};

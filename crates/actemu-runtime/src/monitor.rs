@@ -230,13 +230,13 @@ pub fn spawn(
         .expect("spawning the monitor thread")
 }
 
-impl crate::lockstep::TickSink for Tally {
+impl actemu_core::TickSink for Tally {
     fn tick(
         &mut self,
         _k: u64,
         inputs: &[ChannelInput],
         status: &[ChannelStatus],
-    ) -> Result<(), crate::lockstep::SinkError> {
+    ) -> Result<(), actemu_core::SinkError> {
         self.observe(inputs, status, TickTiming::default());
         Ok(())
     }

@@ -261,6 +261,12 @@ impl<'a> Stager<'a> {
     }
 }
 
+impl actemu_core::InputSource for Stager<'_> {
+    fn inputs(&mut self, k: u64) -> Option<&[ChannelInput]> {
+        Some(Stager::inputs(self, k))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -16,8 +16,8 @@ use actemu_mcap::{
     LogWriter, RecordError, RecordOpenError, RecordSummary, Recorder, RecorderHandle, RigRecord,
 };
 
-use crate::lockstep::{SinkError, TickSink};
 use crate::rig::LoadedRig;
+use actemu_core::{SinkError, TickSink};
 
 /// Capacity of the failure log (applied failure commands waiting for the
 /// recorder).

@@ -150,6 +150,12 @@ impl LoadedRig {
         self.actuators.iter().map(|a| a.name.clone()).collect()
     }
 
+    /// The rig, fresh (tick 0), stepped without a wall clock and without
+    /// ports: give it inputs with `step_with`, or a source with `run_from`.
+    pub fn lockstep(&self) -> actemu_core::LockstepRunner {
+        actemu_core::Executive::new(self.build_rig(), self.sched).into_lockstep()
+    }
+
     /// What the rig's ports know of it, for a run in lockstep or not.
     pub fn info(&self, lockstep: bool) -> RigInfo {
         RigInfo {
