@@ -55,7 +55,7 @@ pub enum Command {
     Can(CanCommand),
 }
 
-/// `actemu log …` (SEAM(mcap))
+/// `actemu log …`
 #[cfg(feature = "mcap")]
 #[derive(Debug, Subcommand)]
 pub enum LogCommand {

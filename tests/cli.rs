@@ -447,7 +447,7 @@ fn transports_not_in_this_build_are_refused_by_name() {
             "the [ros2] transport is not available in this build",
         );
     }
-    // SEAM(mcap): MCAP keys are checked with their place.
+    // MCAP keys are checked with their place.
     let text = format!("{BASE}\n[log]\nformat = \"mcap\"\nchunk_size_bytes = 777\n");
     expect_error(
         "mcap-chunk",

@@ -1,4 +1,4 @@
-//! SEAM(mcap): the MCAP log end to end — `actemu sim --log` and `actemu run`
+//! the MCAP log end to end — `actemu sim --log` and `actemu run`
 //! (real time, a real iceoryx2 client process sending commands, a scheduled
 //! failure) write logs that the Python `mcap` + `mcap-ros2-support`
 //! packages decode on every channel, whose δ equals the CSV (`sim --out`,

@@ -29,10 +29,10 @@ impl PortConfig for CanConfig {
             };
             // The message starts with the key; the rig error names it already.
             let msg = e.to_string();
-            let msg = msg
-                .strip_prefix(&format!("{key} "))
-                .map(str::to_string)
-                .unwrap_or(msg);
+            let msg = [format!("can.{key} "), format!("{key} ")]
+                .iter()
+                .find_map(|p| msg.strip_prefix(p.as_str()))
+                .map_or_else(|| msg.clone(), str::to_string);
             return Err(SectionError::new(key, msg));
         }
         Ok(Some(Box::new(self)))

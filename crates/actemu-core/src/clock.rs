@@ -1,5 +1,7 @@
-//! CLOCK_MONOTONIC time and absolute sleeps (`clock_nanosleep` with
-//! `TIMER_ABSTIME`), the only clock the real-time loop uses.
+//! The clocks of actemu, said once: CLOCK_MONOTONIC time and absolute
+//! sleeps (`clock_nanosleep` with `TIMER_ABSTIME`), the only clock the
+//! real-time loop and the wire stamps use, and CLOCK_REALTIME for the
+//! wall-clock origin of logs.
 
 /// CLOCK_MONOTONIC now, ns.
 pub fn now_ns() -> u64 {
@@ -10,6 +12,17 @@ pub fn now_ns() -> u64 {
     // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// CLOCK_REALTIME now, ns since the Unix epoch (0 before 1970).
+pub fn realtime_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_REALTIME always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
+    (ts.tv_sec.max(0) as u64) * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns` (absolute), retrying

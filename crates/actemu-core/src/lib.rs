@@ -102,6 +102,7 @@ mod config;
 mod csv;
 mod io;
 mod lockstep;
+mod names;
 mod plant;
 mod port;
 mod rig;
@@ -127,6 +128,7 @@ pub use crate::io::{
     failure_log, failure_queue, output_ring,
 };
 pub use crate::lockstep::{FromPorts, InputSource, LockstepEnd, SinkError, TickSink};
+pub use crate::names::{MAX_CHANNELS, is_valid_actuator_name, is_valid_rig_name};
 pub use crate::plant::{Plant, PlantError, PlantSpec};
 pub use crate::port::{
     CheckReport, Counter, Health, Port, PortConfig, PortContext, PortOpenError, PortReport,

@@ -456,10 +456,7 @@ fn json<T: Serialize + ?Sized>(v: &T) -> Result<String, MetaError> {
 
 /// Nanoseconds since the Unix epoch now (CLOCK_REALTIME).
 pub(crate) fn unix_now_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
+    actemu_core::clock::realtime_ns()
 }
 
 /// Why a log's rig record could not be written or read back.

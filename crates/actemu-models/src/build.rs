@@ -271,7 +271,7 @@ pub(crate) fn simple(p: &SimpleParams) -> Core {
 
 /// Hydraulic model A (§4.3.2), states `[Pdpf, PL, δ, δ̇]`.
 ///
-/// Decision (SEED-NOTES): the single Km is the series combination of the
+/// Modeling decision (the seed leaves it open): the single Km is the series combination of the
 /// piston-rod and cylinder-mount springs, so `xp − xc = R·δ + A·PL/Km` and the
 /// transducer reads `Vf = Kf·(R·δ + A·PL/Km)`. The dynamic pressure feedback
 /// high-pass `τc·s/(τc·s + 1)·PL` is realized with its output as the state,
@@ -433,7 +433,7 @@ pub(crate) fn ema_a(p: &EmaAParams) -> Core {
 /// first form); `Ja·θ̈ = Keff·Kgs·ε − Nscr·FL − Kdmp·θ̇` with `ε = μ/Ngr − θ`;
 /// `Je·δ̈ = R·FL − Be·δ̇ − Kg·δ + TL`;
 /// `μ̈ = −Wm·μ̇ + (Kv·vi − Kgs·ε/Ngr − Kmfr·ε̇)/Jm`.
-/// Decision (SEED-NOTES): the rate feedback Krf multiplies the motor rate and
+/// Modeling decision (the seed leaves it open): the rate feedback Krf multiplies the motor rate and
 /// the compensator filters the whole PI output:
 /// `vi = C(s)[Kpl·e + Ki·∫e] − Krf·μ̇`.
 pub(crate) fn ema_b(p: &EmaBParams) -> Core {

@@ -1,5 +1,5 @@
 //! The physical statements of the manual's text that hold for the linear
-//! models (SEED-NOTES, "Physical statements"). Statements that only the
+//! models (the physical statements of Flixan chapter 4). Statements that only the
 //! non-linear Simulink runs show (current limits, friction) are not here.
 
 mod common;

@@ -6,7 +6,7 @@
 //! unless the only network interface of the calling process's namespace is
 //! `lo`. [`netns_command`] wraps a command so it runs in a fresh namespace
 //! (`unshare -n`, then `lo` up with multicast and the 224.0.0.0/4 route, as
-//! DESIGN.md prescribes), and [`rerun_test_in_netns`] re-executes the current
+//! these test machines require), and [`rerun_test_in_netns`] re-executes the current
 //! test in one.
 
 use std::process::Command;

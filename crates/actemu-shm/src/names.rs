@@ -46,15 +46,7 @@ pub fn service_name(rig: &str, kind: ServiceKind) -> String {
     format!("actemu/{rig}/{}", kind.suffix())
 }
 
-/// True if `rig` is 1 to 64 characters of `A-Z a-z 0-9 _ - .`, the names
-/// that are safe in an iceoryx2 service name and a file name.
-pub fn is_valid_rig_name(rig: &str) -> bool {
-    !rig.is_empty()
-        && rig.len() <= 64
-        && rig
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
-}
+pub use actemu_core::is_valid_rig_name;
 
 /// True if `n` is a channel count a rig may have (1 ..= [`MAX_CHANNELS`]).
 pub const fn is_valid_channel_count(n: usize) -> bool {
@@ -96,14 +88,7 @@ pub(crate) fn create_node(name: &str) -> Result<Node<ipc::Service>, NodeCreation
 /// # Real-time
 /// A vDSO call: no syscall, no allocation.
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid out-pointer; CLOCK_MONOTONIC always exists on
-    // Linux, so the call cannot fail.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    actemu_core::clock::now_ns()
 }
 
 #[cfg(test)]

@@ -18,7 +18,7 @@ use actemu_core::{
 };
 
 use crate::port::{Input, ShmPort};
-use crate::{LogLevel, ShmLimits, cleanup_dead_nodes, set_iceoryx2_log_level};
+use crate::{LogLevel, MAX_CHANNELS, ShmLimits, cleanup_dead_nodes, set_iceoryx2_log_level};
 
 /// `[shm]` as written: on/off and the service limits (`None` = the
 /// [`ShmLimits::default`] value). Without the section the port opens with
@@ -74,13 +74,26 @@ impl ShmSection {
 impl PortConfig for ShmSection {
     const SECTION: &'static str = "shm";
 
-    fn absent(_rig: &RigInfo) -> Option<Box<dyn PortSpec>> {
-        Some(Box::new(ShmSpec {
-            limits: ShmLimits::default(),
-        }))
+    /// Without `[shm]` the port opens with the default limits, if the rig
+    /// fits the payload ([`MAX_CHANNELS`] channels).
+    fn absent(rig: &RigInfo) -> Option<Box<dyn PortSpec>> {
+        (rig.n_channels() <= MAX_CHANNELS).then(|| {
+            Box::new(ShmSpec {
+                limits: ShmLimits::default(),
+            }) as Box<dyn PortSpec>
+        })
     }
 
-    fn resolve(self, _rig: &RigInfo) -> Result<Option<Box<dyn PortSpec>>, SectionError> {
+    fn resolve(self, rig: &RigInfo) -> Result<Option<Box<dyn PortSpec>>, SectionError> {
+        if self.enabled && rig.n_channels() > MAX_CHANNELS {
+            return Err(SectionError::new(
+                "enabled",
+                format!(
+                    "the iceoryx2 payload holds at most {MAX_CHANNELS} channels and this rig has {}; set enabled = false or split the rig",
+                    rig.n_channels()
+                ),
+            ));
+        }
         let limits = self.limits();
         if let Err((field, value)) = limits.validate() {
             return Err(if field == "state_history_size" {

@@ -23,9 +23,9 @@ use actemu_models::ActuatorModel;
 
 pub use error::{RigError, RigErrorKind, RigErrors};
 
-/// Most actuators one rig may have: the iceoryx2 payload capacity
-/// (actemu-shm `MAX_CHANNELS`).
-pub const MAX_ACTUATORS: usize = 64;
+/// Most actuators one rig may have ([`actemu_core::MAX_CHANNELS`]); a port
+/// whose wire format holds fewer refuses a bigger rig at load.
+pub const MAX_ACTUATORS: usize = actemu_core::MAX_CHANNELS;
 
 /// A rig file read, checked and resolved: everything needed to build and
 /// run the rig.
@@ -75,7 +75,7 @@ pub struct LoadedActuator {
 pub enum LogFormat {
     /// The `sim --out` CSV, one row per tick (`format = "csv"`; no replay).
     Csv,
-    /// SEAM(mcap): the MCAP log of every tick (`format = "mcap"`, the
+    /// the MCAP log of every tick (`format = "mcap"`, the
     /// default in a build with the `mcap` feature).
     #[cfg(feature = "mcap")]
     Mcap,
@@ -92,7 +92,7 @@ pub struct LogConfig {
     pub path: Option<PathBuf>,
     /// The format.
     pub format: LogFormat,
-    /// SEAM(mcap): the MCAP recorder's settings (its `path` and `enabled`
+    /// the MCAP recorder's settings (its `path` and `enabled`
     /// are those above).
     #[cfg(feature = "mcap")]
     pub mcap: actemu_mcap::LogConfig,
@@ -204,7 +204,7 @@ impl LoadedRig {
         }
     }
 
-    /// SEAM(mcap): what the MCAP log stores about this rig: the rig file's
+    /// what the MCAP log stores about this rig: the rig file's
     /// path and text, dt, seed, and per actuator its channel config, model
     /// title, continuous (nominal and float) and discrete matrices. The
     /// time origin is now (CLOCK_REALTIME); `sim` sets it to 0.

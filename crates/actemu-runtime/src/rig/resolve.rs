@@ -11,6 +11,7 @@ use actemu_core::{
     ChannelConfig, CommandTimeout, Deadband, Failure, HardoverDir, Hysteresis, OverrunPolicy,
     PlantSpec, PortSpec, PositionLimits, RateLimit, RigBuilder, RigInfo, SchedConfig,
     ScheduledFailure, Sensor, SensorStage, Stops, TimeoutAction, TransportDelay, Trigger,
+    is_valid_actuator_name, is_valid_rig_name,
 };
 use actemu_models::{
     ActuatorData, ActuatorKind, ActuatorModel, ActuatorParams, Compensator, InpFile, read_inp,
@@ -126,7 +127,10 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
             file.actuators[MAX_ACTUATORS].span(),
             format!("actuator[{MAX_ACTUATORS}]"),
             EValue,
-            format!("a rig has at most {MAX_ACTUATORS} actuators (the shared-memory payload capacity), got {}", file.actuators.len()),
+            format!(
+                "a rig has at most {MAX_ACTUATORS} actuators, got {}",
+                file.actuators.len()
+            ),
         );
     }
     let mut names: HashMap<String, usize> = HashMap::new();
@@ -276,21 +280,6 @@ fn port_sections(cx: &mut Ctx<'_>, info: &RigInfo) -> Vec<Box<dyn PortSpec>> {
         }
     }
     specs
-}
-
-/// Names safe as CSV column prefixes (`<name>.cmd`), ROS 2 topic parts and
-/// file names.
-pub fn is_valid_actuator_name(s: &str) -> bool {
-    !s.is_empty() && s.len() <= 64 && s.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_')
-}
-
-/// Names safe in an iceoryx2 service name and a file name.
-pub fn is_valid_rig_name(s: &str) -> bool {
-    !s.is_empty()
-        && s.len() <= 64
-        && s.bytes()
-            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
-        && !s.starts_with('.')
 }
 
 fn rig_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<(String, f64, SchedConfig)> {
@@ -460,7 +449,7 @@ fn log_section(cx: &mut Ctx<'_>, file: &RigFile, _rig_name: Option<&str>) -> Log
     }
 }
 
-/// SEAM(mcap): the MCAP keys of `[log]` into `actemu_mcap::LogConfig`,
+/// the MCAP keys of `[log]` into `actemu_mcap::LogConfig`,
 /// checked by its `validate()`; an error points at the bad key's value
 /// (or at `[log]` for a key not given).
 #[cfg(feature = "mcap")]

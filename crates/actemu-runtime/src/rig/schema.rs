@@ -299,7 +299,7 @@ pub enum HardoverName {
     Min,
 }
 
-/// `[log]`: the run's record. SEAM(mcap): the keys after `format` mirror
+/// `[log]`: the run's record. the keys after `format` mirror
 /// `actemu_mcap::LogConfig` (same names, same defaults) so each keeps its
 /// place for errors; [`super::resolve`] builds the `LogConfig` from them.
 #[derive(Debug, Deserialize)]
