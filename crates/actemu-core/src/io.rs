@@ -14,7 +14,10 @@
 //!
 //! Outputs: one wait-free [`rtrb`] ring per consumer ([`output_ring`]), fed
 //! whole ticks at a time with optional decimation; a full ring drops the tick
-//! and counts it, never waits.
+//! and counts it, never waits. Consumers take whole ticks back out with
+//! [`OutputReceiver::pop_tick`] into a [`TickBuf`] they allocated once. Every
+//! ring obeys one memory cap, [`OUTPUT_RING_MAX_BYTES`] (see
+//! [`output_ring_capacity`]).
 
 use crate::channel::FailureError;
 use crate::clock;
@@ -367,10 +370,42 @@ pub enum OutputRecord {
     },
 }
 
+/// Bytes one [`OutputRecord`] takes in an output ring; a tick of
+/// `n` channels takes `n + 1` of them.
+pub const OUTPUT_RECORD_BYTES: usize = core::mem::size_of::<OutputRecord>();
+
+/// The most memory one output ring may take, bytes: 64 MiB.
+///
+/// Rings are allocated at start-up and, under `mlockall`, all of them stay
+/// locked in RAM for the whole run, one per consumer (monitor, recorder,
+/// ROS 2, CAN). A request sized in seconds of ticks grows with rate ×
+/// channels (2 s of a 64-channel 10 kHz rig would be ≈ 160 MB), so
+/// [`output_ring`] clamps every request to this cap instead: at 64 channels
+/// the cap still holds ≈ 8 600 ticks (0.86 s at 10 kHz), at 8 channels
+/// ≈ 62 000 ticks.
+pub const OUTPUT_RING_MAX_BYTES: usize = 64 << 20;
+
+/// The capacity, in ticks, that [`output_ring`] gives a request for
+/// `want_ticks` ticks of `n_channels` channels: `want_ticks`, raised to 1
+/// and lowered so the ring stays within [`OUTPUT_RING_MAX_BYTES`]
+/// (`n_channels + 1` records of [`OUTPUT_RECORD_BYTES`] per tick), but never
+/// below one tick.
+///
+/// This is the one sizing rule of every output ring; size requests in ticks
+/// (e.g. `ceil(rate_hz · seconds)`) and let this clamp them.
+pub fn output_ring_capacity(want_ticks: usize, n_channels: usize) -> usize {
+    let tick_bytes = n_channels
+        .saturating_add(1)
+        .saturating_mul(OUTPUT_RECORD_BYTES);
+    let max_ticks = (OUTPUT_RING_MAX_BYTES / tick_bytes).max(1);
+    want_ticks.clamp(1, max_ticks)
+}
+
 /// The real-time side of an output ring.
 pub struct OutputSink {
     producer: rtrb::Producer<OutputRecord>,
     every: u64,
+    capacity_ticks: usize,
     dropped: Arc<AtomicU64>,
 }
 
@@ -378,39 +413,62 @@ impl core::fmt::Debug for OutputSink {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("OutputSink")
             .field("every", &self.every)
+            .field("capacity_ticks", &self.capacity_ticks)
             .finish()
     }
 }
 
 /// The consumer side of an output ring (ROS 2, CAN, MCAP recorder threads).
+///
+/// Take whole ticks with [`pop_tick`](OutputReceiver::pop_tick); the
+/// record-by-record [`pop`](OutputReceiver::pop) remains for consumers not
+/// yet moved to it (do not mix the two on one ring: `pop_tick` skips the
+/// rest of a tick whose header `pop` took).
 pub struct OutputReceiver {
     consumer: rtrb::Consumer<OutputRecord>,
+    n_channels: usize,
+    capacity_ticks: usize,
     dropped: Arc<AtomicU64>,
 }
 
 impl core::fmt::Debug for OutputReceiver {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("OutputReceiver").finish()
+        f.debug_struct("OutputReceiver")
+            .field("n_channels", &self.n_channels)
+            .field("capacity_ticks", &self.capacity_ticks)
+            .finish()
     }
 }
 
-/// A wait-free output ring holding `capacity_ticks` whole ticks of
-/// `n_channels` channels; the sink pushes every `every`-th tick (`every` 0 is
-/// taken as 1).
+/// A wait-free output ring of `n_channels` channels holding
+/// [`output_ring_capacity`]`(capacity_ticks, n_channels)` whole ticks: the
+/// request, clamped to the memory cap [`OUTPUT_RING_MAX_BYTES`]. The
+/// effective capacity is [`OutputSink::capacity_ticks`] /
+/// [`OutputReceiver::capacity_ticks`]. The sink pushes every `every`-th
+/// tick (`every` 0 is taken as 1).
+///
+/// Allocates the ring once, here; pushing and popping never allocate.
 pub fn output_ring(
     capacity_ticks: usize,
     n_channels: usize,
     every: u32,
 ) -> (OutputSink, OutputReceiver) {
-    let (producer, consumer) = rtrb::RingBuffer::new(capacity_ticks.max(1) * (n_channels + 1));
+    let capacity_ticks = output_ring_capacity(capacity_ticks, n_channels);
+    let (producer, consumer) = rtrb::RingBuffer::new(capacity_ticks * (n_channels + 1));
     let dropped = Arc::new(AtomicU64::new(0));
     (
         OutputSink {
             producer,
             every: every.max(1) as u64,
+            capacity_ticks,
             dropped: dropped.clone(),
         },
-        OutputReceiver { consumer, dropped },
+        OutputReceiver {
+            consumer,
+            n_channels,
+            capacity_ticks,
+            dropped,
+        },
     )
 }
 
@@ -447,6 +505,8 @@ impl OutputSink {
                 input: *input,
                 status: *status,
             });
+        // One commit for header and channels: the consumer sees the whole
+        // tick or none of it.
         chunk.fill_from_iter(core::iter::once(header).chain(body));
         true
     }
@@ -454,12 +514,137 @@ impl OutputSink {
     pub fn dropped_ticks(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
     }
+    /// Whole ticks the ring holds (after the memory cap).
+    pub fn capacity_ticks(&self) -> usize {
+        self.capacity_ticks
+    }
+}
+
+/// One whole tick taken out of an output ring by
+/// [`OutputReceiver::pop_tick`]: the tick index, model time and timing, and
+/// every channel's sampled inputs and status after the step.
+///
+/// The caller owns it and sizes it once with [`TickBuf::new`] (the ring's
+/// channel count, [`OutputReceiver::n_channels`]), so draining a ring
+/// allocates nothing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickBuf {
+    tick: u64,
+    t_s: f64,
+    timing: TickTiming,
+    inputs: Vec<ChannelInput>,
+    status: Vec<ChannelStatus>,
+}
+
+impl TickBuf {
+    /// A buffer for ticks of `n_channels` channels (tick 0, all zero until
+    /// the first [`pop_tick`](OutputReceiver::pop_tick)).
+    pub fn new(n_channels: usize) -> TickBuf {
+        TickBuf {
+            tick: 0,
+            t_s: 0.0,
+            timing: TickTiming::default(),
+            inputs: vec![ChannelInput::default(); n_channels],
+            status: vec![ChannelStatus::default(); n_channels],
+        }
+    }
+    /// Tick index k.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+    /// Model time k·dt, s.
+    pub fn t_s(&self) -> f64 {
+        self.t_s
+    }
+    /// Timing of the tick (TET measured up to the hooks' publish).
+    pub fn timing(&self) -> TickTiming {
+        self.timing
+    }
+    /// Number of channels of the tick.
+    pub fn n_channels(&self) -> usize {
+        self.status.len()
+    }
+    /// The sampled inputs, by channel.
+    pub fn inputs(&self) -> &[ChannelInput] {
+        &self.inputs
+    }
+    /// The channel statuses after the step, by channel.
+    pub fn status(&self) -> &[ChannelStatus] {
+        &self.status
+    }
+    /// The tick as a [`TickFrame`] (what hooks see), e.g. to push it on.
+    pub fn frame(&self) -> TickFrame<'_> {
+        TickFrame {
+            tick: self.tick,
+            t_s: self.t_s,
+            wake_latency_ns: self.timing.wake_latency_ns,
+            inputs: &self.inputs,
+            status: &self.status,
+        }
+    }
 }
 
 impl OutputReceiver {
-    /// The next record, if any.
+    /// Takes the oldest whole tick out of the ring into `buf`; false (and
+    /// `buf` untouched) if the ring holds no tick.
+    ///
+    /// A tick is pushed in one commit, so a tick that is visible at all is
+    /// complete. If `buf` was made for a different channel count than the
+    /// tick's, it is resized to it (the only case that allocates). Channel
+    /// records without their header (left behind by [`pop`](Self::pop))
+    /// are skipped.
+    ///
+    /// Wait-free; O(channels).
+    pub fn pop_tick(&mut self, buf: &mut TickBuf) -> bool {
+        loop {
+            let (tick, t_s, timing, n) = match self.consumer.peek() {
+                Err(_) => return false,
+                Ok(&OutputRecord::Tick {
+                    tick,
+                    t_s,
+                    timing,
+                    n_channels,
+                }) => (tick, t_s, timing, n_channels as usize),
+                Ok(OutputRecord::Channel { .. }) => {
+                    let _ = self.consumer.pop();
+                    continue;
+                }
+            };
+            // Cannot fail for a tick pushed by `push_tick` (one commit);
+            // if it ever did, the header stays and the next call retries.
+            let Ok(chunk) = self.consumer.read_chunk(n + 1) else {
+                return false;
+            };
+            if buf.status.len() != n {
+                buf.inputs.resize(n, ChannelInput::default());
+                buf.status.resize(n, ChannelStatus::default());
+            }
+            buf.tick = tick;
+            buf.t_s = t_s;
+            buf.timing = timing;
+            let (a, b) = chunk.as_slices();
+            for (i, r) in a.iter().chain(b).skip(1).enumerate() {
+                if let OutputRecord::Channel { input, status, .. } = r {
+                    buf.inputs[i] = *input;
+                    buf.status[i] = *status;
+                }
+            }
+            chunk.commit_all();
+            return true;
+        }
+    }
+    /// The next record, if any (record by record; prefer
+    /// [`pop_tick`](Self::pop_tick)).
     pub fn pop(&mut self) -> Option<OutputRecord> {
         self.consumer.pop().ok()
+    }
+    /// Channels per tick this ring was made for.
+    pub fn n_channels(&self) -> usize {
+        self.n_channels
+    }
+    /// Whole ticks the ring holds (after the memory cap).
+    pub fn capacity_ticks(&self) -> usize {
+        self.capacity_ticks
     }
     /// Ticks the real-time side dropped because this ring was full.
     pub fn dropped_ticks(&self) -> u64 {
@@ -752,5 +937,166 @@ mod tests {
             }
         }
         assert_eq!(ticks, [0, 4, 8]);
+    }
+
+    fn push(sink: &mut OutputSink, k: u64, n: usize) -> bool {
+        let (inputs, status) = tick_of(k, n);
+        let f = TickFrame {
+            tick: k,
+            t_s: k as f64 * 1e-3,
+            wake_latency_ns: k as i64,
+            inputs: &inputs,
+            status: &status,
+        };
+        sink.push_tick(&f, timing_of(k))
+    }
+
+    fn timing_of(k: u64) -> TickTiming {
+        TickTiming {
+            wake_latency_ns: k as i64,
+            tet_ns: 10 * k,
+            overruns: k / 2,
+        }
+    }
+
+    /// Tick `k` of `n` channels, distinct in every field.
+    fn tick_of(k: u64, n: usize) -> (Vec<ChannelInput>, Vec<ChannelStatus>) {
+        (0..n)
+            .map(|ch| {
+                let x = (k * 10 + ch as u64) as f64;
+                let input = ChannelInput {
+                    cmd: Sample {
+                        value: x,
+                        seq: k + 1,
+                        stamp_ns: 100 * k,
+                    },
+                    load: Sample {
+                        value: -x,
+                        seq: k + 2,
+                        stamp_ns: 100 * k + 1,
+                    },
+                };
+                let status = ChannelStatus {
+                    cmd_applied: x,
+                    load_torque: -x,
+                    delta: x + 0.5,
+                    delta_dot: x + 0.25,
+                    delta_ddot: x + 0.125,
+                    last_seq: k + 1,
+                    flags: crate::Flags(ch as u32),
+                    _reserved: 0,
+                };
+                (input, status)
+            })
+            .unzip()
+    }
+
+    fn assert_tick(buf: &TickBuf, k: u64, n: usize) {
+        let (inputs, status) = tick_of(k, n);
+        assert_eq!(buf.tick(), k);
+        assert_eq!(buf.t_s(), k as f64 * 1e-3);
+        assert_eq!(buf.timing(), timing_of(k));
+        assert_eq!(buf.inputs(), inputs.as_slice(), "inputs of tick {k}");
+        assert_eq!(buf.status(), status.as_slice(), "status of tick {k}");
+    }
+
+    #[test]
+    fn pop_tick_returns_every_tick_whole_and_in_order_across_ring_wraps() {
+        let n = 3;
+        let (mut sink, mut rx) = output_ring(4, n, 1);
+        assert_eq!((rx.n_channels(), rx.capacity_ticks()), (n, 4));
+        let mut buf = TickBuf::new(n);
+        assert!(!rx.pop_tick(&mut buf), "an empty ring has no tick");
+        // A one-channel tick first shifts every later tick by two records,
+        // so that some of them straddle the ring's end.
+        assert!(push(&mut sink, 100, 1));
+        assert!(rx.pop_tick(&mut buf));
+        assert_tick(&buf, 100, 1);
+        let mut next = 0;
+        for k in 0..30u64 {
+            assert!(push(&mut sink, k, n));
+            if k % 2 == 1 {
+                for _ in 0..2 {
+                    assert!(rx.pop_tick(&mut buf));
+                    assert_tick(&buf, next, n);
+                    next += 1;
+                }
+            }
+        }
+        while rx.pop_tick(&mut buf) {
+            assert_tick(&buf, next, n);
+            next += 1;
+        }
+        assert_eq!((next, rx.dropped_ticks()), (30, 0));
+        let f = buf.frame();
+        assert_eq!((f.tick, f.wake_latency_ns, f.status.len()), (29, 29, n));
+    }
+
+    #[test]
+    fn full_ring_drops_whole_ticks_counts_them_and_pop_tick_sees_only_whole_ones() {
+        let n = 2;
+        let (mut sink, mut rx) = output_ring(3, n, 1);
+        // No consumer: the push returns at once with false, never waits.
+        let pushed: Vec<bool> = (0..6).map(|k| push(&mut sink, k, n)).collect();
+        assert_eq!(pushed, [true, true, true, false, false, false]);
+        assert_eq!((sink.dropped_ticks(), rx.dropped_ticks()), (3, 3));
+        let mut buf = TickBuf::new(n);
+        for k in 0..3 {
+            assert!(rx.pop_tick(&mut buf));
+            assert_tick(&buf, k, n);
+        }
+        assert!(!rx.pop_tick(&mut buf));
+        // Room again: the next tick goes in whole.
+        assert!(push(&mut sink, 6, n));
+        assert!(rx.pop_tick(&mut buf));
+        assert_tick(&buf, 6, n);
+    }
+
+    #[test]
+    fn pop_tick_honours_decimation_and_skips_records_left_by_pop() {
+        let n = 2;
+        let (mut sink, mut rx) = output_ring(16, n, 3);
+        for k in 0..10 {
+            push(&mut sink, k, n);
+        }
+        // A header taken record by record leaves its channels behind;
+        // pop_tick skips them to the next whole tick.
+        assert!(matches!(rx.pop(), Some(OutputRecord::Tick { tick: 0, .. })));
+        let mut buf = TickBuf::new(n);
+        let mut ticks = Vec::new();
+        while rx.pop_tick(&mut buf) {
+            assert_tick(&buf, buf.tick(), n);
+            ticks.push(buf.tick());
+        }
+        assert_eq!(ticks, [3, 6, 9]);
+    }
+
+    #[test]
+    fn pop_tick_resizes_a_buffer_made_for_another_channel_count() {
+        let (mut sink, mut rx) = output_ring(4, 3, 1);
+        push(&mut sink, 5, 3);
+        let mut buf = TickBuf::new(1);
+        assert!(rx.pop_tick(&mut buf));
+        assert_eq!(buf.n_channels(), 3);
+        assert_tick(&buf, 5, 3);
+    }
+
+    #[test]
+    fn ring_capacity_is_the_request_clamped_to_the_memory_cap() {
+        let tick_bytes = |n: usize| (n + 1) * OUTPUT_RECORD_BYTES;
+        assert_eq!(output_ring_capacity(0, 4), 1);
+        assert_eq!(output_ring_capacity(1000, 4), 1000);
+        // 2 s of a 64-channel 10 kHz rig does not fit; the cap's worth does.
+        let cap = output_ring_capacity(20_000, 64);
+        assert!(cap < 20_000);
+        assert!(cap * tick_bytes(64) <= OUTPUT_RING_MAX_BYTES);
+        assert!((cap + 1) * tick_bytes(64) > OUTPUT_RING_MAX_BYTES);
+        // A tick bigger than the cap still gets one slot.
+        let huge = OUTPUT_RING_MAX_BYTES / OUTPUT_RECORD_BYTES;
+        assert_eq!(output_ring_capacity(10, huge), 1);
+        // The ring itself is made with, and reports, the clamped capacity
+        // (the allocation is never touched here, so it costs no memory).
+        let (sink, rx) = output_ring(usize::MAX / 2, 64, 1);
+        assert_eq!((sink.capacity_ticks(), rx.capacity_ticks()), (cap, cap));
     }
 }

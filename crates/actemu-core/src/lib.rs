@@ -119,8 +119,9 @@ pub use crate::config::{
 pub use crate::io::{
     AppliedFailure, ChannelInput, FailureAction, FailureCommand, FailureLogReceiver,
     FailureLogSink, FailureReceiver, FailureSender, InputBus, InputFrame, InputSampler,
-    InputWriter, OutputReceiver, OutputRecord, OutputSink, Sample, TickFrame, TickHook, WriteError,
-    failure_log, failure_queue, output_ring,
+    InputWriter, OUTPUT_RECORD_BYTES, OUTPUT_RING_MAX_BYTES, OutputReceiver, OutputRecord,
+    OutputSink, Sample, TickBuf, TickFrame, TickHook, WriteError, failure_log, failure_queue,
+    output_ring, output_ring_capacity,
 };
 pub use crate::plant::{Plant, PlantError, PlantSpec};
 pub use crate::rig::{Rig, RigBuildError, RigBuilder};
