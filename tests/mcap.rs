@@ -59,6 +59,18 @@ fn python_decodes_and_matches_csv(log: &Path, csv: &str, dir: &Path) {
     );
     let _ = out;
     let counts = std::fs::read_to_string(dir.join("counts.json")).unwrap();
+    // Every actuator carries the one interface list of actemu-msgs, each
+    // value equal to its field of the lossless tick (checked in Python;
+    // json.dump writes `", "` between items).
+    let quoted: Vec<String> = actemu_msgs::DYNAMIC_INTERFACES
+        .iter()
+        .map(|s| format!("\"{s}\""))
+        .collect();
+    let want = format!("\"interfaces\": [[{}]]", quoted.join(", "));
+    assert!(
+        counts.contains(&want),
+        "want {want} (actemu_msgs::DYNAMIC_INTERFACES) in {counts}"
+    );
     for topic in [
         "joint_states",
         "dynamic_joint_states",

@@ -7,7 +7,7 @@ use crate::wire::{
     self, CounterTracker, FD_ACTUATORS_PER_FRAME, LOAD_LEN, Mode, RejectClass, STATE_RECORD_LEN,
     StateValues, WireFlags,
 };
-use actemu_core::{ChannelStatus, Flags, InputWriter, OutputReceiver, OutputRecord};
+use actemu_core::{ChannelStatus, Flags, InputWriter, OutputReceiver, TickBuf};
 use socketcan::tokio::CanFdSocket;
 use socketcan::{CanAnyFrame, CanFilter, EmbeddedFrame, Id, SocketOptions};
 use std::io;
@@ -407,7 +407,7 @@ pub fn spawn(
         shared: shared.clone(),
         outputs,
         poll_ns: ((dt_s * 1e9) / cfg.tx_polls_per_tick.max(1) as f64).max(20_000.0) as u64,
-        statuses: vec![ChannelStatus::default(); n],
+        tick: TickBuf::new(n),
         frames: vec![zero_frame(); n],
         frames_cap: n,
     };
@@ -577,7 +577,8 @@ struct TxTask {
     shared: Arc<Shared>,
     outputs: OutputReceiver,
     poll_ns: u64,
-    statuses: Vec<ChannelStatus>,
+    /// The tick being sent, taken whole from `outputs`.
+    tick: TickBuf,
     frames: Vec<libc::canfd_frame>,
     frames_cap: usize,
 }
@@ -620,8 +621,6 @@ pub fn state_values(cfg: &CanConfig, tick: u64, status: &ChannelStatus) -> State
 impl TxTask {
     fn run(mut self, sock: socketcan::CanFdSocket) {
         let s = self.shared.clone();
-        let mut current: Option<(u64, u32)> = None;
-        let mut filled = 0u32;
         let mut next = actemu_core::clock::now_ns();
         while !s.stop.load(Ordering::Relaxed) {
             // Absolute sleeps (clock_nanosleep): tokio's timer has 1 ms
@@ -633,35 +632,14 @@ impl TxTask {
                 next = now;
             }
             actemu_core::clock::sleep_until_ns(next);
-            while let Some(rec) = self.outputs.pop() {
-                match rec {
-                    OutputRecord::Tick {
-                        tick, n_channels, ..
-                    } => {
-                        current = Some((tick, n_channels));
-                        filled = 0;
-                    }
-                    OutputRecord::Channel {
-                        tick,
-                        channel,
-                        status,
-                        ..
-                    } => {
-                        let Some((t, n)) = current else { continue };
-                        if t != tick {
-                            continue;
-                        }
-                        if let Some(slot) = self.statuses.get_mut(channel as usize) {
-                            *slot = status;
-                            filled += 1;
-                        }
-                        if filled == n {
-                            current = None;
-                            if tick.is_multiple_of(self.cfg.state_every_n_ticks.max(1) as u64) {
-                                self.publish(&sock, tick);
-                            }
-                        }
-                    }
+            while self.outputs.pop_tick(&mut self.tick) {
+                let tick = self.tick.tick();
+                // A tick of another size than the rig cannot come from the
+                // rig's own ring; it is not sent rather than half sent.
+                if self.tick.n_channels() == self.names.len()
+                    && tick.is_multiple_of(self.cfg.state_every_n_ticks.max(1) as u64)
+                {
+                    self.publish(&sock, tick);
                 }
             }
             s.dropped_ticks
@@ -676,7 +654,7 @@ impl TxTask {
     }
 
     fn record(&self, tick: u64, ch: usize, out: &mut [u8]) {
-        let mut v = state_values(&self.cfg, tick, &self.statuses[ch]);
+        let mut v = state_values(&self.cfg, tick, &self.tick.status()[ch]);
         let flag = &self.shared.acts[ch].reject_flag;
         let left = flag.load(Ordering::Relaxed);
         if left > 0 {

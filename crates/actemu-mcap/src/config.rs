@@ -74,7 +74,8 @@ pub struct LogConfig {
     /// Write `/<rig>/timing` every n-th tick (default 1).
     pub timing_every: u32,
     /// How long the recorder may stall before the ring overflows, s
-    /// (default 1.0, 0.01..=10): sizes the ring with [`ring_capacity_ticks_for`](crate::ring_capacity_ticks_for).
+    /// (default 1.0, 0.01..=10): sizes the ring with [`ring_capacity_ticks_for`](crate::ring_capacity_ticks_for),
+    /// whose 64 MiB cap per ring shortens it for large fast rigs.
     pub buffer_s: f64,
 }
 

@@ -6,8 +6,9 @@
 //! # Overview
 //! - [`Recorder::spawn`] → [`RecorderHandle`]: a thread that polls the
 //!   core's wait-free [`OutputReceiver`](actemu_core::OutputReceiver) (and
-//!   the executive's failure log) and writes MCAP; size the ring with
-//!   [`ring_capacity_ticks`]. [`LogWriter`] is the same writer driven
+//!   the executive's failure log) and writes MCAP, a whole tick at a time
+//!   ([`OutputReceiver::pop_tick`](actemu_core::OutputReceiver::pop_tick));
+//!   size the ring with [`ring_capacity_ticks`]. [`LogWriter`] is the same writer driven
 //!   synchronously (lockstep `sim`).
 //! - [`RigRecord`] / [`ActuatorRecord`]: what the log stores about the rig
 //!   (config text, version, dt, seed, per actuator its channel config and
@@ -20,7 +21,7 @@
 //! | topic | type | content |
 //! |---|---|---|
 //! | `/<rig>/joint_states` | `sensor_msgs/msg/JointState` | names, δ, δ̇, effort = TL applied |
-//! | `/<rig>/dynamic_joint_states` | `control_msgs/msg/DynamicJointState` | per actuator `position, velocity, acceleration, command, load_torque, flags` |
+//! | `/<rig>/dynamic_joint_states` | `control_msgs/msg/DynamicJointState` | per actuator [`DYNAMIC_INTERFACES`](actemu_msgs::DYNAMIC_INTERFACES): `position, velocity, acceleration, command, load_torque, flags, last_seq` |
 //! | `/<rig>/commands` | `std_msgs/msg/Float64MultiArray` | the sampled δc of the tick |
 //! | `/<rig>/load_torque` | `std_msgs/msg/Float64MultiArray` | the sampled TL of the tick |
 //! | `/<rig>/timing` | `actemu_msgs/msg/TickTiming` | wake latency, TET, overruns, drops |
@@ -100,6 +101,5 @@ pub use crate::tools::{
     csv_header, csv_row, log_csv, log_info, recorded_rig, recover, rewrite, verify,
 };
 pub use crate::writer::{
-    DYNAMIC_INTERFACES, LogWriter, RecordError, RecordOpenError, RecordSummary, RecorderStats,
-    Topics,
+    LogWriter, RecordError, RecordOpenError, RecordSummary, RecorderStats, Topics,
 };

@@ -15,23 +15,24 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 /// Size in bytes of one record of the core's output ring (a tick header or
-/// one channel), for memory estimates.
-pub const RING_RECORD_BYTES: usize = core::mem::size_of::<actemu_core::OutputRecord>();
+/// one channel), for memory estimates: [`actemu_core::OUTPUT_RECORD_BYTES`].
+pub const RING_RECORD_BYTES: usize = actemu_core::OUTPUT_RECORD_BYTES;
 
 /// The output-ring capacity, in ticks, that lets the recorder stall for
 /// `buffer_s` seconds at `rate_hz` without a drop: `ceil(rate·buffer_s)`,
-/// at least 1024 ticks, capped so the ring stays under 256 MiB
-/// ([`RING_RECORD_BYTES`] per record, `n_channels + 1` records per tick).
+/// at least 1024 ticks, then clamped by the rule every output ring follows,
+/// [`actemu_core::output_ring_capacity`] (at most
+/// [`actemu_core::OUTPUT_RING_MAX_BYTES`], 64 MiB, per ring).
 pub fn ring_capacity_ticks_for(rate_hz: f64, n_channels: usize, buffer_s: f64) -> usize {
     let want = (rate_hz.max(1.0) * buffer_s.max(0.0)).ceil() as usize;
-    let cap = (256usize << 20) / (RING_RECORD_BYTES * (n_channels + 1));
-    want.max(1024).min(cap.max(1024))
+    actemu_core::output_ring_capacity(want.max(1024), n_channels)
 }
 
-/// [`ring_capacity_ticks_for`] with the default buffer of 1 s: at 10 kHz
-/// and 64 channels 10 000 ticks (≈ 90 MB; at 1 kHz and 8 channels ≈ 1.2 MB).
-/// A 0.5 s ring dropped ticks on a 2-core machine shared with parallel
-/// builds (the recorder thread starved), see `benches/record.rs`.
+/// [`ring_capacity_ticks_for`] with the default buffer of 1 s: at 1 kHz and
+/// 8 channels 1000 → 1024 ticks (≈ 1.1 MB); at 10 kHz and 64 channels the
+/// memory cap gives 8 603 ticks (64 MiB, 0.86 s). A 0.5 s ring dropped
+/// ticks on a 2-core machine shared with parallel builds (the recorder
+/// thread starved), see `benches/record.rs`.
 pub fn ring_capacity_ticks(rate_hz: f64, n_channels: usize) -> usize {
     ring_capacity_ticks_for(rate_hz, n_channels, LogConfig::default().buffer_s)
 }

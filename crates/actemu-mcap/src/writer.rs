@@ -8,35 +8,26 @@ use crate::meta::{MetaError, RigRecord};
 use crate::msgs::{Cdr, EventMsg, TickMsg, TimingMsg};
 use actemu_core::{
     AppliedFailure, ChannelInput, ChannelStatus, FailureAction, FailureLogReceiver, Flags,
-    OutputReceiver, OutputRecord, TickTiming,
+    OutputReceiver, TickBuf, TickTiming,
 };
-use actemu_msgs::RosMessage;
 use actemu_msgs::builtin_interfaces::Time;
 use actemu_msgs::control_msgs::DynamicJointState;
 use actemu_msgs::sensor_msgs::JointState;
 use actemu_msgs::std_msgs::Float64MultiArray;
+use actemu_msgs::{DYNAMIC_INTERFACES, JointValues, RosMessage, interface_values};
 use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-/// The interface names of `/<rig>/dynamic_joint_states`, per actuator.
-pub const DYNAMIC_INTERFACES: [&str; 6] = [
-    "position",
-    "velocity",
-    "acceleration",
-    "command",
-    "load_torque",
-    "flags",
-];
-
 /// The topics of a log, for rig prefix `p` = `/<rig>`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Topics {
     /// `p/joint_states` — sensor_msgs/msg/JointState (δ, δ̇, effort = TL).
     pub joint_states: String,
-    /// `p/dynamic_joint_states` — control_msgs/msg/DynamicJointState.
+    /// `p/dynamic_joint_states` — control_msgs/msg/DynamicJointState, the
+    /// interfaces [`actemu_msgs::DYNAMIC_INTERFACES`] per actuator.
     pub dynamic_joint_states: String,
     /// `p/commands` — std_msgs/msg/Float64MultiArray, the sampled δc.
     pub commands: String,
@@ -273,14 +264,6 @@ struct Ids {
     tick: u16,
 }
 
-/// One tick being assembled from the ring's records.
-struct Partial {
-    tick: u64,
-    t_s: f64,
-    timing: TickTiming,
-    filled: usize,
-}
-
 /// Writes one MCAP log: `LogWriter::create(..)?`, then [`write_tick`](LogWriter::write_tick)
 /// (or [`drain`](LogWriter::drain) a ring), then [`finish`](LogWriter::finish).
 ///
@@ -296,9 +279,7 @@ pub struct LogWriter {
     origin_ns: u64,
     every: [u64; 5],
     buf: Vec<u8>,
-    inputs: Vec<ChannelInput>,
-    status: Vec<ChannelStatus>,
-    partial: Option<Partial>,
+    tick_buf: TickBuf,
     prev_flags: Vec<Flags>,
     last_overruns: u64,
     last_dropped: u64,
@@ -408,9 +389,7 @@ impl LogWriter {
                 cfg.timing_every as u64,
             ],
             buf: Vec::with_capacity(4096 + n * 512),
-            inputs: vec![ChannelInput::default(); n],
-            status: vec![ChannelStatus::default(); n],
-            partial: None,
+            tick_buf: TickBuf::new(n),
             prev_flags: vec![Flags::NONE; n],
             last_overruns: 0,
             last_dropped: 0,
@@ -594,9 +573,10 @@ impl LogWriter {
             c.time(stamp);
             c.string("");
             c.strings(&self.names);
-            c.f64s(n, |i| status[i].delta);
-            c.f64s(n, |i| status[i].delta_dot);
-            c.f64s(n, |i| status[i].load_torque);
+            let j = |i: usize| JointValues::of(&status[i]);
+            c.f64s(n, |i| j(i).position);
+            c.f64s(n, |i| j(i).velocity);
+            c.f64s(n, |i| j(i).effort);
             self.put(self.ids.joint_states, tick)?;
         }
         if due(self.every[1]) {
@@ -607,14 +587,7 @@ impl LogWriter {
             c.len(n);
             for s in status {
                 c.strings(&DYNAMIC_INTERFACES);
-                let v = [
-                    s.delta,
-                    s.delta_dot,
-                    s.delta_ddot,
-                    s.cmd_applied,
-                    s.load_torque,
-                    s.flags.0 as f64,
-                ];
+                let v = interface_values(s);
                 c.f64s(v.len(), |j| v[j]);
             }
             self.put(self.ids.dynamic, tick)?;
@@ -721,84 +694,52 @@ impl LogWriter {
     pub fn drain(
         &mut self,
         rx: &mut OutputReceiver,
-        mut failures: Option<&mut FailureLogReceiver>,
+        failures: Option<&mut FailureLogReceiver>,
     ) -> Result<u64, RecordError> {
-        let mut written = 0;
-        while let Some(rec) = rx.pop() {
-            match rec {
-                OutputRecord::Tick {
-                    tick,
-                    t_s,
-                    timing,
-                    n_channels,
-                } => {
-                    if n_channels as usize != self.names.len() {
-                        return Err(RecordError::Channels {
-                            path: self.path.clone(),
-                            tick,
-                            got: n_channels as usize,
-                            rig: self.names.len(),
-                        });
-                    }
-                    // Failures applied at this tick were pushed before this
-                    // header, so they are visible now.
-                    if let Some(f) = failures.as_deref_mut() {
-                        while let Some(a) = f.pop() {
-                            self.pending_failures.push_back(a);
-                        }
-                        let d = f.dropped();
-                        self.summary.dropped_failures = d;
-                        self.shared.dropped_failures.store(d, Ordering::Relaxed);
-                    }
-                    self.note_dropped(tick, rx.dropped_ticks())?;
-                    self.partial = Some(Partial {
-                        tick,
-                        t_s,
-                        timing,
-                        filled: 0,
-                    });
-                    if n_channels == 0 {
-                        self.complete()?;
-                        written += 1;
-                    }
-                }
-                OutputRecord::Channel {
-                    tick,
-                    channel,
-                    input,
-                    status,
-                } => {
-                    let Some(p) = &mut self.partial else { continue };
-                    if p.tick != tick || channel as usize >= self.inputs.len() {
-                        continue;
-                    }
-                    self.inputs[channel as usize] = input;
-                    self.status[channel as usize] = status;
-                    p.filled += 1;
-                    if p.filled == self.inputs.len() {
-                        self.complete()?;
-                        written += 1;
-                    }
-                }
-            }
-        }
-        // Drops since the last header (the ring was full until now).
+        // `write_tick` borrows the writer whole, so the tick being written
+        // lives outside it meanwhile (an empty TickBuf allocates nothing).
+        let mut t = std::mem::replace(&mut self.tick_buf, TickBuf::new(0));
+        let r = self.drain_into(&mut t, rx, failures);
+        self.tick_buf = t;
+        let written = r?;
+        // Drops since the last tick (the ring was full until now).
         if let Some(k) = self.summary.last_tick {
             self.note_dropped(k, rx.dropped_ticks())?;
         }
         Ok(written)
     }
 
-    fn complete(&mut self) -> Result<(), RecordError> {
-        let Some(p) = self.partial.take() else {
-            return Ok(());
-        };
-        let inputs = std::mem::take(&mut self.inputs);
-        let status = std::mem::take(&mut self.status);
-        let r = self.write_tick(p.tick, p.t_s, p.timing, &inputs, &status);
-        self.inputs = inputs;
-        self.status = status;
-        r
+    fn drain_into(
+        &mut self,
+        t: &mut TickBuf,
+        rx: &mut OutputReceiver,
+        mut failures: Option<&mut FailureLogReceiver>,
+    ) -> Result<u64, RecordError> {
+        let mut written = 0;
+        while rx.pop_tick(t) {
+            if t.n_channels() != self.names.len() {
+                return Err(RecordError::Channels {
+                    path: self.path.clone(),
+                    tick: t.tick(),
+                    got: t.n_channels(),
+                    rig: self.names.len(),
+                });
+            }
+            // Failures applied at this tick were pushed before the tick, so
+            // they are visible now.
+            if let Some(f) = failures.as_deref_mut() {
+                while let Some(a) = f.pop() {
+                    self.pending_failures.push_back(a);
+                }
+                let d = f.dropped();
+                self.summary.dropped_failures = d;
+                self.shared.dropped_failures.store(d, Ordering::Relaxed);
+            }
+            self.note_dropped(t.tick(), rx.dropped_ticks())?;
+            self.write_tick(t.tick(), t.t_s(), t.timing(), t.inputs(), t.status())?;
+            written += 1;
+        }
+        Ok(written)
     }
 
     /// Finishes the current chunk and pushes it to the OS (readable after
@@ -838,9 +779,8 @@ mod tests {
     use crate::reader::{Item, read_log};
     use actemu_core::testing::servo_with_float;
     use actemu_core::{ChannelConfig, Sample};
-    use actemu_msgs::control_msgs::InterfaceValue;
-    use actemu_msgs::encode_cdr_le;
     use actemu_msgs::std_msgs::{Header, MultiArrayLayout};
+    use actemu_msgs::{encode_cdr_le, fill_dynamic_joint_state, fill_joint_state};
 
     /// Every hand-encoded payload equals the serde encoder's bytes for the
     /// same message (the serde structs are checked against Python's
@@ -911,40 +851,17 @@ mod tests {
             f(&mut b);
             want.insert(format!("/unit/{topic}"), b);
         };
+        // The joint-state messages as actemu-msgs fills them for ROS 2.
         enc("joint_states", &|b| {
-            encode_cdr_le(
-                &JointState {
-                    header: header.clone(),
-                    name: names.clone(),
-                    position: status.iter().map(|s| s.delta).collect(),
-                    velocity: status.iter().map(|s| s.delta_dot).collect(),
-                    effort: status.iter().map(|s| s.load_torque).collect(),
-                },
-                b,
-            )
-            .unwrap()
+            let mut m = JointState::default();
+            fill_joint_state(&mut m, &header, &names, &status);
+            encode_cdr_le(&m, b).unwrap()
         });
         enc("dynamic_joint_states", &|b| {
-            let iv = |s: &ChannelStatus| InterfaceValue {
-                interface_names: DYNAMIC_INTERFACES.iter().map(|s| s.to_string()).collect(),
-                values: vec![
-                    s.delta,
-                    s.delta_dot,
-                    s.delta_ddot,
-                    s.cmd_applied,
-                    s.load_torque,
-                    s.flags.0 as f64,
-                ],
-            };
-            encode_cdr_le(
-                &DynamicJointState {
-                    header: header.clone(),
-                    joint_names: names.clone(),
-                    interface_values: status.iter().map(iv).collect(),
-                },
-                b,
-            )
-            .unwrap()
+            let mut m = DynamicJointState::default();
+            fill_dynamic_joint_state(&mut m, &header, &names, &status);
+            assert_eq!(m.interface_values[0].values[6], 9.0, "last_seq");
+            encode_cdr_le(&m, b).unwrap()
         });
         for (topic, get) in [("commands", 0usize), ("load_torque", 1)] {
             enc(topic, &|b| {

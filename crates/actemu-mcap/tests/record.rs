@@ -278,6 +278,13 @@ fn lockstep_log_decodes_in_python_matches_csv_and_replays_bit_for_bit() {
             counts["schemas"]["/test_rig/joint_states"],
             "sensor_msgs/msg/JointState"
         );
+        // Every actuator carries the one interface list of actemu-msgs, each
+        // value equal to its field of the lossless tick (checked in Python).
+        assert_eq!(
+            counts["interfaces"],
+            serde_json::json!([actemu_msgs::DYNAMIC_INTERFACES]),
+            "{counts}"
+        );
         let meta: Vec<&str> = counts["metadata"]
             .as_array()
             .unwrap()

@@ -3,6 +3,8 @@
 //! type name and its `ros2msg` schema text, plus CDR (XCDR1) encoding with the
 //! 4-byte encapsulation header for MCAP. The MCAP recorder and the ROS 2 port
 //! both use these definitions, so a log and a live topic carry the same bytes.
+//! It also holds the one mapping of a channel's status onto
+//! `sensor_msgs/JointState` and `control_msgs/DynamicJointState`.
 //! This crate does no I/O and, by default, does not depend on ros2-client; the
 //! `ros2` feature adds `impl ros2_client::Message` for every type.
 //!
@@ -15,6 +17,10 @@
 //! - The message types, one module per ROS package: [`builtin_interfaces`],
 //!   [`std_msgs`], [`sensor_msgs`], [`control_msgs`], [`diagnostic_msgs`],
 //!   [`rosgraph_msgs`].
+//! - The joint-state mapping, said once for the ROS 2 port and the MCAP log:
+//!   [`DYNAMIC_INTERFACES`] with [`interface_values`], [`JointValues`], and
+//!   [`fill_joint_state`] / [`fill_dynamic_joint_state`] from
+//!   [`actemu_core::ChannelStatus`].
 //!
 //! # Example
 //!
@@ -42,12 +48,16 @@
 #![deny(missing_docs)]
 
 mod cdr;
+mod joint;
 mod msgs;
 #[cfg(feature = "ros2")]
 mod ros2;
 
 pub use crate::cdr::{
     CDR_BE_HEADER, CDR_LE_HEADER, DecodeError, EncodeError, decode_cdr, encode_cdr_le,
+};
+pub use crate::joint::{
+    DYNAMIC_INTERFACES, JointValues, fill_dynamic_joint_state, fill_joint_state, interface_values,
 };
 pub use crate::msgs::{
     RosMessage, builtin_interfaces, control_msgs, diagnostic_msgs, rosgraph_msgs, sensor_msgs,

@@ -327,7 +327,7 @@ pub mod control_msgs {
 
     /// `control_msgs/msg/DynamicJointState`: every interface of every joint,
     /// as ros2_control's joint_state_broadcaster publishes it. actemu sends
-    /// position, velocity, acceleration, command, load_torque and flags per
+    /// the interfaces [`DYNAMIC_INTERFACES`](crate::DYNAMIC_INTERFACES) per
     /// actuator.
     ///
     /// Source: ros-controls/control_msgs (Jazzy release, 5.x)

@@ -71,6 +71,8 @@ mod port;
 
 pub use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError};
 pub use crate::failure::{FailureRequest, FailureRequestError, parse_failure_request};
-pub use crate::port::{
-    DYNAMIC_INTERFACES, PortHandle, PortOpenError, PortStats, SpawnOptions, spawn,
-};
+pub use crate::port::{PortHandle, PortOpenError, PortStats, SpawnOptions, spawn};
+/// The interface names of `~/dynamic_joint_states`, per actuator: the one
+/// list of [`actemu_msgs::DYNAMIC_INTERFACES`] (also what the MCAP log
+/// records), re-exported here for the port's users.
+pub use actemu_msgs::DYNAMIC_INTERFACES;

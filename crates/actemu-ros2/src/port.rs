@@ -6,13 +6,13 @@ use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError};
 use crate::failure::parse_failure_request;
 use crate::netns::{NetnsError, check_private_netns};
 use actemu_core::{
-    ChannelInput, ChannelStatus, FailureAction, FailureCommand, FailureSender, Flags, InputWriter,
-    OutputReceiver, OutputRecord, TickTiming,
+    ChannelStatus, FailureAction, FailureCommand, FailureSender, Flags, InputWriter,
+    OutputReceiver, TickBuf,
 };
 use actemu_msgs::builtin_interfaces::Time;
 use actemu_msgs::{
-    RosMessage, control_msgs, diagnostic_msgs, message_type_name, rosgraph_msgs, sensor_msgs,
-    std_msgs,
+    RosMessage, control_msgs, diagnostic_msgs, fill_dynamic_joint_state, fill_joint_state,
+    message_type_name, rosgraph_msgs, sensor_msgs, std_msgs,
 };
 use futures::StreamExt;
 use ros2_client::{Context, ContextOptions, Message, Name, Node, NodeName, NodeOptions, Publisher};
@@ -192,19 +192,6 @@ impl PortHandle {
     }
 }
 
-/// The interface names of `~/dynamic_joint_states`, per actuator, in this
-/// order (flags are [`Flags`] bits as a number; `last_seq` is the port's
-/// sequence number of the last command message sampled, exact below 2⁵³).
-pub const DYNAMIC_INTERFACES: [&str; 7] = [
-    "position",
-    "velocity",
-    "acceleration",
-    "command",
-    "load_torque",
-    "flags",
-    "last_seq",
-];
-
 /// Ticks one drain of the output ring handles at most (see `PortState::drain`).
 const MAX_TICKS_PER_DRAIN: u64 = 64;
 
@@ -377,11 +364,9 @@ pub fn spawn(
         dt_s,
         decimation: cfg.state_decimation as u64,
         pubs,
-        pending: vec![(ChannelInput::default(), ChannelStatus::default()); n],
-        pending_tick: None,
+        tick: TickBuf::new(n),
         diag: DiagWindow::default(),
         failures_set: vec![Vec::new(); n],
-        interface_names: DYNAMIC_INTERFACES.iter().map(|s| s.to_string()).collect(),
         last_tick: None,
     };
     let poll = Duration::from_secs_f64((dt_s * cfg.state_decimation as f64).max(1e-3));
@@ -443,11 +428,10 @@ struct PortState {
     dt_s: f64,
     decimation: u64,
     pubs: Pubs,
-    pending: Vec<(ChannelInput, ChannelStatus)>,
-    pending_tick: Option<(u64, f64, TickTiming, usize)>,
+    /// The tick being published, taken whole from `outputs`.
+    tick: TickBuf,
     diag: DiagWindow,
     failures_set: Vec<Vec<&'static str>>,
-    interface_names: Vec<String>,
     last_tick: Option<(u64, f64, Vec<ChannelStatus>)>,
 }
 
@@ -644,34 +628,9 @@ impl PortState {
     fn drain(&mut self) {
         let ticks_before = self.counters.ticks.load(Ordering::Relaxed);
         while self.counters.ticks.load(Ordering::Relaxed) - ticks_before < MAX_TICKS_PER_DRAIN
-            && let Some(r) = self.outputs.pop()
+            && self.outputs.pop_tick(&mut self.tick)
         {
-            match r {
-                OutputRecord::Tick {
-                    tick,
-                    t_s,
-                    timing,
-                    n_channels,
-                } => self.pending_tick = Some((tick, t_s, timing, n_channels as usize)),
-                OutputRecord::Channel {
-                    tick,
-                    channel,
-                    input,
-                    status,
-                } => {
-                    let Some((t, t_s, timing, n)) = self.pending_tick else {
-                        continue;
-                    };
-                    if t != tick || channel as usize >= self.pending.len() {
-                        continue;
-                    }
-                    self.pending[channel as usize] = (input, status);
-                    if channel as usize + 1 == n {
-                        self.pending_tick = None;
-                        self.on_tick(tick, t_s, timing);
-                    }
-                }
-            }
+            self.on_tick();
         }
         self.counters
             .ticks_dropped
@@ -691,7 +650,9 @@ impl PortState {
         }
     }
 
-    fn on_tick(&mut self, tick: u64, t_s: f64, timing: TickTiming) {
+    fn on_tick(&mut self) {
+        let (tick, t_s, timing) = (self.tick.tick(), self.tick.t_s(), self.tick.timing());
+        let status = self.tick.status();
         inc(&self.counters.ticks);
         let d = &mut self.diag;
         d.ticks += 1;
@@ -702,14 +663,12 @@ impl PortState {
         d.overruns = timing.overruns;
         d.overruns_at_start.get_or_insert(timing.overruns);
         match &mut self.last_tick {
-            Some((k, t, s)) => {
+            Some((k, t, s)) if s.len() == status.len() => {
                 *k = tick;
                 *t = t_s;
-                for (dst, (_, src)) in s.iter_mut().zip(&self.pending) {
-                    *dst = *src;
-                }
+                s.copy_from_slice(status);
             }
-            None => self.last_tick = Some((tick, t_s, self.pending.iter().map(|p| p.1).collect())),
+            last => *last = Some((tick, t_s, status.to_vec())),
         }
         if !tick.is_multiple_of(self.decimation) {
             return;
@@ -718,33 +677,11 @@ impl PortState {
             stamp: stamp(self.epoch_ns, t_s),
             frame_id: String::new(),
         };
-        let js = sensor_msgs::JointState {
-            header: header.clone(),
-            name: self.names.clone(),
-            position: self.pending.iter().map(|p| p.1.delta).collect(),
-            velocity: self.pending.iter().map(|p| p.1.delta_dot).collect(),
-            effort: self.pending.iter().map(|p| p.1.load_torque).collect(),
-        };
-        let djs = control_msgs::DynamicJointState {
-            header,
-            joint_names: self.names.clone(),
-            interface_values: self
-                .pending
-                .iter()
-                .map(|(_, s)| control_msgs::InterfaceValue {
-                    interface_names: self.interface_names.clone(),
-                    values: vec![
-                        s.delta,
-                        s.delta_dot,
-                        s.delta_ddot,
-                        s.cmd_applied,
-                        s.load_torque,
-                        s.flags.0 as f64,
-                        s.last_seq as f64,
-                    ],
-                })
-                .collect(),
-        };
+        // Each publish takes its message, so both are built afresh.
+        let mut js = sensor_msgs::JointState::default();
+        fill_joint_state(&mut js, &header, &self.names, status);
+        let mut djs = control_msgs::DynamicJointState::default();
+        fill_dynamic_joint_state(&mut djs, &header, &self.names, status);
         let a = self.pubs.joint_states.publish(js);
         let b = self.pubs.dynamic.publish(djs);
         if a.is_ok() && b.is_ok() {
