@@ -337,7 +337,7 @@ pub fn spawn(
     let spinner = node.spinner().map_err(dds_err("spinner"))?;
     handle.spawn(async move {
         if let Err(e) = spinner.spin().await {
-            log::error!("ros2 port: spinner stopped: {e:?}");
+            tracing::error!("ros2 port: spinner stopped: {e:?}");
         }
     });
 
@@ -389,7 +389,7 @@ pub fn spawn(
         .await;
         let _ = done_tx.send(());
     });
-    log::info!(
+    tracing::info!(
         "ros2 port: node {}/{} on domain {}, topics under {prefix}",
         cfg.namespace,
         cfg.node_name,
@@ -494,7 +494,7 @@ fn stamp(epoch_ns: i64, t_s: f64) -> Time {
 impl PortState {
     fn read_error(&mut self, topic: &str, e: &ros2_client::ReadError) {
         inc(&self.counters.read_errors);
-        log::warn!("ros2 port: ~/{topic}: unreadable sample: {e:?}");
+        tracing::warn!("ros2 port: ~/{topic}: unreadable sample: {e:?}");
     }
 
     fn next_seq(&mut self) -> u64 {
@@ -505,7 +505,7 @@ impl PortState {
     fn on_commands(&mut self, data: &[f64]) {
         if data.len() != self.names.len() {
             inc(&self.counters.rejected_length);
-            log::warn!(
+            tracing::warn!(
                 "ros2 port: ~/commands with {} values rejected (rig has {} actuators)",
                 data.len(),
                 self.names.len()
@@ -525,7 +525,7 @@ impl PortState {
     fn on_load(&mut self, data: &[f64]) {
         if data.len() != self.names.len() {
             inc(&self.counters.rejected_length);
-            log::warn!(
+            tracing::warn!(
                 "ros2 port: ~/load_torque with {} values rejected (rig has {} actuators)",
                 data.len(),
                 self.names.len()
@@ -546,7 +546,7 @@ impl PortState {
             || (!m.values_dot.is_empty() && m.values_dot.len() != m.values.len())
         {
             inc(&self.counters.rejected_length);
-            log::warn!(
+            tracing::warn!(
                 "ros2 port: ~/commands_named rejected: {} names, {} values, {} values_dot",
                 m.dof_names.len(),
                 m.values.len(),
@@ -560,7 +560,7 @@ impl PortState {
                 Some(ch) if !channels.contains(&ch) => channels.push(ch),
                 _ => {
                     inc(&self.counters.rejected_name);
-                    log::warn!(
+                    tracing::warn!(
                         "ros2 port: ~/commands_named rejected: unknown or repeated actuator {n:?}"
                     );
                     return;
@@ -580,13 +580,13 @@ impl PortState {
             Ok(r) => r,
             Err(e) => {
                 inc(&self.counters.failure_rejected);
-                log::warn!("ros2 port: ~/set_failure: {e}");
+                tracing::warn!("ros2 port: ~/set_failure: {e}");
                 return;
             }
         };
         let Some(tx) = &mut self.failures else {
             inc(&self.counters.failure_rejected);
-            log::warn!(
+            tracing::warn!(
                 "ros2 port: ~/set_failure {text:?} refused: this rig takes no run-time failures"
             );
             return;
@@ -600,7 +600,7 @@ impl PortState {
                 .is_err()
             {
                 inc(&self.counters.failure_rejected);
-                log::warn!("ros2 port: ~/set_failure {text:?}: failure queue full");
+                tracing::warn!("ros2 port: ~/set_failure {text:?}: failure queue full");
                 return;
             }
             let set = &mut self.failures_set[channel as usize];
@@ -616,7 +616,7 @@ impl PortState {
             }
         }
         inc(&self.counters.failure_requests);
-        log::info!("ros2 port: failure request applied: {}", text.trim());
+        tracing::info!("ros2 port: failure request applied: {}", text.trim());
     }
 
     /// Drains the output ring, publishing every decimated tick; at most
