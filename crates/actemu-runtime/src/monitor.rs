@@ -8,7 +8,7 @@ use std::io::{BufWriter, Write};
 use std::time::{Duration, Instant};
 
 use actemu_core::{
-    ChannelInput, ChannelStatus, Flags, Histogram, OutputReceiver, OutputRecord, TickTiming,
+    ChannelInput, ChannelStatus, Flags, Histogram, OutputReceiver, TickBuf, TickTiming,
 };
 
 /// Running counts over a run, and the timing of the current status interval.
@@ -168,36 +168,15 @@ pub fn spawn(
             let start = Instant::now();
             let mut next_status = Duration::from_secs(1);
             let mut tally = Tally::new(n);
-            let mut inputs = vec![ChannelInput::default(); n];
-            let mut status = vec![ChannelStatus::default(); n];
-            let mut current: Option<(u64, TickTiming)> = None;
+            let mut buf = TickBuf::new(n);
             loop {
                 // Read "abandoned" before draining, so nothing pushed before
                 // the end is left behind.
                 let abandoned = rx.is_abandoned();
-                while let Some(r) = rx.pop() {
-                    match r {
-                        OutputRecord::Tick { tick, timing, .. } => current = Some((tick, timing)),
-                        OutputRecord::Channel {
-                            channel,
-                            input,
-                            status: s,
-                            ..
-                        } => {
-                            let ch = channel as usize;
-                            if ch < n {
-                                inputs[ch] = input;
-                                status[ch] = s;
-                            }
-                            if ch + 1 == n
-                                && let Some((tick, timing)) = current.take()
-                            {
-                                tally.observe(&inputs, &status, timing);
-                                if let Some(l) = &mut log {
-                                    l.row(tick, dt_s, &status);
-                                }
-                            }
-                        }
+                while rx.pop_tick(&mut buf) {
+                    tally.observe(buf.inputs(), buf.status(), buf.timing());
+                    if let Some(l) = &mut log {
+                        l.row(buf.tick(), dt_s, buf.status());
                     }
                 }
                 let elapsed = start.elapsed();
