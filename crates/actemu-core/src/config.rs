@@ -228,8 +228,121 @@ pub enum FailureKind {
     Intermittent,
 }
 
+impl FailureKind {
+    /// Every kind, in the order of the [`Failure`] variants.
+    pub const ALL: [FailureKind; 7] = [
+        FailureKind::Stuck,
+        FailureKind::Hardover,
+        FailureKind::Float,
+        FailureKind::Drift,
+        FailureKind::Oscillatory,
+        FailureKind::Delayed,
+        FailureKind::Intermittent,
+    ];
+
+    /// The kind's name as rig files, failure requests, logs and
+    /// diagnostics spell it: `"stuck"`, `"hardover"`, `"float"`, `"drift"`,
+    /// `"oscillatory"`, `"delayed"`, `"intermittent"`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            FailureKind::Stuck => "stuck",
+            FailureKind::Hardover => "hardover",
+            FailureKind::Float => "float",
+            FailureKind::Drift => "drift",
+            FailureKind::Oscillatory => "oscillatory",
+            FailureKind::Delayed => "delayed",
+            FailureKind::Intermittent => "intermittent",
+        }
+    }
+
+    /// The names of the kind's parameters, in the order a failure request
+    /// takes them; they are also the rig file's keys and the fields of the
+    /// [`Failure`] variant. `hardover` takes `direction` (`max` or `min`).
+    pub const fn parameters(self) -> &'static [&'static str] {
+        match self {
+            FailureKind::Stuck | FailureKind::Float => &[],
+            FailureKind::Hardover => &["direction"],
+            FailureKind::Drift => &["rate_rad_s"],
+            FailureKind::Oscillatory => &["amplitude_rad", "frequency_hz"],
+            FailureKind::Delayed => &["extra_ticks"],
+            FailureKind::Intermittent => &["start_probability", "min_ticks", "max_ticks"],
+        }
+    }
+}
+
+impl fmt::Display for FailureKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A word that is not a [`FailureKind`] name (see [`FailureKind::as_str`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown failure kind {0:?} (expected {kinds})", kinds = kind_names(" or "))]
+pub struct UnknownFailureKind(pub String);
+
+/// The kinds' names joined by `", "`, the last two by `last_sep`; for error
+/// messages (it allocates).
+pub(crate) fn kind_names(last_sep: &str) -> String {
+    let mut s = String::new();
+    let n = FailureKind::ALL.len();
+    for (i, k) in FailureKind::ALL.iter().enumerate() {
+        if i + 1 == n {
+            s.push_str(last_sep);
+        } else if i > 0 {
+            s.push_str(", ");
+        }
+        s.push_str(k.as_str());
+    }
+    s
+}
+
+impl core::str::FromStr for FailureKind {
+    type Err = UnknownFailureKind;
+    /// Parses the name [`FailureKind::as_str`] gives (exact, lower case).
+    fn from_str(s: &str) -> Result<FailureKind, UnknownFailureKind> {
+        FailureKind::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| UnknownFailureKind(s.into()))
+    }
+}
+
+impl HardoverDir {
+    /// `"max"` or `"min"`, as rig files and failure requests spell it.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            HardoverDir::Max => "max",
+            HardoverDir::Min => "min",
+        }
+    }
+}
+
+impl fmt::Display for HardoverDir {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A word that is not a [`HardoverDir`] (`max` or `min`).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("hardover direction must be max or min, got {0:?}")]
+pub struct UnknownHardoverDir(pub String);
+
+impl core::str::FromStr for HardoverDir {
+    type Err = UnknownHardoverDir;
+    /// Parses `max` or `min`; `+` and `-` are accepted as short forms.
+    fn from_str(s: &str) -> Result<HardoverDir, UnknownHardoverDir> {
+        match s {
+            "max" | "+" => Ok(HardoverDir::Max),
+            "min" | "-" => Ok(HardoverDir::Min),
+            _ => Err(UnknownHardoverDir(s.into())),
+        }
+    }
+}
+
 impl Failure {
-    /// The kind of this failure.
+    /// The kind of this failure (its name is [`FailureKind::as_str`]).
     pub fn kind(&self) -> FailureKind {
         match self {
             Failure::Stuck => FailureKind::Stuck,
@@ -562,6 +675,48 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(cfg.validate().unwrap_err().field, "stops.max_rad");
+    }
+
+    #[test]
+    fn failure_kind_names_round_trip_and_match_the_variants() {
+        for k in FailureKind::ALL {
+            assert_eq!(k.as_str().parse::<FailureKind>(), Ok(k));
+            assert_eq!(k.to_string(), k.as_str());
+        }
+        let every = [
+            Failure::Stuck,
+            Failure::Hardover(HardoverDir::Max),
+            Failure::Float,
+            Failure::Drift { rate_rad_s: 0.0 },
+            Failure::Oscillatory {
+                amplitude_rad: 0.0,
+                frequency_hz: 1.0,
+            },
+            Failure::Delayed { extra_ticks: 0 },
+            Failure::Intermittent {
+                start_probability: 0.0,
+                min_ticks: 1,
+                max_ticks: 1,
+            },
+        ];
+        assert_eq!(every.map(|f| f.kind()), FailureKind::ALL);
+        assert_eq!(
+            "melt".parse::<FailureKind>().unwrap_err().to_string(),
+            "unknown failure kind \"melt\" (expected stuck, hardover, float, drift, oscillatory, delayed or intermittent)"
+        );
+        assert_eq!(
+            "Stuck".parse::<FailureKind>(),
+            Err(UnknownFailureKind("Stuck".into()))
+        );
+        assert_eq!(FailureKind::Intermittent.parameters().len(), 3);
+    }
+
+    #[test]
+    fn hardover_directions_parse_with_their_short_forms() {
+        assert_eq!("max".parse(), Ok(HardoverDir::Max));
+        assert_eq!("-".parse(), Ok(HardoverDir::Min));
+        assert_eq!(HardoverDir::Min.to_string(), "min");
+        assert!("up".parse::<HardoverDir>().is_err());
     }
 
     #[test]

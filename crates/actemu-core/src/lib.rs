@@ -12,56 +12,73 @@
 //!   deadlines ([`SchedConfig`]); [`LockstepRunner`] runs the same tick
 //!   without a clock.
 //! - [`ChannelStatus`] / [`Flags`]: what every channel reports every tick.
+//! - [`Failure`] / [`FailureKind`] and [`FailureRequest`]: the failure
+//!   modes, their names, and the one-line request syntax that sets them at
+//!   run time.
 //!
 //! # The effects chain, in order
-//! Every stage is optional. At tick k each channel runs:
+//! Every stage is optional. Each is a small crate-private struct with its
+//! own state and one `apply` method (its name is given in brackets; they
+//! live in the `chain` module); a stage that is off costs one branch. At
+//! tick k each channel runs:
 //!
 //! *Command path (on δc)*
-//! 1. **NaN/Inf rejection** — a non-finite command (or TL) is rejected, the
-//!    last valid value is held, [`Flags::REJECTED`] is raised and counted.
-//!    A rejected command does not count as fresh for the timeout.
-//! 2. **Command timeout** — if no fresh (new sequence number or stamp, finite)
-//!    command arrived for `after_s` (rounded up to ticks), the action runs and
-//!    [`Flags::STALE`] is raised: `Hold` keeps the last valid command,
-//!    `Neutral` commands the neutral position (the rate limit, required,
-//!    moves it there), `Float` runs the plant's float variant.
-//! 3. **Failure overrides and additive failures** — `hardover` replaces the
-//!    command by the stop (mechanical stop if configured, else the position
-//!    limit); `drift` adds `rate·(k − onset)·dt`; `oscillatory` adds
-//!    `A·sin(2πf(k − onset)·dt)` (both zero at onset).
-//! 4. **Deadband** (JSBSim `FGActuator` form: zero inside ±w/2, shifted by w/2 outside).
-//! 5. **Hysteresis / backlash** (JSBSim form).
-//! 6. **Bias**.
-//! 7. **Position limits** — clip, [`Flags::POSITION_LIMITED`].
-//! 8. **Asymmetric rate limit** — [`Flags::RATE_LIMITED`]. It runs *after*
-//!    the clip, so its state never winds up beyond travel. JSBSim's order
-//!    (lag → rate limit → deadband → hysteresis → bias → delay → clip) rate
-//!    limits first and clips last: a command beyond travel drags the
-//!    limiter's state past the limit, and on reversal the output sits at the
-//!    limit until the state has slewed back — a dead time that no real servo
-//!    has. Clipping first also keeps the bias inside travel.
-//! 9. **Transport delay** of `delay.ticks` (+ a `delayed` failure's extra
-//!    ticks) in a pre-allocated delay line.
-//! 10. **Intermittent drop-outs** (seeded) — during a drop-out the servo keeps
-//!     the last applied command; [`Flags::DROPOUT`].
+//! 1. **NaN/Inf rejection** (`CommandGuard`) — a non-finite command (or TL)
+//!    is rejected, the last valid value is held, [`Flags::REJECTED`] is
+//!    raised and counted. A rejected command does not count as fresh for
+//!    the timeout.
+//! 2. **Command timeout** (`TimeoutWatch`) — if no fresh (new sequence
+//!    number or stamp, finite) command arrived for `after_s` (rounded up to
+//!    ticks), the action runs and [`Flags::STALE`] is raised: `Hold` keeps
+//!    the last valid command, `Neutral` commands the neutral position (the
+//!    rate limit, required, moves it there), `Float` runs the plant's float
+//!    variant.
+//! 3. **Failure overrides and additive failures** (`FailureOverrides`) —
+//!    `hardover` replaces the command by the stop (mechanical stop if
+//!    configured, else the position limit); `drift` adds
+//!    `rate·(k − onset)·dt`; `oscillatory` adds `A·sin(2πf(k − onset)·dt)`
+//!    (both zero at onset).
+//! 4. **Deadband** (`Deadband`; JSBSim `FGActuator` form: zero inside
+//!    ±w/2, shifted by w/2 outside).
+//! 5. **Hysteresis / backlash** (`Backlash`; JSBSim form).
+//! 6. **Bias** (`Bias`).
+//! 7. **Position limits** (`PositionClip`) — clip,
+//!    [`Flags::POSITION_LIMITED`].
+//! 8. **Asymmetric rate limit** (`RateLimiter`) — [`Flags::RATE_LIMITED`].
+//!    It runs *after* the clip, so its state never winds up beyond travel.
+//!    JSBSim's order (lag → rate limit → deadband → hysteresis → bias →
+//!    delay → clip) rate limits first and clips last: a command beyond
+//!    travel drags the limiter's state past the limit, and on reversal the
+//!    output sits at the limit until the state has slewed back — a dead
+//!    time that no real servo has. Clipping first also keeps the bias
+//!    inside travel.
+//! 9. **Transport delay** (`DelayLine`) of `delay.ticks` (+ a `delayed`
+//!    failure's extra ticks) in a pre-allocated delay line.
+//! 10. **Intermittent drop-outs** (`Dropout`, seeded) — during a drop-out
+//!     the servo keeps the last applied command; [`Flags::DROPOUT`].
 //!
 //! *Plant and load*
-//! 11. **Plant** `x ← Φx + Γu`, `u = [δc applied, TL]`, with the nominal
-//!     matrices, or the float variant (`float` failure or timeout action).
-//!     `stuck` freezes the state and latches δ with δ̇ = δ̈ = 0 (JSBSim #119:
-//!     stuck latches the output, not zero); at its onset δ̇ is zeroed in the
-//!     state too, so state and output agree.
-//! 12. **Mechanical stops on δ** — past a stop δ is clamped and δ̇ set to 0
-//!     *in the state* (no wind-up beyond the stop), δ̈ published as 0,
-//!     [`Flags::SATURATED`].
+//! 11. **Plant** (`PlantStage`) `x ← Φx + Γu`, `u = [δc applied, TL]`,
+//!     with the nominal matrices, or the float variant (`float` failure or
+//!     timeout action). `stuck` freezes the state and latches δ with
+//!     δ̇ = δ̈ = 0 (JSBSim #119: stuck latches the output, not zero); at its
+//!     onset δ̇ is zeroed in the state too, so state and output agree.
+//! 12. **Mechanical stops on δ** (`MechanicalStops`) — past a stop δ is
+//!     clamped and δ̇ set to 0 *in the state* (no wind-up beyond the stop),
+//!     δ̈ published as 0, [`Flags::SATURATED`].
 //!
 //! *Sensor path (on what is published)*
-//! 13. Per output δ, δ̇, δ̈: bias, then seeded Gaussian noise, then
-//!     quantization.
+//! 13. **Sensor** (`SensorPath`) — per output δ, δ̇, δ̈: bias, then seeded
+//!     Gaussian noise, then quantization.
 //!
 //! The published sample of tick k is `y = Cx[k+1] + Du[k]`: the plant's
 //! output at the end of the tick's hold interval, so a command applied at
 //! tick k already moves δ published at tick k.
+//!
+//! Scheduled failures ([`ChannelConfig::failures`], `FailureSchedule`) are
+//! set and cleared at the start of their tick, before stage 1; every
+//! failure's name is [`FailureKind::as_str`], and [`FailureRequest::parse`]
+//! reads the one-line failure request syntax.
 //!
 //! Clearing a failure never touches the state: the channel resumes from
 //! where it is, without a jump.
@@ -94,6 +111,7 @@
 //! ```
 #![deny(missing_docs)]
 
+mod chain;
 #[cfg(test)]
 mod chain_tests;
 mod channel;
@@ -101,6 +119,7 @@ pub mod clock;
 mod config;
 mod io;
 mod plant;
+mod request;
 mod rig;
 mod rng;
 mod runner;
@@ -114,7 +133,7 @@ pub use crate::channel::{ActiveFailures, ChannelCounters, FailureError};
 pub use crate::config::{
     ChannelConfig, CommandTimeout, ConfigError, Deadband, Failure, FailureKind, HardoverDir,
     Hysteresis, PositionLimits, RateLimit, ScheduledFailure, Sensor, SensorStage, Stops,
-    TimeoutAction, TransportDelay, Trigger,
+    TimeoutAction, TransportDelay, Trigger, UnknownFailureKind, UnknownHardoverDir,
 };
 pub use crate::io::{
     AppliedFailure, ChannelInput, FailureAction, FailureCommand, FailureLogReceiver,
@@ -123,6 +142,7 @@ pub use crate::io::{
     failure_log, failure_queue, output_ring,
 };
 pub use crate::plant::{Plant, PlantError, PlantSpec};
+pub use crate::request::{FailureParseError, FailureRequest, FailureTarget};
 pub use crate::rig::{Rig, RigBuildError, RigBuilder};
 pub use crate::rng::{Rng, SplitMix64};
 pub use crate::runner::{

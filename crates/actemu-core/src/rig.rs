@@ -148,7 +148,6 @@ impl Rig {
     /// `inputs.len()` see no new input.
     pub fn step(&mut self, inputs: &InputFrame) -> &[ChannelStatus] {
         let k = self.tick;
-        let dt = self.dt_s;
         let none = Default::default();
         for (i, (ch, st)) in self
             .channels
@@ -157,7 +156,7 @@ impl Rig {
             .enumerate()
         {
             let input = inputs.channels().get(i).unwrap_or(&none);
-            ch.step(i, k, dt, input, st);
+            ch.step(i, k, input, st);
         }
         self.tick += 1;
         &self.status
@@ -185,13 +184,13 @@ impl Rig {
     }
     /// A channel's plant state vector.
     pub fn state(&self, channel: usize) -> Option<&[f64]> {
-        self.channels.get(channel).map(|c| c.plant.state())
+        self.channels.get(channel).map(|c| c.plant().state())
     }
     /// Sets a channel's plant state (initial conditions; length must match).
     pub fn set_state(&mut self, channel: usize, x: &[f64]) -> bool {
         match self.channels.get_mut(channel) {
-            Some(c) if c.plant.n_states() == x.len() => {
-                c.plant.state_mut().copy_from_slice(x);
+            Some(c) if c.plant().n_states() == x.len() => {
+                c.plant_mut().state_mut().copy_from_slice(x);
                 true
             }
             _ => false,
@@ -199,11 +198,11 @@ impl Rig {
     }
     /// A channel's counters.
     pub fn counters(&self, channel: usize) -> Option<ChannelCounters> {
-        self.channels.get(channel).map(|c| c.counters)
+        self.channels.get(channel).map(|c| c.counters())
     }
     /// A channel's active failures.
     pub fn failures(&self, channel: usize) -> Option<ActiveFailures> {
-        self.channels.get(channel).map(|c| c.failures)
+        self.channels.get(channel).map(|c| c.failures())
     }
     fn get(&mut self, channel: usize) -> Result<&mut Channel, FailureError> {
         let n_channels = self.channels.len();
