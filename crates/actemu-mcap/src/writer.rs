@@ -523,9 +523,11 @@ impl LogWriter {
                 (Ok(()), FailureAction::Clear(_)) => "failure_cleared",
                 (Ok(()), FailureAction::ClearAll) => "failure_clear_all",
             };
+            // In core's failure request syntax (`stuck`, `drift 0.05`,
+            // `clear stuck`), the words a person would type to do it again.
             let detail = match f.result {
-                Ok(()) => format!("{:?}", f.command.action),
-                Err(e) => format!("{:?}: {e}", f.command.action),
+                Ok(()) => f.command.action.to_string(),
+                Err(e) => format!("{}: {e}", f.command.action),
             };
             let data = serde_json::to_string(&f.command).unwrap_or_default();
             self.write_event(

@@ -14,7 +14,8 @@
 //!   `/clock`.
 //! - [`netns`]: the network-safety guard (DDS only in a private loopback-only
 //!   namespace) and the test harness that re-runs a test inside one.
-//! - [`parse_failure_request`]: the `~/set_failure` syntax.
+//! - `~/set_failure` takes actemu-core's failure request syntax, one
+//!   request per message ([`actemu_core::FailureRequest`]).
 //!
 //! # Topics (`~` = `<namespace>/<node_name>`)
 //! | topic | type | direction | QoS |
@@ -22,7 +23,7 @@
 //! | `~/commands` | std_msgs/Float64MultiArray, one value per actuator in config order, rad | in | `commands_qos` (reliable, keep-last 10) |
 //! | `~/commands_named` | control_msgs/MultiDOFCommand (`dof_names`, `values`; `values_dot` ignored) | in | `commands_qos` |
 //! | `~/load_torque` | std_msgs/Float64MultiArray, one per actuator, model torque unit | in | `commands_qos` |
-//! | `~/set_failure` | std_msgs/String, see [`parse_failure_request`] | in | `commands_qos` |
+//! | `~/set_failure` | std_msgs/String, one [`actemu_core::FailureRequest`] (e.g. `rudder stuck`, `* clear`) | in | `commands_qos` |
 //! | `~/joint_states` | sensor_msgs/JointState: position δ, velocity δ̇, effort TL | out | `states_qos` (best-effort, keep-last 5) |
 //! | `~/dynamic_joint_states` | control_msgs/DynamicJointState, interfaces [`DYNAMIC_INTERFACES`] | out | `states_qos` |
 //! | `/diagnostics` | diagnostic_msgs/DiagnosticArray, every `diagnostics_period_s` | out | reliable (never waits), keep-last 10 |
@@ -65,12 +66,10 @@
 #![deny(missing_docs)]
 
 mod config;
-mod failure;
 pub mod netns;
 mod port;
 
 pub use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError};
-pub use crate::failure::{FailureRequest, FailureRequestError, parse_failure_request};
 pub use crate::port::{
     DYNAMIC_INTERFACES, PortHandle, PortOpenError, PortStats, SpawnOptions, spawn,
 };

@@ -3,11 +3,10 @@
 //! runtime (plus ros2-client's spinner task).
 
 use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError};
-use crate::failure::parse_failure_request;
 use crate::netns::{NetnsError, check_private_netns};
 use actemu_core::{
-    ChannelInput, ChannelStatus, FailureAction, FailureCommand, FailureSender, Flags, InputWriter,
-    OutputReceiver, OutputRecord, TickTiming,
+    ChannelInput, ChannelStatus, FailureAction, FailureCommand, FailureRequest, FailureSender,
+    Flags, InputWriter, OutputReceiver, OutputRecord, TickTiming,
 };
 use actemu_msgs::builtin_interfaces::Time;
 use actemu_msgs::{
@@ -591,8 +590,13 @@ impl PortState {
         inc(&self.counters.commands_named);
     }
 
+    /// A `~/set_failure` request. A refused one is logged and counted
+    /// ([`PortStats::failure_rejected`]); an applied one is logged and goes
+    /// to the tick through core's `FailureSender` (it acts at the next tick).
     fn on_failure(&mut self, text: &str) {
-        let req = match parse_failure_request(text, &self.names) {
+        let parsed =
+            FailureRequest::parse(text).and_then(|r| Ok((r.action, r.channels(&self.names)?)));
+        let (action, channels) = match parsed {
             Ok(r) => r,
             Err(e) => {
                 inc(&self.counters.failure_rejected);
@@ -607,27 +611,21 @@ impl PortState {
             );
             return;
         };
-        for &channel in &req.channels {
-            if tx
-                .send(FailureCommand {
-                    channel,
-                    action: req.action,
-                })
-                .is_err()
-            {
+        for channel in channels {
+            if tx.send(FailureCommand { channel, action }).is_err() {
                 inc(&self.counters.failure_rejected);
                 log::warn!("ros2 port: ~/set_failure {text:?}: failure queue full");
                 return;
             }
             let set = &mut self.failures_set[channel as usize];
-            match req.action {
+            match action {
                 FailureAction::Set(f) => {
-                    let k = kind_word(f.kind());
+                    let k = f.kind().as_str();
                     if !set.contains(&k) {
                         set.push(k);
                     }
                 }
-                FailureAction::Clear(k) => set.retain(|x| *x != kind_word(k)),
+                FailureAction::Clear(k) => set.retain(|x| *x != k.as_str()),
                 FailureAction::ClearAll => set.clear(),
             }
         }
@@ -877,18 +875,5 @@ impl PortState {
             Ok(()) => inc(&self.counters.diagnostics),
             Err(_) => inc(&self.counters.publish_errors),
         }
-    }
-}
-
-fn kind_word(k: actemu_core::FailureKind) -> &'static str {
-    use actemu_core::FailureKind as K;
-    match k {
-        K::Stuck => "stuck",
-        K::Hardover => "hardover",
-        K::Float => "float",
-        K::Drift => "drift",
-        K::Oscillatory => "oscillatory",
-        K::Delayed => "delayed",
-        K::Intermittent => "intermittent",
     }
 }
