@@ -248,10 +248,11 @@ impl Channel {
         })?;
         match f {
             Failure::Stuck => self.plant.latch(),
-            Failure::Hardover(dir) => self
-                .overrides
-                .set_hardover(Some(dir))
-                .map_err(|()| FailureError::NoStop { channel: index })?,
+            Failure::Hardover(dir) => {
+                if !self.overrides.set_hardover(dir) {
+                    return Err(FailureError::NoStop { channel: index });
+                }
+            }
             Failure::Float => {
                 if !self.plant.plant.has_float() {
                     return Err(FailureError::NoFloatVariant { channel: index });
@@ -291,9 +292,7 @@ impl Channel {
     pub(crate) fn clear_failure(&mut self, kind: FailureKind) {
         match kind {
             FailureKind::Stuck => self.plant.stuck = None,
-            FailureKind::Hardover => {
-                let _ = self.overrides.set_hardover(None);
-            }
+            FailureKind::Hardover => self.overrides.clear_hardover(),
             FailureKind::Float => self.plant.float = false,
             FailureKind::Drift => self.overrides.set_drift(None),
             FailureKind::Oscillatory => self.overrides.set_oscillatory(None),

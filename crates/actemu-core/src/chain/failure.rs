@@ -47,21 +47,24 @@ impl FailureOverrides {
         self.hardover.map(|(dir, _)| dir)
     }
 
-    /// Starts (or redirects) a hardover; `Err` if there is no stop to go to.
-    pub(crate) fn set_hardover(&mut self, dir: Option<HardoverDir>) -> Result<(), ()> {
-        self.hardover = match dir {
-            None => None,
-            Some(dir) => {
-                let (lo, hi) = self.range.ok_or(())?;
-                let target = match dir {
-                    HardoverDir::Max => hi,
-                    HardoverDir::Min => lo,
-                };
-                Some((dir, target))
-            }
+    /// Starts (or redirects) a hardover; false if there is no stop to go to.
+    pub(crate) fn set_hardover(&mut self, dir: HardoverDir) -> bool {
+        let Some((lo, hi)) = self.range else {
+            return false;
         };
+        let target = match dir {
+            HardoverDir::Max => hi,
+            HardoverDir::Min => lo,
+        };
+        self.hardover = Some((dir, target));
         self.refresh();
-        Ok(())
+        true
+    }
+
+    /// Ends the hardover.
+    pub(crate) fn clear_hardover(&mut self) {
+        self.hardover = None;
+        self.refresh();
     }
 
     /// Sets or clears the drift (rate rad/s, onset tick).
@@ -229,4 +232,78 @@ fn first_after(events: &[Scheduled], k: Option<u64>) -> u64 {
         .filter(|&t| k.is_none_or(|k| t > k))
         .min()
         .unwrap_or(u64::MAX)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Trigger;
+
+    fn at(failure: Failure, start: u64, end: Option<u64>) -> ScheduledFailure {
+        ScheduledFailure {
+            failure,
+            start: Trigger::Tick(start),
+            end: end.map(Trigger::Tick),
+        }
+    }
+
+    /// Every (tick, event) the schedule fires over ticks 0..n, run like the
+    /// rig runs it.
+    fn fired(s: &mut FailureSchedule, n: u64) -> Vec<(u64, String)> {
+        let mut out = Vec::new();
+        for k in 0..n {
+            if s.is_due(k) {
+                for i in 0..s.len() {
+                    if let Some(d) = s.event(i, k) {
+                        out.push((k, format!("{d:?}")));
+                    }
+                }
+                s.advance(k);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn schedule_fires_each_start_and_end_at_its_tick_and_nothing_between() {
+        let mut s = FailureSchedule::new(
+            &[
+                at(Failure::Stuck, 0, Some(5)),
+                at(Failure::Float, 5, None),
+                at(Failure::Drift { rate_rad_s: 1.0 }, 7, Some(7)),
+            ],
+            1e-3,
+        );
+        assert_eq!(
+            fired(&mut s, 20),
+            [
+                (0, "Set(Stuck)".to_string()),
+                (5, "Clear(Stuck)".to_string()),
+                (5, "Set(Float)".to_string()),
+                // An end at the start's tick wins.
+                (7, "Clear(Drift)".to_string()),
+            ]
+        );
+        assert!(!s.is_due(u64::MAX - 1));
+        assert!(FailureSchedule::new(&[], 1e-3).len() == 0);
+    }
+
+    #[test]
+    fn overrides_are_inert_until_a_failure_is_set() {
+        let mut o = FailureOverrides::new(
+            None,
+            Some(PositionLimits {
+                min_rad: -0.3,
+                max_rad: 0.2,
+            }),
+            1e-3,
+        );
+        assert_eq!(o.apply(0.1, 9), 0.1);
+        assert!(o.set_hardover(HardoverDir::Min));
+        assert_eq!(o.apply(0.1, 9), -0.3);
+        o.clear_hardover();
+        o.set_drift(Some((1.0, 4)));
+        assert_eq!(o.apply(0.0, 4), 0.0);
+        assert!(!FailureOverrides::new(None, None, 1e-3).set_hardover(HardoverDir::Max));
+    }
 }
