@@ -8,10 +8,10 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use actemu_core::{
-    ChannelConfig, CommandTimeout, Deadband, Failure, HardoverDir, Hysteresis, OverrunPolicy,
-    PlantSpec, PortSpec, PositionLimits, RateLimit, RigBuilder, RigInfo, SchedConfig,
-    ScheduledFailure, Sensor, SensorStage, Stops, TimeoutAction, TransportDelay, Trigger,
-    is_valid_actuator_name, is_valid_rig_name,
+    ChannelConfig, CommandTimeout, Deadband, Failure, FailureKind, HardoverDir, Hysteresis,
+    OverrunPolicy, PlantSpec, PortSpec, PositionLimits, RateLimit, RigBuilder, RigInfo,
+    SchedConfig, ScheduledFailure, Sensor, SensorStage, Stops, TimeoutAction, TransportDelay,
+    Trigger, is_valid_actuator_name, is_valid_rig_name,
 };
 use actemu_models::{
     ActuatorData, ActuatorKind, ActuatorModel, ActuatorParams, Compensator, InpFile, read_inp,
@@ -20,9 +20,8 @@ use toml::Spanned;
 
 use super::error::{Locator, RigError, RigErrorKind, RigErrors};
 use super::schema::{
-    ActuatorSection, FailureKindName, FailureSection, HardoverName, ModelTable, ModelValue,
-    Overrun, RangeSection, RateSection, RigFile, SensorStageSection, TimeoutActionName,
-    WidthSection,
+    ActuatorSection, FailureSection, ModelTable, ModelValue, Overrun, RangeSection, RateSection,
+    RigFile, SensorStageSection, TimeoutActionName, WidthSection,
 };
 use super::{LoadedActuator, LoadedRig, LogConfig, LogFormat, MAX_ACTUATORS};
 use crate::ports::{KNOWN_SECTIONS, REGISTRY, SectionLoadError};
@@ -1102,7 +1101,7 @@ fn failure(
     dt_s: f64,
 ) -> Option<ScheduledFailure> {
     let s = f.get_ref();
-    let kind = *s.kind.get_ref();
+    let kind = s.kind.get_ref().0;
     let n_err = cx.errors.len();
     // Which parameter keys each kind takes.
     let params: [(&str, Option<Range<usize>>); 7] = [
@@ -1119,18 +1118,7 @@ fn failure(
     ];
     let mut params = params.to_vec();
     params.push(("max_ticks", s.max_ticks.as_ref().map(|v| v.span())));
-    let (kind_name, allowed): (&str, &[&str]) = match kind {
-        FailureKindName::Stuck => ("stuck", &[]),
-        FailureKindName::Float => ("float", &[]),
-        FailureKindName::Hardover => ("hardover", &["direction"]),
-        FailureKindName::Drift => ("drift", &["rate_rad_s"]),
-        FailureKindName::Oscillatory => ("oscillatory", &["amplitude_rad", "frequency_hz"]),
-        FailureKindName::Delayed => ("delayed", &["extra_ticks"]),
-        FailureKindName::Intermittent => (
-            "intermittent",
-            &["start_probability", "min_ticks", "max_ticks"],
-        ),
-    };
+    let (kind_name, allowed) = (kind.as_str(), kind.parameters());
     for (name, span) in &params {
         if let Some(span) = span
             && !allowed.contains(name)
@@ -1230,9 +1218,9 @@ fn failure(
     let num = |v: &Option<Spanned<f64>>| v.as_ref().map_or(0.0, |v| *v.get_ref());
     let int = |v: &Option<Spanned<u32>>| v.as_ref().map_or(0, |v| *v.get_ref());
     let failure = match kind {
-        FailureKindName::Stuck => Failure::Stuck,
-        FailureKindName::Float => Failure::Float,
-        FailureKindName::Hardover => {
+        FailureKind::Stuck => Failure::Stuck,
+        FailureKind::Float => Failure::Float,
+        FailureKind::Hardover => {
             if c.stops.is_none()
                 && c.position_limits.is_none()
                 && a.stops.is_none()
@@ -1241,19 +1229,20 @@ fn failure(
                 cx.err(s.kind.span(), format!("{key}.kind"), EValue, "a hardover failure needs [stops] or [limits] on this actuator (it drives to the stop)");
                 return None;
             }
-            Failure::Hardover(match s.direction.as_ref().map(|d| *d.get_ref()) {
-                Some(HardoverName::Min) => HardoverDir::Min,
-                _ => HardoverDir::Max,
-            })
+            Failure::Hardover(
+                s.direction
+                    .as_ref()
+                    .map_or(HardoverDir::Max, |d| d.get_ref().0),
+            )
         }
-        FailureKindName::Drift => Failure::Drift {
+        FailureKind::Drift => Failure::Drift {
             rate_rad_s: num(&s.rate_rad_s),
         },
-        FailureKindName::Oscillatory => Failure::Oscillatory {
+        FailureKind::Oscillatory => Failure::Oscillatory {
             amplitude_rad: num(&s.amplitude_rad),
             frequency_hz: num(&s.frequency_hz),
         },
-        FailureKindName::Delayed => {
+        FailureKind::Delayed => {
             let extra = int(&s.extra_ticks);
             if extra > c.delay.max_extra_ticks {
                 cx.err(
@@ -1266,7 +1255,7 @@ fn failure(
             }
             Failure::Delayed { extra_ticks: extra }
         }
-        FailureKindName::Intermittent => Failure::Intermittent {
+        FailureKind::Intermittent => Failure::Intermittent {
             start_probability: num(&s.start_probability),
             min_ticks: int(&s.min_ticks),
             max_ticks: int(&s.max_ticks),

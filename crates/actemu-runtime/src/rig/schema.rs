@@ -269,34 +269,32 @@ pub struct FailureSection {
     pub max_ticks: Option<Spanned<u32>>,
 }
 
-/// `failure.kind`.
-#[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum FailureKindName {
-    /// See `actemu_core::Failure::Stuck`.
-    Stuck,
-    /// See `actemu_core::Failure::Hardover`.
-    Hardover,
-    /// See `actemu_core::Failure::Float`.
-    Float,
-    /// See `actemu_core::Failure::Drift`.
-    Drift,
-    /// See `actemu_core::Failure::Oscillatory`.
-    Oscillatory,
-    /// See `actemu_core::Failure::Delayed`.
-    Delayed,
-    /// See `actemu_core::Failure::Intermittent`.
-    Intermittent,
+/// `failure.kind`: a failure kind by its one name
+/// ([`actemu_core::FailureKind::as_str`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FailureKindName(pub actemu_core::FailureKind);
+
+impl<'de> Deserialize<'de> for FailureKindName {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse()
+            .map(FailureKindName)
+            .map_err(serde::de::Error::custom)
+    }
 }
 
-/// `failure.direction`.
-#[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum HardoverName {
-    /// The upper stop.
-    Max,
-    /// The lower stop.
-    Min,
+/// `failure.direction`: `"max"` or `"min"`
+/// ([`actemu_core::HardoverDir::as_str`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HardoverName(pub actemu_core::HardoverDir);
+
+impl<'de> Deserialize<'de> for HardoverName {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse()
+            .map(HardoverName)
+            .map_err(serde::de::Error::custom)
+    }
 }
 
 /// `[log]`: the run's record. the keys after `format` mirror
