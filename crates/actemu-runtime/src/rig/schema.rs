@@ -288,6 +288,11 @@ impl<'de> Deserialize<'de> for FailureKindName {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct HardoverName(pub actemu_core::HardoverDir);
 
+const DIRECTION_NAMES: [&str; 2] = [
+    actemu_core::HardoverDir::Max.as_str(),
+    actemu_core::HardoverDir::Min.as_str(),
+];
+
 impl<'de> Deserialize<'de> for HardoverName {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let s = String::deserialize(d)?;
