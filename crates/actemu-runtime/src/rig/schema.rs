@@ -274,12 +274,24 @@ pub struct FailureSection {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FailureKindName(pub actemu_core::FailureKind);
 
+/// The kinds' names, from the core's (for serde's "unknown variant" error,
+/// in the form every other enum key of the rig file reports).
+const KIND_NAMES: [&str; actemu_core::FailureKind::ALL.len()] = {
+    let mut names = [""; actemu_core::FailureKind::ALL.len()];
+    let mut i = 0;
+    while i < names.len() {
+        names[i] = actemu_core::FailureKind::ALL[i].as_str();
+        i += 1;
+    }
+    names
+};
+
 impl<'de> Deserialize<'de> for FailureKindName {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let s = String::deserialize(d)?;
         s.parse()
             .map(FailureKindName)
-            .map_err(serde::de::Error::custom)
+            .map_err(|_| serde::de::Error::unknown_variant(&s, &KIND_NAMES))
     }
 }
 
@@ -298,7 +310,7 @@ impl<'de> Deserialize<'de> for HardoverName {
         let s = String::deserialize(d)?;
         s.parse()
             .map(HardoverName)
-            .map_err(serde::de::Error::custom)
+            .map_err(|_| serde::de::Error::unknown_variant(&s, &DIRECTION_NAMES))
     }
 }
 
