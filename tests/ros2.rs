@@ -498,7 +498,9 @@ fn lockstep_run_publishes_clock() {
     let (epoch, _) = wait_epoch(&rx);
     assert_eq!(epoch, 0, "lockstep stamps are model time");
     let out = Command::new(peer())
-        .args(["listen", "/hil/emu", &NAMES.join(","), "800"])
+        // Until 60 /clock messages arrived (a 60 s deadline): a count in a
+        // wall-clock window fails on a loaded machine.
+        .args(["listen", "/hil/emu", &NAMES.join(","), "60000", "60"])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", describe(&out));

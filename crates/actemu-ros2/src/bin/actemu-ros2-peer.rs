@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! actemu-ros2-peer scenario <prefix> <names,comma,separated> <n_commands> <rate_hz>
-//! actemu-ros2-peer listen   <prefix> <names,...> <ms>
+//! actemu-ros2-peer listen   <prefix> <names,...> <ms> [min_clocks]   (until min_clocks /clock messages, or ms)
 //! actemu-ros2-peer bench    <prefix> <names,...> <n> <rate_hz>
 //! actemu-ros2-peer pong     <prefix>              (raw ping-pong echo, see bench)
 //! actemu-ros2-peer ping     <prefix> <n_values> <n> <rate_hz>
@@ -173,6 +173,7 @@ async fn client(
 
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<String>();
     let start = Instant::now();
+    let clocks_seen = std::sync::atomic::AtomicUsize::new(0);
     // The receiving side runs concurrently with the sender script.
     let recv = async {
         let s1 = js.async_stream();
@@ -197,6 +198,7 @@ async fn client(
                     for s in m.status { let _ = tx.send(format!("DIAG {} {}", s.level, s.name.replace(' ', "_"))); }
                 }
                 Some(Ok((m, _))) = s4.next() => {
+                    clocks_seen.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     let _ = tx.send(format!("CLOCK {}", m.clock.to_nanos()));
                 }
                 else => break,
@@ -206,8 +208,20 @@ async fn client(
     let script = async {
         match mode {
             "listen" => {
+                // Until the event the test needs (min_clocks /clock
+                // messages), with `ms` as a generous deadline; without
+                // min_clocks, for `ms`.
                 let ms: u64 = args[0].parse().unwrap();
-                tokio::time::sleep(Duration::from_millis(ms)).await;
+                let min_clocks: Option<usize> = args.get(1).map(|a| a.parse().unwrap());
+                let deadline = Instant::now() + Duration::from_millis(ms);
+                while Instant::now() < deadline {
+                    if min_clocks.is_some_and(|m| {
+                        clocks_seen.load(std::sync::atomic::Ordering::Relaxed) >= m
+                    }) {
+                        break;
+                    }
+                    tokio::time::sleep(Duration::from_millis(10)).await;
+                }
             }
             "scenario" => {
                 let count: usize = args[0].parse().unwrap();
