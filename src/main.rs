@@ -23,7 +23,8 @@ fn main() -> ExitCode {
 /// Installs the `tracing` subscriber on stderr: warnings by default, `-v`
 /// info, `-vv` debug, `-vvv` trace, `-q` errors only; `RUST_LOG` decides
 /// when set. What the ports log (tracing, and RustDDS through `log`)
-/// reaches the terminal; the real-time thread logs nothing.
+/// reaches the terminal, and their warnings the MCAP log's events; the
+/// real-time thread logs nothing.
 fn init_logging(verbose: u8, quiet: bool) {
     use tracing_subscriber::EnvFilter;
     let level = match (quiet, verbose) {
@@ -38,9 +39,14 @@ fn init_logging(verbose: u8, quiet: bool) {
     let dds = if verbose >= 2 { level } else { "error" };
     let filter = EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| EnvFilter::new(format!("{level},rustdds={dds}")));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
+    use tracing_subscriber::prelude::*;
+    let terminal = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
         .with_target(true)
-        .try_init();
+        .with_filter(filter);
+    let registry = tracing_subscriber::registry().with(terminal);
+    // The ports' warnings and errors also go to the run's MCAP log.
+    #[cfg(feature = "mcap")]
+    let registry = registry.with(actemu_runtime::log_events::EventLayer);
+    let _ = registry.try_init();
 }

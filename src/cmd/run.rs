@@ -154,6 +154,10 @@ fn real_time(
         Some((m, rrx, fl)) => Some(m.spawn(rrx, fl)?),
         None => None,
     };
+    #[cfg(feature = "mcap")]
+    if let Some(r) = &recorder {
+        actemu_runtime::log_events::record_events_to(r.note_sender());
+    }
     #[cfg(not(feature = "mcap"))]
     let _ = mcap;
     // The status line's tail: the transports' counters, then the recorder's.
@@ -185,6 +189,8 @@ fn real_time(
         .map_err(|_| anyhow::anyhow!("the monitor thread panicked"))?;
     // The executive has stopped: the recorder drains what is left and
     // finishes the file (summary, indexes, footer).
+    #[cfg(feature = "mcap")]
+    actemu_runtime::log_events::stop_recording_events();
     #[cfg(feature = "mcap")]
     let mcap_line = recorder
         .map(actemu_runtime::record::finish)
@@ -252,11 +258,16 @@ fn lockstep(
     let status_extra = t.status_probe();
     #[cfg(feature = "mcap")]
     let mut mcap = match mcap {
-        Some((m, rx, failures)) => Some(actemu_runtime::record::RingLog {
-            writer: m.writer()?,
-            rx,
-            failures,
-        }),
+        Some((m, rx, failures)) => {
+            let (tx, notes) = std::sync::mpsc::channel();
+            actemu_runtime::log_events::record_events_to(tx);
+            Some(actemu_runtime::record::RingLog {
+                writer: m.writer()?,
+                rx,
+                failures,
+                notes,
+            })
+        }
         None => None,
     };
     #[cfg(not(feature = "mcap"))]
@@ -299,6 +310,8 @@ fn lockstep(
         l.finish();
     }
     t.shutdown();
+    #[cfg(feature = "mcap")]
+    actemu_runtime::log_events::stop_recording_events();
     #[cfg(feature = "mcap")]
     let mcap_line = match mcap {
         Some(m) => Some(m.finish()?.to_string()),

@@ -38,6 +38,8 @@
 pub mod csvout;
 mod exit;
 pub mod lock;
+#[cfg(feature = "mcap")]
+pub mod log_events;
 pub mod monitor;
 pub mod ports;
 pub mod profile;

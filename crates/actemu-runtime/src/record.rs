@@ -13,8 +13,10 @@ use actemu_core::{
     failure_log, output_ring,
 };
 use actemu_mcap::{
-    LogWriter, RecordError, RecordOpenError, RecordSummary, Recorder, RecorderHandle, RigRecord,
+    LogWriter, Note, RecordError, RecordOpenError, RecordSummary, Recorder, RecorderHandle,
+    RigRecord,
 };
+use std::sync::mpsc::Receiver;
 
 use crate::rig::LoadedRig;
 use actemu_core::{SinkError, TickSink};
@@ -132,12 +134,25 @@ pub struct RingLog {
     pub rx: OutputReceiver,
     /// The executive's failure log.
     pub failures: FailureLogReceiver,
+    /// Notes from other threads (the ports' logged warnings,
+    /// [`crate::log_events`]), written as events at the last tick written.
+    pub notes: Receiver<Note>,
 }
 
 impl RingLog {
+    fn drain(&mut self) -> Result<(), RecordError> {
+        self.writer.drain(&mut self.rx, Some(&mut self.failures))?;
+        while let Ok(n) = self.notes.try_recv() {
+            let tick = self.writer.stats().last_tick;
+            self.writer
+                .write_event(tick, &n.kind, n.channel, n.count, &n.detail, "")?;
+        }
+        Ok(())
+    }
+
     /// Drains what is left and finishes the file.
     pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
-        self.writer.drain(&mut self.rx, Some(&mut self.failures))?;
+        self.drain()?;
         self.writer.finish()
     }
 }
@@ -145,7 +160,7 @@ impl RingLog {
 impl TickSink for RingLog {
     fn tick(&mut self, k: u64, _: &[ChannelInput], _: &[ChannelStatus]) -> Result<(), SinkError> {
         if k % 256 == 255 {
-            self.writer.drain(&mut self.rx, Some(&mut self.failures))?;
+            self.drain()?;
         }
         Ok(())
     }
