@@ -15,18 +15,12 @@ use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
 use actemu_can::{CanConfig, decode_state, dequantize, encode_command, encode_load, quantize};
+use actemu_testkit::{hex_bytes, json_number, json_str, serial, sigint};
 
 use crate::util::{cmd, describe, read_csv, root, shipped_with_name, temp_dir, write};
 
 /// The actuators of the rig the tests use (`stage1-ema-tvc.toml`).
 const NAMES: [&str; 2] = ["tvc_pitch", "tvc_yaw"];
-
-/// Serializes the vcan bodies: on a host with vcan they share vcan0 and its
-/// ids (in the VM every test has its own VM).
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: Mutex<()> = Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 /// The shipped Stage-1 TVC rig (2 actuators at 1 kHz) with a unique name,
 /// no iceoryx2 port, and `[can]` = `can` (TOML lines); `keep_timeout =
@@ -79,26 +73,8 @@ fn raw_socket() -> socketcan::CanSocket {
     sock.set_filters(&[socketcan::CanFilter::new(0x300, 0x7FE)])
         .unwrap();
     sock.set_read_timeout(Duration::from_millis(300)).unwrap();
-    {
-        use std::os::fd::AsRawFd;
-        let size: libc::c_int = 8 << 20;
-        // SAFETY: a valid int option on our own socket (FORCE needs root;
-        // else the plain option, capped at rmem_max).
-        unsafe {
-            let p = &size as *const libc::c_int as *const libc::c_void;
-            let l = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
-            if libc::setsockopt(
-                sock.as_raw_fd(),
-                libc::SOL_SOCKET,
-                libc::SO_RCVBUFFORCE,
-                p,
-                l,
-            ) != 0
-            {
-                libc::setsockopt(sock.as_raw_fd(), libc::SOL_SOCKET, libc::SO_RCVBUF, p, l);
-            }
-        }
-    }
+    // A full-rate flood overflows the default buffer while this thread waits.
+    actemu_testkit::set_receive_buffer(std::os::fd::AsRawFd::as_raw_fd(&sock), 8 << 20);
     sock
 }
 
@@ -484,8 +460,8 @@ fn candump_sees_states_and_cansend_moves_an_actuator() {
             // 0.1 rad at the 15°/s rate limit takes 0.38 s.
             std::thread::sleep(Duration::from_millis(1200));
             let stderr = stop(child, &lines);
-            // SAFETY: plain syscall on our own child's pid; SIGINT flushes candump.
-            unsafe { libc::kill(dump.id() as i32, libc::SIGINT) };
+            // SIGINT flushes candump.
+            sigint(&dump);
             dump.wait().unwrap();
             assert_eq!(summary_count(&stderr, "commands,"), 1, "{stderr}");
             assert_eq!(summary_count(&stderr, "rejected"), 0, "{stderr}");
@@ -495,12 +471,7 @@ fn candump_sees_states_and_cansend_moves_an_actuator() {
                 text.lines()
                     .filter_map(|l| l.split_whitespace().nth(2))
                     .filter_map(|f| f.strip_prefix(&format!("{id}#")))
-                    .map(|h| {
-                        let b: Vec<u8> = (0..h.len() / 2)
-                            .map(|i| u8::from_str_radix(&h[2 * i..2 * i + 2], 16).unwrap())
-                            .collect();
-                        decode_state(&cfg, &b).unwrap()
-                    })
+                    .map(|h| decode_state(&cfg, &hex_bytes(h)).unwrap())
                     .collect()
             };
             let yaw = states("301");
@@ -529,43 +500,13 @@ fn candump_sees_states_and_cansend_moves_an_actuator() {
     );
 }
 
-/// The venv's interpreter (`ACTEMU_PYTHON`, else `.venv/bin/python3` at the
-/// repository root — the venv's own path, which is a real interpreter, not
-/// the pyenv shim, so it also works inside the VM), or `None` after a loud
-/// skip line; with `ACTEMU_REQUIRE_PYTHON=1` a missing one fails instead.
-fn python(test: &str) -> Option<PathBuf> {
-    let p = std::env::var_os("ACTEMU_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv/bin/python3"));
-    let ok = p.exists()
-        && std::process::Command::new(&p)
-            .args(["-c", "import can, cantools"])
-            .status()
-            .is_ok_and(|s| s.success());
-    if ok {
-        return Some(p);
-    }
-    let why = format!(
-        "{test}: no {} with python-can and cantools (python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-can/tests/requirements.txt)",
-        p.display()
-    );
-    if std::env::var("ACTEMU_REQUIRE_PYTHON").is_ok_and(|v| v == "1") {
-        panic!("{why}");
-    }
-    eprintln!("SKIPPED (no python): {why}");
-    None
-}
-
-fn json_number(row: &str, key: &str) -> f64 {
-    let k = format!("\"{key}\": ");
-    let at = row.find(&k).unwrap_or_else(|| panic!("{key} in {row}")) + k.len();
-    row[at..]
-        .split([',', '}'])
-        .next()
-        .unwrap()
-        .trim()
-        .parse()
-        .unwrap()
+/// The venv's interpreter with python-can and cantools, or `None` after a
+/// loud skip line; with `ACTEMU_REQUIRE_PYTHON=1` a missing one fails instead.
+fn python() -> Option<PathBuf> {
+    actemu_testkit::python(
+        &["can", "cantools"],
+        "crates/actemu-can/tests/requirements.txt",
+    )
 }
 
 /// (3) Python: python-can + cantools with the DBC `actemu can dbc` prints
@@ -576,7 +517,7 @@ fn python_drives_actemu_run_through_the_printed_dbc() {
         "can::python_drives_actemu_run_through_the_printed_dbc",
         || {
             let _serial = serial();
-            let Some(py) = python("python_drives_actemu_run_through_the_printed_dbc") else {
+            let Some(py) = python() else {
                 return;
             };
             let cfg = CanConfig::default();
@@ -616,16 +557,7 @@ fn python_drives_actemu_run_through_the_printed_dbc() {
             assert_eq!(summary_count(&stderr, "commands,"), sent, "{stderr}");
             assert_eq!(summary_count(&stderr, "rejected"), 0, "{stderr}");
             for row in &rows[..rows.len() - 1] {
-                let hex = row
-                    .split("\"raw\": \"")
-                    .nth(1)
-                    .unwrap()
-                    .split('"')
-                    .next()
-                    .unwrap();
-                let raw: Vec<u8> = (0..8)
-                    .map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap())
-                    .collect();
+                let raw = hex_bytes(&json_str(row, "raw")[..16]);
                 let d = decode_state(&cfg, &raw).unwrap();
                 assert_eq!(json_number(row, "tvc_pitch_delta"), d.values[0].unwrap());
                 assert_eq!(
@@ -763,7 +695,7 @@ fn check_budgets_the_bus_and_the_dbc_loads_in_cantools() {
         .unwrap();
     assert!(out.status.success(), "{}", describe(&out));
     let dbc = write(&dir, "rig.dbc", &String::from_utf8(out.stdout).unwrap());
-    let Some(py) = python("check_budgets_the_bus_and_the_dbc_loads_in_cantools") else {
+    let Some(py) = python() else {
         return;
     };
     // A state frame the port would send, decoded by cantools.

@@ -7,13 +7,15 @@
 //! leaves a readable file that `log recover` finishes.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Output};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use actemu_shm::ShmClient;
 
-use crate::util::{cmd, describe, read_csv, root, shipped_with_name, temp_dir, write};
+use actemu_testkit::sigterm;
+
+use crate::util::{cmd, describe, read_csv, rest, root, shipped_with_name, temp_dir, write};
 
 fn run_ok(c: &mut Command) -> Output {
     let out = c.output().unwrap();
@@ -24,27 +26,10 @@ fn run_ok(c: &mut Command) -> Output {
 /// The venv's Python with `mcap` and `mcap-ros2-support`, or a loud skip
 /// (a failure with `ACTEMU_REQUIRE_PYTHON=1`, as in CI).
 fn python() -> Option<PathBuf> {
-    let py = std::env::var_os("ACTEMU_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv/bin/python"));
-    let ok = Command::new(&py)
-        .args(["-c", "import mcap, mcap_ros2"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if ok {
-        return Some(py);
-    }
-    let msg = format!(
-        "no Python with mcap + mcap-ros2-support at {} (set ACTEMU_PYTHON)",
-        py.display()
-    );
-    if std::env::var("ACTEMU_REQUIRE_PYTHON").as_deref() == Ok("1") {
-        panic!("ACTEMU_REQUIRE_PYTHON=1: {msg}");
-    }
-    eprintln!("SKIPPED: {msg}");
-    None
+    actemu_testkit::python(
+        &["mcap", "mcap_ros2"],
+        "crates/actemu-msgs/tests/requirements.txt",
+    )
 }
 
 /// Decodes every channel of `log` with Python and checks that the decoded
@@ -146,15 +131,6 @@ fn start(dir: &Path, rig: &Path) -> (Child, mpsc::Receiver<String>) {
     crate::util::spawn_run(dir, rig, &["--log", "run.mcap"])
 }
 
-fn rest(rx: &mpsc::Receiver<String>) -> String {
-    let mut s = String::new();
-    while let Ok(l) = rx.recv_timeout(Duration::from_secs(10)) {
-        s.push_str(&l);
-        s.push('\n');
-    }
-    s
-}
-
 /// A copy of the elevons rig with a unique name, small chunks, and a
 /// scheduled stuck failure on the last actuator from 0.3 s to 0.6 s.
 fn rig_copy(test: &str) -> (PathBuf, PathBuf, String) {
@@ -188,11 +164,6 @@ fn drive(name: &str, ms: u64) {
         std::thread::sleep(Duration::from_millis(7));
         i += 1;
     }
-}
-
-fn sigterm(child: &Child) {
-    // SAFETY: plain syscall on our own child's pid.
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
 }
 
 #[test]

@@ -22,6 +22,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use actemu_ros2::netns;
+use actemu_testkit::{f64_from_hex_bits, number_after};
 
 use crate::util::{cmd, describe, read_csv, root, shipped_with_name, temp_dir, write};
 
@@ -88,10 +89,6 @@ fn stop(child: Child, rx: &mpsc::Receiver<String>) -> String {
     crate::util::stop_run(child, rx)
 }
 
-fn bits(s: &str) -> f64 {
-    f64::from_bits(u64::from_str_radix(s, 16).unwrap())
-}
-
 /// A dynamic joint state as the peer printed it: the tick (from the stamp)
 /// and 7 values per joint (`actemu_ros2::DYNAMIC_INTERFACES`).
 struct Djs {
@@ -135,7 +132,7 @@ fn parse_peer(stdout: &str, epoch: i64) -> PeerOut {
         match w.first() {
             Some(&"JS") => p.js.push(tick(w[1])),
             Some(&"DJS") => {
-                let v: Vec<f64> = w[4..].iter().map(|s| bits(s)).collect();
+                let v: Vec<f64> = w[4..].iter().map(|s| f64_from_hex_bits(s)).collect();
                 assert_eq!(v.len(), 7 * n, "{l}");
                 p.names_ok &= w[2] == "names_ok";
                 p.djs.push(Djs {
@@ -144,24 +141,16 @@ fn parse_peer(stdout: &str, epoch: i64) -> PeerOut {
                 });
             }
             Some(&"DIAG") => p.diag += 1,
-            Some(&"SENT") => p
-                .sent
-                .push((w[1].to_string(), w[3..].iter().map(|s| bits(s)).collect())),
+            Some(&"SENT") => p.sent.push((
+                w[1].to_string(),
+                w[3..].iter().map(|s| f64_from_hex_bits(s)).collect(),
+            )),
             _ => {}
         }
     }
     p.djs.sort_by_key(|d| d.tick);
     p.djs.dedup_by_key(|d| d.tick);
     p
-}
-
-/// The number after `key` in `text` (e.g. `"ros2: "` → the first count).
-fn number_after(text: &str, key: &str) -> u64 {
-    text.split(key)
-        .nth(1)
-        .and_then(|s| s.split(|c: char| !c.is_ascii_digit()).next())
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| panic!("no number after {key:?} in\n{text}"))
 }
 
 #[test]
@@ -527,28 +516,7 @@ fn lockstep_run_publishes_clock() {
 }
 
 fn python() -> Option<PathBuf> {
-    let py = std::env::var_os("ACTEMU_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv/bin/python"));
-    let ok = py.exists()
-        && Command::new(&py)
-            .args(["-c", "import cyclonedds"])
-            .status()
-            .is_ok_and(|s| s.success());
-    if ok {
-        return Some(py);
-    }
-    if std::env::var_os("ACTEMU_REQUIRE_PYTHON").is_some_and(|v| v == "1") {
-        panic!(
-            "ACTEMU_REQUIRE_PYTHON=1 but {} with cyclonedds is missing",
-            py.display()
-        );
-    }
-    eprintln!(
-        "SKIPPED: no {} with cyclonedds (python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-ros2/tests/requirements.txt, or set ACTEMU_PYTHON)",
-        py.display()
-    );
-    None
+    actemu_testkit::python(&["cyclonedds"], "crates/actemu-ros2/tests/requirements.txt")
 }
 
 #[test]

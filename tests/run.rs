@@ -5,7 +5,9 @@ use std::process::Child;
 use std::sync::mpsc;
 use std::time::Duration;
 
-use crate::util::{cmd, describe, shipped_with_name, temp_dir, write};
+use actemu_testkit::sigterm;
+
+use crate::util::{cmd, describe, rest, shipped_with_name, temp_dir, write};
 
 /// A copy of a shipped rig under a name unique to this test and process.
 fn rig_copy(test: &str, file: &str, log: bool) -> (std::path::PathBuf, std::path::PathBuf, String) {
@@ -128,20 +130,6 @@ fn start_run(dir: &std::path::Path, rig: &std::path::Path) -> (Child, mpsc::Rece
             return (child, rx);
         }
     }
-}
-
-fn sigterm(child: &Child) {
-    // SAFETY: plain syscall on our own child's pid.
-    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
-}
-
-fn rest(rx: &mpsc::Receiver<String>) -> String {
-    let mut s = String::new();
-    while let Ok(l) = rx.recv_timeout(Duration::from_secs(10)) {
-        s.push_str(&l);
-        s.push('\n');
-    }
-    s
 }
 
 #[test]

@@ -5,7 +5,7 @@
 //! refused without harm.
 
 use std::collections::HashMap;
-use std::process::{Child, Stdio};
+use std::process::Child;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -298,27 +298,7 @@ fn a_second_emulator_is_refused_by_the_port_even_past_the_lock() {
 /// The venv's Python with the `iceoryx2` package, or a loud skip (a failure
 /// when `ACTEMU_REQUIRE_PYTHON=1`, as in CI).
 fn python() -> Option<std::path::PathBuf> {
-    let py = std::env::var_os("ACTEMU_PYTHON")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| crate::util::root().join(".venv/bin/python"));
-    let ok = std::process::Command::new(&py)
-        .args(["-c", "import iceoryx2"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if ok {
-        return Some(py);
-    }
-    let msg = format!(
-        "no Python with iceoryx2 at {} (run tools/test-all.sh, or set ACTEMU_PYTHON)",
-        py.display()
-    );
-    if std::env::var("ACTEMU_REQUIRE_PYTHON").as_deref() == Ok("1") {
-        panic!("ACTEMU_REQUIRE_PYTHON=1: {msg}");
-    }
-    eprintln!("SKIPPED: {msg}");
-    None
+    actemu_testkit::python(&["iceoryx2"], "python/requirements.txt")
 }
 
 #[test]

@@ -1,9 +1,8 @@
 //! Running the `actemu` binary from tests.
 #![allow(dead_code)]
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Output};
 use std::sync::mpsc;
 use std::time::Duration;
 
@@ -122,57 +121,25 @@ pub fn check_in(dir: &Path, rig: &str) -> Output {
 }
 
 /// Parses a per-tick CSV: header and rows of cells.
-pub fn read_csv(text: &str) -> (Vec<String>, Vec<Vec<String>>) {
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .map(str::to_string)
-        .collect();
-    let rows = lines
-        .map(|l| l.split(',').map(str::to_string).collect())
-        .collect();
-    (header, rows)
-}
+pub use actemu_testkit::read_csv;
 
 /// `actemu run <rig> <args>` started from `dir`; its stderr lines arrive on
 /// the receiver (stdout is discarded).
-// The caller waits for the child it gets back.
-#[allow(clippy::zombie_processes)]
 pub fn spawn_run(dir: &Path, rig: &Path, args: &[&str]) -> (Child, mpsc::Receiver<String>) {
-    let mut child = cmd()
-        .current_dir(dir)
-        .arg("run")
-        .arg(rig)
-        .args(args)
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    (child, rx)
+    actemu_testkit::spawn_with_stderr_lines(cmd().current_dir(dir).arg("run").arg(rig).args(args))
+}
+
+/// The rest of a run's stderr (until it closes, or 10 s pass with no line).
+pub fn rest(rx: &mpsc::Receiver<String>) -> String {
+    actemu_testkit::drain_lines(rx, Duration::from_secs(10))
 }
 
 /// SIGTERM to a run from [`spawn_run`], then the rest of its stderr; the
 /// run must exit 0.
 pub fn stop_run(mut child: Child, rx: &mpsc::Receiver<String>) -> String {
-    // SAFETY: plain syscall on our own child's pid.
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    actemu_testkit::sigterm(&child);
     let status = child.wait().unwrap();
-    let mut s = String::new();
-    while let Ok(l) = rx.recv_timeout(Duration::from_secs(10)) {
-        s.push_str(&l);
-        s.push('\n');
-    }
+    let s = rest(rx);
     assert!(status.success(), "{status:?}\n{s}");
     s
 }

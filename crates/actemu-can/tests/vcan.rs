@@ -9,6 +9,7 @@ mod common;
 
 use actemu_can::{CanConfig, CounterTracker, WireFlags, decode_state, encode_state, state_values};
 use actemu_core::ChannelConfig;
+use actemu_testkit::{hex_bytes, json_number, json_str, serial, sigint};
 use common::*;
 
 /// Not a test of its own: the body of the Rust client process (see
@@ -282,29 +283,14 @@ fn state_frames_flag_values_clamped_on_the_wire() {
 // ---------------------------------------------------------------------------
 // Foreign peers: can-utils and Python (python-can + cantools).
 
-/// The venv's interpreter (`.venv` at the repository root, made from
-/// tests/requirements.txt), or `None` after a loud skip line; with
-/// `ACTEMU_REQUIRE_PYTHON=1` a missing venv fails the test instead.
-fn python(test: &str) -> Option<std::path::PathBuf> {
-    use std::io::Write;
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python3");
-    let ok = p.exists()
-        && std::process::Command::new(&p)
-            .args(["-c", "import can, cantools"])
-            .status()
-            .is_ok_and(|s| s.success());
-    if ok {
-        return Some(p);
-    }
-    let why = format!(
-        "{test}: no {} with python-can and cantools (python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-can/tests/requirements.txt)",
-        p.display()
-    );
-    if std::env::var("ACTEMU_REQUIRE_PYTHON").is_ok_and(|v| v == "1") {
-        panic!("{why}");
-    }
-    let _ = writeln!(std::io::stderr(), "SKIPPED (no python): {why}");
-    None
+/// The venv's interpreter with python-can and cantools, or `None` after a
+/// loud skip line; with `ACTEMU_REQUIRE_PYTHON=1` a missing venv fails the
+/// test instead.
+fn python() -> Option<std::path::PathBuf> {
+    actemu_testkit::python(
+        &["can", "cantools"],
+        "crates/actemu-can/tests/requirements.txt",
+    )
 }
 
 fn py_script(name: &str) -> std::path::PathBuf {
@@ -324,7 +310,7 @@ fn temp_dir(tag: &str) -> std::path::PathBuf {
 /// and decodes the port's own encodings to the same physical values.
 #[test]
 fn dbc_loads_in_cantools_and_decodes_what_the_port_encodes() {
-    let Some(py) = python("dbc_loads_in_cantools_and_decodes_what_the_port_encodes") else {
+    let Some(py) = python() else {
         return;
     };
     use actemu_can::{ByteOrder, CanMode, IdFormat, Mode, StateValues, encode_command};
@@ -396,20 +382,7 @@ fn dbc_loads_in_cantools_and_decodes_what_the_port_encodes() {
         let text = String::from_utf8(out.stdout).unwrap();
         let rows: Vec<&str> = text.lines().collect();
         assert_eq!(rows.len(), 2, "variant {v}: {text}");
-        let get = |row: &str, sig: &str| -> f64 {
-            let key = format!("\"{sig}\": ");
-            let at = row
-                .find(&key)
-                .unwrap_or_else(|| panic!("variant {v}: {sig} in {row}"))
-                + key.len();
-            row[at..]
-                .split([',', '}'])
-                .next()
-                .unwrap()
-                .trim()
-                .parse()
-                .unwrap()
-        };
+        let get = |row: &str, sig: &str| json_number(row, sig);
         assert_eq!(
             get(rows[0], "fin_3_delta_cmd"),
             -1234.0 * 1e-4,
@@ -476,11 +449,6 @@ fn cansend(frame: &str) {
     std::thread::sleep(std::time::Duration::from_millis(30));
 }
 
-fn stop_gently(child: &mut std::process::Child) {
-    // SIGINT: candump flushes and exits.
-    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
-}
-
 /// cansend commands move an actuator, candump sees the state frames, and
 /// every rejection class is counted per actuator and class, flagged
 /// REJECTED in the following state frames, and never applied.
@@ -523,7 +491,8 @@ fn cansend_moves_an_actuator_candump_sees_states_and_every_reject_class_is_count
             let f = run.finish(cpu0);
             // candump (normal priority) may lag the SCHED_FIFO rig on one CPU.
             std::thread::sleep(std::time::Duration::from_millis(300));
-            stop_gently(&mut dump);
+            // SIGINT: candump flushes and exits.
+            sigint(&dump);
             dump.wait().unwrap();
             let dumped = std::fs::read_to_string(&dump_path).unwrap();
             f.assert_lockstep_equal(n, 1e-3, &chan);
@@ -560,12 +529,7 @@ fn cansend_moves_an_actuator_candump_sees_states_and_every_reject_class_is_count
                 .lines()
                 .filter_map(|l| l.split_whitespace().nth(2))
                 .filter_map(|f| f.split_once('#'))
-                .map(|(id, d)| {
-                    let data = (0..d.len() / 2)
-                        .map(|i| u8::from_str_radix(&d[2 * i..2 * i + 2], 16).unwrap())
-                        .collect();
-                    (u32::from_str_radix(id, 16).unwrap(), data)
-                })
+                .map(|(id, d)| (u32::from_str_radix(id, 16).unwrap(), hex_bytes(d)))
                 .collect();
             let ch0: Vec<actemu_can::DecodedState> = frames
                 .iter()
@@ -614,7 +578,7 @@ fn python_peer_drives_the_rig_through_the_exported_dbc() {
         "python_peer_drives_the_rig_through_the_exported_dbc",
         || {
             let _serial = serial();
-            let Some(py) = python("python_peer_drives_the_rig_through_the_exported_dbc") else {
+            let Some(py) = python() else {
                 return;
             };
             let cfg = CanConfig::default();
@@ -661,16 +625,7 @@ fn python_peer_drives_the_rig_through_the_exported_dbc() {
             let sent = get(summary, "sent") as u64;
             assert_eq!(f.stats.actuators[0].commands, sent);
             for row in &rows[..rows.len() - 1] {
-                let raw_hex = row
-                    .split("\"raw\": \"")
-                    .nth(1)
-                    .unwrap()
-                    .split('"')
-                    .next()
-                    .unwrap();
-                let raw: Vec<u8> = (0..8)
-                    .map(|i| u8::from_str_radix(&raw_hex[2 * i..2 * i + 2], 16).unwrap())
-                    .collect();
+                let raw = hex_bytes(&json_str(row, "raw")[..16]);
                 let d = decode_state(&cfg, &raw).unwrap();
                 assert_eq!(get(row, "act0_delta"), d.values[0].unwrap());
                 assert_eq!(get(row, "act0_delta_dot"), d.values[1].unwrap());

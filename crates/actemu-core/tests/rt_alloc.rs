@@ -9,44 +9,13 @@
 
 use actemu_core::testing::{random_model, servo_with_float};
 use actemu_core::*;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use actemu_testkit::CountingAlloc;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 
-struct Counting;
-
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-thread_local! {
-    // Only the thread under test is counted (writer threads may allocate).
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ARMED.with(|a| a.get()) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if ARMED.with(|a| a.get()) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
+// Counts only the thread under test (writer threads may allocate).
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn arm(on: bool) {
-    ARMED.with(|a| a.set(on));
-}
+static A: CountingAlloc = CountingAlloc::new();
 
 const DT: f64 = 1e-3;
 const N: usize = 64;
@@ -153,10 +122,10 @@ impl TickHook for Hook {
         self.published += frame.status.len() as u64;
         if let Some((on, off)) = self.arm_at {
             if frame.tick == on {
-                arm(true);
+                A.arm();
             }
             if frame.tick == off {
-                arm(false);
+                A.disarm();
             }
         }
     }
@@ -210,7 +179,7 @@ fn lockstep_allocates_nothing() {
     let t = writer_thread(fsw, stop.clone());
     ls.run(20); // warm-up
     let mut drained = 0u64;
-    arm(true);
+    A.arm();
     for k in 0..2000u64 {
         if k == 100 {
             let _ = tx.send(FailureCommand {
@@ -231,10 +200,10 @@ fn lockstep_allocates_nothing() {
             drained += 1;
         }
     }
-    arm(false);
+    A.disarm();
     stop.store(true, Ordering::Relaxed);
     let writes = t.join().unwrap();
-    let n = ALLOCS.swap(0, Ordering::Relaxed);
+    let n = A.take();
     let c = ls.rig().counters(0).unwrap();
     println!(
         "lockstep: 2000 ticks x {N} channels, {n} allocations; writer published {writes} times, {drained} records drained, tet p99 {} ns, stale ticks ch0 {}",
@@ -265,7 +234,7 @@ fn realtime_allocates_nothing() {
     let report = ex.spawn(stop).unwrap().join().unwrap().unwrap();
     wstop.store(true, Ordering::Relaxed);
     t.join().unwrap();
-    let n = ALLOCS.swap(0, Ordering::Relaxed);
+    let n = A.take();
     let mut records = 0;
     while rec.pop().is_some() {
         records += 1;
@@ -280,15 +249,11 @@ fn realtime_allocates_nothing() {
 
 fn main() {
     // The counter itself works: one armed allocation is seen.
-    arm(true);
+    A.arm();
     let v = std::hint::black_box(vec![1u8; 16]);
-    arm(false);
+    A.disarm();
     drop(v);
-    assert_eq!(
-        ALLOCS.swap(0, Ordering::Relaxed),
-        1,
-        "counting allocator self-check"
-    );
+    assert_eq!(A.take(), 1, "counting allocator self-check");
     lockstep_allocates_nothing();
     realtime_allocates_nothing();
     println!("2 passed, 0 failed");

@@ -90,24 +90,10 @@ fn cmd(ch: usize, k: u64) -> f64 {
 }
 
 fn python() -> Option<PathBuf> {
-    let py = std::env::var_os("ACTEMU_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| manifest_dir().join("../../.venv/bin/python"));
-    let ok = Command::new(&py)
-        .args(["-c", "import mcap, mcap_ros2"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if ok {
-        return Some(py);
-    }
-    let msg = "python with mcap + mcap-ros2-support not found: set ACTEMU_PYTHON or \
-               `python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-msgs/tests/requirements.txt`";
-    if std::env::var_os("ACTEMU_REQUIRE_PYTHON").is_some_and(|v| v == "1") {
-        panic!("{msg} (ACTEMU_REQUIRE_PYTHON=1)");
-    }
-    eprintln!("SKIPPED python decoding: {msg}");
-    None
+    actemu_testkit::python(
+        &["mcap", "mcap_ros2"],
+        "crates/actemu-msgs/tests/requirements.txt",
+    )
 }
 
 /// Decodes `log` with Python; returns (counts.json, joint_states.csv).
@@ -493,13 +479,7 @@ fn child_process_records_until_signalled() {
 }
 
 fn spawn_child(log: &Path) -> std::process::Child {
-    Command::new(std::env::current_exe().unwrap())
-        .args([
-            "--exact",
-            "child_process_records_until_signalled",
-            "--nocapture",
-            "--test-threads=1",
-        ])
+    actemu_testkit::rerun_test("child_process_records_until_signalled")
         .env("ACTEMU_MCAP_CHILD_LOG", log)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::null())
@@ -531,8 +511,7 @@ fn kill_9_mid_run_keeps_every_complete_chunk_and_recover_finishes_the_log() {
     let log = dir.join("killed.mcap");
     let mut child = spawn_child(&log);
     wait_for_size(&log, 200_000, &mut child);
-    // SAFETY: plain kill(2) of our own child.
-    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGKILL) }, 0);
+    actemu_testkit::send_signal(&child, libc::SIGKILL);
     let st = child.wait().unwrap();
     assert!(!st.success());
 
@@ -569,8 +548,7 @@ fn sigterm_mid_run_finishes_the_log_cleanly() {
     let log = dir.join("term.mcap");
     let mut child = spawn_child(&log);
     wait_for_size(&log, 100_000, &mut child);
-    // SAFETY: plain kill(2) of our own child.
-    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    actemu_testkit::sigterm(&child);
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "child: {}", out.status);
     let info = log_info(&log).unwrap();

@@ -130,30 +130,12 @@ fn every_type_encodes_to_the_bytes_of_the_independent_rosbags_encoder() {
     assert_eq!(covered, all, "every type has at least one fixture vector");
 }
 
-/// The Python to run `cdr_oracle.py` with: `$ACTEMU_PYTHON`, else the
-/// workspace's `.venv`. `None` if it lacks the packages.
-fn oracle_python() -> Option<PathBuf> {
-    let py = std::env::var_os("ACTEMU_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| manifest_dir().join("../../.venv/bin/python"));
-    let ok = Command::new(&py)
-        .args(["-c", "import mcap, mcap_ros2, rosbags"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    ok.then_some(py)
-}
-
 #[test]
 fn python_mcap_ros2_and_rosbags_read_our_schemas_and_bytes() {
-    let Some(py) = oracle_python() else {
-        let msg = "python oracle not found: set ACTEMU_PYTHON or create .venv with \
-                   `python3 -m venv .venv && .venv/bin/pip install mcap==1.6.0 \
-                   mcap-ros2-support==0.6.0 rosbags==0.11.9`";
-        if std::env::var_os("ACTEMU_REQUIRE_PYTHON").is_some() {
-            panic!("{msg} (ACTEMU_REQUIRE_PYTHON is set)");
-        }
-        eprintln!("SKIPPED python_mcap_ros2_and_rosbags_read_our_schemas_and_bytes: {msg}");
+    let Some(py) = actemu_testkit::python(
+        &["mcap", "mcap_ros2", "rosbags"],
+        "crates/actemu-msgs/tests/requirements.txt",
+    ) else {
         return;
     };
 

@@ -14,6 +14,7 @@ use actemu_core::{
     RigBuilder, RunReport, SchedConfig, failure_queue, output_ring,
 };
 use actemu_ros2::{PortHandle, Ros2Config, SpawnOptions, netns, spawn};
+use actemu_testkit::f64_from_hex_bits;
 use std::collections::HashMap;
 use std::process::{Command, Stdio};
 use std::sync::Arc;
@@ -161,10 +162,6 @@ fn lockstep_statuses(rec: &Record) -> Vec<Vec<ChannelStatus>> {
         .collect()
 }
 
-fn bits(s: &str) -> f64 {
-    f64::from_bits(u64::from_str_radix(s, 16).unwrap())
-}
-
 struct PeerOutput {
     /// stamp → (position, velocity, effort)
     js: Vec<(i64, Vec<f64>, Vec<f64>, Vec<f64>)>,
@@ -189,7 +186,7 @@ fn parse_peer(stdout: &str, n: usize) -> PeerOutput {
         let w: Vec<&str> = l.split_whitespace().collect();
         match w.first() {
             Some(&"JS") => {
-                let v: Vec<f64> = w[2..].iter().map(|s| bits(s)).collect();
+                let v: Vec<f64> = w[2..].iter().map(|s| f64_from_hex_bits(s)).collect();
                 assert_eq!(v.len(), 3 * n, "{l}");
                 p.js.push((
                     w[1].parse().unwrap(),
@@ -199,13 +196,13 @@ fn parse_peer(stdout: &str, n: usize) -> PeerOutput {
                 ));
             }
             Some(&"DJS") => {
-                let v: Vec<f64> = w[4..].iter().map(|s| bits(s)).collect();
+                let v: Vec<f64> = w[4..].iter().map(|s| f64_from_hex_bits(s)).collect();
                 assert_eq!(v.len(), 7 * n, "{l}");
                 p.djs.push((w[1].parse().unwrap(), w[2] == "names_ok", v));
             }
             Some(&"DIAG") => p.diag.push(w[2].to_string()),
             Some(&"SENT") => {
-                let v: Vec<f64> = w[3..].iter().map(|s| bits(s)).collect();
+                let v: Vec<f64> = w[3..].iter().map(|s| f64_from_hex_bits(s)).collect();
                 match w[1] {
                     "cmd" => p.sent_cmd.push(v),
                     "named" => p.sent_named.push(v),
@@ -442,27 +439,7 @@ fn peer_restart_is_served_while_the_rate_holds() {
 }
 
 fn python() -> Option<std::path::PathBuf> {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let py = root.join(".venv/bin/python");
-    let ok = py.exists()
-        && Command::new(&py)
-            .args(["-c", "import cyclonedds"])
-            .status()
-            .is_ok_and(|s| s.success());
-    if ok {
-        return Some(py);
-    }
-    if std::env::var_os("ACTEMU_REQUIRE_PYTHON").is_some_and(|v| v == "1") {
-        panic!(
-            "ACTEMU_REQUIRE_PYTHON=1 but {} with cyclonedds is missing",
-            py.display()
-        );
-    }
-    eprintln!(
-        "SKIPPED: no {} with cyclonedds (python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-ros2/tests/requirements.txt)",
-        py.display()
-    );
-    None
+    actemu_testkit::python(&["cyclonedds"], "crates/actemu-ros2/tests/requirements.txt")
 }
 
 #[test]

@@ -14,45 +14,17 @@ use actemu_shm::{
     COMMAND_TYPE_NAME, LOAD_TORQUE_TYPE_NAME, LoadTorque, STATE_TYPE_NAME, ShmLimits, ShmPort,
     State, StateChannel,
 };
+use actemu_testkit::workspace_root;
 use common::*;
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn python() -> Option<PathBuf> {
-    let p = std::env::var_os("ACTEMU_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo().join(".venv/bin/python"));
-    let ok = Command::new(&p)
-        .args(["-c", "import iceoryx2"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok && std::env::var("ACTEMU_REQUIRE_PYTHON").as_deref() == Ok("1") {
-        panic!(
-            "ACTEMU_REQUIRE_PYTHON=1 but no Python with iceoryx2 at {}",
-            p.display()
-        );
-    }
-    if ok {
-        Some(p)
-    } else {
-        eprintln!(
-            "\n==============================================================\n\
-             SKIPPED: no Python with iceoryx2 at {} (set ACTEMU_PYTHON or run\n\
-             `python3 -m venv .venv && .venv/bin/pip install -r python/requirements.txt`)\n\
-             ==============================================================\n",
-            p.display()
-        );
-        None
-    }
+    actemu_testkit::python(&["iceoryx2"], "python/requirements.txt")
 }
 
 fn step_py(py: &PathBuf, args: &[String]) -> Command {
     let mut c = Command::new(py);
-    c.arg(repo().join("python/examples/step.py")).args(args);
+    c.arg(workspace_root().join("python/examples/step.py"))
+        .args(args);
     c
 }
 
@@ -60,7 +32,7 @@ fn step_py(py: &PathBuf, args: &[String]) -> Command {
 fn python_structures_have_the_rust_layout_and_type_names() {
     let Some(py) = python() else { return };
     let out = Command::new(&py)
-        .arg(repo().join("python/actemu_shm.py"))
+        .arg(workspace_root().join("python/actemu_shm.py"))
         .arg("--layout-flat")
         .output()
         .unwrap();

@@ -15,52 +15,17 @@
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use actemu_shm::{ChannelStatus, Input, ShmLimits, ShmPort};
+use actemu_testkit::CountingAlloc;
 use common::*;
 
-struct Counting;
-
-thread_local! {
-    // const-initialised: reading it never allocates.
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-    static TRACE: Cell<bool> = const { Cell::new(false) };
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        if TRACE.try_with(|t| t.get()).unwrap_or(false) {
-            let _ = TRACE.try_with(|t| t.set(false));
-            eprintln!(
-                "alloc {} B:\n{}",
-                l.size(),
-                std::backtrace::Backtrace::force_capture()
-            );
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
+// Armed on the test's thread only: the count is what this thread allocates.
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocs() -> u64 {
-    ALLOCS.with(Cell::get)
-}
+static A: CountingAlloc = CountingAlloc::new();
 
 #[test]
 fn poll_never_allocates_and_publish_state_allocates_at_most_once_per_tick() {
+    A.arm();
     let rig = unique_rig("alloc");
     let n = 6;
     let mut port = ShmPort::open_or_create(&rig, n, &ShmLimits::default()).unwrap();
@@ -76,7 +41,7 @@ fn poll_never_allocates_and_publish_state_allocates_at_most_once_per_tick() {
     let trace = std::env::var_os("RT_ALLOC_TRACE").is_some();
     let (mut in_poll, mut in_publish) = (0u64, 0u64);
     for tick in 0..ticks {
-        let a0 = allocs();
+        let a0 = A.count();
         let st = port.poll(|input| {
             inputs += 1;
             match input {
@@ -92,18 +57,18 @@ fn poll_never_allocates_and_publish_state_allocates_at_most_once_per_tick() {
                 Input::LoadTorque { channel, value, .. } => ch[channel].load_torque = value,
             }
         });
-        in_poll += allocs() - a0;
+        in_poll += A.count() - a0;
         commands += u64::from(st.commands);
         loads += u64::from(st.load_torques);
         for c in ch.iter_mut() {
             c.delta = tick as f64;
         }
         if tick == 100 && trace {
-            TRACE.with(|t| t.set(true));
+            A.trace_next();
         }
-        let a1 = allocs();
+        let a1 = A.count();
         reached += port.publish_state(tick, tick as f64 * 1e-3, &ch).unwrap();
-        in_publish += allocs() - a1;
+        in_publish += A.count() - a1;
         // Let the client run (it sends every 200 µs).
         std::hint::spin_loop();
         if tick % 8 == 0 {

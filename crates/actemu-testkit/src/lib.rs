@@ -59,4 +59,6 @@ pub use crate::process::{
 };
 pub use crate::profile::Profile;
 pub use crate::python::{PYTHON_ENV, REQUIRE_PYTHON_ENV, python, workspace_root};
-pub use crate::text::{f64_from_hex_bits, hex_bytes, json_number, number_after, read_csv};
+pub use crate::text::{
+    f64_from_hex_bits, hex_bytes, json_number, json_str, number_after, read_csv,
+};

@@ -22,6 +22,17 @@ pub fn json_number(row: &str, key: &str) -> f64 {
         .unwrap_or_else(|| panic!("{key} is no number in {row}"))
 }
 
+/// The string of `"key": "<string>"` in a one-line JSON object such as the Python peers
+/// print (no escapes inside). Panics (showing `row`) if the key is missing.
+pub fn json_str<'a>(row: &'a str, key: &str) -> &'a str {
+    let k = format!("\"{key}\": \"");
+    let at = row.find(&k).unwrap_or_else(|| panic!("{key} in {row}")) + k.len();
+    row[at..]
+        .split('"')
+        .next()
+        .unwrap_or_else(|| panic!("{key} is no string in {row}"))
+}
+
 /// The bytes of a hex string (`"E80301"` → `[0xE8, 0x03, 0x01]`), as `candump` and the
 /// test peers print CAN payloads. Panics on a non-hex digit; an odd last digit is ignored.
 pub fn hex_bytes(hex: &str) -> Vec<u8> {
@@ -74,6 +85,7 @@ mod tests {
         let row = r#"{"sent": 42, "delta": -0.125}"#;
         assert_eq!(json_number(row, "sent"), 42.0);
         assert_eq!(json_number(row, "delta"), -0.125);
+        assert_eq!(json_str(r#"{"raw": "E803", "n": 1}"#, "raw"), "E803");
     }
 
     #[test]

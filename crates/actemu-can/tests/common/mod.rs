@@ -13,14 +13,6 @@ use actemu_core::{
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
-/// Serializes the CAN test bodies of this binary: they all use vcan0 with
-/// the same ids, which is fine in the VM (one VM per test) but not on a
-/// host with vcan, where libtest runs tests in parallel.
-pub fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: Mutex<()> = Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 /// Natural frequency of channel `ch`'s servo (different per channel so
 /// that a channel mix-up shows).
 pub fn omega(ch: usize) -> f64 {
@@ -248,13 +240,7 @@ pub fn load_raw(j: u64, ch: usize) -> i16 {
 
 /// Spawns this test binary as the client process; returns its stdout.
 pub fn run_client(args: &str) -> std::process::Child {
-    std::process::Command::new(std::env::current_exe().unwrap())
-        .args([
-            "client_process",
-            "--exact",
-            "--nocapture",
-            "--test-threads=1",
-        ])
+    actemu_testkit::rerun_test("client_process")
         .env(CLIENT_ENV, args)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::inherit())
@@ -281,10 +267,7 @@ pub fn parse_client(out: &str) -> ClientLog {
             Some("S") => {
                 let id = u32::from_str_radix(it.next().unwrap(), 16).unwrap();
                 let hex = it.next().unwrap_or("");
-                let data = (0..hex.len() / 2)
-                    .map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap())
-                    .collect();
-                log.states.push((id, data));
+                log.states.push((id, actemu_testkit::hex_bytes(hex)));
             }
             Some("C") => {
                 let v: Vec<u64> = it.map(|x| x.parse().unwrap()).collect();
@@ -329,26 +312,9 @@ pub fn client_main(spec: &str) {
         .unwrap();
     sock.set_read_timeout(std::time::Duration::from_millis(500))
         .unwrap();
-    {
-        use std::os::fd::AsRawFd;
-        let size: libc::c_int = 8 << 20;
-        // SAFETY: a valid int option on our socket (FORCE needs root; else
-        // the plain option, capped at rmem_max).
-        unsafe {
-            let p = &size as *const libc::c_int as *const libc::c_void;
-            let l = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
-            if libc::setsockopt(
-                sock.as_raw_fd(),
-                libc::SOL_SOCKET,
-                libc::SO_RCVBUFFORCE,
-                p,
-                l,
-            ) != 0
-            {
-                libc::setsockopt(sock.as_raw_fd(), libc::SOL_SOCKET, libc::SO_RCVBUF, p, l);
-            }
-        }
-    }
+    // A full-rate flood overflows the default buffer while the client waits
+    // for the one CPU of the guest.
+    actemu_testkit::set_receive_buffer(std::os::fd::AsRawFd::as_raw_fd(&sock), 8 << 20);
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     // libtest has printed "test client_process ... " without a newline.
     writeln!(out).unwrap();
