@@ -15,9 +15,9 @@ use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
 use actemu_can::{CanConfig, decode_state, dequantize, encode_command, encode_load, quantize};
-use actemu_testkit::{hex_bytes, json_number, json_str, serial, sigint};
+use actemu_testkit::{Profile, hex_bytes, json_number, json_str, serial, sigint};
 
-use crate::util::{cmd, describe, read_csv, root, shipped_with_name, temp_dir, write};
+use crate::util::{cmd, describe, root, shipped_with_name, sim_rows, temp_dir, write};
 
 /// The actuators of the rig the tests use (`stage1-ema-tvc.toml`).
 const NAMES: [&str; 2] = ["tvc_pitch", "tvc_yaw"];
@@ -315,31 +315,12 @@ fn rust_client_states_equal_sim_for_the_applied_inputs() {
                 }
                 let mut ticks: Vec<u64> = rows.keys().copied().collect();
                 ticks.sort();
-                let mut profile = format!("t,{0}.cmd,{1}.cmd,{0}.tl,{1}.tl\n", NAMES[0], NAMES[1]);
-                let cell = |v: Option<f64>| v.map(|v| format!("{v}")).unwrap_or_default();
+                let mut profile = Profile::new(&NAMES);
                 for k in ticks {
                     let r = rows[&k];
-                    profile.push_str(&format!(
-                        "{},{},{},{},{}\n",
-                        k as f64 * 1e-3,
-                        cell(r[0][0]),
-                        cell(r[1][0]),
-                        cell(r[0][1]),
-                        cell(r[1][1])
-                    ));
+                    profile.row(k as f64 * 1e-3, &[r[0][0], r[1][0]], &[r[0][1], r[1][1]]);
                 }
-                let p = write(&dir, "applied.csv", &profile);
-                let out = cmd()
-                    .arg("sim")
-                    .arg(&rig)
-                    .arg("--profile")
-                    .arg(&p)
-                    .arg(format!("--duration={}", (last_tick + 1) as f64 * 1e-3))
-                    .output()
-                    .unwrap();
-                assert!(out.status.success(), "{}", describe(&out));
-                let (_, sim) = read_csv(&String::from_utf8(out.stdout).unwrap());
-                assert_eq!(sim.len() as u64, last_tick + 1);
+                let sim = sim_rows(&dir, &rig, &profile, last_tick + 1, 1e-3);
                 // The first mismatch, in tick order.
                 let mut mismatch: Option<(u64, usize, String)> = None;
                 compared = 0;

@@ -22,9 +22,9 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use actemu_ros2::netns;
-use actemu_testkit::{f64_from_hex_bits, number_after};
+use actemu_testkit::{Profile, f64_from_hex_bits, number_after};
 
-use crate::util::{cmd, describe, read_csv, root, shipped_with_name, temp_dir, write};
+use crate::util::{cmd, describe, read_csv, root, shipped_with_name, sim_rows, temp_dir, write};
 
 const NAMES: [&str; 4] = ["elevon_lo", "elevon_li", "elevon_ri", "elevon_ro"];
 const DT: f64 = 1e-3;
@@ -306,14 +306,7 @@ fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_sh
     );
     // The applied inputs as a profile: a cell where a channel's echoed
     // sequence number or sampled load torque changed from the tick before.
-    let mut profile = String::from("t");
-    for a in NAMES {
-        profile.push_str(&format!(",{a}.cmd"));
-    }
-    for a in NAMES {
-        profile.push_str(&format!(",{a}.tl"));
-    }
-    profile.push('\n');
+    let mut profile = Profile::new(&NAMES);
     let mut applied = Vec::new();
     for j in 1..p.djs.len() {
         let (prev, s) = (&p.djs[j - 1], &p.djs[j]);
@@ -327,9 +320,8 @@ fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_sh
             prev.tick + 1,
             "a gap in the received states hides the tick an input was applied at"
         );
-        let mut row = format!("{}", s.tick as f64 * DT);
+        let mut cmd = vec![None; n];
         for c in 0..n {
-            row.push(',');
             if new_cmd[c] {
                 let (kind, vals) = seq_of(s.seq(c));
                 let v = match kind.as_str() {
@@ -338,17 +330,11 @@ fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_sh
                     k => panic!("seq {} is a {k} message", s.seq(c)),
                 };
                 applied.push(s.seq(c));
-                row.push_str(&format!("{v}"));
+                cmd[c] = Some(v);
             }
         }
-        for c in 0..n {
-            row.push(',');
-            if new_tl {
-                row.push_str(&format!("{}", s.get(c, 4)));
-            }
-        }
-        profile.push_str(&row);
-        profile.push('\n');
+        let tl: Vec<Option<f64>> = (0..n).map(|c| new_tl.then(|| s.get(c, 4))).collect();
+        profile.row(s.tick as f64 * DT, &cmd, &tl);
     }
     // The load torque the peer sent arrived as sent.
     let last = p.djs.last().unwrap();
@@ -377,18 +363,7 @@ fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_sh
     assert!((1..n).all(|c| p.djs.iter().all(|d| d.flags(c) & failure == 0)));
     let fail_from = failed[0];
 
-    let prof = write(&dir, "applied.csv", &profile);
-    let out = cmd()
-        .arg("sim")
-        .arg(&rig)
-        .arg("--profile")
-        .arg(&prof)
-        .arg(format!("--duration={}", (last.tick + 1) as f64 * DT))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", describe(&out));
-    let (_, rows) = read_csv(&String::from_utf8(out.stdout).unwrap());
-    assert_eq!(rows.len() as u64, last.tick + 1);
+    let rows = sim_rows(&dir, &rig, &profile, last.tick + 1, DT);
     let mut compared = 0;
     for s in &p.djs {
         let row = &rows[s.tick as usize];

@@ -10,8 +10,9 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use actemu_shm::{ClientOpenError, ShmClient, State};
+use actemu_testkit::Profile;
 
-use crate::util::{cmd, describe, read_csv, shipped_with_name, temp_dir, write};
+use crate::util::{cmd, describe, shipped_with_name, sim_rows, temp_dir, write};
 
 fn rig_copy(test: &str) -> (std::path::PathBuf, std::path::PathBuf, String) {
     let dir = temp_dir(&format!("shm-{test}"));
@@ -147,14 +148,7 @@ fn the_state_stream_equals_sim_for_the_applied_inputs_bit_for_bit() {
     // was first applied or the sampled load torque changed.
     let dt = 1e-3;
     let names = ["elevon_lo", "elevon_li", "elevon_ri", "elevon_ro"];
-    let mut profile = String::from("t");
-    for a in names {
-        profile.push_str(&format!(",{a}.cmd"));
-    }
-    for a in names {
-        profile.push_str(&format!(",{a}.tl"));
-    }
-    profile.push('\n');
+    let mut profile = Profile::new(&names);
     for (j, s) in states.iter().enumerate().skip(1) {
         let prev = &states[j - 1];
         let new_cmd = s.channels[0].last_seq != prev.channels[0].last_seq;
@@ -163,35 +157,16 @@ fn the_state_stream_equals_sim_for_the_applied_inputs_bit_for_bit() {
         if !(new_cmd || new_tl) {
             continue;
         }
-        let mut row = format!("{}", s.tick as f64 * dt);
-        for c in 0..n {
-            row.push(',');
-            if new_cmd {
-                row.push_str(&format!("{}", sent[&s.channels[0].last_seq].0[c]));
-            }
-        }
-        for c in 0..n {
-            row.push(',');
-            if new_tl {
-                row.push_str(&format!("{}", s.channels[c].load_torque));
-            }
-        }
-        profile.push_str(&row);
-        profile.push('\n');
+        let cmd: Vec<Option<f64>> = (0..n)
+            .map(|c| new_cmd.then(|| sent[&s.channels[0].last_seq].0[c]))
+            .collect();
+        let tl: Vec<Option<f64>> = (0..n)
+            .map(|c| new_tl.then_some(s.channels[c].load_torque))
+            .collect();
+        profile.row(s.tick as f64 * dt, &cmd, &tl);
     }
-    let p = write(&dir, "applied.csv", &profile);
     let last = states.last().unwrap().tick;
-    let out = cmd()
-        .arg("sim")
-        .arg(&rig)
-        .arg("--profile")
-        .arg(&p)
-        .arg(format!("--duration={}", (last + 1) as f64 * dt))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", describe(&out));
-    let (_, rows) = read_csv(&String::from_utf8(out.stdout).unwrap());
-    assert_eq!(rows.len() as u64, last + 1);
+    let rows = sim_rows(&dir, &rig, &profile, last + 1, dt);
     let mut stale_seen = false;
     for s in &states {
         let row = &rows[s.tick as usize];

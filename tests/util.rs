@@ -123,6 +123,32 @@ pub fn check_in(dir: &Path, rig: &str) -> Output {
 /// Parses a per-tick CSV: header and rows of cells.
 pub use actemu_testkit::read_csv;
 
+/// `actemu sim <rig>` on the applied inputs `profile` (written to
+/// `dir/applied.csv`) for `ticks` ticks of `dt` s: the per-tick CSV rows, one
+/// per tick (`tick, t_s`, then `delta, delta_dot, delta_ddot, flags` per
+/// actuator), for a bit-for-bit comparison with what a transport delivered.
+pub fn sim_rows(
+    dir: &Path,
+    rig: &Path,
+    profile: &actemu_testkit::Profile,
+    ticks: u64,
+    dt: f64,
+) -> Vec<Vec<String>> {
+    let p = write(dir, "applied.csv", profile.text());
+    let out = cmd()
+        .arg("sim")
+        .arg(rig)
+        .arg("--profile")
+        .arg(&p)
+        .arg(format!("--duration={}", ticks as f64 * dt))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let (_, rows) = read_csv(&String::from_utf8(out.stdout).unwrap());
+    assert_eq!(rows.len() as u64, ticks);
+    rows
+}
+
 /// `actemu run <rig> <args>` started from `dir`; its stderr lines arrive on
 /// the receiver (stdout is discarded).
 pub fn spawn_run(dir: &Path, rig: &Path, args: &[&str]) -> (Child, mpsc::Receiver<String>) {
