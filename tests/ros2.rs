@@ -22,7 +22,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use actemu_ros2::netns;
-use actemu_testkit::{Profile, f64_from_hex_bits, number_after};
+use actemu_testkit::{Profile, Ros2PeerLog, number_after};
 
 use crate::util::{cmd, describe, read_csv, root, shipped_with_name, sim_rows, temp_dir, write};
 
@@ -118,36 +118,20 @@ struct PeerOut {
 }
 
 fn parse_peer(stdout: &str, epoch: i64) -> PeerOut {
-    let n = NAMES.len();
-    let tick = |s: &str| ((s.parse::<i64>().unwrap() - epoch) as f64 / (DT * 1e9)).round() as u64;
+    let tick = |stamp: i64| ((stamp - epoch) as f64 / (DT * 1e9)).round() as u64;
+    let log = Ros2PeerLog::parse(stdout, NAMES.len());
     let mut p = PeerOut {
-        js: vec![],
-        djs: vec![],
-        names_ok: true,
-        sent: vec![],
-        diag: 0,
+        js: log.joint_states.iter().map(|(st, _)| tick(*st)).collect(),
+        // Before `djs` takes the states.
+        names_ok: log.dynamic_joint_states.iter().all(|d| d.1),
+        djs: log
+            .dynamic_joint_states
+            .into_iter()
+            .map(|(st, _, v)| Djs { tick: tick(st), v })
+            .collect(),
+        sent: log.sent,
+        diag: log.diagnostics.len(),
     };
-    for l in stdout.lines() {
-        let w: Vec<&str> = l.split_whitespace().collect();
-        match w.first() {
-            Some(&"JS") => p.js.push(tick(w[1])),
-            Some(&"DJS") => {
-                let v: Vec<f64> = w[4..].iter().map(|s| f64_from_hex_bits(s)).collect();
-                assert_eq!(v.len(), 7 * n, "{l}");
-                p.names_ok &= w[2] == "names_ok";
-                p.djs.push(Djs {
-                    tick: tick(w[1]),
-                    v,
-                });
-            }
-            Some(&"DIAG") => p.diag += 1,
-            Some(&"SENT") => p.sent.push((
-                w[1].to_string(),
-                w[3..].iter().map(|s| f64_from_hex_bits(s)).collect(),
-            )),
-            _ => {}
-        }
-    }
     p.djs.sort_by_key(|d| d.tick);
     p.djs.dedup_by_key(|d| d.tick);
     p
@@ -468,25 +452,8 @@ fn lockstep_run_publishes_clock() {
     assert!(out.status.success(), "{}", describe(&out));
     let stderr = stop(child, &rx);
     let stdout = String::from_utf8(out.stdout).unwrap();
-    let clocks: Vec<i64> = stdout
-        .lines()
-        .filter_map(|l| l.strip_prefix("CLOCK ").map(|v| v.parse().unwrap()))
-        .collect();
-    assert!(
-        clocks.len() > 50,
-        "{} /clock messages\n{stderr}",
-        clocks.len()
-    );
-    assert!(
-        clocks.windows(2).all(|w| w[1] >= w[0]),
-        "/clock went backwards"
-    );
-    assert!(
-        clocks.iter().all(|c| c % 1_000_000 == 0),
-        "not a multiple of dt"
-    );
     let ticks = number_after(&stderr, "signal after ");
-    assert!(*clocks.last().unwrap() <= ticks as i64 * 1_000_000);
+    Ros2PeerLog::parse(&stdout, NAMES.len()).assert_clock_in_model_time(ticks, 1_000_000, &stderr);
     assert!(number_after(&stderr, "diagnostics, ") > 0, "{stderr}");
 }
 

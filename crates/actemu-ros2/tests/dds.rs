@@ -14,7 +14,7 @@ use actemu_core::{
     RigBuilder, RunReport, SchedConfig, failure_queue, output_ring,
 };
 use actemu_ros2::{PortHandle, Ros2Config, SpawnOptions, netns, spawn};
-use actemu_testkit::f64_from_hex_bits;
+use actemu_testkit::Ros2PeerLog;
 use std::collections::HashMap;
 use std::process::{Command, Stdio};
 use std::sync::Arc;
@@ -174,46 +174,34 @@ struct PeerOutput {
 }
 
 fn parse_peer(stdout: &str, n: usize) -> PeerOutput {
-    let mut p = PeerOutput {
-        js: vec![],
-        djs: vec![],
-        diag: vec![],
-        sent_cmd: vec![],
-        sent_named: vec![],
-        sent_load: vec![],
+    let log = Ros2PeerLog::parse(stdout, n);
+    let sent = |kind: &str| -> Vec<Vec<f64>> {
+        log.sent
+            .iter()
+            .filter(|(k, _)| k == kind)
+            .map(|(_, v)| v.clone())
+            .collect()
     };
-    for l in stdout.lines() {
-        let w: Vec<&str> = l.split_whitespace().collect();
-        match w.first() {
-            Some(&"JS") => {
-                let v: Vec<f64> = w[2..].iter().map(|s| f64_from_hex_bits(s)).collect();
-                assert_eq!(v.len(), 3 * n, "{l}");
-                p.js.push((
-                    w[1].parse().unwrap(),
+    PeerOutput {
+        js: log
+            .joint_states
+            .iter()
+            .map(|(stamp, v)| {
+                assert_eq!(v.len(), 3 * n, "JS {stamp}: {v:?}");
+                (
+                    *stamp,
                     v[..n].to_vec(),
                     v[n..2 * n].to_vec(),
                     v[2 * n..].to_vec(),
-                ));
-            }
-            Some(&"DJS") => {
-                let v: Vec<f64> = w[4..].iter().map(|s| f64_from_hex_bits(s)).collect();
-                assert_eq!(v.len(), 7 * n, "{l}");
-                p.djs.push((w[1].parse().unwrap(), w[2] == "names_ok", v));
-            }
-            Some(&"DIAG") => p.diag.push(w[2].to_string()),
-            Some(&"SENT") => {
-                let v: Vec<f64> = w[3..].iter().map(|s| f64_from_hex_bits(s)).collect();
-                match w[1] {
-                    "cmd" => p.sent_cmd.push(v),
-                    "named" => p.sent_named.push(v),
-                    "load" => p.sent_load.push(v),
-                    _ => {}
-                }
-            }
-            _ => {}
-        }
+                )
+            })
+            .collect(),
+        sent_cmd: sent("cmd"),
+        sent_named: sent("named"),
+        sent_load: sent("load"),
+        djs: log.dynamic_joint_states,
+        diag: log.diagnostics,
     }
-    p
 }
 
 fn test_cfg() -> Ros2Config {
@@ -576,24 +564,11 @@ fn lockstep_publishes_clock_and_stamps_with_model_time() {
     let stats = port.shutdown();
     assert!(out.status.success());
     let stdout = String::from_utf8(out.stdout).unwrap();
-    let clocks: Vec<i64> = stdout
-        .lines()
-        .filter_map(|l| l.strip_prefix("CLOCK ").map(|v| v.parse().unwrap()))
-        .collect();
-    assert!(
-        clocks.len() > 50,
-        "{} /clock messages, {stats:?}",
-        clocks.len()
+    Ros2PeerLog::parse(&stdout, n).assert_clock_in_model_time(
+        ticks,
+        1_000_000,
+        &format!("{stats:?}"),
     );
-    assert!(
-        clocks.windows(2).all(|w| w[1] >= w[0]),
-        "/clock went backwards"
-    );
-    assert!(
-        clocks.iter().all(|c| c % 1_000_000 == 0),
-        "not a multiple of dt"
-    );
-    assert!(*clocks.last().unwrap() <= (ticks as i64) * 1_000_000);
     // States are stamped with model time: the same tick base as /clock.
     let peer = parse_peer(&stdout, n);
     assert!(!peer.js.is_empty());

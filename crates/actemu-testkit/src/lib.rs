@@ -16,6 +16,7 @@
 //! - [`Profile`] writes the applied inputs of a run as a profile for `actemu sim`, so a test
 //!   can compare what a transport delivered with the offline simulation bit for bit;
 //!   [`read_csv`] reads the per-tick CSV back.
+//! - [`Ros2PeerLog`] parses what the ROS 2 test peer (`actemu-ros2-peer`) printed, bit-exact.
 //!
 //! # Which helpers live here
 //!
@@ -50,6 +51,7 @@ mod alloc;
 mod process;
 mod profile;
 mod python;
+mod ros2_peer;
 mod text;
 
 pub use crate::alloc::CountingAlloc;
@@ -59,6 +61,7 @@ pub use crate::process::{
 };
 pub use crate::profile::Profile;
 pub use crate::python::{PYTHON_ENV, REQUIRE_PYTHON_ENV, python, workspace_root};
+pub use crate::ros2_peer::Ros2PeerLog;
 pub use crate::text::{
     f64_from_hex_bits, hex_bytes, json_number, json_str, number_after, read_csv,
 };
