@@ -15,6 +15,7 @@ use actemu_msgs::{
     RosMessage, builtin_interfaces, control_msgs, decode_cdr, diagnostic_msgs, encode_cdr_le,
     rosgraph_msgs, sensor_msgs, std_msgs,
 };
+use actemu_testkit::hex_bytes;
 use serde_json::{Value, json};
 
 /// Type-erased operations on one message type.
@@ -87,13 +88,6 @@ fn hex(b: &[u8]) -> String {
     b.iter().map(|x| format!("{x:02x}")).collect()
 }
 
-fn unhex(s: &str) -> Vec<u8> {
-    (0..s.len())
-        .step_by(2)
-        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
-        .collect()
-}
-
 #[test]
 fn every_type_encodes_to_the_bytes_of_the_independent_rosbags_encoder() {
     let codecs = codecs();
@@ -120,7 +114,7 @@ fn every_type_encodes_to_the_bytes_of_the_independent_rosbags_encoder() {
         }
         // And we read the independent encoder's bytes back to the value.
         assert_eq!(
-            (c.decode)(&unhex(want)),
+            (c.decode)(&hex_bytes(want)),
             v["value"],
             "{ros_type}/{case}: decode"
         );
