@@ -22,8 +22,9 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use actemu_ros2::netns;
+use actemu_testkit::{Profile, Ros2PeerLog, number_after};
 
-use crate::util::{cmd, describe, read_csv, root, shipped_with_name, temp_dir, write};
+use crate::util::{cmd, describe, read_csv, root, shipped_with_name, sim_rows, temp_dir, write};
 
 const NAMES: [&str; 4] = ["elevon_lo", "elevon_li", "elevon_ri", "elevon_ro"];
 const DT: f64 = 1e-3;
@@ -88,10 +89,6 @@ fn stop(child: Child, rx: &mpsc::Receiver<String>) -> String {
     crate::util::stop_run(child, rx)
 }
 
-fn bits(s: &str) -> f64 {
-    f64::from_bits(u64::from_str_radix(s, 16).unwrap())
-}
-
 /// A dynamic joint state as the peer printed it: the tick (from the stamp)
 /// and 7 values per joint (`actemu_ros2::DYNAMIC_INTERFACES`).
 struct Djs {
@@ -121,47 +118,23 @@ struct PeerOut {
 }
 
 fn parse_peer(stdout: &str, epoch: i64) -> PeerOut {
-    let n = NAMES.len();
-    let tick = |s: &str| ((s.parse::<i64>().unwrap() - epoch) as f64 / (DT * 1e9)).round() as u64;
+    let tick = |stamp: i64| ((stamp - epoch) as f64 / (DT * 1e9)).round() as u64;
+    let log = Ros2PeerLog::parse(stdout, NAMES.len());
     let mut p = PeerOut {
-        js: vec![],
-        djs: vec![],
-        names_ok: true,
-        sent: vec![],
-        diag: 0,
+        js: log.joint_states.iter().map(|(st, _)| tick(*st)).collect(),
+        // Before `djs` takes the states.
+        names_ok: log.dynamic_joint_states.iter().all(|d| d.1),
+        djs: log
+            .dynamic_joint_states
+            .into_iter()
+            .map(|(st, _, v)| Djs { tick: tick(st), v })
+            .collect(),
+        sent: log.sent,
+        diag: log.diagnostics.len(),
     };
-    for l in stdout.lines() {
-        let w: Vec<&str> = l.split_whitespace().collect();
-        match w.first() {
-            Some(&"JS") => p.js.push(tick(w[1])),
-            Some(&"DJS") => {
-                let v: Vec<f64> = w[4..].iter().map(|s| bits(s)).collect();
-                assert_eq!(v.len(), 7 * n, "{l}");
-                p.names_ok &= w[2] == "names_ok";
-                p.djs.push(Djs {
-                    tick: tick(w[1]),
-                    v,
-                });
-            }
-            Some(&"DIAG") => p.diag += 1,
-            Some(&"SENT") => p
-                .sent
-                .push((w[1].to_string(), w[3..].iter().map(|s| bits(s)).collect())),
-            _ => {}
-        }
-    }
     p.djs.sort_by_key(|d| d.tick);
     p.djs.dedup_by_key(|d| d.tick);
     p
-}
-
-/// The number after `key` in `text` (e.g. `"ros2: "` → the first count).
-fn number_after(text: &str, key: &str) -> u64 {
-    text.split(key)
-        .nth(1)
-        .and_then(|s| s.split(|c: char| !c.is_ascii_digit()).next())
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| panic!("no number after {key:?} in\n{text}"))
 }
 
 #[test]
@@ -317,14 +290,7 @@ fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_sh
     );
     // The applied inputs as a profile: a cell where a channel's echoed
     // sequence number or sampled load torque changed from the tick before.
-    let mut profile = String::from("t");
-    for a in NAMES {
-        profile.push_str(&format!(",{a}.cmd"));
-    }
-    for a in NAMES {
-        profile.push_str(&format!(",{a}.tl"));
-    }
-    profile.push('\n');
+    let mut profile = Profile::new(&NAMES);
     let mut applied = Vec::new();
     for j in 1..p.djs.len() {
         let (prev, s) = (&p.djs[j - 1], &p.djs[j]);
@@ -338,9 +304,8 @@ fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_sh
             prev.tick + 1,
             "a gap in the received states hides the tick an input was applied at"
         );
-        let mut row = format!("{}", s.tick as f64 * DT);
+        let mut cmd = vec![None; n];
         for c in 0..n {
-            row.push(',');
             if new_cmd[c] {
                 let (kind, vals) = seq_of(s.seq(c));
                 let v = match kind.as_str() {
@@ -349,17 +314,11 @@ fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_sh
                     k => panic!("seq {} is a {k} message", s.seq(c)),
                 };
                 applied.push(s.seq(c));
-                row.push_str(&format!("{v}"));
+                cmd[c] = Some(v);
             }
         }
-        for c in 0..n {
-            row.push(',');
-            if new_tl {
-                row.push_str(&format!("{}", s.get(c, 4)));
-            }
-        }
-        profile.push_str(&row);
-        profile.push('\n');
+        let tl: Vec<Option<f64>> = (0..n).map(|c| new_tl.then(|| s.get(c, 4))).collect();
+        profile.row(s.tick as f64 * DT, &cmd, &tl);
     }
     // The load torque the peer sent arrived as sent.
     let last = p.djs.last().unwrap();
@@ -388,18 +347,7 @@ fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_sh
     assert!((1..n).all(|c| p.djs.iter().all(|d| d.flags(c) & failure == 0)));
     let fail_from = failed[0];
 
-    let prof = write(&dir, "applied.csv", &profile);
-    let out = cmd()
-        .arg("sim")
-        .arg(&rig)
-        .arg("--profile")
-        .arg(&prof)
-        .arg(format!("--duration={}", (last.tick + 1) as f64 * DT))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", describe(&out));
-    let (_, rows) = read_csv(&String::from_utf8(out.stdout).unwrap());
-    assert_eq!(rows.len() as u64, last.tick + 1);
+    let rows = sim_rows(&dir, &rig, &profile, last.tick + 1, DT);
     let mut compared = 0;
     for s in &p.djs {
         let row = &rows[s.tick as usize];
@@ -506,51 +454,13 @@ fn lockstep_run_publishes_clock() {
     assert!(out.status.success(), "{}", describe(&out));
     let stderr = stop(child, &rx);
     let stdout = String::from_utf8(out.stdout).unwrap();
-    let clocks: Vec<i64> = stdout
-        .lines()
-        .filter_map(|l| l.strip_prefix("CLOCK ").map(|v| v.parse().unwrap()))
-        .collect();
-    assert!(
-        clocks.len() > 50,
-        "{} /clock messages\n{stderr}",
-        clocks.len()
-    );
-    assert!(
-        clocks.windows(2).all(|w| w[1] >= w[0]),
-        "/clock went backwards"
-    );
-    assert!(
-        clocks.iter().all(|c| c % 1_000_000 == 0),
-        "not a multiple of dt"
-    );
     let ticks = number_after(&stderr, "signal after ");
-    assert!(*clocks.last().unwrap() <= ticks as i64 * 1_000_000);
+    Ros2PeerLog::parse(&stdout, NAMES.len()).assert_clock_in_model_time(ticks, 1_000_000, &stderr);
     assert!(number_after(&stderr, "diagnostics, ") > 0, "{stderr}");
 }
 
 fn python() -> Option<PathBuf> {
-    let py = std::env::var_os("ACTEMU_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv/bin/python"));
-    let ok = py.exists()
-        && Command::new(&py)
-            .args(["-c", "import cyclonedds"])
-            .status()
-            .is_ok_and(|s| s.success());
-    if ok {
-        return Some(py);
-    }
-    if std::env::var_os("ACTEMU_REQUIRE_PYTHON").is_some_and(|v| v == "1") {
-        panic!(
-            "ACTEMU_REQUIRE_PYTHON=1 but {} with cyclonedds is missing",
-            py.display()
-        );
-    }
-    eprintln!(
-        "SKIPPED: no {} with cyclonedds (python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-ros2/tests/requirements.txt, or set ACTEMU_PYTHON)",
-        py.display()
-    );
-    None
+    actemu_testkit::python(&["cyclonedds"], "crates/actemu-ros2/tests/requirements.txt")
 }
 
 #[test]
