@@ -343,9 +343,7 @@ pub fn spawn(
     let epoch_ns = if options.publish_clock {
         0
     } else {
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as i64)
+        actemu_core::clock::realtime_ns() as i64
     };
     let counters = Arc::new(Counters::default());
     let stop = Arc::new(AtomicBool::new(false));
