@@ -65,7 +65,9 @@ impl Emulator {
         let mut bus = InputBus::new(n);
         let w = bus.writer();
         let (ftx, frx) = failure_queue(16);
-        let (port_sink, port_rx) = output_ring(256, n, 1);
+        // 4 s of ticks: the port's task, descheduled on a loaded 2-core
+        // machine, must not lose one (the test checks ticks_dropped == 0).
+        let (port_sink, port_rx) = output_ring(4096, n, 1);
         let (rec_sink, mut rec_rx) = output_ring(1 << 15, n, 1);
         let port = spawn(
             rt.handle(),

@@ -1,9 +1,9 @@
 //! What a program embedding actemu needs between a rig file and a running
 //! emulator: the rig-file loader with its spanned errors, the input profile
 //! reader, the CSV writer, the port registry, the run monitor, the instance
-//! lock, and one lockstep driver that `actemu run --lockstep`, `actemu sim`
-//! and `actemu replay` all use. It parses no command line and prints
-//! nothing: the `actemu` binary does that.
+//! lock, and the run session of `actemu run`. It parses no command line;
+//! what a run has to say goes to a callback, and only the monitor's status
+//! line is written to stderr directly.
 //!
 //! # Overview
 //! - [`rig::load`] → [`LoadedRig`]: a rig file read, validated (every
@@ -11,6 +11,8 @@
 //!   types, with its ports' validated sections.
 //! - [`ports::Ports`]: the ports of a rig opened on an
 //!   [`Executive`](actemu_core::Executive), through the [`ports::REGISTRY`].
+//! - [`session::run`]: what `actemu run` does (lock, ports, log, monitor,
+//!   real time or lockstep, summary), for any program that runs a rig.
 //! - [`LoadedRig::lockstep`] → [`LockstepRunner`], the one lockstep
 //!   driver (in `actemu-core`): the rig stepped without a wall clock from
 //!   an [`InputSource`] (a [`profile::Stager`], the ports, a recorded log),
@@ -46,6 +48,7 @@ pub mod profile;
 #[cfg(feature = "mcap")]
 pub mod record;
 pub mod rig;
+pub mod session;
 
 pub use crate::exit::Exit;
 pub use crate::rig::{LoadedRig, RigError, RigErrors};

@@ -2,7 +2,9 @@
 
 Usage: drive_rig.py RIG.dbc IFACE NAME DELTA_CMD SECONDS
 Sends NAME_CMD (delta_cmd = DELTA_CMD, rolling counter) about every ms
-for SECONDS, encoding with cantools, reads NAME_STATE frames with
+for at least SECONDS and until the decoded delta has settled within 2e-3
+of DELTA_CMD (a 60 s deadline: on a loaded one-CPU guest the rig runs
+slower than the wall clock), encoding with cantools, reads NAME_STATE frames with
 python-can and decodes them with cantools. Prints one JSON line per state
 frame received after the first 100 ms: {"raw": hex, "signals": {...}},
 then a summary line {"sent": N, "last_counter": c}.
@@ -24,7 +26,11 @@ counter_bits = cmd.get_signal_by_name(f"{name}_cmd_counter").length
 sent = 0
 t0 = time.monotonic()
 out = []
-while time.monotonic() - t0 < float(seconds):
+settled = False
+while True:
+    elapsed = time.monotonic() - t0
+    if (elapsed >= float(seconds) and settled) or elapsed > 60.0:
+        break
     c = sent % (1 << counter_bits)
     data = cmd.encode({f"{name}_delta_cmd": float(value), f"{name}_cmd_counter": c})
     bus.send(can.Message(arbitration_id=cmd.frame_id, data=data, is_extended_id=False))
@@ -35,6 +41,7 @@ while time.monotonic() - t0 < float(seconds):
         if m is not None and time.monotonic() - t0 > 0.1:
             sig = state.decode(m.data, decode_choices=False)
             out.append({"raw": m.data.hex(), "signals": {k: float(v) for k, v in sig.items()}})
+            settled = abs(float(sig[f"{name}_delta"]) - float(value)) < 2e-3
 for o in out:
     print(json.dumps(o))
 print(json.dumps({"sent": sent, "last_counter": (sent - 1) % (1 << counter_bits)}))

@@ -174,6 +174,10 @@ async fn client(
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<String>();
     let start = Instant::now();
     let clocks_seen = std::sync::atomic::AtomicUsize::new(0);
+    // The load torques the scenario sent, and whether a state carried them
+    // (the scenario ends on that event, not after a fixed wait).
+    let load_sent: std::sync::Mutex<Vec<f64>> = std::sync::Mutex::new(Vec::new());
+    let load_seen = std::sync::atomic::AtomicBool::new(false);
     // The receiving side runs concurrently with the sender script.
     let recv = async {
         let s1 = js.async_stream();
@@ -191,6 +195,12 @@ async fn client(
                     let st = m.header.stamp.to_nanos();
                     let v: Vec<f64> = m.interface_values.iter().flat_map(|iv| iv.values.clone()).collect();
                     let ok = m.joint_names == names;
+                    if let Ok(want) = load_sent.lock()
+                        && !want.is_empty()
+                        && (0..n).all(|c| v.get(c * 7 + 4) == want.get(c))
+                    {
+                        load_seen.store(true, std::sync::atomic::Ordering::Relaxed);
+                    }
                     let t = start.elapsed().as_nanos();
                     let _ = tx.send(format!("DJS {st} {} {t} {}", if ok { "names_ok" } else { "names_bad" }, hex(&v)));
                 }
@@ -270,6 +280,7 @@ async fn client(
                 tokio::time::sleep(Duration::from_millis(100)).await;
                 let tl: Vec<f64> = (0..n).map(|ch| 0.5 * (ch as f64 + 1.0)).collect();
                 println!("SENT load 0 {}", hex(&tl));
+                *load_sent.lock().unwrap() = tl.clone();
                 load.publish(f64s(tl)).unwrap();
                 tokio::time::sleep(Duration::from_millis(100)).await;
                 fail.publish(std_msgs::String {
@@ -286,6 +297,16 @@ async fn client(
                 })
                 .unwrap();
                 tokio::time::sleep(Duration::from_millis(300)).await;
+                // Until a state carries the load torques (30 s deadline): on
+                // a loaded machine a reliable sample can take longer than
+                // the waits above.
+                let deadline = Instant::now() + Duration::from_secs(30);
+                while !load_seen.load(std::sync::atomic::Ordering::Relaxed)
+                    && Instant::now() < deadline
+                {
+                    tokio::time::sleep(Duration::from_millis(10)).await;
+                }
+                tokio::time::sleep(Duration::from_millis(100)).await;
             }
             "bench" => {
                 // Command i carries value v_i on every channel; its latency is
