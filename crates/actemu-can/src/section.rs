@@ -5,7 +5,7 @@
 
 use actemu_core::{
     CheckReport, Counter, Health, Port, PortConfig, PortContext, PortOpenError, PortReport,
-    PortSpec, RigInfo, SectionError, default_ring_ticks, fifo_below, set_current_thread_fifo,
+    PortSpec, RigInfo, SectionError, default_ring_ticks, port_runtime,
 };
 
 use crate::budget::{BusVerdict, WARN_LOAD, bus_load};
@@ -108,16 +108,7 @@ impl PortSpec for CanConfig {
 
     fn open(&self, ctx: &mut PortContext<'_>) -> Result<Box<dyn Port>, PortOpenError> {
         let rig = ctx.rig().clone();
-        let mut b = tokio::runtime::Builder::new_multi_thread();
-        b.worker_threads(1).thread_name("actemu-can").enable_all();
-        if let Some(p) = rig.rt_priority.map(fifo_below) {
-            b.on_thread_start(move || {
-                let _ = set_current_thread_fifo(p);
-            });
-        }
-        let rt = b
-            .build()
-            .map_err(|e| format!("can port: cannot start its tokio runtime: {e}"))?;
+        let rt = port_runtime(Self::SECTION, &rig)?;
         let rx = ctx.output_ring(default_ring_ticks(rig.rate_hz), self.state_every_n_ticks);
         let port = spawn(
             rt.handle(),

@@ -150,6 +150,8 @@ pub use crate::io::{
 pub use crate::lockstep::{FromPorts, InputSource, LockstepEnd, SinkError, TickSink};
 pub use crate::names::{MAX_CHANNELS, is_valid_actuator_name, is_valid_rig_name};
 pub use crate::plant::{Plant, PlantError, PlantSpec};
+#[cfg(feature = "tokio")]
+pub use crate::port::port_runtime;
 pub use crate::port::{
     CheckReport, Counter, Health, Port, PortConfig, PortContext, PortOpenError, PortReport,
     PortSpec, RigInfo, SectionError, default_ring_ticks, fifo_below,

@@ -198,6 +198,32 @@ pub trait Port: Send {
     fn shutdown(&mut self) {}
 }
 
+/// The tokio runtime of an asynchronous port (feature `tokio`): multi-thread
+/// with one worker named `actemu-<section>` (a port's tasks are light, and a
+/// second worker would only compete with the real-time thread), timers and
+/// I/O enabled, and SCHED_FIFO [`fifo_below`] the loop when the rig asks for
+/// a real-time priority (a refusal leaves the thread SCHED_OTHER, as the
+/// loop's own setup would). One worker of a multi-thread runtime, not a
+/// current-thread runtime: ros2-client endpoints spawned from a
+/// current-thread runtime never matched (its upstream issue #58).
+#[cfg(feature = "tokio")]
+pub fn port_runtime(
+    section: &str,
+    rig: &RigInfo,
+) -> Result<tokio::runtime::Runtime, PortOpenError> {
+    let mut b = tokio::runtime::Builder::new_multi_thread();
+    b.worker_threads(1)
+        .thread_name(format!("actemu-{section}"))
+        .enable_all();
+    if let Some(p) = rig.rt_priority.map(fifo_below) {
+        b.on_thread_start(move || {
+            let _ = crate::sched::set_current_thread_fifo(p);
+        });
+    }
+    b.build()
+        .map_err(|e| format!("{section} port: cannot start its tokio runtime: {e}").into())
+}
+
 /// Ticks of output ring a port gets by default: 250 ms of ticks and at
 /// least 64, so a port thread descheduled on a loaded 2-core machine still
 /// loses nothing. The byte cap of [`crate::output_ring`] applies on top.

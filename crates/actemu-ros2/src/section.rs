@@ -5,7 +5,7 @@
 
 use actemu_core::{
     CheckReport, Counter, Health, Port, PortConfig, PortContext, PortOpenError, PortReport,
-    PortSpec, RigInfo, SectionError, default_ring_ticks, fifo_below, set_current_thread_fifo,
+    PortSpec, RigInfo, SectionError, default_ring_ticks, port_runtime,
 };
 
 use crate::config::{Ros2Config, Ros2ConfigError};
@@ -46,19 +46,7 @@ impl PortSpec for Ros2Config {
 
     fn open(&self, ctx: &mut PortContext<'_>) -> Result<Box<dyn Port>, PortOpenError> {
         let rig = ctx.rig().clone();
-        // ros2-client's upstream issue #58 (tokio-spawned endpoints never
-        // matching) does not occur with a multi-thread runtime and entities
-        // created outside it; one worker, since the port's tasks are light.
-        let mut b = tokio::runtime::Builder::new_multi_thread();
-        b.worker_threads(1).thread_name("actemu-ros2").enable_all();
-        if let Some(p) = rig.rt_priority.map(fifo_below) {
-            b.on_thread_start(move || {
-                let _ = set_current_thread_fifo(p);
-            });
-        }
-        let rt = b
-            .build()
-            .map_err(|e| format!("ros2 port: cannot start its tokio runtime: {e}"))?;
+        let rt = port_runtime(Self::SECTION, &rig)?;
         let rx = ctx.output_ring(default_ring_ticks(rig.rate_hz), 1);
         let failures = ctx.failure_queue(FAILURE_QUEUE);
         // The network-safety guard inside `spawn` refuses before any DDS
