@@ -15,6 +15,10 @@
 //! - [`Failure`] / [`FailureKind`] and [`FailureRequest`]: the failure
 //!   modes, their names, and the one-line request syntax that sets them at
 //!   run time.
+//! - [`RigDescription`] / [`ActuatorDescription`]: the canonical
+//!   description of a rig (config text, dt, seed, per actuator its channel
+//!   config and continuous and discrete matrices), the one a run builds its
+//!   rig from ([`RigDescription::build_rig`]) and a log stores.
 //!
 //! # The effects chain, in order
 //! Every stage is optional. Each is a small crate-private struct with its
@@ -118,6 +122,7 @@ mod channel;
 pub mod clock;
 mod config;
 mod csv;
+mod description;
 mod io;
 mod lockstep;
 mod names;
@@ -140,6 +145,10 @@ pub use crate::config::{
     TimeoutAction, TransportDelay, Trigger, UnknownFailureKind, UnknownHardoverDir,
 };
 pub use crate::csv::{csv_header, csv_row};
+pub use crate::description::{
+    ActuatorDescription, ContinuousDescription, DescriptionError, DiscreteDescription,
+    RigDescription, RowMajorMatrix,
+};
 pub use crate::io::{
     AppliedFailure, ChannelInput, FailureAction, FailureCommand, FailureLogReceiver,
     FailureLogSink, FailureReceiver, FailureSender, InputBus, InputFrame, InputSampler,

@@ -18,11 +18,11 @@
 
 use actemu_core::testing::random_model;
 use actemu_core::{
-    ChannelConfig, ChannelInput, Executive, InputFrame, Sample, SchedConfig, TickHook, output_ring,
+    ActuatorDescription, ChannelConfig, ChannelInput, Executive, InputFrame, RigDescription,
+    Sample, SchedConfig, TickHook, output_ring,
 };
 use actemu_mcap::{
-    ActuatorRecord, LogCompression, LogConfig, LogWriter, Recorder, RigRecord, ring_capacity_ticks,
-    thread_cpu_ns,
+    LogCompression, LogConfig, LogWriter, Recorder, ring_capacity_ticks, thread_cpu_ns,
 };
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -31,14 +31,17 @@ use std::time::Instant;
 const N: usize = 64;
 const RATE_HZ: f64 = 10_000.0;
 
-fn rig(dt: f64) -> RigRecord {
-    let mut r = RigRecord::new("bench", dt, 1).time_origin_ns(0);
+fn rig(dt: f64) -> RigDescription {
+    let mut r = RigDescription::new("bench", dt, 1).time_origin_ns(0);
     for i in 0..N {
         let cfg = ChannelConfig {
             name: format!("ch{i:02}"),
             ..Default::default()
         };
-        r = r.actuator(ActuatorRecord::new(&cfg, &random_model(6, dt, i as u64)));
+        r = r.actuator(ActuatorDescription::new(
+            &cfg,
+            &random_model(6, dt, i as u64),
+        ));
     }
     r
 }

@@ -10,10 +10,12 @@
 //!   ([`OutputReceiver::pop_tick`](actemu_core::OutputReceiver::pop_tick));
 //!   size the ring with [`ring_capacity_ticks`]. [`LogWriter`] is the same writer driven
 //!   synchronously (lockstep `sim`).
-//! - [`RigRecord`] / [`ActuatorRecord`]: what the log stores about the rig
-//!   (config text, version, dt, seed, per actuator its channel config and
-//!   continuous and discrete matrices) and [`RigRecord::build_rig`], which
-//!   rebuilds the rig for replay.
+//! - [`RigDescription`](actemu_core::RigDescription): what the log stores
+//!   about the rig (config text, version, dt, seed, per actuator its channel
+//!   config and continuous and discrete matrices), as metadata records; the
+//!   description is the core's, and its
+//!   [`build_rig`](actemu_core::RigDescription::build_rig) rebuilds the rig
+//!   for replay.
 //! - [`log_info`], [`log_csv`], [`recover`], [`verify`]: the tools.
 //! - [`LogConfig`]: the rig TOML's `[log]` section.
 //!
@@ -40,9 +42,11 @@
 //! - `actemu.rig_config`: `path`, `text` (the rig TOML as given).
 //! - `actemu.actuator.<i>`: `index`, `name`, `model`, `channel_config`
 //!   (JSON of [`actemu_core::ChannelConfig`]), `delta_state`,
-//!   `delta_dot_state`, `nominal` and `float` (JSON [`DiscreteRecord`]:
-//!   Φ, Γ, C, D row-major, dt), `continuous` and `continuous_float` (JSON
-//!   [`ContinuousRecord`]: A, B, C, D), `initial_state`.
+//!   `delta_dot_state`, `nominal` and `float` (JSON
+//!   [`actemu_core::DiscreteDescription`]: Φ, Γ, C, D row-major, dt),
+//!   `continuous` and `continuous_float` (JSON
+//!   [`actemu_core::ContinuousDescription`]: A, B, C, D, state names),
+//!   `initial_state`.
 //! - `actemu.summary` (at finish, or written by [`recover`]): `ticks`,
 //!   `first_tick`, `last_tick`, `dropped_ticks`, `dropped_failures`,
 //!   `overruns`, `failure_commands`, `events`, `messages`, `finished_by`.
@@ -51,15 +55,18 @@
 //!
 //! # Example
 //! ```
-//! use actemu_core::{ChannelConfig, Executive, SchedConfig, failure_log, output_ring};
+//! use actemu_core::{
+//!     ActuatorDescription, ChannelConfig, Executive, RigDescription, SchedConfig, failure_log,
+//!     output_ring,
+//! };
 //! use actemu_core::testing::servo_with_float;
-//! use actemu_mcap::{ActuatorRecord, LogConfig, LogWriter, RigRecord, verify};
+//! use actemu_mcap::{LogConfig, LogWriter, verify};
 //! let dir = std::env::temp_dir().join(format!("actemu-mcap-doc-{}", std::process::id()));
 //! std::fs::create_dir_all(&dir)?;
 //! let path = dir.join("doc.mcap");
 //! let cfg = ChannelConfig { name: "elevon".into(), ..Default::default() };
 //! let plant = servo_with_float(1e-3, 60.0);
-//! let record = RigRecord::new("doc", 1e-3, 1).actuator(ActuatorRecord::new(&cfg, &plant));
+//! let record = RigDescription::new("doc", 1e-3, 1).actuator(ActuatorDescription::new(&cfg, &plant));
 //! let (sink, mut rx) = output_ring(64, 1, 1);
 //! let (fsink, mut frx) = failure_log(16);
 //! let mut sim = Executive::new(record.build_rig()?, SchedConfig::new(1_000_000))

@@ -2,8 +2,9 @@
 //! are yielded in file order until the data section ends or the file stops
 //! in the middle of a record.
 
-use crate::meta::{MetaError, RigRecord};
+use crate::meta::{MetaError, from_metadata};
 use crate::msgs::TickMsg;
+use actemu_core::RigDescription;
 use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::BTreeMap;
@@ -196,7 +197,7 @@ pub(crate) fn read_log(
 /// A log's rig record and summary, read from its metadata records.
 #[derive(Debug, Clone)]
 pub(crate) struct Header {
-    pub rig: RigRecord,
+    pub rig: RigDescription,
 }
 
 /// Reads the rig record (the metadata records before the first message).
@@ -209,7 +210,7 @@ pub(crate) fn read_header(path: &Path) -> Result<Header, ReadError> {
         }
         Item::Message { .. } => Ok(false),
     })?;
-    let rig = RigRecord::from_metadata(&meta).map_err(|source| ReadError::Meta {
+    let rig = from_metadata(&meta).map_err(|source| ReadError::Meta {
         path: path.to_path_buf(),
         source,
     })?;

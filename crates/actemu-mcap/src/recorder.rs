@@ -2,10 +2,10 @@
 //! never waits on it, never wakes it) and writes every tick to MCAP.
 
 use crate::config::LogConfig;
-use crate::meta::RigRecord;
 use crate::writer::{
     LogWriter, RecordError, RecordOpenError, RecordSummary, RecorderStats, SharedStats,
 };
+use actemu_core::RigDescription;
 use actemu_core::{FailureLogReceiver, OutputReceiver};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -66,7 +66,7 @@ impl Recorder {
     pub fn spawn(
         cfg: &LogConfig,
         path: &Path,
-        rig: &RigRecord,
+        rig: &RigDescription,
         outputs: OutputReceiver,
         failures: Option<FailureLogReceiver>,
     ) -> Result<RecorderHandle, RecordOpenError> {

@@ -1,10 +1,11 @@
 //! The log tools behind `actemu log info|csv|recover` and `actemu replay --verify`.
 
 use crate::config::LogConfig;
-use crate::meta::RigRecord;
+use crate::meta::{MetaError, topic_prefix};
 use crate::msgs::{EventMsg, TickMsg};
 use crate::reader::{ChannelFacts, Item, ReadError, decode_tick, read_header, read_log, scan};
 use crate::writer::{RecordOpenError, RecordSummary, Topics};
+use actemu_core::RigDescription;
 use actemu_core::{
     ChannelInput, ChannelStatus, Executive, FailureCommand, Sample, SchedConfig, csv_header,
     csv_row,
@@ -161,7 +162,7 @@ fn decode_event(path: &Path, topic: &str, seq: u32, data: &[u8]) -> Result<Event
 /// failures. Reads finished and cut-short logs alike.
 pub fn log_info(path: &Path) -> Result<LogInfo, ReadError> {
     let h = read_header(path)?;
-    let topics = Topics::new(&h.rig.topic_prefix());
+    let topics = Topics::new(&topic_prefix(&h.rig));
     let (mut ticks, mut first, mut last, mut dropped, mut overruns) =
         (0u64, None, None, 0u64, 0u64);
     let mut failures = Vec::new();
@@ -258,7 +259,7 @@ pub enum CsvError {
 /// of [`actemu_core::csv_header`]; returns the number of rows.
 pub fn log_csv(path: &Path, out: &mut dyn Write) -> Result<u64, CsvError> {
     let h = read_header(path)?;
-    let topic = Topics::new(&h.rig.topic_prefix()).tick;
+    let topic = Topics::new(&topic_prefix(&h.rig)).tick;
     writeln!(out, "{}", csv_header(&h.rig.names())).map_err(CsvError::Write)?;
     let mut rows = 0;
     let mut line = String::new();
@@ -358,7 +359,7 @@ pub fn rewrite(
     mut f: impl FnMut(&str, u32, &mut Vec<u8>),
 ) -> Result<RecordSummary, ReadError> {
     let h = read_header(input)?;
-    let topics = Topics::new(&h.rig.topic_prefix());
+    let topics = Topics::new(&topic_prefix(&h.rig));
     cfg.validate().map_err(RecordOpenError::from)?;
     let file = std::fs::File::create(output).map_err(|source| ReadError::Io {
         path: output.to_path_buf(),
@@ -672,13 +673,13 @@ fn compare(
 /// Stops at the first difference.
 pub fn verify(path: &Path) -> Result<VerifyReport, VerifyError> {
     let h = read_header(path)?;
-    let rig_rec: &RigRecord = &h.rig;
+    let rig_rec: &RigDescription = &h.rig;
     let names = rig_rec.names();
     let n = names.len();
-    let topics = Topics::new(&rig_rec.topic_prefix());
-    let rig = rig_rec.build_rig().map_err(|source| ReadError::Meta {
+    let topics = Topics::new(&topic_prefix(rig_rec));
+    let rig = rig_rec.build_rig().map_err(|e| ReadError::Meta {
         path: path.to_path_buf(),
-        source,
+        source: MetaError::Rig(e),
     })?;
     let mut runner = Executive::new(rig, SchedConfig::new(rig_rec.period_ns())).into_lockstep();
     let mut report = VerifyReport {
@@ -808,9 +809,9 @@ pub fn verify(path: &Path) -> Result<VerifyReport, VerifyError> {
     Ok(report)
 }
 
-/// The rig record of a log (config text, version, dt, seed, per actuator
+/// The rig description of a log (config text, version, dt, seed, per actuator
 /// its channel config and matrices), e.g. for `actemu replay` to show the
-/// rig or rebuild it with [`RigRecord::build_rig`].
-pub fn recorded_rig(path: &Path) -> Result<RigRecord, ReadError> {
+/// rig or rebuild it with [`RigDescription::build_rig`].
+pub fn recorded_rig(path: &Path) -> Result<RigDescription, ReadError> {
     Ok(read_header(path)?.rig)
 }

@@ -4,8 +4,9 @@
 //! [`LogWriter::drain`] between lockstep steps.
 
 use crate::config::LogConfig;
-use crate::meta::{MetaError, RigRecord};
+use crate::meta::{MetaError, to_checked_metadata, topic_prefix};
 use crate::msgs::{Cdr, EventMsg, TickMsg, TimingMsg};
+use actemu_core::RigDescription;
 use actemu_core::{
     AppliedFailure, ChannelInput, ChannelStatus, FailureAction, FailureLogReceiver, Flags,
     OutputReceiver, TickBuf, TickTiming,
@@ -302,16 +303,14 @@ impl LogWriter {
     pub fn create(
         path: &Path,
         cfg: &LogConfig,
-        rig: &RigRecord,
+        rig: &RigDescription,
     ) -> Result<LogWriter, RecordOpenError> {
         cfg.validate()?;
         let pb = path.to_path_buf();
-        let meta = rig
-            .to_checked_metadata()
-            .map_err(|source| RecordOpenError::Meta {
-                path: pb.clone(),
-                source,
-            })?;
+        let meta = to_checked_metadata(rig).map_err(|source| RecordOpenError::Meta {
+            path: pb.clone(),
+            source,
+        })?;
         let file = File::create(path).map_err(|source| RecordOpenError::Io {
             path: pb.clone(),
             source,
@@ -338,7 +337,7 @@ impl LogWriter {
             w.write_metadata(&mcap::records::Metadata { name, metadata })
                 .map_err(mcap_err)?;
         }
-        let topics = Topics::new(&rig.topic_prefix());
+        let topics = Topics::new(&topic_prefix(rig));
         let mut chan = |topic: &str, name: &str, schema: &str| -> Result<u16, RecordOpenError> {
             let s = w
                 .add_schema(name, "ros2msg", schema.as_bytes())
@@ -777,8 +776,8 @@ impl LogWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::meta::ActuatorRecord;
     use crate::reader::{Item, read_log};
+    use actemu_core::ActuatorDescription;
     use actemu_core::testing::servo_with_float;
     use actemu_core::{ChannelConfig, Sample};
     use actemu_msgs::std_msgs::{Header, MultiArrayLayout};
@@ -793,13 +792,17 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("bytes.mcap");
         let names = ["left", "right_elevon"];
-        let mut rec = RigRecord::new("unit", 1e-3, 3).time_origin_ns(1_700_000_000_123_456_789);
+        let mut rec =
+            RigDescription::new("unit", 1e-3, 3).time_origin_ns(1_700_000_000_123_456_789);
         for n in names {
             let cfg = ChannelConfig {
                 name: n.into(),
                 ..Default::default()
             };
-            rec = rec.actuator(ActuatorRecord::new(&cfg, &servo_with_float(1e-3, 60.0)));
+            rec = rec.actuator(ActuatorDescription::new(
+                &cfg,
+                &servo_with_float(1e-3, 60.0),
+            ));
         }
         let mut w = LogWriter::create(&path, &LogConfig::default(), &rec).unwrap();
         let inputs = [

@@ -4,13 +4,13 @@
 
 use actemu_core::testing::servo_with_float;
 use actemu_core::{
-    ChannelConfig, CommandTimeout, Executive, Failure, FailureAction, FailureCommand, FailureKind,
-    InputBus, PlantSpec, PositionLimits, RateLimit, SchedConfig, TimeoutAction, failure_log,
-    failure_queue, output_ring,
+    ActuatorDescription, ChannelConfig, CommandTimeout, Executive, Failure, FailureAction,
+    FailureCommand, FailureKind, InputBus, PlantSpec, PositionLimits, RateLimit, RigDescription,
+    SchedConfig, TimeoutAction, failure_log, failure_queue, output_ring,
 };
 use actemu_mcap::{
-    ActuatorRecord, LogCompression, LogConfig, Recorder, RigRecord, TickMsg, VerifyStop, log_csv,
-    log_info, recover, rewrite, ring_capacity_ticks, verify,
+    LogCompression, LogConfig, Recorder, TickMsg, VerifyStop, log_csv, log_info, recover, rewrite,
+    ring_capacity_ticks, verify,
 };
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -31,12 +31,12 @@ fn tmp(name: &str) -> PathBuf {
 
 /// A rig of three shipped Flixan models (discretized at `dt`) plus the
 /// core's 3-state servo, with limits, a rate limit and a command timeout.
-fn rig_record(dt: f64) -> RigRecord {
+fn rig_record(dt: f64) -> RigDescription {
     let inp = actemu_models::read_inp(
         manifest_dir().join("../../launch-configs/models/actor_models.inp"),
     )
     .unwrap();
-    let mut rec = RigRecord::new("test-rig", dt, 42)
+    let mut rec = RigDescription::new("test-rig", dt, 42)
         .config("rigs/test.toml", "name = \"test-rig\"\nrate_hz = 1000\n");
     let mut taken = 0;
     for d in &inp.data_sets {
@@ -63,7 +63,7 @@ fn rig_record(dt: f64) -> RigRecord {
             ..Default::default()
         };
         rec = rec.actuator(
-            ActuatorRecord::new(&cfg, &plant)
+            ActuatorDescription::new(&cfg, &plant)
                 .model(d.title.clone())
                 .continuous(&m.ss, Some(&m.float_ss)),
         );
@@ -81,7 +81,9 @@ fn rig_record(dt: f64) -> RigRecord {
         }),
         ..Default::default()
     };
-    rec.actuator(ActuatorRecord::new(&cfg, &servo_with_float(dt, 60.0)).model("core servo fixture"))
+    rec.actuator(
+        ActuatorDescription::new(&cfg, &servo_with_float(dt, 60.0)).model("core servo fixture"),
+    )
 }
 
 /// Command of channel `ch` at tick `k`.

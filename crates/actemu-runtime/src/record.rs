@@ -8,12 +8,13 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use actemu_core::RigDescription;
 use actemu_core::{
     ChannelInput, ChannelStatus, Executive, FailureLogReceiver, OutputReceiver, TickTiming,
     failure_log, output_ring,
 };
 use actemu_mcap::{
-    LogWriter, RecordError, RecordOpenError, RecordSummary, Recorder, RecorderHandle, RigRecord,
+    LogWriter, RecordError, RecordOpenError, RecordSummary, Recorder, RecorderHandle,
 };
 
 use crate::rig::LoadedRig;
@@ -47,14 +48,15 @@ pub enum LogError {
     Shared,
 }
 
-/// A log to be recorded: the file, the `[log]` settings, the rig record.
+/// A log to be recorded: the file, the `[log]` settings, the rig's
+/// description.
 #[derive(Debug)]
 pub struct McapPlan {
     /// The file.
     pub path: PathBuf,
     cfg: actemu_mcap::LogConfig,
     /// What the log stores about the rig; the run's rig is built from it.
-    pub record: RigRecord,
+    pub record: RigDescription,
 }
 
 impl McapPlan {
@@ -63,7 +65,7 @@ impl McapPlan {
         McapPlan {
             path: path.to_path_buf(),
             cfg: rig.log.mcap.clone(),
-            record: rig.record(),
+            record: rig.description(),
         }
     }
 

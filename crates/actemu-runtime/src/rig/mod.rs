@@ -16,9 +16,10 @@ mod schema;
 
 use std::path::{Path, PathBuf};
 
-#[cfg(not(feature = "mcap"))]
-use actemu_core::RigBuilder;
-use actemu_core::{ChannelConfig, PlantSpec, PortSpec, Rig, RigInfo, SchedConfig};
+use actemu_core::{
+    ActuatorDescription, ChannelConfig, PlantSpec, PortSpec, Rig, RigDescription, RigInfo,
+    SchedConfig,
+};
 use actemu_models::ActuatorModel;
 
 pub use error::{RigError, RigErrorKind, RigErrors};
@@ -33,8 +34,8 @@ pub const MAX_ACTUATORS: usize = actemu_core::MAX_CHANNELS;
 pub struct LoadedRig {
     /// The rig file.
     pub path: PathBuf,
-    /// The rig file's text, as read (recorded in the MCAP log).
-    #[cfg_attr(not(feature = "mcap"), allow(dead_code))]
+    /// The rig file's text, as read (part of the rig's description, so
+    /// the MCAP log records it).
     pub text: String,
     /// `rig.name`.
     pub name: String,
@@ -184,38 +185,28 @@ impl LoadedRig {
             .map(|p| p.as_ref())
     }
 
-    /// Builds a fresh rig (tick 0). With the `mcap` feature the rig is
-    /// built from [`LoadedRig::record`], the very record a log stores, so
-    /// replay rebuilds the same rig by construction.
+    /// Builds a fresh rig (tick 0) from [`LoadedRig::description`], the
+    /// very description an MCAP log stores, so replay rebuilds the same rig
+    /// by construction. Loading built it this way once already, so it
+    /// cannot fail here.
     pub fn build_rig(&self) -> Rig {
-        #[cfg(feature = "mcap")]
-        {
-            self.record()
-                .build_rig()
-                .expect("checked when the rig file was loaded")
-        }
-        #[cfg(not(feature = "mcap"))]
-        {
-            let mut b = RigBuilder::new(self.dt_s).seed(self.seed);
-            for a in &self.actuators {
-                b = b.channel(a.config.clone(), a.plant.clone());
-            }
-            b.build().expect("checked when the rig file was loaded")
-        }
+        self.description()
+            .build_rig()
+            .expect("checked when the rig file was loaded")
     }
 
-    /// what the MCAP log stores about this rig: the rig file's
-    /// path and text, dt, seed, and per actuator its channel config, model
-    /// title, continuous (nominal and float) and discrete matrices. The
-    /// time origin is now (CLOCK_REALTIME); `sim` sets it to 0.
-    #[cfg(feature = "mcap")]
-    pub fn record(&self) -> actemu_mcap::RigRecord {
-        let mut r = actemu_mcap::RigRecord::new(&self.name, self.dt_s, self.seed)
+    /// The rig's canonical description, the one place a loaded rig becomes
+    /// one: the rig file's path and text, dt, seed, and per actuator its
+    /// channel config, model title, continuous (nominal and float) and
+    /// discrete matrices. The time origin is now (CLOCK_REALTIME); `sim`
+    /// sets it to 0 for a byte-reproducible log.
+    pub fn description(&self) -> RigDescription {
+        let mut r = RigDescription::new(&self.name, self.dt_s, self.seed)
             .config(self.path.display().to_string(), self.text.clone());
         for a in &self.actuators {
             let m = &a.model;
             r = r.actuator(
-                actemu_mcap::ActuatorRecord::new(&a.config, &a.plant)
+                ActuatorDescription::new(&a.config, &a.plant)
                     .model(m.data.title.clone())
                     .continuous(&m.ss, Some(&m.float_ss)),
             );

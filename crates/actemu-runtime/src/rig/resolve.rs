@@ -8,10 +8,10 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use actemu_core::{
-    ChannelConfig, CommandTimeout, Deadband, Failure, FailureKind, HardoverDir, Hysteresis,
-    OverrunPolicy, PlantSpec, PortSpec, PositionLimits, RateLimit, RigBuilder, RigInfo,
-    SchedConfig, ScheduledFailure, Sensor, SensorStage, Stops, TimeoutAction, TransportDelay,
-    Trigger, is_valid_actuator_name, is_valid_rig_name,
+    ChannelConfig, CommandTimeout, Deadband, DescriptionError, Failure, FailureKind, HardoverDir,
+    Hysteresis, OverrunPolicy, PlantSpec, PortSpec, PositionLimits, RateLimit, RigBuildError,
+    RigInfo, SchedConfig, ScheduledFailure, Sensor, SensorStage, Stops, TimeoutAction,
+    TransportDelay, Trigger, is_valid_actuator_name, is_valid_rig_name,
 };
 use actemu_models::{
     ActuatorData, ActuatorKind, ActuatorModel, ActuatorParams, Compensator, InpFile, read_inp,
@@ -180,24 +180,8 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
         return Err(RigErrors(cx.errors));
     }
     let (name, dt_s, sched) = rig.expect("no error means the rig section resolved");
-    // The core's own checks (a backstop: the checks above mirror them with places).
-    let mut builder = RigBuilder::new(dt_s).seed(file.rig.seed);
-    for (a, _) in &actuators {
-        builder = builder.channel(a.config.clone(), a.plant.clone());
-    }
-    if let Err(e) = builder.build() {
-        let span = match &e {
-            actemu_core::RigBuildError::Config { index, .. }
-            | actemu_core::RigBuildError::Plant { index, .. }
-            | actemu_core::RigBuildError::DtMismatch { index, .. } => {
-                actuators.get(*index).map(|a| a.1.clone()).unwrap_or(0..0)
-            }
-            _ => 0..0,
-        };
-        cx.err(span, "actuator", EValue, e.to_string());
-        return Err(RigErrors(cx.errors));
-    }
-    Ok(LoadedRig {
+    let (actuators, spans): (Vec<_>, Vec<_>) = actuators.into_iter().unzip();
+    let loaded = LoadedRig {
         path: path.to_path_buf(),
         text: text.to_string(),
         name,
@@ -205,10 +189,25 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
         dt_s,
         seed: file.rig.seed,
         sched,
-        actuators: actuators.into_iter().map(|(a, _)| a).collect(),
+        actuators,
         log,
         ports,
-    })
+    };
+    // The core's own checks, on the description every later build uses (a
+    // backstop: the checks above mirror them with places).
+    if let Err(e) = loaded.description().build_rig() {
+        let span = match &e {
+            DescriptionError::Rig(
+                RigBuildError::Config { index, .. }
+                | RigBuildError::Plant { index, .. }
+                | RigBuildError::DtMismatch { index, .. },
+            ) => spans.get(*index).cloned().unwrap_or(0..0),
+            _ => 0..0,
+        };
+        cx.err(span, "actuator", EValue, e.to_string());
+        return Err(RigErrors(cx.errors));
+    }
+    Ok(loaded)
 }
 
 /// The top-level tables of the rig file: `[rig]`, `[[actuator]]`,
