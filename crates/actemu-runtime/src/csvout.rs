@@ -1,5 +1,5 @@
 //! The per-tick CSV (`actemu_core::csv_header` / `csv_row`, the one writer
-//! that `actemu log csv` uses too) as a [`TickSink`](crate::TickSink) to a
+//! that `actemu log csv` uses too) as a [`TickSink`] to a
 //! file, stdout or any writer.
 
 use std::io::Write;
