@@ -100,15 +100,7 @@ pub fn run(
     ));
     say(&format!("  lock: {}", lock.path().display()));
     let mut bus = InputBus::new(names.len());
-    #[cfg(feature = "mcap")]
-    let built = match &mcap {
-        Some(m) => m
-            .record
-            .build_rig()
-            .map_err(|e| RunError::Log(e.to_string()))?,
-        None => rig.build_rig(),
-    };
-    #[cfg(not(feature = "mcap"))]
+    // Built from the rig's description: the very record the log stores.
     let built = rig.build_rig();
     let exec = Executive::new(built, rig.sched);
     let (exec, mut t) = Ports::open(&rig.ports, exec, &mut bus, &rig.info(opts.lockstep), stop)?;
