@@ -1,16 +1,23 @@
 //! The actemu runtime: everything between a discretized actuator model and a
 //! transport — the plant stepper, the per-channel effects chain and failures,
 //! the rig of N channels, the fixed-rate scheduler with timing statistics,
-//! lockstep mode, and the wait-free hand-off to and from transports. No
-//! transport or logging crate is a dependency of this crate.
+//! lockstep mode, the wait-free hand-off to and from transports and the
+//! `Port` trait they implement. No transport or logging crate is a
+//! dependency of this crate (`tokio`, behind the feature of that name, only
+//! for `port_runtime`).
 //!
 //! # Overview
 //! - [`RigBuilder`] / [`Rig`]: N channels of mixed models ([`PlantSpec`] +
 //!   [`ChannelConfig`]) stepped on one tick index.
 //! - [`Executive`]: a rig with an [`InputBus`] sampler, a failure queue,
-//!   output rings ([`output_ring`]) and [`TickHook`]s, run on absolute
-//!   deadlines ([`SchedConfig`]); [`LockstepRunner`] runs the same tick
-//!   without a clock.
+//!   output rings of whole ticks ([`output_ring`], read with
+//!   [`OutputReceiver::pop_tick`] into a [`TickBuf`]) and [`TickHook`]s, run
+//!   on absolute deadlines ([`SchedConfig`]); [`LockstepRunner`] runs the
+//!   same tick without a clock, and is the one lockstep driver
+//!   ([`LockstepRunner::run_from`] an [`InputSource`] into [`TickSink`]s).
+//! - [`Port`]: the transport interface every port implements, with its
+//!   lifecycle ([`PortConfig`] → [`PortSpec`] → [`Port`]), the
+//!   [`PortContext`] it opens with and the [`PortReport`] it gives.
 //! - [`ChannelStatus`] / [`Flags`]: what every channel reports every tick.
 //! - [`Failure`] / [`FailureKind`] and [`FailureRequest`]: the failure
 //!   modes, their names, and the one-line request syntax that sets them at
