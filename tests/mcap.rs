@@ -197,6 +197,11 @@ fn a_real_time_run_log_verifies_decodes_and_an_altered_sample_fails_at_its_tick(
         info.contains("failure_active") && info.contains("elevon_ro"),
         "the scheduled failure is in the log:\n{info}"
     );
+    // The ports' final counters are in the log, in the one PortReport shape.
+    assert!(
+        info.contains("port_report"),
+        "the iceoryx2 port's report is in the log:\n{info}"
+    );
     let v = run_ok(cmd().arg("replay").arg(&log).arg("--verify"));
     let v = String::from_utf8_lossy(&v.stdout).to_string();
     assert!(v.contains(": OK, "), "{v}");

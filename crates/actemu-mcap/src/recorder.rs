@@ -49,6 +49,8 @@ pub struct Note {
     pub count: u64,
     /// Human-readable text.
     pub detail: String,
+    /// Machine-readable JSON (may be empty).
+    pub data: String,
 }
 
 /// Starts recorders.
@@ -102,13 +104,15 @@ fn run(
 ) -> Result<RecordSummary, RecordError> {
     let cpu0 = thread_cpu_ns();
     loop {
-        // Read the flags before draining: whatever was pushed before they
-        // were raised is drained below.
-        let stopping = stop.load(Ordering::Acquire) || rx.is_abandoned();
+        // Read the flag before draining: whatever was pushed before it was
+        // raised is drained below. Only `finish` (or drop) raises it, not the
+        // end of the executive: notes sent between the two (the ports' final
+        // reports) must still be written.
+        let stopping = stop.load(Ordering::Acquire);
         w.drain(&mut rx, failures.as_mut())?;
         while let Ok(n) = notes.try_recv() {
             let tick = w.stats().last_tick;
-            w.write_event(tick, &n.kind, n.channel, n.count, &n.detail, "")?;
+            w.write_event(tick, &n.kind, n.channel, n.count, &n.detail, &n.data)?;
         }
         if stopping {
             break;

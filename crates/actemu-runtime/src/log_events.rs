@@ -72,6 +72,7 @@ impl<S: Subscriber> Layer<S> for EventLayer {
             channel: None,
             count: 1,
             detail: format!("{}: {}", meta.target(), m.0),
+            data: String::new(),
         });
     }
 }

@@ -145,14 +145,20 @@ impl RingLog {
         while let Ok(n) = self.notes.try_recv() {
             let tick = self.writer.stats().last_tick;
             self.writer
-                .write_event(tick, &n.kind, n.channel, n.count, &n.detail, "")?;
+                .write_event(tick, &n.kind, n.channel, n.count, &n.detail, &n.data)?;
         }
         Ok(())
     }
 
-    /// Drains what is left and finishes the file.
-    pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
+    /// Drains what is left, writes `last` (e.g. the ports' final reports)
+    /// as events at the last tick, and finishes the file.
+    pub fn finish(mut self, last: &[Note]) -> Result<RecordSummary, RecordError> {
         self.drain()?;
+        let tick = self.writer.stats().last_tick;
+        for n in last {
+            self.writer
+                .write_event(tick, &n.kind, n.channel, n.count, &n.detail, &n.data)?;
+        }
         self.writer.finish()
     }
 }
@@ -199,5 +205,28 @@ impl TickSink for DirectLog {
             status,
         )?;
         Ok(())
+    }
+}
+
+/// A port's final report as a log note: an `/<rig>/events` event
+/// `port_report` whose detail is the summary line and whose data is
+/// `{"port": …, "health": …, "counters": {name: value, …}}`.
+pub fn port_report_note(r: &actemu_core::PortReport) -> Note {
+    let counters: Vec<String> = r
+        .counters
+        .iter()
+        .map(|c| format!("\"{}\":{}", c.name, c.value))
+        .collect();
+    Note {
+        kind: "port_report".to_string(),
+        channel: None,
+        count: 0,
+        detail: r.summary.clone(),
+        data: format!(
+            "{{\"port\":\"{}\",\"health\":\"{}\",\"counters\":{{{}}}}}",
+            r.port,
+            r.health.as_str(),
+            counters.join(",")
+        ),
     }
 }

@@ -205,6 +205,13 @@ fn real_time(
     // finishes the file (summary, indexes, footer).
     #[cfg(feature = "mcap")]
     crate::log_events::stop_recording_events();
+    // The ports' final counters go into the log too, in their one shape.
+    #[cfg(feature = "mcap")]
+    if let Some(r) = &recorder {
+        for p in t.reports() {
+            r.note(crate::record::port_report_note(&p));
+        }
+    }
     #[cfg(feature = "mcap")]
     let mcap_line = recorder
         .map(crate::record::finish)
@@ -333,9 +340,14 @@ fn lockstep(
     #[cfg(feature = "mcap")]
     let mcap_line = match mcap {
         Some(m) => Some(
-            m.finish()
-                .map_err(|e| RunError::Log(e.to_string()))?
-                .to_string(),
+            m.finish(
+                &t.reports()
+                    .iter()
+                    .map(crate::record::port_report_note)
+                    .collect::<Vec<_>>(),
+            )
+            .map_err(|e| RunError::Log(e.to_string()))?
+            .to_string(),
         ),
         None => None,
     };
