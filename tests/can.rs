@@ -23,7 +23,7 @@ const NAMES: [&str; 2] = ["tvc_pitch", "tvc_yaw"];
 
 /// Serializes the vcan bodies: on a host with vcan they share vcan0 and its
 /// ids (in the VM every test has its own VM).
-fn serial() -> std::sync::MutexGuard<'static, ()> {
+pub(crate) fn serial() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }

@@ -4,6 +4,7 @@
 #[cfg(feature = "can")]
 mod can;
 mod cli;
+mod conformance;
 #[cfg(feature = "mcap")]
 mod mcap;
 mod model_cli;

@@ -333,6 +333,30 @@ impl ShmClient {
         })
     }
 
+    /// Sends `m` exactly as given, with none of the checks of
+    /// [`send_command_masked`](Self::send_command_masked) and without
+    /// numbering it: for tests of the rig's refusals (a wrong `n_channels`
+    /// or a mask bit at or above it is dropped whole and counted by the
+    /// emulator). Returns the subscribers reached.
+    pub fn send_raw_command(&mut self, m: &Command) -> Result<usize, ClientSendError> {
+        self.command_pub
+            .loan_uninit()
+            .map_err(ClientSendError::Loan)?
+            .write_payload(*m)
+            .send()
+            .map_err(ClientSendError::Send)
+    }
+
+    /// [`send_raw_command`](Self::send_raw_command) for a load torque.
+    pub fn send_raw_load_torque(&mut self, m: &LoadTorque) -> Result<usize, ClientSendError> {
+        self.load_pub
+            .loan_uninit()
+            .map_err(ClientSendError::Loan)?
+            .write_payload(*m)
+            .send()
+            .map_err(ClientSendError::Send)
+    }
+
     fn check(&self, valid_mask: u64, values: &[f64]) -> Result<(), ClientSendError> {
         if values.len() != self.n_channels {
             return Err(ClientSendError::ChannelCountMismatch {
