@@ -1,28 +1,26 @@
 //! `actemu run` with its SocketCAN port (`[can]`) on real Linux vcan, against
-//! real peer processes: a raw-socket Rust client (this test process), can-utils
-//! (`candump`, `cansend`) and Python (python-can + cantools with the DBC that
+//! foreign peer processes: can-utils (`candump`, `cansend`) and Python (python-can + cantools with the DBC that
 //! `actemu can dbc` prints). Every vcan test body runs through
 //! `actemu_vcan::run_can_test`: natively where the host has vcan, inside the
 //! project's User-Mode-Linux micro-VM otherwise (this machine), else skipped
 //! loudly (a failure with `ACTEMU_REQUIRE_VCAN=1`). `actemu check`'s bus budget
-//! and the DBC's loading in cantools need no vcan.
+//! and the DBC's loading in cantools need no vcan. The raw-socket Rust
+//! client (this test process) is the Port conformance suite's peer
+//! (`conformance::can`): the state stream equal to `sim`, the echo, every
+//! reject class, freshness merge, reconnect, shutdown, a full ring.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Child;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, mpsc};
+use std::sync::{Mutex, mpsc};
 use std::time::{Duration, Instant};
 
-use actemu_can::{CanConfig, decode_state, dequantize, encode_command, encode_load, quantize};
+use actemu_can::{CanConfig, decode_state};
 
-use crate::util::{cmd, describe, read_csv, root, shipped_with_name, temp_dir, write};
+use crate::util::{cmd, describe, root, shipped_with_name, temp_dir, write};
 
-/// The actuators of the rig the tests use (`stage1-ema-tvc.toml`).
-const NAMES: [&str; 2] = ["tvc_pitch", "tvc_yaw"];
-
-/// Serializes the vcan bodies: on a host with vcan they share vcan0 and its
-/// ids (in the VM every test has its own VM).
+/// Serializes the vcan bodies (these and the conformance suite's): on a
+/// host with vcan they share vcan0 and its ids (in the VM every test has
+/// its own VM).
 pub(crate) fn serial() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
@@ -73,377 +71,7 @@ fn summary_count(stderr: &str, key: &str) -> u64 {
         .unwrap_or_else(|_| panic!("{key:?} in {line}"))
 }
 
-fn raw_socket() -> socketcan::CanSocket {
-    use socketcan::{Socket, SocketOptions};
-    let sock = socketcan::CanSocket::open("vcan0").expect("vcan0");
-    sock.set_filters(&[socketcan::CanFilter::new(0x300, 0x7FE)])
-        .unwrap();
-    sock.set_read_timeout(Duration::from_millis(300)).unwrap();
-    {
-        use std::os::fd::AsRawFd;
-        let size: libc::c_int = 8 << 20;
-        // SAFETY: a valid int option on our own socket (FORCE needs root;
-        // else the plain option, capped at rmem_max).
-        unsafe {
-            let p = &size as *const libc::c_int as *const libc::c_void;
-            let l = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
-            if libc::setsockopt(
-                sock.as_raw_fd(),
-                libc::SOL_SOCKET,
-                libc::SO_RCVBUFFORCE,
-                p,
-                l,
-            ) != 0
-            {
-                libc::setsockopt(sock.as_raw_fd(), libc::SOL_SOCKET, libc::SO_RCVBUF, p, l);
-            }
-        }
-    }
-    sock
-}
-
-fn send(sock: &socketcan::CanSocket, id: u32, data: &[u8]) {
-    use socketcan::{EmbeddedFrame, Socket, StandardId};
-    let f = socketcan::CanFrame::new(StandardId::new(id as u16).unwrap(), data).unwrap();
-    sock.write_frame(&f).expect("send");
-}
-
-/// A state frame as received: id and payload.
-type StateFrame = (u32, [u8; 8]);
-
-/// One command burst of the script: per channel the counter and the raw δc.
-struct Sent {
-    /// State frames the reader had received when the burst was sent.
-    frames_seen: usize,
-    /// (counter, raw δc) per channel.
-    cmd: [(u8, i16); 2],
-    /// Raw TL per channel, sent right before the commands, if any.
-    load: Option<[i16; 2]>,
-}
-
-/// (1) The Rust client: commands and load torques in, every state frame out.
-/// The applied inputs are rebuilt from the state frames' echo and the sent
-/// commands; `actemu sim` on them gives, after the wire scaling, exactly the
-/// δ, δ̇, δ̈ on the wire, and the echo shows every command applied once, in
-/// order, at a tick after the last state the client had seen when it sent it.
-#[test]
-#[allow(clippy::needless_range_loop)]
-fn rust_client_states_equal_sim_for_the_applied_inputs() {
-    actemu_vcan::run_can_test(
-        "can::rust_client_states_equal_sim_for_the_applied_inputs",
-        || {
-            let _serial = serial();
-            let cfg = CanConfig::default();
-            let (dir, rig) = can_rig("e2e", "interface = \"vcan0\"", true);
-            // The reader: every state frame from tick 0 on (it opens before the run).
-            let rx_sock = raw_socket();
-            let frames: Arc<Mutex<Vec<StateFrame>>> = Arc::default();
-            let seen = Arc::new(AtomicUsize::new(0));
-            let done = Arc::new(AtomicBool::new(false));
-            let echo: Arc<[std::sync::atomic::AtomicU8; 2]> = Arc::default();
-            let reader = {
-                let (frames, seen, done, echo) =
-                    (frames.clone(), seen.clone(), done.clone(), echo.clone());
-                std::thread::spawn(move || {
-                    use socketcan::{EmbeddedFrame, Frame, Socket};
-                    loop {
-                        match rx_sock.read_frame() {
-                            Ok(f) => {
-                                let mut d = [0u8; 8];
-                                assert_eq!(f.data().len(), 8, "state frame length");
-                                d.copy_from_slice(f.data());
-                                let ch = (f.raw_id() & 1) as usize;
-                                echo[ch].store(d[7], Ordering::Release);
-                                let mut g = frames.lock().unwrap();
-                                g.push((f.raw_id(), d));
-                                seen.store(g.len(), Ordering::Release);
-                            }
-                            Err(_) if done.load(Ordering::Acquire) => break,
-                            Err(_) => {}
-                        }
-                    }
-                })
-            };
-            let tx_sock = {
-                use socketcan::Socket;
-                socketcan::CanSocket::open("vcan0").unwrap()
-            };
-            let (child, lines) = start(&dir, &rig);
-            let t0 = Instant::now();
-            while seen.load(Ordering::Acquire) < 4 {
-                assert!(t0.elapsed() < Duration::from_secs(30), "no state frames");
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            // The script, paced by the rig's own ticks (the one-CPU guest
-            // runs the rig far slower than real time): a command burst, then
-            // wait for its echo on both channels and 20 more ticks; loads
-            // before every third burst; after burst 20, 150 ticks of silence
-            // (the 50 ms timeout sends the nozzles to neutral). Values stay
-            // inside the ±10° limits.
-            let wait_frames = |n: usize| {
-                let t0 = Instant::now();
-                while seen.load(Ordering::Acquire) < n {
-                    assert!(t0.elapsed() < Duration::from_secs(30), "states stopped");
-                    std::thread::sleep(Duration::from_millis(1));
-                }
-            };
-            let mut sent: Vec<Sent> = Vec::new();
-            let mut load_counter = 0u8;
-            for j in 0..40u32 {
-                let frames_seen = seen.load(Ordering::Acquire);
-                let x = 0.02 * (j % 7) as f64 - 0.05;
-                let v = [x, -0.7 * x + 0.01];
-                let load = j.is_multiple_of(3).then(|| {
-                    let tl = [10.0 * (j % 5) as f64 - 20.0, 7.5 * (j % 4) as f64];
-                    for (ch, tl) in tl.iter().enumerate() {
-                        send(
-                            &tx_sock,
-                            0x200 + ch as u32,
-                            &encode_load(&cfg, *tl, load_counter),
-                        );
-                    }
-                    load_counter = (load_counter + 1) % 16;
-                    tl.map(|t| quantize(t, cfg.scaling.load_per_lsb).0)
-                });
-                // Counters from 1: the echo is 0 before any command.
-                let c = ((j + 1) % 16) as u8;
-                let mut cmd = [(0, 0); 2];
-                for ch in 0..2 {
-                    let (b, len) = encode_command(&cfg, v[ch], c, actemu_can::Mode::Active);
-                    send(&tx_sock, 0x100 + ch as u32, &b[..len]);
-                    cmd[ch] = (c, quantize(v[ch], cfg.scaling.cmd_rad_per_lsb).0);
-                }
-                sent.push(Sent {
-                    frames_seen,
-                    cmd,
-                    load,
-                });
-                let t0 = Instant::now();
-                while echo.iter().any(|e| e.load(Ordering::Acquire) != c) {
-                    assert!(
-                        t0.elapsed() < Duration::from_secs(30),
-                        "burst {j} never echoed"
-                    );
-                    std::thread::sleep(Duration::from_millis(1));
-                }
-                let quiet_ticks = if j == 20 { 150 } else { 20 };
-                wait_frames(seen.load(Ordering::Acquire) + 2 * quiet_ticks);
-            }
-            std::thread::sleep(Duration::from_millis(100));
-            let stderr = stop(child, &lines);
-            done.store(true, Ordering::Release);
-            reader.join().unwrap();
-            let frames = frames.lock().unwrap().clone();
-            assert_eq!(summary_count(&stderr, "rejected"), 0, "{stderr}");
-            assert_eq!(
-                summary_count(&stderr, "commands,"),
-                2 * sent.len() as u64,
-                "{stderr}"
-            );
-
-            // Ticks from the 4-bit state counters (tick 0 first: the reader
-            // opened before the run).
-            let mut per_ch: Vec<Vec<(u64, usize, actemu_can::DecodedState)>> = vec![vec![]; 2];
-            let mut gaps = 0u64;
-            for (i, (id, d)) in frames.iter().enumerate() {
-                let ch = (id - cfg.state_base_id) as usize;
-                let s = decode_state(&cfg, d).unwrap();
-                let tick = match per_ch[ch].last() {
-                    None => {
-                        assert_eq!(s.counter, 0, "the first state frame is tick 0");
-                        0
-                    }
-                    Some((k, _, p)) => {
-                        let step = (s.counter + 16 - p.counter) % 16;
-                        let step = if step == 0 { 16 } else { step as u64 };
-                        gaps += step - 1;
-                        k + step
-                    }
-                };
-                per_ch[ch].push((tick, i, s));
-            }
-            // The echo: every burst applied once, in order, after the client
-            // sent it (a tick after the last state it had seen then).
-            let mut applied: Vec<Vec<Option<u64>>> = vec![vec![None; sent.len()]; 2];
-            for ch in 0..2 {
-                let mut next_cmd = 0usize;
-                for w in per_ch[ch].windows(2) {
-                    let (prev, (k, _, s)) = (&w[0].2, &w[1]);
-                    if s.echo == prev.echo {
-                        continue;
-                    }
-                    assert!(
-                        next_cmd < sent.len(),
-                        "ch {ch}: echo {} at tick {k} after the last command",
-                        s.echo
-                    );
-                    assert_eq!(
-                        s.echo, sent[next_cmd].cmd[ch].0,
-                        "ch {ch} tick {k}: command {next_cmd} applied in order, none superseded\n{stderr}"
-                    );
-                    // The last state frame the client had when it sent the
-                    // burst: the command applies at a later tick.
-                    let before = sent[next_cmd].frames_seen;
-                    let seen_tick = per_ch[ch]
-                        .iter()
-                        .take_while(|f| f.1 < before)
-                        .last()
-                        .map_or(0, |f| f.0);
-                    assert!(
-                        *k > seen_tick,
-                        "ch {ch}: command {next_cmd} applied at {k}, sent after tick {seen_tick}"
-                    );
-                    applied[ch][next_cmd] = Some(*k);
-                    next_cmd += 1;
-                }
-                assert_eq!(
-                    next_cmd,
-                    sent.len(),
-                    "ch {ch}: every command applied\n{stderr}"
-                );
-            }
-
-            // The applied inputs as an `actemu sim` profile. Commands: at the
-            // tick their echo appeared. A load frame carries no echo and is
-            // sent right before its burst's commands, but the one-CPU guest
-            // may deschedule the client between the two writes for several
-            // ticks: start with the command's tick and move a load earlier
-            // (within its window) to where the first mismatch says it was.
-            let mut load_tick: Vec<[u64; 2]> = Vec::new();
-            let mut load_of: Vec<(usize, [i16; 2])> = Vec::new();
-            for (b, s) in sent.iter().enumerate() {
-                if let Some(l) = s.load {
-                    load_tick.push([applied[0][b].unwrap(), applied[1][b].unwrap()]);
-                    load_of.push((b, l));
-                }
-            }
-            let mut shifted = vec![[false; 2]; load_tick.len()];
-            let last_tick = per_ch.iter().map(|c| c.last().unwrap().0).min().unwrap();
-            let mut attempts = 0;
-            let mut compared;
-            loop {
-                attempts += 1;
-                let mut rows: HashMap<u64, [[Option<f64>; 2]; 2]> = HashMap::new();
-                for (b, s) in sent.iter().enumerate() {
-                    for ch in 0..2 {
-                        let k = applied[ch][b].unwrap();
-                        rows.entry(k).or_default()[ch][0] =
-                            dequantize(s.cmd[ch].1, cfg.scaling.cmd_rad_per_lsb);
-                    }
-                }
-                for (m, (_, l)) in load_of.iter().enumerate() {
-                    for ch in 0..2 {
-                        rows.entry(load_tick[m][ch]).or_default()[ch][1] =
-                            dequantize(l[ch], cfg.scaling.load_per_lsb);
-                    }
-                }
-                let mut ticks: Vec<u64> = rows.keys().copied().collect();
-                ticks.sort();
-                let mut profile = format!("t,{0}.cmd,{1}.cmd,{0}.tl,{1}.tl\n", NAMES[0], NAMES[1]);
-                let cell = |v: Option<f64>| v.map(|v| format!("{v}")).unwrap_or_default();
-                for k in ticks {
-                    let r = rows[&k];
-                    profile.push_str(&format!(
-                        "{},{},{},{},{}\n",
-                        k as f64 * 1e-3,
-                        cell(r[0][0]),
-                        cell(r[1][0]),
-                        cell(r[0][1]),
-                        cell(r[1][1])
-                    ));
-                }
-                let p = write(&dir, "applied.csv", &profile);
-                let out = cmd()
-                    .arg("sim")
-                    .arg(&rig)
-                    .arg("--profile")
-                    .arg(&p)
-                    .arg(format!("--duration={}", (last_tick + 1) as f64 * 1e-3))
-                    .output()
-                    .unwrap();
-                assert!(out.status.success(), "{}", describe(&out));
-                let (_, sim) = read_csv(&String::from_utf8(out.stdout).unwrap());
-                assert_eq!(sim.len() as u64, last_tick + 1);
-                // The first mismatch, in tick order.
-                let mut mismatch: Option<(u64, usize, String)> = None;
-                compared = 0;
-                for ch in 0..2 {
-                    for (k, _, s) in &per_ch[ch] {
-                        let Some(row) = sim.get(*k as usize) else {
-                            continue;
-                        };
-                        let v = |j: usize| row[2 + 4 * ch + j].parse::<f64>().unwrap();
-                        let sc = &cfg.scaling;
-                        let want = [
-                            quantize(v(0), sc.delta_rad_per_lsb).0,
-                            quantize(v(1), sc.delta_dot_rad_s_per_lsb).0,
-                            quantize(v(2), sc.delta_ddot_rad_s2_per_lsb).0,
-                        ];
-                        compared += 1;
-                        if want != s.raw && mismatch.as_ref().is_none_or(|m| *k < m.0) {
-                            mismatch = Some((
-                                *k,
-                                ch,
-                                format!("tick {k} ch {ch}: wire {:?}, sim {want:?}", s.raw),
-                            ));
-                        }
-                    }
-                }
-                let Some((km, ch, what)) = mismatch else {
-                    break;
-                };
-                // A load frame applied at the first mismatch or earlier, but
-                // after the previous burst's command: the load of burst b is
-                // sent after burst b−1 was echoed and before b's commands.
-                let fix = (0..load_tick.len()).find(|&m| {
-                    let b = load_of[m].0;
-                    let lo = if b == 0 {
-                        0
-                    } else {
-                        applied[ch][b - 1].unwrap()
-                    };
-                    lo < km && km <= load_tick[m][ch] && load_tick[m][ch] <= applied[ch][b].unwrap()
-                });
-                let Some(m) = fix else {
-                    panic!(
-                        "{what} (no load frame can explain it; after {attempts} sims)\ncommands applied at {:?}\nloads at {load_tick:?}\n{stderr}",
-                        applied[ch]
-                    )
-                };
-                // δ̈ feeds through from TL: the first mismatch is the load's
-                // own tick; if that was already assumed, it is the tick before.
-                let b = load_of[m].0;
-                let lo = if b == 0 {
-                    0
-                } else {
-                    applied[ch][b - 1].unwrap()
-                };
-                load_tick[m][ch] = if load_tick[m][ch] == km && km - 1 > lo {
-                    km - 1
-                } else {
-                    km
-                };
-                assert!(attempts < 4 * load_tick.len() + 4, "{what}: no convergence");
-                shifted[m][ch] = true;
-            }
-            let moved = shifted.iter().flatten().filter(|s| **s).count();
-            println!(
-                "can e2e: {} state frames ({} ticks missed by the client), {} bursts, {} loads ({} applied before their command's tick), {compared} states equal to sim after {attempts} sim run(s)",
-                frames.len(),
-                gaps,
-                sent.len(),
-                load_of.len(),
-                moved
-            );
-            assert!(compared > 1000, "compared {compared}");
-            // The rig reports the counters in its status line and summary.
-            assert!(stderr.contains("can rx "), "status line\n{stderr}");
-            let _ = std::fs::remove_dir_all(&dir);
-        },
-    );
-}
-
-/// (2) can-utils: `candump` sees the state frames of `actemu run`, and one
+/// (1) can-utils: `candump` sees the state frames of `actemu run`, and one
 /// `cansend` command moves an actuator (its echo and δ on the wire).
 #[test]
 fn candump_sees_states_and_cansend_moves_an_actuator() {
@@ -568,7 +196,7 @@ fn json_number(row: &str, key: &str) -> f64 {
         .unwrap()
 }
 
-/// (3) Python: python-can + cantools with the DBC `actemu can dbc` prints
+/// (2) Python: python-can + cantools with the DBC `actemu can dbc` prints
 /// drive `actemu run` and decode its states (the CAN crate's peer script).
 #[test]
 fn python_drives_actemu_run_through_the_printed_dbc() {
@@ -644,7 +272,7 @@ fn python_drives_actemu_run_through_the_printed_dbc() {
     );
 }
 
-/// (4) `actemu check` prints the worst-case bus budget, warns above 70 % and
+/// (3) `actemu check` prints the worst-case bus budget, warns above 70 % and
 /// refuses above 100 % (naming `[can]`); `[can]` errors come in the rig
 /// error format; the DBC of `actemu can dbc` loads in cantools. No vcan.
 #[test]
@@ -821,7 +449,7 @@ fn check_budgets_the_bus_and_the_dbc_loads_in_cantools() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// (5) A missing interface at start: exit 1 with an error naming it, before
+/// (4) A missing interface at start: exit 1 with an error naming it, before
 /// any tick (here without AF_CAN, and on vcan where only the name is wrong).
 #[test]
 fn a_missing_interface_is_a_clear_error() {

@@ -1,10 +1,12 @@
 //! `actemu run` with its ROS 2 port against real DDS peers in other
 //! processes: the ros2-client test peer (`actemu-ros2-peer`, built with the
 //! workspace: `cargo build -p actemu-ros2 --bins`) and the Eclipse Cyclone DDS
-//! Python peer. The received states equal what `actemu sim` computes for the
-//! applied inputs, bit for bit; bad input is rejected and counted; failures
-//! set over `~/set_failure` show in the flags; a restarted peer is served;
-//! lockstep publishes `/clock`.
+//! Python peer. What only this port has: named commands, failures set over
+//! `~/set_failure`, `/diagnostics`, `/clock` in lockstep, a killed peer
+//! (gone without a goodbye) replaced, the network-namespace guard, Cyclone
+//! interop. What every port must do (the state stream equal to `sim`, the
+//! echo, rejects counted, freshness merge, reconnect, shutdown, a full
+//! ring) is the Port conformance suite's (`conformance::ros2`).
 //!
 //! Every test that starts DDS re-runs itself inside a private loopback-only
 //! network namespace (`actemu_ros2::netns::rerun_test_in_netns`), where it
@@ -232,206 +234,90 @@ fn invalid_ros2_keys_are_refused_with_their_place() {
     );
 }
 
-/// Whether a change of echoed sequence number or load torque follows a gap
-/// in the received ticks (so its tick is unknown).
-fn input_hidden_by_a_gap(djs: &[Djs]) -> bool {
-    djs.windows(2).any(|w| {
-        let (a, b) = (&w[0], &w[1]);
-        b.tick != a.tick + 1
-            && (0..NAMES.len())
-                .any(|c| a.seq(c) != b.seq(c) || a.get(c, 4).to_bits() != b.get(c, 4).to_bits())
-    })
-}
-
+/// What only the ROS 2 port has, through the `actemu-ros2-peer` process:
+/// named commands (`~/commands_named`) reach the channels they name, a
+/// failure set and cleared over `~/set_failure` shows in that channel's
+/// flags only, and `~/joint_states`, `/diagnostics` and the status line are
+/// published. The state stream against `sim`, the echo and the reject
+/// counts are the Port conformance suite's (`conformance::ros2`).
 #[test]
-fn ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_show() {
+fn named_commands_and_failure_requests_apply_and_diagnostics_are_published() {
     if !netns::rerun_test_in_netns(
-        "ros2::ros2_states_equal_sim_for_the_applied_inputs_bad_input_is_counted_failures_show",
+        "ros2::named_commands_and_failure_requests_apply_and_diagnostics_are_published",
     ) {
         return;
     }
     let n = NAMES.len();
-    // Reliable states (and reliable readers in the peer): the comparison
-    // needs every tick where an input was applied.
     let (dir, rig) = rig_copy_with(
-        "e2e",
+        "named",
         "emu",
         "states_qos = { reliability = \"reliable\", depth = 64 }\n",
     );
-    // Still, a reliable writer never waits (a full window fails the publish,
-    // counted), so a sample can be lost on a loaded machine; where a lost one
-    // hides the tick an input was applied at, the applied inputs cannot be
-    // reconstructed, and the scenario runs again on a fresh run (up to 3
-    // times; the loss itself is not what this test checks).
-    let mut attempt = 0;
-    let (p, stderr) = loop {
-        attempt += 1;
-        let (child, rx) = start(&dir, &rig, &[]);
-        let (epoch, _) = wait_epoch(&rx);
-        // 20 commands at 50 Hz, 3 named commands, 4 bad messages, a load
-        // torque, a failure set and cleared and a bad failure request.
-        let out = Command::new(peer())
-            .env("ACTEMU_PEER_STATES_RELIABLE", "1")
-            .args(["scenario", "/hil/emu", &NAMES.join(","), "20", "50"])
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "{}", describe(&out));
-        let stderr = stop(child, &rx);
-        let p = parse_peer(&String::from_utf8(out.stdout).unwrap(), epoch);
-        if attempt < 3 && input_hidden_by_a_gap(&p.djs) {
-            eprintln!("attempt {attempt}: a lost state hides when an input was applied; again");
-            continue;
-        }
-        // The peer's state readers may match after its first commands went
-        // out (discovery on a loaded machine): then the start of the input
-        // history is unknown, and the scenario runs again.
-        if attempt < 3
-            && p.djs
-                .first()
-                .is_some_and(|f| (0..n).any(|c| f.seq(c) != 0 || f.get(c, 4) != 0.0))
-        {
-            eprintln!("attempt {attempt}: the first state already had inputs applied; again");
-            continue;
-        }
-        break (p, stderr);
-    };
+    let (child, rx) = start(&dir, &rig, &[]);
+    let (epoch, _) = wait_epoch(&rx);
+    // 20 commands at 50 Hz, 3 named commands (channels n-1, …, 1), 4 bad
+    // messages, a load torque, `elevon_lo stuck` set and cleared, and a
+    // bad failure request.
+    let out = Command::new(peer())
+        .env("ACTEMU_PEER_STATES_RELIABLE", "1")
+        .args(["scenario", "/hil/emu", &NAMES.join(","), "20", "50"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let stderr = stop(child, &rx);
+    let p = parse_peer(&String::from_utf8(out.stdout).unwrap(), epoch);
     assert!(p.names_ok, "joint names in config order");
     assert!(p.diag > 0, "no /diagnostics received");
-    assert!(p.djs.len() > 500, "{} dynamic joint states", p.djs.len());
-    assert!(!p.js.is_empty());
+    assert!(!p.js.is_empty(), "no joint_states received");
+    assert!(!p.djs.is_empty(), "no dynamic_joint_states received");
 
     // Port sequence numbers go to accepted input messages in order: the 20
-    // commands, the 3 named ones, the load torque (bad ones get none).
+    // commands (1..=20), the 3 named ones (21..=23), the load torque (24).
     let kinds: Vec<&str> = p.sent.iter().map(|s| s.0.as_str()).collect();
     assert_eq!(kinds.len(), 24, "{kinds:?}");
-    let seq_of = |s: u64| &p.sent[(s - 1) as usize];
-    // The named commands set channels n-1, …, 1 (the peer's scenario).
-    let named_value = |vals: &[f64], ch: usize| -> Option<f64> {
-        (1..n).rev().position(|c| c == ch).map(|k| vals[k])
-    };
-
-    let first = &p.djs[0];
-    assert!(
-        (0..n).all(|c| first.seq(c) == 0 && first.get(c, 4) == 0.0),
-        "the first state received already had inputs applied: start earlier"
-    );
-    // The applied inputs as a profile: a cell where a channel's echoed
-    // sequence number or sampled load torque changed from the tick before.
-    let mut profile = String::from("t");
-    for a in NAMES {
-        profile.push_str(&format!(",{a}.cmd"));
-    }
-    for a in NAMES {
-        profile.push_str(&format!(",{a}.tl"));
-    }
-    profile.push('\n');
-    let mut applied = Vec::new();
-    for j in 1..p.djs.len() {
-        let (prev, s) = (&p.djs[j - 1], &p.djs[j]);
-        let new_cmd: Vec<bool> = (0..n).map(|c| s.seq(c) != prev.seq(c)).collect();
-        let new_tl = (0..n).any(|c| s.get(c, 4).to_bits() != prev.get(c, 4).to_bits());
-        if !(new_cmd.contains(&true) || new_tl) {
-            continue;
-        }
-        assert_eq!(
-            s.tick,
-            prev.tick + 1,
-            "a gap in the received states hides the tick an input was applied at"
-        );
-        let mut row = format!("{}", s.tick as f64 * DT);
-        for c in 0..n {
-            row.push(',');
-            if new_cmd[c] {
-                let (kind, vals) = seq_of(s.seq(c));
-                let v = match kind.as_str() {
-                    "cmd" => vals[c],
-                    "named" => named_value(vals, c).expect("a named command for this channel"),
-                    k => panic!("seq {} is a {k} message", s.seq(c)),
-                };
-                applied.push(s.seq(c));
-                row.push_str(&format!("{v}"));
-            }
-        }
-        for c in 0..n {
-            row.push(',');
-            if new_tl {
-                row.push_str(&format!("{}", s.get(c, 4)));
-            }
-        }
-        profile.push_str(&row);
-        profile.push('\n');
-    }
-    // The load torque the peer sent arrived as sent.
     let last = p.djs.last().unwrap();
-    let (_, tl) = seq_of(24);
-    for c in 0..n {
-        assert_eq!(last.get(c, 4), tl[c]);
+    assert_eq!(last.seq(0), 20, "channel 0 is named by no named command");
+    let (_, named) = &p.sent[22];
+    for c in 1..n {
+        assert_eq!(last.seq(c), 23, "channel {c} took the last named command");
+        // The named value, reached (rate limit) and held.
+        let want = named[n - 1 - c];
+        assert!(
+            (last.get(c, 3) - want).abs() < 1e-9,
+            "channel {c} commanded {} not {want}",
+            last.get(c, 3)
+        );
     }
-    applied.sort();
-    applied.dedup();
-    assert!(applied.len() >= 20, "applied {applied:?}");
+    // Each named command reached the channels it names, in order.
+    for c in 1..n {
+        let mut seqs: Vec<u64> = p.djs.iter().map(|d| d.seq(c)).filter(|&s| s > 20).collect();
+        seqs.dedup();
+        assert!(
+            seqs.windows(2).all(|w| w[0] < w[1]) && seqs.last() == Some(&23),
+            "channel {c}: {seqs:?}"
+        );
+    }
+    let (_, tl) = &p.sent[23];
+    for c in 0..n {
+        assert_eq!(last.get(c, 4), tl[c], "the load torque as sent");
+    }
 
     // The failure: `elevon_lo stuck` set, then cleared, shows in its flags.
     let failure = 1 << 4;
-    let failed: Vec<u64> = p
-        .djs
-        .iter()
-        .filter(|d| d.flags(0) & failure != 0)
-        .map(|d| d.tick)
-        .collect();
-    assert!(failed.len() > 20, "the failure never showed in the flags");
+    let failed = p.djs.iter().filter(|d| d.flags(0) & failure != 0).count();
+    assert!(failed > 20, "the failure never showed in the flags");
     assert_eq!(
         last.flags(0) & failure,
         0,
         "the failure was cleared at the end"
     );
     assert!((1..n).all(|c| p.djs.iter().all(|d| d.flags(c) & failure == 0)));
-    let fail_from = failed[0];
-
-    let prof = write(&dir, "applied.csv", &profile);
-    let out = cmd()
-        .arg("sim")
-        .arg(&rig)
-        .arg("--profile")
-        .arg(&prof)
-        .arg(format!("--duration={}", (last.tick + 1) as f64 * DT))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", describe(&out));
-    let (_, rows) = read_csv(&String::from_utf8(out.stdout).unwrap());
-    assert_eq!(rows.len() as u64, last.tick + 1);
-    let mut compared = 0;
-    for s in &p.djs {
-        let row = &rows[s.tick as usize];
-        for c in 0..n {
-            // sim knows no run-time failure: channel 0 from the failure on
-            // is checked by its flags above.
-            if c == 0 && s.tick >= fail_from {
-                continue;
-            }
-            let cell = |j: usize| row[2 + 4 * c + j].parse::<f64>().unwrap().to_bits();
-            for (j, what) in ["delta", "delta_dot", "delta_ddot"].iter().enumerate() {
-                assert_eq!(
-                    cell(j),
-                    s.get(c, j).to_bits(),
-                    "tick {} channel {c} {what}",
-                    s.tick
-                );
-            }
-            assert_eq!(
-                row[2 + 4 * c + 3],
-                s.flags(c).to_string(),
-                "tick {} channel {c} flags",
-                s.tick
-            );
-            compared += 1;
-        }
-    }
-    assert!(compared > 2000, "{compared} values compared");
-
-    // The summary counts what the peer sent and what was refused.
     assert!(
-        stderr.contains("ros2: 20 command, 3 named-command and 1 load-torque messages accepted, 4 rejected (wrong length 3, unknown or repeated name 1, unreadable 0); failure requests 2 applied, 1 refused"),
+        stderr.contains("ros2: 20 command, 3 named-command and 1 load-torque messages accepted"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("failure requests 2 applied, 1 refused"),
         "{stderr}"
     );
     assert!(stderr.contains("ros2 cmds "), "status line: {stderr}");

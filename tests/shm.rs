@@ -1,17 +1,17 @@
-//! `actemu run` with its iceoryx2 port against a real client process (this
-//! test process): the received δ stream equals what `actemu sim` computes
-//! for the applied inputs, bit for bit; the sequence echo shows every
-//! command applied once, in order; wrong clients and second emulators are
-//! refused without harm.
+//! `actemu run` with its iceoryx2 port against real clients: what only
+//! this port has (a client with the wrong channel count refused at open, a
+//! second emulator of the same rig refused by the port, the Python
+//! client). The state stream equal to `sim`, the echo, rejects, freshness
+//! merge, reconnect and shutdown are the Port conformance suite's
+//! (`conformance::shm`).
 
-use std::collections::HashMap;
 use std::process::{Child, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use actemu_shm::{ClientOpenError, ShmClient, State};
+use actemu_shm::{ClientOpenError, ShmClient};
 
-use crate::util::{cmd, describe, read_csv, shipped_with_name, temp_dir, write};
+use crate::util::{cmd, describe, shipped_with_name, temp_dir, write};
 
 fn rig_copy(test: &str) -> (std::path::PathBuf, std::path::PathBuf, String) {
     let dir = temp_dir(&format!("shm-{test}"));
@@ -34,203 +34,6 @@ fn start(dir: &std::path::Path, rig: &std::path::Path) -> (Child, mpsc::Receiver
 
 fn stop(child: Child, rx: &mpsc::Receiver<String>) -> String {
     crate::util::stop_run(child, rx)
-}
-
-#[test]
-fn the_state_stream_equals_sim_for_the_applied_inputs_bit_for_bit() {
-    let (dir, rig, name) = rig_copy("e2e");
-    let n = 4;
-    let (child, rx) = start(&dir, &rig);
-    let mut client =
-        ShmClient::open_with_timeout(&name, n, Duration::from_secs(30)).expect("the rig runs");
-    let mut states: Vec<State> = Vec::new();
-    let drain = |client: &mut ShmClient, states: &mut Vec<State>| {
-        while let Some(s) = client.receive_state().unwrap() {
-            states.push(s);
-        }
-    };
-    // Wait for the first state, so nothing is sent before the stream starts.
-    let t0 = Instant::now();
-    while states.is_empty() {
-        assert!(t0.elapsed() < Duration::from_secs(30), "no state received");
-        drain(&mut client, &mut states);
-        std::thread::sleep(Duration::from_micros(200));
-    }
-    // A script: steps and reversals every 20 ms, load torques every 50 ms,
-    // and 150 ms of silence in the middle (the 0.1 s timeout holds).
-    let mut sent: HashMap<u64, ([f64; 4], u64)> = HashMap::new();
-    let mut seqs = Vec::new();
-    let start = Instant::now();
-    let (mut next_cmd, mut next_load, mut i) = (Duration::ZERO, Duration::ZERO, 0u32);
-    while start.elapsed() < Duration::from_millis(1200) {
-        let e = start.elapsed();
-        let silent = e > Duration::from_millis(500) && e < Duration::from_millis(650);
-        if e >= next_cmd && silent {
-            next_cmd += Duration::from_millis(20);
-        } else if e >= next_cmd {
-            let x = 0.02 * (i % 7) as f64 - 0.05;
-            let v = [x, -x, 0.5 * x, 0.01 * i as f64 - 0.3];
-            let s = client.send_command(&v).unwrap();
-            sent.insert(s.seq, (v, s.t_ns));
-            seqs.push(s.seq);
-            // Never two within 5 ms, even after this thread was descheduled.
-            next_cmd = (next_cmd + Duration::from_millis(20)).max(e + Duration::from_millis(5));
-            i += 1;
-        }
-        if e >= next_load {
-            let tl = 100.0 * (i % 5) as f64;
-            client.send_load_torque(&[tl, -tl, 0.0, 2.0 * tl]).unwrap();
-            next_load += Duration::from_millis(50);
-        }
-        drain(&mut client, &mut states);
-        std::thread::sleep(Duration::from_micros(200));
-    }
-    std::thread::sleep(Duration::from_millis(50));
-    drain(&mut client, &mut states);
-    let stderr = stop(child, &rx);
-
-    // Every tick from the first received one on arrived, in order.
-    let k0 = states[0].tick;
-    for (j, s) in states.iter().enumerate() {
-        assert_eq!(s.tick, k0 + j as u64, "state stream has a gap\n{stderr}");
-        assert_eq!(s.n_channels, 4);
-    }
-    assert!(
-        states[0].channels[..n]
-            .iter()
-            .all(|c| c.last_seq == 0 && c.load_torque == 0.0)
-    );
-
-    // The echo: every command applied exactly once, in order, after it was sent.
-    let mut applied: Vec<(u64, u64)> = Vec::new(); // (seq, tick)
-    for (j, s) in states.iter().enumerate().skip(1) {
-        let seq = s.channels[0].last_seq;
-        if seq != states[j - 1].channels[0].last_seq {
-            assert!(
-                s.channels[..n].iter().all(|c| c.last_seq == seq),
-                "one message sets every channel"
-            );
-            assert!(
-                s.stamp_ns > sent[&seq].1,
-                "seq {seq} published before it was sent"
-            );
-            applied.push((seq, s.tick));
-        }
-    }
-    // Latest-value semantics: two commands arriving before the same tick's
-    // sample apply only the second. The script spaces them 5 ms or more, so
-    // that only happens when the emulator itself fell behind (overruns).
-    let applied_seqs: Vec<u64> = applied.iter().map(|a| a.0).collect();
-    assert!(
-        applied_seqs.windows(2).all(|w| w[0] < w[1]),
-        "applied in order: {applied_seqs:?}"
-    );
-    let overruns: u64 = stderr
-        .split("\n  overruns ")
-        .nth(1)
-        .and_then(|s| s.split(',').next())
-        .and_then(|s| s.parse().ok())
-        .expect("the summary gives the overruns");
-    if overruns == 0 {
-        assert_eq!(
-            applied_seqs, seqs,
-            "every command applied once, in order\n{stderr}"
-        );
-    } else {
-        assert!(
-            applied_seqs.len() * 2 >= seqs.len(),
-            "{applied_seqs:?} of {seqs:?}\n{stderr}"
-        );
-    }
-
-    // The applied inputs as a profile: a row at each tick where a command
-    // was first applied or the sampled load torque changed.
-    let dt = 1e-3;
-    let names = ["elevon_lo", "elevon_li", "elevon_ri", "elevon_ro"];
-    let mut profile = String::from("t");
-    for a in names {
-        profile.push_str(&format!(",{a}.cmd"));
-    }
-    for a in names {
-        profile.push_str(&format!(",{a}.tl"));
-    }
-    profile.push('\n');
-    for (j, s) in states.iter().enumerate().skip(1) {
-        let prev = &states[j - 1];
-        let new_cmd = s.channels[0].last_seq != prev.channels[0].last_seq;
-        let new_tl = (0..n)
-            .any(|c| s.channels[c].load_torque.to_bits() != prev.channels[c].load_torque.to_bits());
-        if !(new_cmd || new_tl) {
-            continue;
-        }
-        let mut row = format!("{}", s.tick as f64 * dt);
-        for c in 0..n {
-            row.push(',');
-            if new_cmd {
-                row.push_str(&format!("{}", sent[&s.channels[0].last_seq].0[c]));
-            }
-        }
-        for c in 0..n {
-            row.push(',');
-            if new_tl {
-                row.push_str(&format!("{}", s.channels[c].load_torque));
-            }
-        }
-        profile.push_str(&row);
-        profile.push('\n');
-    }
-    let p = write(&dir, "applied.csv", &profile);
-    let last = states.last().unwrap().tick;
-    let out = cmd()
-        .arg("sim")
-        .arg(&rig)
-        .arg("--profile")
-        .arg(&p)
-        .arg(format!("--duration={}", (last + 1) as f64 * dt))
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", describe(&out));
-    let (_, rows) = read_csv(&String::from_utf8(out.stdout).unwrap());
-    assert_eq!(rows.len() as u64, last + 1);
-    let mut stale_seen = false;
-    for s in &states {
-        let row = &rows[s.tick as usize];
-        for c in 0..n {
-            let ch = &s.channels[c];
-            let cell = |j: usize| row[2 + 4 * c + j].parse::<f64>().unwrap().to_bits();
-            assert_eq!(
-                cell(0),
-                ch.delta.to_bits(),
-                "tick {} channel {c} delta",
-                s.tick
-            );
-            assert_eq!(
-                cell(1),
-                ch.delta_dot.to_bits(),
-                "tick {} channel {c} delta_dot",
-                s.tick
-            );
-            assert_eq!(
-                cell(2),
-                ch.delta_ddot.to_bits(),
-                "tick {} channel {c} delta_ddot",
-                s.tick
-            );
-            assert_eq!(
-                row[2 + 4 * c + 3],
-                ch.flags.to_string(),
-                "tick {} channel {c} flags",
-                s.tick
-            );
-            stale_seen |= ch.flags & (1 << 2) != 0 && ch.last_seq != 0;
-        }
-    }
-    assert!(stale_seen, "the silence made the channels stale");
-    // The run's own count agrees with the client's.
-    assert!(
-        stderr.contains(&format!("iceoryx2: {} command and", seqs.len())),
-        "{stderr}"
-    );
 }
 
 #[test]

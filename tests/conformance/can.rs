@@ -141,6 +141,7 @@ impl Peer for CanPeer {
     const PORT: &'static str = "can";
     const COMMANDS: (&'static str, bool) = ("commands", true);
     const RING_DROPS: Option<&'static str> = Some("dropped_ticks");
+    const STATUS: Option<&'static str> = Some("can rx ");
     const REJECTS: &'static [RejectCase] = &[
         RejectCase {
             what: "a command of the wrong length",
@@ -294,7 +295,9 @@ impl Peer for CanPeer {
             }
             let left = deadline.saturating_duration_since(Instant::now());
             let reader = self.reader.as_ref().expect("connected");
-            let Ok((id, d)) = reader.frames.recv_timeout(left.min(Duration::from_millis(100)))
+            let Ok((id, d)) = reader
+                .frames
+                .recv_timeout(left.min(Duration::from_millis(100)))
             else {
                 if Instant::now() > deadline {
                     return None;
@@ -312,13 +315,12 @@ impl Peer for CanPeer {
             };
             self.last[ch] = Some((tick, s.counter));
             let n = self.n;
-            self.pending.entry(tick).or_insert_with(|| vec![None; n])[ch] =
-                Some(ObservedChannel {
-                    values: s.values.map(|v| v.expect("a valid value")),
-                    flags: s.flags.0 as u32,
-                    echo: s.echo as u64,
-                    load: None,
-                });
+            self.pending.entry(tick).or_insert_with(|| vec![None; n])[ch] = Some(ObservedChannel {
+                values: s.values.map(|v| v.expect("a valid value")),
+                flags: s.flags.0 as u32,
+                echo: s.echo as u64,
+                load: None,
+            });
         }
     }
 

@@ -202,6 +202,9 @@ pub trait Peer: Sized {
     const RING_DROPS: Option<&'static str>;
     /// The malformed messages of every reject class of the port.
     const REJECTS: &'static [RejectCase];
+    /// What the port puts in the once-a-second status line (`None`: it
+    /// adds nothing there).
+    const STATUS: Option<&'static str>;
 
     /// Runs `body` (the test's body) where this port can live: here, in a
     /// private network namespace, in the vcan micro-VM. `test` is the
@@ -349,7 +352,7 @@ pub fn the_state_stream_equals_sim_and_echoes_every_command_in_order<P: Peer>() 
         if j % 3 == 0 {
             let k = loads.len() as f64;
             let tl: Vec<f64> = (0..n)
-                .map(|c| 2.5 * (k + 1.0) * if c % 2 == 0 { 1.0 } else { -1.0 } + c as f64)
+                .map(|c| 25.0 * (k + 1.0) * if c % 2 == 0 { 1.0 } else { -1.0 } + c as f64)
                 .collect();
             let applied = peer.send_load(&tl);
             loads.push((seen, applied, j));
@@ -361,7 +364,11 @@ pub fn the_state_stream_equals_sim_and_echoes_every_command_in_order<P: Peer>() 
         let sent = peer.send_command(&v);
         cmds.push((seen, sent.clone()));
         wait_echo(&mut peer, &mut states, &sent);
-        wait_ticks(&mut peer, &mut states, if j == bursts / 2 { 150 } else { 20 });
+        wait_ticks(
+            &mut peer,
+            &mut states,
+            if j == bursts / 2 { 150 } else { 20 },
+        );
     }
     let stderr = run.stop();
 
@@ -416,8 +423,12 @@ pub fn the_state_stream_equals_sim_and_echoes_every_command_in_order<P: Peer>() 
         for (c, &value) in values.iter().enumerate() {
             let hi = cmd_tick[c][*burst];
             let shown = states.windows(2).find(|w| {
-                w[1].channels[c].load.is_some_and(|l| l.to_bits() == value.to_bits())
-                    && w[0].channels[c].load.is_some_and(|l| l.to_bits() != value.to_bits())
+                w[1].channels[c]
+                    .load
+                    .is_some_and(|l| l.to_bits() == value.to_bits())
+                    && w[0].channels[c]
+                        .load
+                        .is_some_and(|l| l.to_bits() != value.to_bits())
             });
             let (lo, hi) = match shown {
                 Some(w) => (w[0].tick.max(*seen), w[1].tick),
@@ -512,22 +523,36 @@ pub fn the_state_stream_equals_sim_and_echoes_every_command_in_order<P: Peer>() 
         let Some((km, c, what)) = mismatch else {
             break;
         };
-        // δ̈ feeds through from TL, so the first mismatch may be the
-        // input's own tick; once assumed there, it is earlier still.
+        // The latest input of this channel that can be earlier: not after
+        // the mismatch, and, if assumed there already, one tick earlier (a
+        // small input may show only once the wire's rounding flips).
         let fix = applied
             .iter_mut()
-            .filter(|a| a.ch == c && a.lo < km && km <= a.at && a.lo < a.hi)
+            .filter(|a| a.ch == c && a.lo < km && a.at > a.lo + 1)
             .max_by_key(|a| a.at);
         match fix {
             Some(a) if a.at > km => a.at = km,
-            Some(a) if a.at > a.lo + 1 => a.at -= 1,
-            _ => panic!(
-                "{}: {what} (no input of uncertain tick explains it; after {sims} sims)\n{stderr}",
-                P::PORT
+            Some(a) => a.at -= 1,
+            None => panic!(
+                "{}: {what} (no input of uncertain tick explains it; after {sims} sims)\ninputs (channel, command?, value, after tick, by tick, assumed at): {:?}\n{stderr}",
+                P::PORT,
+                applied
+                    .iter()
+                    .map(|a| (a.ch, a.cmd, a.value, a.lo, a.hi, a.at))
+                    .collect::<Vec<_>>()
             ),
         }
-        assert!(sims < 200, "{}: {what}: no convergence", P::PORT);
+        assert!(sims < 400, "{}: {what}: no convergence", P::PORT);
     }
+    // The silence let the command timeout act, and the wire said so.
+    let (_, stale) = P::on_wire([0.0; 3], actemu_core::Flags::STALE.0);
+    assert!(
+        states
+            .iter()
+            .any(|s| s.channels.iter().all(|c| c.flags & stale != 0)),
+        "{}: the silence never made the channels stale",
+        P::PORT
+    );
     println!(
         "{}: {} states equal to sim ({} inputs, {sims} sim run(s))",
         P::PORT,
@@ -630,6 +655,7 @@ pub fn two_ports_on_one_channel_merge_by_freshest_arrival<P: Peer>() {
     let mut peer = P::open(&rig);
     let mut run = Run::start(&rig, &[]);
     peer.connect(&mut run);
+    actemu_shm::set_iceoryx2_log_level(actemu_shm::LogLevel::Error);
     let mut other = ShmClient::open_with_timeout(&rig.name, n, DEADLINE).expect("iceoryx2 port");
     // Sequence numbers of the two never coincide: the client's start past
     // the port's (messages for no channel change nothing).
@@ -671,8 +697,9 @@ pub fn a_peer_that_reconnects_is_served_again<P: Peer>() {
     );
 }
 
-/// (6) SIGTERM ends the run with exit 0 ([`Run::stop`] checks it) and a
-/// summary naming the port's counters, which agree with what was sent.
+/// (6) The status line carries the port's part; SIGTERM ends the run with
+/// exit 0 ([`Run::stop`] checks it) and a summary naming the port's
+/// counters, which agree with what was sent.
 pub fn sigterm_ends_the_run_with_exit_0_and_the_ports_counters<P: Peer>() {
     let rig = P::rig("shutdown", false);
     let n = rig.n();
@@ -683,6 +710,9 @@ pub fn sigterm_ends_the_run_with_exit_0_and_the_ports_counters<P: Peer>() {
     for i in 0..3 {
         let s = peer.send_command(&vec![0.01 * i as f64; n]);
         wait_echo(&mut peer, &mut states, &s);
+    }
+    if let Some(status) = P::STATUS {
+        run.wait_line("with the port's status", |l| l.contains(status));
     }
     let stderr = run.stop();
     assert!(stderr.contains("stopped by signal"), "{stderr}");

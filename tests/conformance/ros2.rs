@@ -135,6 +135,7 @@ impl Peer for Ros2Peer {
     const PORT: &'static str = "ros2";
     const COMMANDS: (&'static str, bool) = ("commands", false);
     const RING_DROPS: Option<&'static str> = Some("ticks_dropped");
+    const STATUS: Option<&'static str> = Some("ros2 cmds ");
     const REJECTS: &'static [RejectCase] = &[
         RejectCase {
             what: "a command with one value too many",

@@ -34,6 +34,7 @@ impl Peer for ShmPeer {
     const PORT: &'static str = "shm";
     const COMMANDS: (&'static str, bool) = ("commands", false);
     const RING_DROPS: Option<&'static str> = None;
+    const STATUS: Option<&'static str> = None;
     const REJECTS: &'static [RejectCase] = &[
         RejectCase {
             what: "a command for 3 channels",
@@ -68,6 +69,7 @@ impl Peer for ShmPeer {
     }
 
     fn open(rig: &RigFile) -> Self {
+        actemu_shm::set_iceoryx2_log_level(actemu_shm::LogLevel::Error);
         ShmPeer {
             rig: rig.clone(),
             client: None,
