@@ -102,59 +102,30 @@ struct Djs {
 }
 
 impl Djs {
-    fn get(&self, ch: usize, i: usize) -> f64 {
-        self.v[7 * ch + i]
-    }
     fn seq(&self, ch: usize) -> u64 {
-        self.get(ch, 6) as u64
-    }
-    fn flags(&self, ch: usize) -> u64 {
-        self.get(ch, 5) as u64
+        self.v[7 * ch + 6] as u64
     }
 }
 
-struct PeerOut {
-    js: Vec<u64>,
-    djs: Vec<Djs>,
-    names_ok: bool,
-    /// In the port's acceptance order: (kind, values).
-    sent: Vec<(String, Vec<f64>)>,
-    diag: usize,
-}
-
-fn parse_peer(stdout: &str, epoch: i64) -> PeerOut {
+/// The dynamic joint states the peer printed, in tick order.
+fn parse_peer(stdout: &str, epoch: i64) -> Vec<Djs> {
     let n = NAMES.len();
     let tick = |s: &str| ((s.parse::<i64>().unwrap() - epoch) as f64 / (DT * 1e9)).round() as u64;
-    let mut p = PeerOut {
-        js: vec![],
-        djs: vec![],
-        names_ok: true,
-        sent: vec![],
-        diag: 0,
-    };
+    let mut djs = Vec::new();
     for l in stdout.lines() {
         let w: Vec<&str> = l.split_whitespace().collect();
-        match w.first() {
-            Some(&"JS") => p.js.push(tick(w[1])),
-            Some(&"DJS") => {
-                let v: Vec<f64> = w[4..].iter().map(|s| bits(s)).collect();
-                assert_eq!(v.len(), 7 * n, "{l}");
-                p.names_ok &= w[2] == "names_ok";
-                p.djs.push(Djs {
-                    tick: tick(w[1]),
-                    v,
-                });
-            }
-            Some(&"DIAG") => p.diag += 1,
-            Some(&"SENT") => p
-                .sent
-                .push((w[1].to_string(), w[3..].iter().map(|s| bits(s)).collect())),
-            _ => {}
+        if w.first() == Some(&"DJS") {
+            let v: Vec<f64> = w[4..].iter().map(|s| bits(s)).collect();
+            assert_eq!(v.len(), 7 * n, "{l}");
+            djs.push(Djs {
+                tick: tick(w[1]),
+                v,
+            });
         }
     }
-    p.djs.sort_by_key(|d| d.tick);
-    p.djs.dedup_by_key(|d| d.tick);
-    p
+    djs.sort_by_key(|d| d.tick);
+    djs.dedup_by_key(|d| d.tick);
+    djs
 }
 
 /// The number after `key` in `text` (e.g. `"ros2: "` → the first count).
@@ -234,93 +205,81 @@ fn invalid_ros2_keys_are_refused_with_their_place() {
     );
 }
 
-/// What only the ROS 2 port has, through the `actemu-ros2-peer` process:
-/// named commands (`~/commands_named`) reach the channels they name, a
-/// failure set and cleared over `~/set_failure` shows in that channel's
-/// flags only, and `~/joint_states`, `/diagnostics` and the status line are
-/// published. The state stream against `sim`, the echo and the reject
-/// counts are the Port conformance suite's (`conformance::ros2`).
+/// What only the ROS 2 port has: named commands (`~/commands_named`) reach
+/// the channels they name with their values, a failure set and cleared
+/// over `~/set_failure` shows in that channel's flags only, and
+/// `~/joint_states`, `/diagnostics` and the status line are published.
+/// The peer is the Port conformance suite's (this process); the state
+/// stream against `sim`, the echo and the reject counts are the suite's
+/// (`conformance::ros2`).
 #[test]
 fn named_commands_and_failure_requests_apply_and_diagnostics_are_published() {
+    use crate::conformance::{Peer, Run, recv_until, ros2::Ros2Peer, wait_echo};
     if !netns::rerun_test_in_netns(
         "ros2::named_commands_and_failure_requests_apply_and_diagnostics_are_published",
     ) {
         return;
     }
     let n = NAMES.len();
-    let (dir, rig) = rig_copy_with(
-        "named",
-        "emu",
-        "states_qos = { reliability = \"reliable\", depth = 64 }\n",
+    let rig = Ros2Peer::rig("named", false);
+    let mut peer = Ros2Peer::open(&rig);
+    let mut run = Run::start(&rig, &[]);
+    peer.connect(&mut run);
+    let mut states = Vec::new();
+    let all = peer.send_command(&[0.01; 4]);
+    wait_echo(&mut peer, &mut states, &all);
+    // Named: every channel but the first, in reverse order.
+    let sel: Vec<usize> = (1..n).rev().collect();
+    let values: Vec<f64> = sel.iter().map(|&c| 0.05 + c as f64 * 1e-3).collect();
+    let names: Vec<&str> = sel.iter().map(|&c| NAMES[c]).collect();
+    let seq = peer.send_named(&names, &values);
+    let from = states.len();
+    recv_until(
+        &mut peer,
+        &mut states,
+        "with the named command reached",
+        |s| {
+            sel.iter()
+                .zip(&values)
+                .all(|(&c, &v)| s.channels[c].echo == seq && s.channels[c].command == Some(v))
+        },
     );
-    let (child, rx) = start(&dir, &rig, &[]);
-    let (epoch, _) = wait_epoch(&rx);
-    // 20 commands at 50 Hz, 3 named commands (channels n-1, …, 1), 4 bad
-    // messages, a load torque, `elevon_lo stuck` set and cleared, and a
-    // bad failure request.
-    let out = Command::new(peer())
-        .env("ACTEMU_PEER_STATES_RELIABLE", "1")
-        .args(["scenario", "/hil/emu", &NAMES.join(","), "20", "50"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", describe(&out));
-    let stderr = stop(child, &rx);
-    let p = parse_peer(&String::from_utf8(out.stdout).unwrap(), epoch);
-    assert!(p.names_ok, "joint names in config order");
-    assert!(p.diag > 0, "no /diagnostics received");
-    assert!(!p.js.is_empty(), "no joint_states received");
-    assert!(!p.djs.is_empty(), "no dynamic_joint_states received");
-
-    // Port sequence numbers go to accepted input messages in order: the 20
-    // commands (1..=20), the 3 named ones (21..=23), the load torque (24).
-    let kinds: Vec<&str> = p.sent.iter().map(|s| s.0.as_str()).collect();
-    assert_eq!(kinds.len(), 24, "{kinds:?}");
-    let last = p.djs.last().unwrap();
-    assert_eq!(last.seq(0), 20, "channel 0 is named by no named command");
-    let (_, named) = &p.sent[22];
-    for c in 1..n {
-        assert_eq!(last.seq(c), 23, "channel {c} took the last named command");
-        // The named value, reached (rate limit) and held.
-        let want = named[n - 1 - c];
-        assert!(
-            (last.get(c, 3) - want).abs() < 1e-9,
-            "channel {c} commanded {} not {want}",
-            last.get(c, 3)
-        );
+    for s in &states[from..] {
+        assert_eq!(s.channels[0].echo, all.seq[0], "channel 0 is not named");
     }
-    // Each named command reached the channels it names, in order.
-    for c in 1..n {
-        let mut seqs: Vec<u64> = p.djs.iter().map(|d| d.seq(c)).filter(|&s| s > 20).collect();
-        seqs.dedup();
-        assert!(
-            seqs.windows(2).all(|w| w[0] < w[1]) && seqs.last() == Some(&23),
-            "channel {c}: {seqs:?}"
-        );
-    }
-    let (_, tl) = &p.sent[23];
-    for c in 0..n {
-        assert_eq!(last.get(c, 4), tl[c], "the load torque as sent");
-    }
-
-    // The failure: `elevon_lo stuck` set, then cleared, shows in its flags.
+    // A failure on the first channel, set then cleared.
     let failure = 1 << 4;
-    let failed = p.djs.iter().filter(|d| d.flags(0) & failure != 0).count();
-    assert!(failed > 20, "the failure never showed in the flags");
+    peer.send_failure(&format!("{} stuck", NAMES[0]));
+    let from = states.len();
+    recv_until(&mut peer, &mut states, "with the failure", |s| {
+        s.channels[0].flags & failure != 0
+    });
+    peer.send_failure(&format!("{} clear", NAMES[0]));
+    recv_until(&mut peer, &mut states, "with the failure cleared", |s| {
+        s.channels[0].flags & failure == 0
+    });
+    assert!(
+        states[from..]
+            .iter()
+            .all(|s| (1..n).all(|c| s.channels[c].flags & failure == 0)),
+        "the failure showed on another channel"
+    );
     assert_eq!(
-        last.flags(0) & failure,
-        0,
-        "the failure was cleared at the end"
+        peer.wait_joint_state(),
+        NAMES,
+        "joint names in config order"
     );
-    assert!((1..n).all(|c| p.djs.iter().all(|d| d.flags(c) & failure == 0)));
+    assert!(!peer.wait_diagnostics().is_empty(), "an empty /diagnostics");
+    run.wait_line("with the port's status", |l| l.contains("ros2 cmds "));
+    let stderr = run.stop();
     assert!(
-        stderr.contains("ros2: 20 command, 3 named-command and 1 load-torque messages accepted"),
+        stderr.contains("ros2: 1 command, 1 named-command and 0 load-torque messages accepted"),
         "{stderr}"
     );
     assert!(
-        stderr.contains("failure requests 2 applied, 1 refused"),
+        stderr.contains("failure requests 2 applied, 0 refused"),
         "{stderr}"
     );
-    assert!(stderr.contains("ros2 cmds "), "status line: {stderr}");
 }
 
 #[test]
@@ -352,14 +311,14 @@ fn a_killed_peer_is_replaced_while_the_run_keeps_its_rate() {
         .unwrap();
     assert!(out.status.success(), "{}", describe(&out));
     let stderr = stop(child, &rx);
-    let p = parse_peer(&String::from_utf8(out.stdout).unwrap(), epoch);
-    let after = p.djs.iter().filter(|d| d.tick > t_kill).count();
+    let djs = parse_peer(&String::from_utf8(out.stdout).unwrap(), epoch);
+    let after = djs.iter().filter(|d| d.tick > t_kill).count();
     assert!(
         after > 300,
         "the new peer got {after} states after the kill"
     );
     // Its commands moved the actuators.
-    assert!(p.djs.iter().any(|d| d.seq(1) > 0));
+    assert!(djs.iter().any(|d| d.seq(1) > 0));
     assert!(
         stderr.contains("ros2: 5 command, 3 named-command"),
         "{stderr}"

@@ -320,6 +320,7 @@ impl Peer for CanPeer {
                 flags: s.flags.0 as u32,
                 echo: s.echo as u64,
                 load: None,
+                command: None,
             });
         }
     }

@@ -41,7 +41,7 @@ use crate::util::{cmd, describe, read_csv, spawn_run, stop_run, temp_dir, write}
 #[cfg(feature = "can")]
 mod can;
 #[cfg(feature = "ros2")]
-mod ros2;
+pub(crate) mod ros2;
 mod shm;
 
 /// How long a check waits for any one event.
@@ -169,6 +169,9 @@ pub struct ObservedChannel {
     pub echo: u64,
     /// The sampled load torque, if the port's state carries it.
     pub load: Option<f64>,
+    /// The command the plant was driven with (after the command path), if
+    /// the port's state carries it.
+    pub command: Option<f64>,
 }
 
 /// One tick's state as a peer received it.
@@ -336,7 +339,27 @@ struct Applied {
 /// silence of 150 ticks lets the command timeout act), then the applied
 /// inputs rebuilt from the stream as an `actemu sim` profile.
 pub fn the_state_stream_equals_sim_and_echoes_every_command_in_order<P: Peer>() {
-    let rig = P::rig("stream", false);
+    // A state lost right where an input applied leaves its tick uncertain
+    // within the gap; the comparison places it, one sim run per tick of
+    // doubt. A long loss (a DDS reader descheduled for seconds on a loaded
+    // machine) would take too many: then the scenario runs again on a
+    // fresh run, at most 3 times (the loss itself is not what this checks).
+    for attempt in 1.. {
+        match stream_attempt::<P>(attempt) {
+            Ok(()) => return,
+            Err(why) if attempt < 3 => eprintln!("{}: attempt {attempt}: {why}; again", P::PORT),
+            Err(why) => panic!("{}: {why}", P::PORT),
+        }
+    }
+}
+
+/// Widest doubt about an input's tick the comparison resolves.
+const MAX_UNCERTAIN_TICKS: u64 = 100;
+
+/// One run of the stream check; `Err` when lost states leave an input's
+/// tick too uncertain to place.
+fn stream_attempt<P: Peer>(attempt: u32) -> Result<(), String> {
+    let rig = P::rig(&format!("stream-{attempt}"), false);
     let n = rig.n();
     let mut peer = P::open(&rig);
     let mut run = Run::start(&rig, &[]);
@@ -451,6 +474,13 @@ pub fn the_state_stream_equals_sim_and_echoes_every_command_in_order<P: Peer>() 
         }
     }
 
+    if let Some(a) = applied.iter().find(|a| a.hi - a.lo > MAX_UNCERTAIN_TICKS) {
+        return Err(format!(
+            "the tick of an input on channel {} is uncertain over {} ticks (states lost)",
+            a.ch,
+            a.hi - a.lo
+        ));
+    }
     // (1) `actemu sim` on the applied inputs: every received state equal,
     // bit for bit. An input whose tick is uncertain (a load the state does
     // not show, a state lost right where an input applied) starts at the
@@ -542,7 +572,7 @@ pub fn the_state_stream_equals_sim_and_echoes_every_command_in_order<P: Peer>() 
                     .collect::<Vec<_>>()
             ),
         }
-        assert!(sims < 400, "{}: {what}: no convergence", P::PORT);
+        assert!(sims < 400, "{}: {what}: no convergence\n{stderr}", P::PORT);
     }
     // The silence let the command timeout act, and the wire said so.
     let (_, stale) = P::on_wire([0.0; 3], actemu_core::Flags::STALE.0);
@@ -566,6 +596,7 @@ pub fn the_state_stream_equals_sim_and_echoes_every_command_in_order<P: Peer>() 
         cmds.len() as u64 * scale,
         "{stderr}"
     );
+    Ok(())
 }
 
 /// (3) Each malformed message is counted in its class and never applied:

@@ -12,7 +12,9 @@
 
 use std::time::{Duration, Instant};
 
-use actemu_msgs::{RosMessage, control_msgs, message_type_name, std_msgs};
+use actemu_msgs::{
+    RosMessage, control_msgs, diagnostic_msgs, message_type_name, sensor_msgs, std_msgs,
+};
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{
     Context, Message, Name, Node, NodeName, NodeOptions, Publisher, QosProfile, Subscription,
@@ -29,6 +31,21 @@ fn qos(depth: usize) -> QosProfile {
         .durability(Durability::Volatile)
         .history(History::KeepLast { depth })
         .reliability_reliable(WhenFull::Wait(Duration::from_millis(100)))
+}
+
+fn subscription<M: RosMessage + Message + 'static>(
+    node: &mut Node,
+    ns: &str,
+    base: &str,
+) -> Subscription<M> {
+    let t = node
+        .create_topic(
+            &Name::new(ns, base).unwrap(),
+            message_type_name::<M>(),
+            &qos(64),
+        )
+        .unwrap();
+    node.create_subscription(&t, Some(qos(64))).unwrap()
 }
 
 fn publisher<M: RosMessage + Message>(node: &mut Node, base: &str) -> Publisher<M> {
@@ -49,6 +66,8 @@ struct Endpoints {
     load: Publisher<std_msgs::Float64MultiArray>,
     fail: Publisher<std_msgs::String>,
     djs: Subscription<control_msgs::DynamicJointState>,
+    js: Subscription<sensor_msgs::JointState>,
+    diag: Subscription<diagnostic_msgs::DiagnosticArray>,
     node: Node,
     _ctx: Context,
 }
@@ -106,6 +125,8 @@ impl Ros2Peer {
             )
             .unwrap();
         let djs = node.create_subscription(&t, Some(qos(256))).unwrap();
+        let js = subscription(&mut node, PREFIX, "joint_states");
+        let diag = subscription(&mut node, "/", "diagnostics");
         // Matched both ways before anything is sent, so nothing is lost to
         // discovery.
         let matched = self.rt.block_on(async {
@@ -125,9 +146,63 @@ impl Ros2Peer {
             load,
             fail,
             djs,
+            js,
+            diag,
             node,
             _ctx: ctx,
         });
+    }
+}
+
+/// What only the ROS 2 port has, for `tests/ros2.rs`.
+impl Ros2Peer {
+    /// Sends a named command (`~/commands_named`); returns the port's
+    /// sequence number for it.
+    pub fn send_named(&mut self, names: &[&str], values: &[f64]) -> u64 {
+        self.ep()
+            .named
+            .publish(control_msgs::MultiDOFCommand {
+                dof_names: names.iter().map(|s| s.to_string()).collect(),
+                values: values.to_vec(),
+                values_dot: vec![],
+            })
+            .unwrap();
+        self.port_seq += 1;
+        self.port_seq
+    }
+
+    /// Sends a failure request (`~/set_failure`).
+    pub fn send_failure(&mut self, request: &str) {
+        self.ep()
+            .fail
+            .publish(std_msgs::String {
+                data: request.into(),
+            })
+            .unwrap();
+    }
+
+    /// Waits for a `~/joint_states` message; its joint names.
+    pub fn wait_joint_state(&mut self) -> Vec<String> {
+        let t0 = Instant::now();
+        loop {
+            if let Some((m, _)) = self.ep().js.take().unwrap() {
+                return m.name;
+            }
+            assert!(t0.elapsed() < DEADLINE, "no joint_states");
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Waits for a `/diagnostics` message; its status names.
+    pub fn wait_diagnostics(&mut self) -> Vec<String> {
+        let t0 = Instant::now();
+        loop {
+            if let Some((m, _)) = self.ep().diag.take().unwrap() {
+                return m.status.into_iter().map(|s| s.name).collect();
+            }
+            assert!(t0.elapsed() < DEADLINE, "no /diagnostics");
+            std::thread::sleep(Duration::from_millis(1));
+        }
     }
 }
 
@@ -288,6 +363,7 @@ impl Peer for Ros2Peer {
                             flags: v[5] as u32,
                             echo: v[6] as u64,
                             load: Some(v[4]),
+                            command: Some(v[3]),
                         }
                     })
                     .collect();

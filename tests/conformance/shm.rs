@@ -147,6 +147,7 @@ impl Peer for ShmPeer {
                             flags: c.flags,
                             echo: c.last_seq,
                             load: Some(c.load_torque),
+                            command: Some(c.cmd_applied),
                         })
                         .collect(),
                 });
