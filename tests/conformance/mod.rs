@@ -244,7 +244,7 @@ pub trait Peer: Sized {
 }
 
 /// The number that ends `text` just before `key`, or starts right after it
-/// (`number_at("… 3 refused", " refused", true)`).
+/// (`number_near("… 3 refused", " refused", true)` is 3).
 pub fn number_near(text: &str, key: &str, before: bool) -> u64 {
     let at = text
         .find(key)
