@@ -11,20 +11,13 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Child;
-use std::sync::{Mutex, mpsc};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use actemu_can::{CanConfig, decode_state};
+use actemu_testkit::{hex_bytes, json_number, json_str, serial, sigint};
 
 use crate::util::{cmd, describe, root, shipped_with_name, temp_dir, write};
-
-/// Serializes the vcan bodies (these and the conformance suite's): on a
-/// host with vcan they share vcan0 and its ids (in the VM every test has
-/// its own VM).
-pub(crate) fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: Mutex<()> = Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 /// The shipped Stage-1 TVC rig (2 actuators at 1 kHz) with a unique name,
 /// no iceoryx2 port, and `[can]` = `can` (TOML lines); `keep_timeout =
@@ -112,8 +105,8 @@ fn candump_sees_states_and_cansend_moves_an_actuator() {
             // 0.1 rad at the 15°/s rate limit takes 0.38 s.
             std::thread::sleep(Duration::from_millis(1200));
             let stderr = stop(child, &lines);
-            // SAFETY: plain syscall on our own child's pid; SIGINT flushes candump.
-            unsafe { libc::kill(dump.id() as i32, libc::SIGINT) };
+            // SIGINT flushes candump.
+            sigint(&dump);
             dump.wait().unwrap();
             assert_eq!(summary_count(&stderr, "commands,"), 1, "{stderr}");
             assert_eq!(summary_count(&stderr, "rejected"), 0, "{stderr}");
@@ -123,12 +116,7 @@ fn candump_sees_states_and_cansend_moves_an_actuator() {
                 text.lines()
                     .filter_map(|l| l.split_whitespace().nth(2))
                     .filter_map(|f| f.strip_prefix(&format!("{id}#")))
-                    .map(|h| {
-                        let b: Vec<u8> = (0..h.len() / 2)
-                            .map(|i| u8::from_str_radix(&h[2 * i..2 * i + 2], 16).unwrap())
-                            .collect();
-                        decode_state(&cfg, &b).unwrap()
-                    })
+                    .map(|h| decode_state(&cfg, &hex_bytes(h)).unwrap())
                     .collect()
             };
             let yaw = states("301");
@@ -157,43 +145,13 @@ fn candump_sees_states_and_cansend_moves_an_actuator() {
     );
 }
 
-/// The venv's interpreter (`ACTEMU_PYTHON`, else `.venv/bin/python3` at the
-/// repository root — the venv's own path, which is a real interpreter, not
-/// the pyenv shim, so it also works inside the VM), or `None` after a loud
-/// skip line; with `ACTEMU_REQUIRE_PYTHON=1` a missing one fails instead.
-fn python(test: &str) -> Option<PathBuf> {
-    let p = std::env::var_os("ACTEMU_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv/bin/python3"));
-    let ok = p.exists()
-        && std::process::Command::new(&p)
-            .args(["-c", "import can, cantools"])
-            .status()
-            .is_ok_and(|s| s.success());
-    if ok {
-        return Some(p);
-    }
-    let why = format!(
-        "{test}: no {} with python-can and cantools (python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-can/tests/requirements.txt)",
-        p.display()
-    );
-    if std::env::var("ACTEMU_REQUIRE_PYTHON").is_ok_and(|v| v == "1") {
-        panic!("{why}");
-    }
-    eprintln!("SKIPPED (no python): {why}");
-    None
-}
-
-fn json_number(row: &str, key: &str) -> f64 {
-    let k = format!("\"{key}\": ");
-    let at = row.find(&k).unwrap_or_else(|| panic!("{key} in {row}")) + k.len();
-    row[at..]
-        .split([',', '}'])
-        .next()
-        .unwrap()
-        .trim()
-        .parse()
-        .unwrap()
+/// The venv's interpreter with python-can and cantools, or `None` after a
+/// loud skip line; with `ACTEMU_REQUIRE_PYTHON=1` a missing one fails instead.
+fn python() -> Option<PathBuf> {
+    actemu_testkit::python(
+        &["can", "cantools"],
+        "crates/actemu-can/tests/requirements.txt",
+    )
 }
 
 /// (2) Python: python-can + cantools with the DBC `actemu can dbc` prints
@@ -204,7 +162,7 @@ fn python_drives_actemu_run_through_the_printed_dbc() {
         "can::python_drives_actemu_run_through_the_printed_dbc",
         || {
             let _serial = serial();
-            let Some(py) = python("python_drives_actemu_run_through_the_printed_dbc") else {
+            let Some(py) = python() else {
                 return;
             };
             let cfg = CanConfig::default();
@@ -244,16 +202,7 @@ fn python_drives_actemu_run_through_the_printed_dbc() {
             assert_eq!(summary_count(&stderr, "commands,"), sent, "{stderr}");
             assert_eq!(summary_count(&stderr, "rejected"), 0, "{stderr}");
             for row in &rows[..rows.len() - 1] {
-                let hex = row
-                    .split("\"raw\": \"")
-                    .nth(1)
-                    .unwrap()
-                    .split('"')
-                    .next()
-                    .unwrap();
-                let raw: Vec<u8> = (0..8)
-                    .map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap())
-                    .collect();
+                let raw = hex_bytes(&json_str(row, "raw")[..16]);
                 let d = decode_state(&cfg, &raw).unwrap();
                 assert_eq!(json_number(row, "tvc_pitch_delta"), d.values[0].unwrap());
                 assert_eq!(
@@ -391,7 +340,7 @@ fn check_budgets_the_bus_and_the_dbc_loads_in_cantools() {
         .unwrap();
     assert!(out.status.success(), "{}", describe(&out));
     let dbc = write(&dir, "rig.dbc", &String::from_utf8(out.stdout).unwrap());
-    let Some(py) = python("check_budgets_the_bus_and_the_dbc_loads_in_cantools") else {
+    let Some(py) = python() else {
         return;
     };
     // A state frame the port would send, decoded by cantools.

@@ -24,6 +24,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use actemu_ros2::netns;
+use actemu_testkit::{Ros2PeerLog, number_after};
 
 use crate::util::{cmd, describe, read_csv, root, shipped_with_name, temp_dir, write};
 
@@ -90,10 +91,6 @@ fn stop(child: Child, rx: &mpsc::Receiver<String>) -> String {
     crate::util::stop_run(child, rx)
 }
 
-fn bits(s: &str) -> f64 {
-    f64::from_bits(u64::from_str_radix(s, 16).unwrap())
-}
-
 /// A dynamic joint state as the peer printed it: the tick (from the stamp)
 /// and 7 values per joint (`actemu_ros2::DYNAMIC_INTERFACES`).
 struct Djs {
@@ -109,32 +106,16 @@ impl Djs {
 
 /// The dynamic joint states the peer printed, in tick order.
 fn parse_peer(stdout: &str, epoch: i64) -> Vec<Djs> {
-    let n = NAMES.len();
-    let tick = |s: &str| ((s.parse::<i64>().unwrap() - epoch) as f64 / (DT * 1e9)).round() as u64;
-    let mut djs = Vec::new();
-    for l in stdout.lines() {
-        let w: Vec<&str> = l.split_whitespace().collect();
-        if w.first() == Some(&"DJS") {
-            let v: Vec<f64> = w[4..].iter().map(|s| bits(s)).collect();
-            assert_eq!(v.len(), 7 * n, "{l}");
-            djs.push(Djs {
-                tick: tick(w[1]),
-                v,
-            });
-        }
-    }
+    let tick = |stamp: i64| ((stamp - epoch) as f64 / (DT * 1e9)).round() as u64;
+    let log = Ros2PeerLog::parse(stdout, NAMES.len());
+    let mut djs: Vec<Djs> = log
+        .dynamic_joint_states
+        .into_iter()
+        .map(|(st, _, v)| Djs { tick: tick(st), v })
+        .collect();
     djs.sort_by_key(|d| d.tick);
     djs.dedup_by_key(|d| d.tick);
     djs
-}
-
-/// The number after `key` in `text` (e.g. `"ros2: "` → the first count).
-fn number_after(text: &str, key: &str) -> u64 {
-    text.split(key)
-        .nth(1)
-        .and_then(|s| s.split(|c: char| !c.is_ascii_digit()).next())
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| panic!("no number after {key:?} in\n{text}"))
 }
 
 #[test]
@@ -343,57 +324,21 @@ fn lockstep_run_publishes_clock() {
     let (epoch, _) = wait_epoch(&rx);
     assert_eq!(epoch, 0, "lockstep stamps are model time");
     let out = Command::new(peer())
-        .args(["listen", "/hil/emu", &NAMES.join(","), "800"])
+        // Until 60 /clock messages arrived (a 60 s deadline): a count in a
+        // wall-clock window fails on a loaded machine.
+        .args(["listen", "/hil/emu", &NAMES.join(","), "60000", "60"])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", describe(&out));
     let stderr = stop(child, &rx);
     let stdout = String::from_utf8(out.stdout).unwrap();
-    let clocks: Vec<i64> = stdout
-        .lines()
-        .filter_map(|l| l.strip_prefix("CLOCK ").map(|v| v.parse().unwrap()))
-        .collect();
-    assert!(
-        clocks.len() > 50,
-        "{} /clock messages\n{stderr}",
-        clocks.len()
-    );
-    assert!(
-        clocks.windows(2).all(|w| w[1] >= w[0]),
-        "/clock went backwards"
-    );
-    assert!(
-        clocks.iter().all(|c| c % 1_000_000 == 0),
-        "not a multiple of dt"
-    );
     let ticks = number_after(&stderr, "signal after ");
-    assert!(*clocks.last().unwrap() <= ticks as i64 * 1_000_000);
+    Ros2PeerLog::parse(&stdout, NAMES.len()).assert_clock_in_model_time(ticks, 1_000_000, &stderr);
     assert!(number_after(&stderr, "diagnostics, ") > 0, "{stderr}");
 }
 
 fn python() -> Option<PathBuf> {
-    let py = std::env::var_os("ACTEMU_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv/bin/python"));
-    let ok = py.exists()
-        && Command::new(&py)
-            .args(["-c", "import cyclonedds"])
-            .status()
-            .is_ok_and(|s| s.success());
-    if ok {
-        return Some(py);
-    }
-    if std::env::var_os("ACTEMU_REQUIRE_PYTHON").is_some_and(|v| v == "1") {
-        panic!(
-            "ACTEMU_REQUIRE_PYTHON=1 but {} with cyclonedds is missing",
-            py.display()
-        );
-    }
-    eprintln!(
-        "SKIPPED: no {} with cyclonedds (python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-ros2/tests/requirements.txt, or set ACTEMU_PYTHON)",
-        py.display()
-    );
-    None
+    actemu_testkit::python(&["cyclonedds"], "crates/actemu-ros2/tests/requirements.txt")
 }
 
 #[test]

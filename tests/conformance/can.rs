@@ -46,7 +46,10 @@ impl Reader {
         sock.set_filters(&[socketcan::CanFilter::new(0x300, 0x7FF & !(n as u32 - 1))])
             .unwrap();
         sock.set_read_timeout(Duration::from_millis(100)).unwrap();
-        enlarge_receive_buffer(&sock);
+        {
+            use std::os::fd::AsRawFd;
+            actemu_testkit::set_receive_buffer(sock.as_raw_fd(), 8 << 20);
+        }
         let (tx, frames) = mpsc::channel();
         let done = Arc::new(AtomicBool::new(false));
         let d = done.clone();
@@ -75,27 +78,6 @@ impl Drop for Reader {
         self.done.store(true, Ordering::Release);
         if let Some(t) = self.thread.take() {
             let _ = t.join();
-        }
-    }
-}
-
-fn enlarge_receive_buffer(sock: &socketcan::CanSocket) {
-    use std::os::fd::AsRawFd;
-    let size: libc::c_int = 8 << 20;
-    // SAFETY: a valid int option on our own socket (FORCE needs root;
-    // else the plain option, capped at rmem_max).
-    unsafe {
-        let p = &size as *const libc::c_int as *const libc::c_void;
-        let l = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
-        if libc::setsockopt(
-            sock.as_raw_fd(),
-            libc::SOL_SOCKET,
-            libc::SO_RCVBUFFORCE,
-            p,
-            l,
-        ) != 0
-        {
-            libc::setsockopt(sock.as_raw_fd(), libc::SOL_SOCKET, libc::SO_RCVBUF, p, l);
         }
     }
 }
@@ -167,7 +149,7 @@ impl Peer for CanPeer {
 
     fn harness(test: &str, body: fn()) {
         actemu_vcan::run_can_test(test, || {
-            let _serial = crate::can::serial();
+            let _serial = actemu_testkit::serial();
             body()
         });
     }

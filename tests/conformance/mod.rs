@@ -36,7 +36,9 @@ use std::time::{Duration, Instant};
 use actemu_core::{Executive, InputBus, PortContext};
 use actemu_shm::ShmClient;
 
-use crate::util::{cmd, describe, read_csv, spawn_run, stop_run, temp_dir, write};
+use actemu_testkit::Profile;
+
+use crate::util::{sim_rows, spawn_run, stop_run, temp_dir, write};
 
 #[cfg(feature = "can")]
 mod can;
@@ -378,8 +380,20 @@ fn stream_attempt<P: Peer>(attempt: u32) -> Result<(), String> {
                 .map(|c| 25.0 * (k + 1.0) * if c % 2 == 0 { 1.0 } else { -1.0 } + c as f64)
                 .collect();
             let applied = peer.send_load(&tl);
+            if states[0].channels[0].load.is_some() {
+                // Where the state shows it, wait for the load: a port may
+                // number messages of two topics in arrival order, which
+                // DDS keeps only within a topic.
+                recv_until(&mut peer, &mut states, "showing the load", |s| {
+                    s.channels
+                        .iter()
+                        .zip(&applied)
+                        .all(|(c, v)| c.load.is_some_and(|l| l.to_bits() == v.to_bits()))
+                });
+            }
             loads.push((seen, applied, j));
         }
+        let seen = states.last().unwrap().tick;
         let x = 0.02 * (j % 7) as f64 - 0.05;
         let v: Vec<f64> = (0..n)
             .map(|c| if c % 2 == 0 { x } else { -0.7 * x + 0.01 })
@@ -489,43 +503,25 @@ fn stream_attempt<P: Peer>(attempt: u32) -> Result<(), String> {
     let mut sims = 0;
     loop {
         sims += 1;
-        let mut rows: HashMap<u64, Vec<Option<f64>>> = HashMap::new();
+        let mut rows: HashMap<u64, (Vec<Option<f64>>, Vec<Option<f64>>)> = HashMap::new();
         for a in &applied {
-            let r = rows.entry(a.at).or_insert_with(|| vec![None; 2 * n]);
-            r[if a.cmd { a.ch } else { n + a.ch }] = Some(a.value);
+            let r = rows
+                .entry(a.at)
+                .or_insert_with(|| (vec![None; n], vec![None; n]));
+            if a.cmd {
+                r.0[a.ch] = Some(a.value);
+            } else {
+                r.1[a.ch] = Some(a.value);
+            }
         }
         let mut ticks: Vec<u64> = rows.keys().copied().collect();
         ticks.sort();
-        let mut profile = String::from("t");
-        for a in &rig.actuators {
-            profile.push_str(&format!(",{a}.cmd"));
-        }
-        for a in &rig.actuators {
-            profile.push_str(&format!(",{a}.tl"));
-        }
-        profile.push('\n');
+        let mut profile = Profile::new(&rig.actuators);
         for k in ticks {
-            profile.push_str(&format!("{}", k as f64 * rig.dt_s));
-            for v in &rows[&k] {
-                profile.push(',');
-                if let Some(v) = v {
-                    profile.push_str(&format!("{v}"));
-                }
-            }
-            profile.push('\n');
+            let (cmd, tl) = &rows[&k];
+            profile.row(k as f64 * rig.dt_s, cmd, tl);
         }
-        let p = write(&rig.dir, "applied.csv", &profile);
-        let out = cmd()
-            .arg("sim")
-            .arg(&rig.path)
-            .arg("--profile")
-            .arg(&p)
-            .arg(format!("--duration={}", (last + 1) as f64 * rig.dt_s))
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "{}", describe(&out));
-        let (_, sim) = read_csv(&String::from_utf8(out.stdout).unwrap());
-        assert_eq!(sim.len() as u64, last + 1);
+        let sim = sim_rows(&rig.dir, &rig.path, &profile, last + 1, rig.dt_s);
         let mut mismatch: Option<(u64, usize, String)> = None;
         'states: for s in &states {
             let row = &sim[s.tick as usize];

@@ -1,20 +1,31 @@
 //! The actemu runtime: everything between a discretized actuator model and a
 //! transport — the plant stepper, the per-channel effects chain and failures,
 //! the rig of N channels, the fixed-rate scheduler with timing statistics,
-//! lockstep mode, and the wait-free hand-off to and from transports. No
-//! transport or logging crate is a dependency of this crate.
+//! lockstep mode, the wait-free hand-off to and from transports and the
+//! `Port` trait they implement. No transport or logging crate is a
+//! dependency of this crate (`tokio`, behind the feature of that name, only
+//! for `port_runtime`).
 //!
 //! # Overview
 //! - [`RigBuilder`] / [`Rig`]: N channels of mixed models ([`PlantSpec`] +
 //!   [`ChannelConfig`]) stepped on one tick index.
 //! - [`Executive`]: a rig with an [`InputBus`] sampler, a failure queue,
-//!   output rings ([`output_ring`]) and [`TickHook`]s, run on absolute
-//!   deadlines ([`SchedConfig`]); [`LockstepRunner`] runs the same tick
-//!   without a clock.
+//!   output rings of whole ticks ([`output_ring`], read with
+//!   [`OutputReceiver::pop_tick`] into a [`TickBuf`]) and [`TickHook`]s, run
+//!   on absolute deadlines ([`SchedConfig`]); [`LockstepRunner`] runs the
+//!   same tick without a clock, and is the one lockstep driver
+//!   ([`LockstepRunner::run_from`] an [`InputSource`] into [`TickSink`]s).
+//! - [`Port`]: the transport interface every port implements, with its
+//!   lifecycle ([`PortConfig`] → [`PortSpec`] → [`Port`]), the
+//!   [`PortContext`] it opens with and the [`PortReport`] it gives.
 //! - [`ChannelStatus`] / [`Flags`]: what every channel reports every tick.
 //! - [`Failure`] / [`FailureKind`] and [`FailureRequest`]: the failure
 //!   modes, their names, and the one-line request syntax that sets them at
 //!   run time.
+//! - [`RigDescription`] / [`ActuatorDescription`]: the canonical
+//!   description of a rig (config text, dt, seed, per actuator its channel
+//!   config and continuous and discrete matrices), the one a run builds its
+//!   rig from ([`RigDescription::build_rig`]) and a log stores.
 //!
 //! # The effects chain, in order
 //! Every stage is optional. Each is a small crate-private struct with its
@@ -118,6 +129,7 @@ mod channel;
 pub mod clock;
 mod config;
 mod csv;
+mod description;
 mod io;
 mod lockstep;
 mod names;
@@ -140,6 +152,10 @@ pub use crate::config::{
     TimeoutAction, TransportDelay, Trigger, UnknownFailureKind, UnknownHardoverDir,
 };
 pub use crate::csv::{csv_header, csv_row};
+pub use crate::description::{
+    ActuatorDescription, ContinuousDescription, DescriptionError, DiscreteDescription,
+    RigDescription, RowMajorMatrix,
+};
 pub use crate::io::{
     AppliedFailure, ChannelInput, FailureAction, FailureCommand, FailureLogReceiver,
     FailureLogSink, FailureReceiver, FailureSender, InputBus, InputFrame, InputSampler,
@@ -150,6 +166,8 @@ pub use crate::io::{
 pub use crate::lockstep::{FromPorts, InputSource, LockstepEnd, SinkError, TickSink};
 pub use crate::names::{MAX_CHANNELS, is_valid_actuator_name, is_valid_rig_name};
 pub use crate::plant::{Plant, PlantError, PlantSpec};
+#[cfg(feature = "tokio")]
+pub use crate::port::port_runtime;
 pub use crate::port::{
     CheckReport, Counter, Health, Port, PortConfig, PortContext, PortOpenError, PortReport,
     PortSpec, RigInfo, SectionError, default_ring_ticks, fifo_below,

@@ -4,13 +4,13 @@
 
 use actemu_core::testing::servo_with_float;
 use actemu_core::{
-    ChannelConfig, CommandTimeout, Executive, Failure, FailureAction, FailureCommand, FailureKind,
-    InputBus, PlantSpec, PositionLimits, RateLimit, SchedConfig, TimeoutAction, failure_log,
-    failure_queue, output_ring,
+    ActuatorDescription, ChannelConfig, CommandTimeout, Executive, Failure, FailureAction,
+    FailureCommand, FailureKind, InputBus, PlantSpec, PositionLimits, RateLimit, RigDescription,
+    SchedConfig, TimeoutAction, failure_log, failure_queue, output_ring,
 };
 use actemu_mcap::{
-    ActuatorRecord, LogCompression, LogConfig, Recorder, RigRecord, TickMsg, VerifyStop, log_csv,
-    log_info, recover, rewrite, ring_capacity_ticks, verify,
+    LogCompression, LogConfig, Recorder, TickMsg, VerifyStop, log_csv, log_info, recover, rewrite,
+    ring_capacity_ticks, verify,
 };
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -31,12 +31,12 @@ fn tmp(name: &str) -> PathBuf {
 
 /// A rig of three shipped Flixan models (discretized at `dt`) plus the
 /// core's 3-state servo, with limits, a rate limit and a command timeout.
-fn rig_record(dt: f64) -> RigRecord {
+fn rig_record(dt: f64) -> RigDescription {
     let inp = actemu_models::read_inp(
         manifest_dir().join("../../launch-configs/models/actor_models.inp"),
     )
     .unwrap();
-    let mut rec = RigRecord::new("test-rig", dt, 42)
+    let mut rec = RigDescription::new("test-rig", dt, 42)
         .config("rigs/test.toml", "name = \"test-rig\"\nrate_hz = 1000\n");
     let mut taken = 0;
     for d in &inp.data_sets {
@@ -63,7 +63,7 @@ fn rig_record(dt: f64) -> RigRecord {
             ..Default::default()
         };
         rec = rec.actuator(
-            ActuatorRecord::new(&cfg, &plant)
+            ActuatorDescription::new(&cfg, &plant)
                 .model(d.title.clone())
                 .continuous(&m.ss, Some(&m.float_ss)),
         );
@@ -81,7 +81,9 @@ fn rig_record(dt: f64) -> RigRecord {
         }),
         ..Default::default()
     };
-    rec.actuator(ActuatorRecord::new(&cfg, &servo_with_float(dt, 60.0)).model("core servo fixture"))
+    rec.actuator(
+        ActuatorDescription::new(&cfg, &servo_with_float(dt, 60.0)).model("core servo fixture"),
+    )
 }
 
 /// Command of channel `ch` at tick `k`.
@@ -90,24 +92,10 @@ fn cmd(ch: usize, k: u64) -> f64 {
 }
 
 fn python() -> Option<PathBuf> {
-    let py = std::env::var_os("ACTEMU_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| manifest_dir().join("../../.venv/bin/python"));
-    let ok = Command::new(&py)
-        .args(["-c", "import mcap, mcap_ros2"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if ok {
-        return Some(py);
-    }
-    let msg = "python with mcap + mcap-ros2-support not found: set ACTEMU_PYTHON or \
-               `python3 -m venv .venv && .venv/bin/pip install -r crates/actemu-msgs/tests/requirements.txt`";
-    if std::env::var_os("ACTEMU_REQUIRE_PYTHON").is_some_and(|v| v == "1") {
-        panic!("{msg} (ACTEMU_REQUIRE_PYTHON=1)");
-    }
-    eprintln!("SKIPPED python decoding: {msg}");
-    None
+    actemu_testkit::python(
+        &["mcap", "mcap_ros2"],
+        "crates/actemu-msgs/tests/requirements.txt",
+    )
 }
 
 /// Decodes `log` with Python; returns (counts.json, joint_states.csv).
@@ -500,13 +488,7 @@ fn child_process_records_until_signalled() {
 }
 
 fn spawn_child(log: &Path) -> std::process::Child {
-    Command::new(std::env::current_exe().unwrap())
-        .args([
-            "--exact",
-            "child_process_records_until_signalled",
-            "--nocapture",
-            "--test-threads=1",
-        ])
+    actemu_testkit::rerun_test("child_process_records_until_signalled")
         .env("ACTEMU_MCAP_CHILD_LOG", log)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::null())
@@ -538,8 +520,7 @@ fn kill_9_mid_run_keeps_every_complete_chunk_and_recover_finishes_the_log() {
     let log = dir.join("killed.mcap");
     let mut child = spawn_child(&log);
     wait_for_size(&log, 200_000, &mut child);
-    // SAFETY: plain kill(2) of our own child.
-    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGKILL) }, 0);
+    actemu_testkit::send_signal(&child, libc::SIGKILL);
     let st = child.wait().unwrap();
     assert!(!st.success());
 
@@ -576,8 +557,7 @@ fn sigterm_mid_run_finishes_the_log_cleanly() {
     let log = dir.join("term.mcap");
     let mut child = spawn_child(&log);
     wait_for_size(&log, 100_000, &mut child);
-    // SAFETY: plain kill(2) of our own child.
-    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    actemu_testkit::sigterm(&child);
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "child: {}", out.status);
     let info = log_info(&log).unwrap();

@@ -9,12 +9,13 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use actemu_core::{
-    ChannelInput, ChannelStatus, Executive, FailureLogReceiver, OutputReceiver, TickTiming,
-    failure_log, output_ring,
+    ChannelInput, ChannelStatus, Executive, FailureLogReceiver, OutputReceiver, RigDescription,
+    TickTiming, failure_log, output_ring,
 };
 use actemu_mcap::{
-    LogWriter, RecordError, RecordOpenError, RecordSummary, Recorder, RecorderHandle, RigRecord,
+    LogWriter, Note, RecordError, RecordOpenError, RecordSummary, Recorder, RecorderHandle,
 };
+use std::sync::mpsc::Receiver;
 
 use crate::rig::LoadedRig;
 use actemu_core::{SinkError, TickSink};
@@ -47,14 +48,15 @@ pub enum LogError {
     Shared,
 }
 
-/// A log to be recorded: the file, the `[log]` settings, the rig record.
+/// A log to be recorded: the file, the `[log]` settings, the rig's
+/// description.
 #[derive(Debug)]
 pub struct McapPlan {
     /// The file.
     pub path: PathBuf,
     cfg: actemu_mcap::LogConfig,
     /// What the log stores about the rig; the run's rig is built from it.
-    pub record: RigRecord,
+    pub record: RigDescription,
 }
 
 impl McapPlan {
@@ -63,7 +65,7 @@ impl McapPlan {
         McapPlan {
             path: path.to_path_buf(),
             cfg: rig.log.mcap.clone(),
-            record: rig.record(),
+            record: rig.description(),
         }
     }
 
@@ -132,12 +134,25 @@ pub struct RingLog {
     pub rx: OutputReceiver,
     /// The executive's failure log.
     pub failures: FailureLogReceiver,
+    /// Notes from other threads (the ports' logged warnings,
+    /// [`crate::log_events`]), written as events at the last tick written.
+    pub notes: Receiver<Note>,
 }
 
 impl RingLog {
+    fn drain(&mut self) -> Result<(), RecordError> {
+        self.writer.drain(&mut self.rx, Some(&mut self.failures))?;
+        while let Ok(n) = self.notes.try_recv() {
+            let tick = self.writer.stats().last_tick;
+            self.writer
+                .write_event(tick, &n.kind, n.channel, n.count, &n.detail, "")?;
+        }
+        Ok(())
+    }
+
     /// Drains what is left and finishes the file.
     pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
-        self.writer.drain(&mut self.rx, Some(&mut self.failures))?;
+        self.drain()?;
         self.writer.finish()
     }
 }
@@ -145,7 +160,7 @@ impl RingLog {
 impl TickSink for RingLog {
     fn tick(&mut self, k: u64, _: &[ChannelInput], _: &[ChannelStatus]) -> Result<(), SinkError> {
         if k % 256 == 255 {
-            self.writer.drain(&mut self.rx, Some(&mut self.failures))?;
+            self.drain()?;
         }
         Ok(())
     }
