@@ -355,6 +355,9 @@ pub fn the_state_stream_equals_sim_and_echoes_every_command_in_order<P: Peer>() 
     }
 }
 
+/// One profile row's cells, a value per channel or `None` (held).
+type Cells = Vec<Option<f64>>;
+
 /// Widest doubt about an input's tick the comparison resolves.
 const MAX_UNCERTAIN_TICKS: u64 = 100;
 
@@ -503,7 +506,8 @@ fn stream_attempt<P: Peer>(attempt: u32) -> Result<(), String> {
     let mut sims = 0;
     loop {
         sims += 1;
-        let mut rows: HashMap<u64, (Vec<Option<f64>>, Vec<Option<f64>>)> = HashMap::new();
+        // Per tick: the command and the load-torque cells (None: held).
+        let mut rows: HashMap<u64, (Cells, Cells)> = HashMap::new();
         for a in &applied {
             let r = rows
                 .entry(a.at)

@@ -128,18 +128,22 @@ impl Ros2Peer {
         let js = subscription(&mut node, PREFIX, "joint_states");
         let diag = subscription(&mut node, "/", "diagnostics");
         // Matched both ways before anything is sent, so nothing is lost to
-        // discovery.
-        let matched = self.rt.block_on(async {
-            tokio::time::timeout(DEADLINE, async {
-                cmd.wait_for_subscription(&node).await;
-                named.wait_for_subscription(&node).await;
-                load.wait_for_subscription(&node).await;
-                fail.wait_for_subscription(&node).await;
-                djs.wait_for_publisher(&node).await;
-            })
-            .await
-        });
-        assert!(matched.is_ok(), "the ROS 2 port never matched the peer");
+        // discovery. Polled, not awaited: the counts are the spinner's
+        // record of discovery, and a poll cannot miss an event that came
+        // before the wait began.
+        let t0 = Instant::now();
+        while !(cmd.get_subscription_count(&node) > 0
+            && named.get_subscription_count(&node) > 0
+            && load.get_subscription_count(&node) > 0
+            && fail.get_subscription_count(&node) > 0
+            && djs.get_publisher_count(&node) > 0)
+        {
+            assert!(
+                t0.elapsed() < DEADLINE,
+                "the ROS 2 port never matched the peer"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
         self.ep = Some(Endpoints {
             cmd,
             named,
