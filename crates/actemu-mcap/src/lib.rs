@@ -94,9 +94,7 @@ mod tools;
 mod writer;
 
 pub use crate::config::{LogCompression, LogConfig, LogConfigError, default_log_path};
-pub use crate::meta::{
-    ActuatorRecord, ContinuousRecord, DiscreteRecord, FORMAT, Matrix, MetaError, RigRecord,
-};
+pub use crate::meta::{FORMAT, MetaError};
 pub use crate::msgs::{EventMsg, TickMsg, TimingMsg};
 pub use crate::reader::ReadError;
 pub use crate::recorder::{

@@ -5,10 +5,7 @@
 //! metadata records (see the crate docs for the layout); numbers are JSON in
 //! shortest round-trip form, so every `f64` reads back bit for bit.
 
-use actemu_core::{
-    ActuatorDescription, ContinuousDescription, DescriptionError, DiscreteDescription,
-    RigDescription, RowMajorMatrix,
-};
+use actemu_core::{ActuatorDescription, DescriptionError, RigDescription};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -17,18 +14,6 @@ pub(crate) type MetadataRecords = Vec<(String, BTreeMap<String, String>)>;
 
 /// The format tag written in the `actemu` metadata record.
 pub const FORMAT: &str = "actemu-mcap/1";
-
-/// Former name of [`RigDescription`] (what a log stores about its rig),
-/// kept so that code written against it still compiles.
-pub type RigRecord = RigDescription;
-/// Former name of [`ActuatorDescription`].
-pub type ActuatorRecord = ActuatorDescription;
-/// Former name of [`DiscreteDescription`].
-pub type DiscreteRecord = DiscreteDescription;
-/// Former name of [`ContinuousDescription`].
-pub type ContinuousRecord = ContinuousDescription;
-/// Former name of [`RowMajorMatrix`].
-pub type Matrix = RowMajorMatrix;
 
 /// The topic prefix `/<rig>` of a log, with the rig name sanitized for ROS
 /// (`[A-Za-z0-9_]`; `/rig` if nothing is left).
