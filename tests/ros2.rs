@@ -202,7 +202,8 @@ fn named_commands_and_failure_requests_apply_and_diagnostics_are_published() {
         return;
     }
     let n = NAMES.len();
-    let rig = Ros2Peer::rig("named", false);
+    // With the iceoryx2 port too: its report shows on /diagnostics.
+    let rig = Ros2Peer::rig("named", true);
     let mut peer = Ros2Peer::open(&rig);
     let mut run = Run::start(&rig, &[]);
     peer.connect(&mut run);
@@ -250,7 +251,12 @@ fn named_commands_and_failure_requests_apply_and_diagnostics_are_published() {
         NAMES,
         "joint names in config order"
     );
-    assert!(!peer.wait_diagnostics().is_empty(), "an empty /diagnostics");
+    let diag = peer.wait_diagnostics();
+    assert!(
+        diag.iter().any(|d| d == "actemu: ros2 port")
+            && diag.iter().any(|d| d == "actemu: shm port"),
+        "the ports' reports on /diagnostics: {diag:?}"
+    );
     run.wait_line("with the port's status", |l| l.contains("ros2 cmds "));
     let stderr = run.stop();
     assert!(

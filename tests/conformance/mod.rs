@@ -780,7 +780,7 @@ pub fn a_full_output_ring_is_counted_and_never_blocks_the_tick<P: Peer>() {
     let mut bus = InputBus::new(rig.n());
     let stop = Arc::new(AtomicBool::new(false));
     let exec = Executive::new(loaded.build_rig(), loaded.sched);
-    let mut ctx = PortContext::new(&info, &mut bus, stop);
+    let mut ctx = PortContext::new(&info, &mut bus, stop, std::sync::Arc::new(Vec::new));
     let mut port = spec.open(&mut ctx).expect("the port opens");
     let (exec, _banner) = ctx.attach(exec);
     let mut driver = exec.inputs(bus.into_sampler()).into_lockstep();

@@ -206,7 +206,7 @@ fn a_full_subscriber_queue_never_blocks_the_tick() {
     let mut bus = InputBus::new(rig.n());
     let stop = Arc::new(AtomicBool::new(false));
     let exec = Executive::new(loaded.build_rig(), loaded.sched);
-    let mut ctx = PortContext::new(&info, &mut bus, stop);
+    let mut ctx = PortContext::new(&info, &mut bus, stop, std::sync::Arc::new(Vec::new));
     let mut port = spec.open(&mut ctx).expect("the port opens");
     let (exec, _banner) = ctx.attach(exec);
     let mut driver = exec.inputs(bus.into_sampler()).into_lockstep();

@@ -170,7 +170,7 @@ pub use crate::plant::{Plant, PlantError, PlantSpec};
 pub use crate::port::port_runtime;
 pub use crate::port::{
     CheckReport, Counter, Health, Port, PortConfig, PortContext, PortOpenError, PortReport,
-    PortSpec, RigInfo, SectionError, default_ring_ticks, fifo_below,
+    PortSpec, ReportsProbe, RigInfo, SectionError, default_ring_ticks, fifo_below,
 };
 pub use crate::request::{FailureParseError, FailureRequest, FailureTarget};
 pub use crate::rig::{Rig, RigBuildError, RigBuilder};

@@ -231,11 +231,18 @@ pub fn default_ring_ticks(rate_hz: f64) -> usize {
     ((0.25 * rate_hz).ceil() as usize).max(64)
 }
 
+/// Every open port's report now, callable from a port's own thread (for a
+/// port that publishes the others' health, e.g. on ROS 2 `/diagnostics`). A
+/// port whose report is being taken elsewhere at that moment is left out,
+/// so the call never waits.
+pub type ReportsProbe = Arc<dyn Fn() -> Vec<PortReport> + Send + Sync>;
+
 /// What a port is opened with: the rig's hand-off points.
 pub struct PortContext<'a> {
     rig: &'a RigInfo,
     bus: &'a mut InputBus,
     stop: Arc<AtomicBool>,
+    reports: ReportsProbe,
     sinks: Vec<OutputSink>,
     failures: Vec<FailureReceiver>,
     hooks: Vec<HookFactory>,
@@ -253,12 +260,19 @@ impl fmt::Debug for PortContext<'_> {
 }
 
 impl<'a> PortContext<'a> {
-    /// A context on `bus` for `rig`; `stop` is the run's stop flag.
-    pub fn new(rig: &'a RigInfo, bus: &'a mut InputBus, stop: Arc<AtomicBool>) -> Self {
+    /// A context on `bus` for `rig`; `stop` is the run's stop flag and
+    /// `reports` gives every open port's report (see [`ReportsProbe`]).
+    pub fn new(
+        rig: &'a RigInfo,
+        bus: &'a mut InputBus,
+        stop: Arc<AtomicBool>,
+        reports: ReportsProbe,
+    ) -> Self {
         PortContext {
             rig,
             bus,
             stop,
+            reports,
             sinks: Vec::new(),
             failures: Vec::new(),
             hooks: Vec::new(),
@@ -303,6 +317,11 @@ impl<'a> PortContext<'a> {
     /// so the loop ends before its first tick.
     pub fn stop_flag(&self) -> Arc<AtomicBool> {
         self.stop.clone()
+    }
+
+    /// Every open port's report, for a port that publishes them.
+    pub fn reports_probe(&self) -> ReportsProbe {
+        self.reports.clone()
     }
 
     /// A line for the start-up banner.

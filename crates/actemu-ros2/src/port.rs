@@ -21,7 +21,7 @@ use std::time::Duration;
 
 /// Run-time options the runner chooses (not part of the rig's `[ros2]`
 /// section).
-#[derive(Debug, Default)]
+#[derive(Default)]
 pub struct SpawnOptions {
     /// Where `~/set_failure` requests go; without it every request is
     /// refused and counted.
@@ -31,6 +31,19 @@ pub struct SpawnOptions {
     /// can run with `use_sim_time`. In real time (false) stamps are the wall
     /// clock at spawn plus the model time, see [`PortHandle::stamp_epoch_ns`].
     pub publish_clock: bool,
+    /// The run's other ports: each one's [`actemu_core::PortReport`] is
+    /// published on `/diagnostics` too (`actemu: <section> port`).
+    pub other_ports: Option<actemu_core::ReportsProbe>,
+}
+
+impl std::fmt::Debug for SpawnOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SpawnOptions")
+            .field("failures", &self.failures)
+            .field("publish_clock", &self.publish_clock)
+            .field("other_ports", &self.other_ports.is_some())
+            .finish()
+    }
 }
 
 /// Why the port could not start.
@@ -365,6 +378,7 @@ pub fn spawn(
         diag: DiagWindow::default(),
         failures_set: vec![Vec::new(); n],
         last_tick: None,
+        other_ports: options.other_ports,
     };
     let poll = Duration::from_secs_f64((dt_s * cfg.state_decimation as f64).max(1e-3));
     let diag_period = Duration::from_secs_f64(cfg.diagnostics_period_s);
@@ -430,6 +444,7 @@ struct PortState {
     diag: DiagWindow,
     failures_set: Vec<Vec<&'static str>>,
     last_tick: Option<(u64, f64, Vec<ChannelStatus>)>,
+    other_ports: Option<actemu_core::ReportsProbe>,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -769,6 +784,30 @@ impl PortState {
                 kv("publish_errors", stats.publish_errors.to_string()),
             ],
         });
+        // The run's other ports, from their one report shape.
+        if let Some(probe) = &self.other_ports {
+            for r in probe().into_iter().filter(|r| r.port != "ros2") {
+                status.push(S {
+                    level: match r.health {
+                        actemu_core::Health::Ok => S::OK,
+                        actemu_core::Health::Warn => S::WARN,
+                        actemu_core::Health::Error => S::ERROR,
+                    },
+                    name: format!("actemu: {} port", r.port),
+                    message: if r.status.is_empty() {
+                        r.summary.clone()
+                    } else {
+                        r.status.clone()
+                    },
+                    hardware_id: String::new(),
+                    values: r
+                        .counters
+                        .iter()
+                        .map(|c| kv(c.name, c.value.to_string()))
+                        .collect(),
+                });
+            }
+        }
         if let Some((tick, _, last)) = &self.last_tick {
             for (i, s) in last.iter().enumerate() {
                 let stale = s.flags.contains(Flags::STALE);

@@ -49,6 +49,7 @@ impl PortSpec for Ros2Config {
         let rt = port_runtime(Self::SECTION, &rig)?;
         let rx = ctx.output_ring(default_ring_ticks(rig.rate_hz), 1);
         let failures = ctx.failure_queue(FAILURE_QUEUE);
+        let other_ports = Some(ctx.reports_probe());
         // The network-safety guard inside `spawn` refuses before any DDS
         // entity exists unless this is a private loopback-only namespace.
         let port = spawn(
@@ -61,6 +62,7 @@ impl PortSpec for Ros2Config {
             SpawnOptions {
                 failures: Some(failures),
                 publish_clock: rig.lockstep,
+                other_ports,
             },
         )
         .map_err(|e| format!("ros2 port: {e}"))?;

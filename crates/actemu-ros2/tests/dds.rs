@@ -79,6 +79,7 @@ impl Emulator {
             SpawnOptions {
                 failures: Some(ftx),
                 publish_clock: false,
+                other_ports: None,
             },
         )
         .unwrap();
@@ -541,6 +542,7 @@ fn lockstep_publishes_clock_and_stamps_with_model_time() {
         SpawnOptions {
             failures: None,
             publish_clock: true,
+            other_ports: None,
         },
     )
     .unwrap();

@@ -11,7 +11,8 @@ use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
 use actemu_core::{
-    Executive, InputBus, Port, PortConfig, PortContext, PortReport, PortSpec, RigInfo, SectionError,
+    Executive, InputBus, Port, PortConfig, PortContext, PortReport, PortSpec, ReportsProbe,
+    RigInfo, SectionError,
 };
 use serde::de::{DeserializeOwned, DeserializeSeed, IgnoredAny, MapAccess, Visitor};
 
@@ -119,10 +120,12 @@ impl<'de, C: DeserializeOwned> Visitor<'de> for OneSection<C> {
     }
 }
 
+type SharedPort = Arc<Mutex<Box<dyn Port>>>;
+
 /// The opened ports of a run.
 #[derive(Default)]
 pub struct Ports {
-    open: Vec<Arc<Mutex<Box<dyn Port>>>>,
+    open: Vec<SharedPort>,
     /// The start-up banner, one line per fact.
     pub banner: Vec<String>,
 }
@@ -157,11 +160,29 @@ impl Ports {
         stop: &Arc<AtomicBool>,
     ) -> Result<(Executive, Ports), OpenError> {
         let mut ports = Ports::default();
-        let mut ctx = PortContext::new(rig, bus, stop.clone());
+        // The probe sees the ports as they open (filled below); it never
+        // waits for a port whose report another thread is taking.
+        let shared: Arc<Mutex<Vec<SharedPort>>> = Arc::default();
+        let seen = shared.clone();
+        let probe: ReportsProbe = Arc::new(move || {
+            let Ok(open) = seen.try_lock() else {
+                return Vec::new();
+            };
+            open.iter()
+                .filter_map(|p| p.try_lock().ok().map(|p| p.report()))
+                .collect()
+        });
+        let mut ctx = PortContext::new(rig, bus, stop.clone(), probe);
         for spec in specs {
             let section = spec.section();
             match spec.open(&mut ctx) {
-                Ok(p) => ports.open.push(Arc::new(Mutex::new(p))),
+                Ok(p) => {
+                    let p = Arc::new(Mutex::new(p));
+                    if let Ok(mut s) = shared.lock() {
+                        s.push(p.clone());
+                    }
+                    ports.open.push(p);
+                }
                 Err(e) => {
                     ports.shutdown();
                     return Err(OpenError {
