@@ -3,7 +3,7 @@
 //! process) and a real emulator (an `actemu run` process), instantiated per
 //! port by [`instantiate_conformance_tests!`] (iceoryx2's pattern).
 //!
-//! What every port must do (DESIGN.md, "Adding a transport"):
+//! What every port must do (README.md, "Adding a transport"):
 //! 1. the δ stream a peer receives equals `actemu sim` for the inputs the
 //!    port applied, bit for bit (after the port's wire scaling);
 //! 2. the state echoes the sequence number of the command applied, every

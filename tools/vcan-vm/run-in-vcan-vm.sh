@@ -210,7 +210,11 @@ else
     VM_PID=$!
 fi
 exec 7>&- 8>&-
-wait "$VM_PID"
+# A UML kernel starved on a loaded machine sometimes aborts while it shuts
+# down, after the command's status is written: bash would then append its
+# "Aborted" job notice to the command's stderr. The status below says what
+# happened (the command's own, or 125 with the console's tail).
+wait "$VM_PID" 2>/dev/null
 vm_rc=$?
 kill -KILL -- -"$VM_PID" 2>/dev/null     # anything of the VM's still around
 VM_PID=

@@ -71,11 +71,24 @@ t_parallel_runs_keep_their_tails() {
     # Regression: the guest's cleanup SIGKILLed its own output relay (a backgrounded shell
     # function's $! is not the cat's pid), so on a loaded machine about 1 run in 16 lost the
     # end of its output, or all of it, and still exited 0. 8 VMs at once make that likely.
-    local i n=8 bad=0
+    # A run whose VM itself died (the runner's 125: a UML kernel can abort when
+    # 8 of them starve on a loaded 2-core machine) is not what this checks: it
+    # is said, and run once more on its own; a run that exits 0 must have all
+    # of its output.
+    local i n=8 bad=0 pids=()
     for ((i = 0; i < n; i++)); do
         "$V" sh -c 'seq 1 3000; echo END; echo ERR-END >&2' > "$W/par.$i.out" 2> "$W/par.$i.err" &
+        pids+=($!)
     done
-    wait
+    for ((i = 0; i < n; i++)); do
+        if ! wait "${pids[$i]}"; then
+            rc=$?
+            if [ "$rc" = 125 ]; then
+                echo "     run $i: its VM died ($(grep -c . "$W/par.$i.err") stderr lines); once more alone"
+                "$V" sh -c 'seq 1 3000; echo END; echo ERR-END >&2' > "$W/par.$i.out" 2> "$W/par.$i.err" || true
+            fi
+        fi
+    done
     for ((i = 0; i < n; i++)); do
         if [ "$(wc -l < "$W/par.$i.out")" != 3001 ] || [ "$(tail -1 "$W/par.$i.out")" != END ] \
            || [ "$(tail -1 "$W/par.$i.err")" != ERR-END ]; then
