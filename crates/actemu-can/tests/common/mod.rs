@@ -330,11 +330,13 @@ pub fn client_main(spec: &str) {
             CanAnyFrame::Fd(f) => (f.raw_id(), f.data()),
             _ => return None,
         };
+        // Only the rig's state frames: a flood on other ids (cangen) can reach
+        // this socket before its filter is in place.
+        let ch = id.checked_sub(0x300).map(|c| c as usize)?;
         if !quiet {
             let hex: String = data.iter().map(|b| format!("{b:02X}")).collect();
             writeln!(out, "S {id:X} {hex}").unwrap();
         }
-        let ch = (id - 0x300) as usize;
         if let Some(Some((c, t))) = pending.get(ch).copied()
             && data.len() >= 8
             && data[7] == c
