@@ -185,10 +185,24 @@ fn run_pingpong(
             .spawn()
             .expect("cangen (apt-get install can-utils)")
     });
+    if flooder.is_some() {
+        // The flood must overlap the client's commands: on a loaded machine
+        // cangen can take longer to start than the whole client run, so the
+        // client starts only once the port has seen flood frames.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        while run.stats().frames_rx == 0 {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "no flood frame reached the port within 60 s"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
     let child = run_client(&format!("n={n};cmd_n={cmd_n};batches={batches};{extra}"));
     let out = child.wait_with_output().unwrap();
     if let Some(fl) = &mut flooder {
-        let _ = fl.kill();
+        // cangen ends by itself after its -n frames; waiting for it (not
+        // killing it) makes the count the port sees independent of timing.
         let _ = fl.wait();
     }
     assert!(out.status.success(), "client failed");

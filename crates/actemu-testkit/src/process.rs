@@ -116,6 +116,17 @@ mod tests {
             Command::new("sh").args(["-c", "echo one >&2; echo two >&2; exec sleep 30"]),
         );
         assert_eq!(rx.recv_timeout(Duration::from_secs(10)).unwrap(), "one");
+        // Signal only once the shell has exec'd sleep, i.e. written both lines:
+        // on a busy machine SIGTERM could otherwise land between the echos.
+        let comm = format!("/proc/{}/comm", child.id());
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        while std::fs::read_to_string(&comm).map_or(true, |c| c.trim() != "sleep") {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "sh never exec'd sleep"
+            );
+            std::thread::sleep(Duration::from_millis(2));
+        }
         sigterm(&child);
         let mut child = child;
         let status = child.wait().unwrap();
