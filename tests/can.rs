@@ -102,8 +102,26 @@ fn candump_sees_states_and_cansend_moves_an_actuator() {
                 .expect("cansend (apt-get install can-utils)")
                 .success();
             assert!(ok, "cansend");
-            // 0.1 rad at the 15°/s rate limit takes 0.38 s.
-            std::thread::sleep(Duration::from_millis(1200));
+            // 0.1 rad at the 15°/s rate limit takes 0.38 s of model time:
+            // wait until candump (block-buffered into its file) shows a yaw
+            // state there, echoing counter 1.
+            let t0 = Instant::now();
+            let at_target = |text: &str| {
+                let whole = &text[..text.rfind('\n').map_or(0, |i| i + 1)];
+                whole
+                    .lines()
+                    .filter_map(|l| l.split_whitespace().nth(2))
+                    .filter_map(|f| f.strip_prefix("301#"))
+                    .filter_map(|h| decode_state(&cfg, &hex_bytes(h)))
+                    .any(|d| d.echo == 1 && d.values[0].is_some_and(|v| (v - 0.1).abs() < 2e-3))
+            };
+            while !at_target(&std::fs::read_to_string(&dump_path).unwrap()) {
+                assert!(
+                    t0.elapsed() < Duration::from_secs(60),
+                    "candump saw no yaw state at 0.1 rad echoing 1 in 60 s"
+                );
+                std::thread::sleep(Duration::from_millis(50));
+            }
             let stderr = stop(child, &lines);
             // SIGINT flushes candump.
             sigint(&dump);
@@ -424,5 +442,269 @@ fn a_missing_interface_is_a_clear_error() {
     actemu_vcan::run_can_test("can::a_missing_interface_is_a_clear_error", || {
         let _serial = serial();
         check()
+    });
+}
+
+/// A rig from `can_rig` (`[can]` = `can`, `keep_timeout`), `sed` applied to its lines
+/// (`(from, to)` substring replacements), run against the scenario peer
+/// (`crates/actemu-can/tests/py/scenario.py`: python-can, cantools with the
+/// DBC `actemu can dbc` prints) playing `script`. Returns the run's stderr
+/// after the banner (its summary) and the states the peer decoded, as JSON
+/// rows; `None` without Python (skipped loudly).
+fn play(
+    test: &str,
+    can: &str,
+    keep_timeout: bool,
+    sed: &[(&str, &str)],
+    script: &str,
+) -> Option<(String, Vec<String>)> {
+    let py = python()?;
+    let (dir, rig) = can_rig(test, can, keep_timeout);
+    let mut text = std::fs::read_to_string(&rig).unwrap();
+    for (from, to) in sed {
+        assert!(text.contains(from), "{from:?} in the rig");
+        text = text.replace(from, to);
+    }
+    std::fs::write(&rig, text).unwrap();
+    let out = cmd().args(["can", "dbc"]).arg(&rig).output().unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let dbc_path = write(&dir, "rig.dbc", &String::from_utf8(out.stdout).unwrap());
+    let script_path = write(&dir, "script.txt", script);
+    let (child, lines) = start(&dir, &rig);
+    let t0 = Instant::now();
+    loop {
+        let l = lines
+            .recv_timeout(Duration::from_secs(60))
+            .expect("run started");
+        if l.contains("can: vcan0") {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60));
+    }
+    let out = std::process::Command::new(&py)
+        .arg(root().join("crates/actemu-can/tests/py/scenario.py"))
+        .arg(&dbc_path)
+        .arg("vcan0")
+        .arg(&script_path)
+        .output()
+        .unwrap();
+    let stderr = stop(child, &lines);
+    assert!(
+        out.status.success(),
+        "scenario: {}\nrun: {stderr}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: Vec<String> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect();
+    assert!(rows.last().is_some_and(|l| l.contains("\"done\": true")));
+    let _ = std::fs::remove_dir_all(&dir);
+    Some((stderr, rows))
+}
+
+/// The per-actuator summary line of `actuator` (`  <name>  delta … can: …`).
+fn actuator_line<'a>(stderr: &'a str, actuator: &str) -> &'a str {
+    stderr
+        .lines()
+        .find(|l| l.trim_start().starts_with(&format!("{actuator} ")) && l.contains(" delta "))
+        .unwrap_or_else(|| panic!("no summary line of {actuator} in\n{stderr}"))
+}
+
+/// The decoded states of `actuator`: (δ, stale flag, echo).
+fn states_of(rows: &[String], actuator: &str) -> Vec<(f64, bool, u64)> {
+    rows.iter()
+        .filter(|r| r.contains(&format!("\"name\": \"{actuator}\"")))
+        .map(|r| {
+            (
+                json_number(r, &format!("{actuator}_delta")),
+                json_number(r, &format!("{actuator}_stale")) != 0.0,
+                json_number(r, &format!("{actuator}_cmd_echo")) as u64,
+            )
+        })
+        .collect()
+}
+
+/// Issue 11 (wire input): a python-can peer sends, between good commands
+/// that step its counter by one per frame sent, a CAN FD frame on this
+/// classic rig, frames of the wrong length and with reserved counter bits
+/// (which used to cost the next good frame as well), a lost frame (which
+/// used to cost two), an unknown mode, 0x8000, an out-of-range value, a
+/// repeat, a step back and a HOLD. Each is counted in its class, per
+/// actuator, in the summary and on the actuator's own line; none is
+/// applied (δ never goes where a rejected frame pointed); every good frame
+/// after a bad or lost one is applied (its echo shows).
+#[test]
+fn wire_rejects_are_counted_per_actuator_and_class_and_cost_only_themselves() {
+    actemu_vcan::run_can_test(
+        "can::wire_rejects_are_counted_per_actuator_and_class_and_cost_only_themselves",
+        || {
+            let _serial = serial();
+            // Rejected frames point at -0.1 rad or 0.2 rad; good ones at
+            // 0.05 … 0.1. tvc_pitch commands on 0x100 (bytes: δc LE, counter,
+            // mode), tvc_yaw's load on 0x201. Counters from 1: the echo is 0
+            // before any command. Frame by frame: 2 FD (fd); 4 3 bytes (dlc);
+            // 6 with bit 4 set (out of range); 8 lost; 10 mode 2 (out of
+            // range); 11 0x8000 (invalid); 12 0.2 rad (out of range); 12
+            // again (counter); 9 (a step back: counter); 13 HOLD.
+            let script = "\
+cmd tvc_pitch 0.05 1
+echo tvc_pitch 1
+raw 100 18FC0200 fd
+cmd tvc_pitch 0.06 3
+echo tvc_pitch 3
+raw 100 18FC04
+cmd tvc_pitch 0.07 5
+echo tvc_pitch 5
+raw 100 18FC1600
+cmd tvc_pitch 0.08 7
+echo tvc_pitch 7
+cmd tvc_pitch 0.09 9
+echo tvc_pitch 9
+raw 100 18FC0A02
+raw 100 00800B00
+raw 100 D0070C00
+raw 100 18FC0C00
+raw 100 18FC0900
+cmd tvc_pitch -0.1 13 hold
+echo tvc_pitch 13
+raw 201 F40100
+raw 201 18FC01 fd
+cmd tvc_pitch 0.1 14
+echo tvc_pitch 14
+states tvc_pitch 60
+";
+            let Some((stderr, rows)) = play(
+                "rejects",
+                "interface = \"vcan0\"\nstate_every_n_ticks = 10\nmode_byte = true\nscaling.cmd_max_abs_rad = 0.15",
+                false,
+                &[],
+                script,
+            ) else {
+                return;
+            };
+            println!("{stderr}");
+            // Totals.
+            for (key, want) in [
+                ("commands,", 6),
+                ("holds,", 1),
+                ("load torques,", 1),
+                ("lost,", 1),
+                ("rejected (", 9),
+            ] {
+                assert_eq!(summary_count(&stderr, key), want, "{key}\n{stderr}");
+            }
+            let line = stderr
+                .lines()
+                .find(|l| l.contains("frames received"))
+                .unwrap();
+            assert!(
+                line.contains("(dlc 1, counter 2, out of range 3, invalid 1, fd 2)"),
+                "{line}"
+            );
+            // Per actuator, HOLD included.
+            let pitch = actuator_line(&stderr, "tvc_pitch");
+            assert!(
+                pitch.ends_with(
+                    "can: commands 6 holds 1 loads 0 lost 1 rejected 8 rejected_dlc 1 rejected_counter 2 rejected_out_of_range 3 rejected_invalid 1 rejected_fd 1"
+                ),
+                "{pitch}"
+            );
+            let yaw = actuator_line(&stderr, "tvc_yaw");
+            assert!(
+                yaw.ends_with(
+                    "can: commands 0 holds 0 loads 1 lost 0 rejected 1 rejected_dlc 0 rejected_counter 0 rejected_out_of_range 0 rejected_invalid 0 rejected_fd 1"
+                ),
+                "{yaw}"
+            );
+            // δ: never toward a rejected frame's -0.1 or 0.2 rad, and at the
+            // last command in the end (the HOLD's -0.1 is not a command).
+            let s = states_of(&rows, "tvc_pitch");
+            let lo = s.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
+            let hi = s.iter().map(|x| x.0).fold(f64::NEG_INFINITY, f64::max);
+            println!(
+                "{} tvc_pitch states, δ in [{lo}, {hi}], last {:?}",
+                s.len(),
+                s.last()
+            );
+            assert!(lo > -1e-3 && hi < 0.1 + 2e-3, "δ in [{lo}, {hi}]");
+            let last = s.last().unwrap();
+            assert!((last.0 - 0.1).abs() < 2e-3 && last.2 == 14, "{last:?}");
+            // The echoes the peer waited for, in order: each good frame after
+            // a bad or lost one was applied.
+            // (Echo 0, before the first command, shows only if a state came
+            // before the peer sent it.)
+            let mut echoes: Vec<u64> = s.iter().map(|x| x.2).skip_while(|e| *e == 0).collect();
+            echoes.dedup();
+            assert_eq!(echoes, [1, 3, 5, 7, 9, 13, 14], "{echoes:?}");
+        },
+    );
+}
+
+/// Issue 11: a HOLD did not refresh the command timeout, so with `action =
+/// "neutral"` a held command drifted to neutral. A python-can peer sends
+/// one command (0.1 rad), then only HOLD frames (carrying δc = 0, which
+/// must not be applied), one per 5 state frames (50 ticks) for 40 holds:
+/// 2 s, four times the 0.5 s timeout. From the command on, the actuator
+/// never goes stale and, once there, stays at 0.1 rad; the HOLDs' counters
+/// are echoed; the summary counts 40 holds on the actuator's line.
+#[test]
+fn a_hold_refreshes_the_command_timeout() {
+    actemu_vcan::run_can_test("can::a_hold_refreshes_the_command_timeout", || {
+        let _serial = serial();
+        // Counters from 1: the echo is 0 before any command.
+        let mut script = String::from("cmd tvc_pitch 0.1 1\necho tvc_pitch 1\n");
+        for k in 2..=41 {
+            script += &format!("states tvc_pitch 5\ncmd tvc_pitch 0 {} hold\n", k % 16);
+        }
+        script += &format!("echo tvc_pitch {}\nstates tvc_pitch 5\n", 41 % 16);
+        let Some((stderr, rows)) = play(
+            "hold",
+            "interface = \"vcan0\"\nstate_every_n_ticks = 10\nmode_byte = true",
+            true,
+            &[("after_s = 0.05", "after_s = 0.5")],
+            &script,
+        ) else {
+            return;
+        };
+        println!("{stderr}");
+        let s = states_of(&rows, "tvc_pitch");
+        let first = s.iter().position(|x| x.2 == 1).unwrap();
+        let stale = s[first..].iter().filter(|x| x.1).count();
+        // Once at 0.1 rad (within 2 mrad), it stays there (within 5 mrad:
+        // the loop's overshoot; a drift to neutral leaves by 0.1 rad).
+        let settled = first
+            + s[first..]
+                .iter()
+                .position(|x| (x.0 - 0.1).abs() < 2e-3)
+                .expect("δ reached 0.1 rad");
+        let off = s[settled..]
+            .iter()
+            .map(|x| (x.0 - 0.1).abs())
+            .fold(0.0, f64::max);
+        println!(
+            "{} tvc_pitch states after the command: {stale} stale; {} after reaching 0.1 rad, at most {off:.4} rad off; last {:?}",
+            s.len() - first,
+            s.len() - settled,
+            s.last()
+        );
+        assert_eq!(stale, 0, "the held command went stale");
+        assert!(off < 5e-3, "δ left 0.1 rad while held: {off} off");
+        assert!(
+            s.len() - settled > 100,
+            "held for {} states",
+            s.len() - settled
+        );
+        let last = s.last().unwrap();
+        assert!((last.0 - 0.1).abs() < 2e-3 && last.2 == 41 % 16, "{last:?}");
+        // The HOLDs' counters show in the echo (each for about 5 states).
+        let mut echoes: Vec<u64> = s[first..].iter().map(|x| x.2).collect();
+        echoes.dedup();
+        assert!(echoes.len() > 30, "echoes {echoes:?}");
+        assert_eq!(summary_count(&stderr, "holds,"), 40, "{stderr}");
+        assert_eq!(summary_count(&stderr, "commands,"), 1, "{stderr}");
+        let pitch = actuator_line(&stderr, "tvc_pitch");
+        assert!(pitch.contains("can: commands 1 holds 40 "), "{pitch}");
     });
 }

@@ -12,9 +12,10 @@
 //! for bit after the wire's quantization.
 //!
 //! Its reject classes: wrong length (commands, load torques), a repeated
-//! rolling counter, reserved counter bits set (out of range), the invalid
-//! raw value 0x8000. The peer mirrors the port's counter tracking
-//! ([`CounterTracker`]) to know the sequence number each command gets.
+//! rolling counter and one stepping back, reserved counter bits set (out
+//! of range), the invalid raw value 0x8000, a CAN FD frame on this classic
+//! rig. The peer mirrors the port's counter tracking ([`CounterTracker`])
+//! to know the sequence number each command gets.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -115,7 +116,7 @@ impl CanPeer {
     fn next_cmd_counter(&mut self, ch: usize) -> (u8, Option<u64>) {
         let c = self.cmd_counter[ch];
         self.cmd_counter[ch] = (c + 1) & self.counter_mask();
-        (c, self.cmd_tracker[ch].accept(c).ok())
+        (c, self.cmd_tracker[ch].accept(c).ok().map(|a| a.seq))
     }
 }
 
@@ -136,6 +137,14 @@ impl Peer for CanPeer {
         RejectCase {
             what: "a command repeating the last counter",
             counter: "rejected_counter",
+        },
+        RejectCase {
+            what: "a command stepping its counter back",
+            counter: "rejected_counter",
+        },
+        RejectCase {
+            what: "a command in a CAN FD frame",
+            counter: "rejected_fd",
         },
         RejectCase {
             what: "a command with reserved counter bits set",
@@ -236,6 +245,22 @@ impl Peer for CanPeer {
                 let c = self.cmd_counter[0].wrapping_sub(1) & self.counter_mask();
                 let (b, len) = encode_command(&self.cfg, 0.1, c, Mode::Active);
                 self.send(id, &b[..len]);
+            }
+            "a command stepping its counter back" => {
+                let c = self.cmd_counter[0].wrapping_sub(4) & self.counter_mask();
+                let (b, len) = encode_command(&self.cfg, 0.1, c, Mode::Active);
+                self.send(id, &b[..len]);
+            }
+            "a command in a CAN FD frame" => {
+                // In sequence, and well formed but for its frame format.
+                let c = self.cmd_counter[0];
+                let (b, len) = encode_command(&self.cfg, 0.1, c, Mode::Active);
+                let f = socketcan::CanFdFrame::new(StandardId::new(id as u16).unwrap(), &b[..len])
+                    .unwrap();
+                socketcan::CanFdSocket::open("vcan0")
+                    .expect("vcan0")
+                    .write_frame(&f)
+                    .expect("send an FD frame");
             }
             "a command with reserved counter bits set" => {
                 let c = self.cmd_counter[0];
@@ -349,6 +374,7 @@ impl Peer for CanPeer {
             "rejected_counter" => ("counter ", false),
             "rejected_out_of_range" => ("out of range ", false),
             "rejected_invalid" => ("invalid ", false),
+            "rejected_fd" => ("fd ", false),
             "dropped_ticks" => (" ticks dropped by a full ring", true),
             c => panic!("no summary key for {c}"),
         };

@@ -37,6 +37,14 @@ pub enum ByteOrder {
     Big,
 }
 
+/// The largest full scale (32767 LSB) of a command resolution,
+/// `scaling.cmd_rad_per_lsb`: 100 rad (16 turns), far beyond any servo's
+/// travel, so only a mistaken resolution is refused.
+pub const MAX_CMD_FULL_SCALE_RAD: f64 = 100.0;
+/// The largest full scale of a load-torque resolution,
+/// `scaling.load_per_lsb`: 1e9 model torque units.
+pub const MAX_LOAD_FULL_SCALE: f64 = 1e9;
+
 /// Resolution (one LSB of the signed 16-bit wire integer) and accepted
 /// range of every signal. The raw value `-32768` (`0x8000`) is reserved as
 /// "invalid" in both directions, so a signal spans ±32767 LSB.
@@ -167,6 +175,22 @@ pub enum CanConfigError {
         /// The value.
         value: f64,
     },
+    /// A receive resolution whose full scale (32767 LSB) is beyond
+    /// [`MAX_CMD_FULL_SCALE_RAD`] or [`MAX_LOAD_FULL_SCALE`]: a command or
+    /// load torque from the wire could be absurdly large (or not finite).
+    #[error(
+        "can.scaling.{key} must keep the full scale (32767 LSB) within {max:e} (got {value:e}: {full_scale:e})"
+    )]
+    FullScale {
+        /// The key.
+        key: &'static str,
+        /// The resolution.
+        value: f64,
+        /// 32767 · the resolution.
+        full_scale: f64,
+        /// The bound.
+        max: f64,
+    },
     /// A range limit is not finite and > 0.
     #[error("can.scaling.{key} must be finite and > 0 (got {value})")]
     Range {
@@ -236,6 +260,20 @@ impl CanConfig {
         ] {
             if !(value.is_finite() && value > 0.0) {
                 return Err(CanConfigError::Resolution { key, value });
+            }
+        }
+        for (key, value, max) in [
+            ("cmd_rad_per_lsb", s.cmd_rad_per_lsb, MAX_CMD_FULL_SCALE_RAD),
+            ("load_per_lsb", s.load_per_lsb, MAX_LOAD_FULL_SCALE),
+        ] {
+            let full_scale = value * i16::MAX as f64;
+            if full_scale > max {
+                return Err(CanConfigError::FullScale {
+                    key,
+                    value,
+                    full_scale,
+                    max,
+                });
             }
         }
         for (key, value) in [
@@ -387,6 +425,29 @@ mod tests {
             cfg.validate(1).unwrap_err().to_string(),
             "can.scaling.delta_dot_rad_s_per_lsb must be finite and > 0 (got 0)"
         );
+        // Issue 11: a resolution that makes wire commands huge or infinite.
+        let mut cfg = CanConfig::default();
+        cfg.scaling.cmd_rad_per_lsb = 1e300;
+        assert_eq!(
+            cfg.validate(1).unwrap_err().to_string(),
+            "can.scaling.cmd_rad_per_lsb must keep the full scale (32767 LSB) within 1e2 (got 1e300: 3.2767e304)"
+        );
+        // 32767 · 1e305 is not finite.
+        cfg.scaling.cmd_rad_per_lsb = 1e305;
+        assert!(matches!(
+            cfg.validate(1).unwrap_err(),
+            CanConfigError::FullScale { .. }
+        ));
+        cfg.scaling.cmd_rad_per_lsb = 3e-3;
+        cfg.validate(1).unwrap();
+        cfg.scaling.load_per_lsb = 1e6;
+        assert!(matches!(
+            cfg.validate(1).unwrap_err(),
+            CanConfigError::FullScale {
+                key: "load_per_lsb",
+                ..
+            }
+        ));
         let cfg = CanConfig {
             counter_bits: 6,
             ..Default::default()

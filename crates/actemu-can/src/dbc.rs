@@ -116,6 +116,22 @@ pub fn dbc(cfg: &CanConfig, names: &[String], rate_hz: f64) -> String {
     let mut cycles: Vec<(u32, u32)> = Vec::new();
     let mut vals = String::new();
     let mut cms = String::new();
+    // The receive rules of `RxDecoder` / `CounterTracker`, for whoever
+    // reads only the DBC.
+    let counter_rule = format!(
+        "Rolling counter: steps by 1 per frame; a jump forward of up to {} is accepted and the frames skipped are counted lost; a repeat or a step back is rejected, and a second step back in sequence with the first resynchronises.",
+        (1u32 << cbits) / 2
+    );
+    let hold = if cfg.mode_byte {
+        " Mode HOLD keeps the last command as a fresh one (it refreshes the command timeout)."
+    } else {
+        ""
+    };
+    let format = if fd {
+        ""
+    } else {
+        " Classic CAN only: a CAN FD frame is rejected."
+    };
     for (i, name) in names.iter().enumerate() {
         let id = wire_id(cfg, cfg.command_base_id + i as u32);
         let _ = writeln!(out, "BO_ {} {}_CMD: {} FC", id, name, command_len(cfg));
@@ -144,9 +160,13 @@ pub fn dbc(cfg: &CanConfig, names: &[String], rate_hz: f64) -> String {
         cycles.push((id, cycle_ms(cmd_hz)));
         let _ = writeln!(
             cms,
-            "CM_ BO_ {id} \"Command of actuator {i}; rolling counter must step by 1\";"
+            "CM_ BO_ {id} \"Command of actuator {i}. {counter_rule}{hold}{format}\";"
         );
         let id = wire_id(cfg, cfg.load_base_id + i as u32);
+        let _ = writeln!(
+            cms,
+            "CM_ BO_ {id} \"Load torque of actuator {i}. {counter_rule}{format}\";"
+        );
         let _ = writeln!(out, "BO_ {} {}_LOAD: {} FC", id, name, LOAD_LEN);
         write_sig(
             &mut out,
@@ -313,6 +333,42 @@ mod tests {
             d.contains("VAL_ 769 rud_rejected 0 \"OK\" 1 \"REJECTED\" ;"),
             "{d}"
         );
+    }
+
+    // Issue 11: the counter resynchronisation is part of the frame table,
+    // and the DBC says it too.
+    #[test]
+    fn the_comments_state_the_receive_rules() {
+        let cfg = CanConfig {
+            mode_byte: true,
+            ..Default::default()
+        };
+        let d = dbc(&cfg, &["ail".into()], 1000.0);
+        let cm = |id: u32| {
+            d.lines()
+                .find(|l| l.starts_with(&format!("CM_ BO_ {id} ")))
+                .unwrap_or_else(|| panic!("no comment for {id} in {d}"))
+        };
+        for id in [256, 512] {
+            let c = cm(id);
+            assert!(
+                c.contains(
+                    "a jump forward of up to 8 is accepted and the frames skipped are counted lost"
+                ) && c.contains("a repeat or a step back is rejected")
+                    && c.contains("a CAN FD frame is rejected"),
+                "{c}"
+            );
+        }
+        assert!(cm(256).contains("Mode HOLD keeps the last command"));
+        assert!(!cm(512).contains("HOLD"));
+        let fd = CanConfig {
+            mode: CanMode::Fd,
+            counter_bits: 8,
+            ..Default::default()
+        };
+        let d = dbc(&fd, &["ail".into()], 1000.0);
+        assert!(d.contains("a jump forward of up to 128"), "{d}");
+        assert!(!d.contains("Classic CAN only"), "{d}");
     }
 
     #[test]

@@ -9,8 +9,10 @@
 //! - [`spawn`] → [`CanPortHandle`] ([`CanPortHandle::stats`] → [`CanStats`]).
 //! - [`dbc`]: the protocol as a DBC file; [`bus_load`] → [`BusLoad`] and its
 //!   [`BusVerdict`].
-//! - The wire, pure functions: [`encode_state`], [`decode_command`],
-//!   [`decode_load`], [`CounterTracker`] (layout below).
+//! - The wire, pure functions over `&[u8]` that never panic (the fuzz
+//!   targets): [`decode_command`], [`decode_load`], [`decode_state`],
+//!   [`CounterTracker::accept`], and the whole receive decision
+//!   [`RxDecoder::on_frame`]; [`encode_state`] (layout below).
 //!
 //! # Frame layout (defaults: 11-bit ids, little endian, 4-bit counters)
 //!
@@ -27,6 +29,13 @@
 //! applied command). Raw `0x8000` is "invalid": rejected in commands and
 //! load torques, sent for a non-finite state value; finite state values
 //! beyond ±32767 LSB are clamped and flagged SATURATED.
+//!
+//! Rolling counters (per id): a step of 1 is in sequence; a jump forward of
+//! up to half the counter range is accepted and the frames skipped counted
+//! as lost; a repeat or a step back is rejected (a second step back in
+//! sequence with the first resynchronises). Mode HOLD keeps the last
+//! command as a fresh one (it refreshes the command timeout). A classic rig
+//! refuses CAN FD frames. See [`CounterTracker`] and [`RxDecoder`].
 //!
 //! # Example
 //! ```
@@ -45,6 +54,7 @@ mod budget;
 mod config;
 mod dbc;
 mod port;
+mod rx;
 mod section;
 mod wire;
 
@@ -52,15 +62,19 @@ pub use crate::budget::{
     BusLoad, BusVerdict, MessageLoad, REFUSE_LOAD, WARN_LOAD, bus_load, classic_frame_bits,
     fd_frame_bits,
 };
-pub use crate::config::{ByteOrder, CanConfig, CanConfigError, CanMode, IdFormat, Scaling};
+pub use crate::config::{
+    ByteOrder, CanConfig, CanConfigError, CanMode, IdFormat, MAX_CMD_FULL_SCALE_RAD,
+    MAX_LOAD_FULL_SCALE, Scaling,
+};
 pub use crate::dbc::{dbc, dbc_name};
 pub use crate::port::{
     ActuatorStats, CanOpenError, CanPortHandle, CanStats, RejectCounts, spawn, state_values,
     wire_flags,
 };
+pub use crate::rx::{FrameKind, RxAction, RxDecoder, RxEvent, RxFrame};
 pub use crate::wire::{
-    Command, CounterTracker, DecodedState, FD_ACTUATORS_PER_FRAME, INVALID_RAW, LOAD_LEN, Load,
-    Mode, RejectClass, STATE_RECORD_LEN, StateValues, WireFlags, command_len, decode_command,
+    Accepted, Command, CounterTracker, DecodedState, FD_ACTUATORS_PER_FRAME, INVALID_RAW, LOAD_LEN,
+    Load, Mode, RejectClass, STATE_RECORD_LEN, StateValues, WireFlags, command_len, decode_command,
     decode_load, decode_state, dequantize, encode_command, encode_load, encode_state, fd_len,
     quantize,
 };

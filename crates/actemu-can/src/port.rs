@@ -3,9 +3,10 @@
 //! tokio runtime.
 
 use crate::config::{CanConfig, CanConfigError, CanMode};
+use crate::rx::{FrameKind, RxAction, RxDecoder, RxFrame};
 use crate::wire::{
-    self, CounterTracker, FD_ACTUATORS_PER_FRAME, LOAD_LEN, Mode, RejectClass, STATE_RECORD_LEN,
-    StateValues, WireFlags,
+    self, CounterTracker, FD_ACTUATORS_PER_FRAME, RejectClass, STATE_RECORD_LEN, StateValues,
+    WireFlags,
 };
 use actemu_core::{ChannelStatus, Flags, InputWriter, OutputReceiver, TickBuf};
 use socketcan::tokio::CanFdSocket;
@@ -69,25 +70,41 @@ pub struct RejectCounts {
     pub out_of_range: u64,
     /// [`RejectClass::Invalid`].
     pub invalid: u64,
+    /// [`RejectClass::Fd`].
+    pub fd: u64,
 }
 
 impl RejectCounts {
     /// All classes.
     pub fn total(&self) -> u64 {
-        self.dlc + self.counter + self.out_of_range + self.invalid
+        self.dlc + self.counter + self.out_of_range + self.invalid + self.fd
+    }
+
+    /// The count of one class.
+    pub fn get(&self, class: RejectClass) -> u64 {
+        match class {
+            RejectClass::Dlc => self.dlc,
+            RejectClass::Counter => self.counter,
+            RejectClass::OutOfRange => self.out_of_range,
+            RejectClass::Invalid => self.invalid,
+            RejectClass::Fd => self.fd,
+        }
     }
 }
 
 /// Counters of one actuator.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ActuatorStats {
-    /// Command frames staged.
+    /// Command frames staged (mode ACTIVE).
     pub commands: u64,
     /// Load-torque frames staged.
     pub loads: u64,
-    /// Command frames accepted in mode HOLD (not staged).
+    /// Command frames accepted in mode HOLD (the last command staged again).
     pub holds: u64,
-    /// Rejected command and load frames.
+    /// Command and load frames lost: rolling-counter steps that never
+    /// arrived ([`crate::Accepted::lost`]).
+    pub lost: u64,
+    /// Rejected command and load frames, by class.
     pub rejected: RejectCounts,
 }
 
@@ -130,7 +147,8 @@ struct ActCounters {
     commands: AtomicU64,
     loads: AtomicU64,
     holds: AtomicU64,
-    rejected: [AtomicU64; 4],
+    lost: AtomicU64,
+    rejected: [AtomicU64; RejectClass::ALL.len()],
     reject_flag: AtomicU32,
 }
 
@@ -150,15 +168,6 @@ struct Shared {
     acts: Vec<ActCounters>,
     stop: AtomicBool,
     notify: Notify,
-}
-
-fn class_index(c: RejectClass) -> usize {
-    match c {
-        RejectClass::Dlc => 0,
-        RejectClass::Counter => 1,
-        RejectClass::OutOfRange => 2,
-        RejectClass::Invalid => 3,
-    }
 }
 
 /// The running port. Dropping it stops the tasks (as [`CanPortHandle::shutdown`]).
@@ -199,11 +208,13 @@ impl CanPortHandle {
                     commands: l(&a.commands),
                     loads: l(&a.loads),
                     holds: l(&a.holds),
+                    lost: l(&a.lost),
                     rejected: RejectCounts {
-                        dlc: l(&a.rejected[0]),
-                        counter: l(&a.rejected[1]),
-                        out_of_range: l(&a.rejected[2]),
-                        invalid: l(&a.rejected[3]),
+                        dlc: l(&a.rejected[RejectClass::Dlc.index()]),
+                        counter: l(&a.rejected[RejectClass::Counter.index()]),
+                        out_of_range: l(&a.rejected[RejectClass::OutOfRange.index()]),
+                        invalid: l(&a.rejected[RejectClass::Invalid.index()]),
+                        fd: l(&a.rejected[RejectClass::Fd.index()]),
                     },
                 })
                 .collect(),
@@ -337,15 +348,19 @@ fn open_tx(cfg: &CanConfig) -> Result<socketcan::CanFdSocket, CanOpenError> {
 /// also skips ticks not on that grid).
 ///
 /// # RX
-/// Per frame: id → actuator and kind (other ids are ignored and counted);
-/// then, in order, length ([`RejectClass::Dlc`]), reserved counter bits,
-/// the rolling counter ([`CounterTracker`]: [`RejectClass::Counter`]), the
-/// mode byte, the invalid marker and the range. A rejected frame is counted
-/// per actuator and class, logged (warn on the first of a class, debug
-/// after), never staged, and raises the REJECTED flag in that actuator's
-/// next `reject_flag_frames` state frames. An accepted command is staged
-/// with `stage_cmd_with(ch, δc, seq, now)` (seq from the counter, so the
-/// state frame's echo names it) and published at once.
+/// Per frame, the verdict of [`RxDecoder::on_frame`] (other ids are ignored
+/// and counted; the checks and the counter resynchronisation are there). A
+/// rejected frame is counted per actuator and class, logged (warn on the
+/// first of a class, debug after), never staged, and raises the REJECTED
+/// flag in that actuator's next `reject_flag_frames` state frames. Lost
+/// frames (counter jumps) are counted per actuator. An accepted command is
+/// staged with `stage_cmd_with(ch, δc, seq, now)` (seq from the counter, so
+/// the state frame's echo names it) and published at once. A HOLD stages
+/// this port's last accepted command again with the HOLD's seq and stamp: a
+/// fresh command to the core, so it refreshes the command timeout (with two
+/// ports on one channel, it wins the freshness merge like any new command).
+/// A HOLD before any accepted command has nothing to keep: it is counted
+/// and stages nothing.
 ///
 /// # TX
 /// A blocking task (`spawn_blocking`: its own thread of the runtime's
@@ -398,8 +413,8 @@ pub fn spawn(
         names: names.to_vec(),
         shared: shared.clone(),
         inputs,
-        cmd_counters: vec![CounterTracker::new(cfg.counter_bits); n],
-        load_counters: vec![CounterTracker::new(cfg.counter_bits); n],
+        decoder: RxDecoder::new(cfg, n),
+        last_cmd: vec![None; n],
     };
     let tx = TxTask {
         cfg: cfg.clone(),
@@ -423,13 +438,9 @@ struct RxTask {
     names: Vec<String>,
     shared: Arc<Shared>,
     inputs: InputWriter,
-    cmd_counters: Vec<CounterTracker>,
-    load_counters: Vec<CounterTracker>,
-}
-
-enum Kind {
-    Command,
-    Load,
+    decoder: RxDecoder,
+    /// Per actuator, the last command staged (what a HOLD keeps).
+    last_cmd: Vec<Option<f64>>,
 }
 
 impl RxTask {
@@ -480,36 +491,14 @@ impl RxTask {
         }
     }
 
-    fn classify<'f>(&self, frame: &'f CanAnyFrame) -> Option<(Kind, usize, &'f [u8])> {
-        let (id, data) = match frame {
-            CanAnyFrame::Normal(f) => (f.id(), f.data()),
-            CanAnyFrame::Fd(f) => (f.id(), f.data()),
-            _ => return None,
-        };
-        let raw = match (id, self.cfg.extended()) {
-            (Id::Standard(s), false) => s.as_raw() as u32,
-            (Id::Extended(e), true) => e.as_raw(),
-            _ => return None,
-        };
-        let n = self.names.len() as u32;
-        let c = &self.cfg;
-        if raw >= c.command_base_id && raw < c.command_base_id + n {
-            Some((Kind::Command, (raw - c.command_base_id) as usize, data))
-        } else if raw >= c.load_base_id && raw < c.load_base_id + n {
-            Some((Kind::Load, (raw - c.load_base_id) as usize, data))
-        } else {
-            None
-        }
-    }
-
-    fn reject(&self, ch: usize, kind: &Kind, class: RejectClass) {
+    fn reject(&self, ch: usize, kind: FrameKind, class: RejectClass) {
         let a = &self.shared.acts[ch];
-        let prev = a.rejected[class_index(class)].fetch_add(1, Ordering::Relaxed);
+        let prev = a.rejected[class.index()].fetch_add(1, Ordering::Relaxed);
         a.reject_flag
             .store(self.cfg.reject_flag_frames, Ordering::Relaxed);
         let what = match kind {
-            Kind::Command => "command",
-            Kind::Load => "load torque",
+            FrameKind::Command => "command",
+            FrameKind::Load => "load torque",
         };
         if prev == 0 {
             tracing::warn!(actuator = %self.names[ch], %class, "can {what} frame rejected (first of its class; later ones are counted)");
@@ -519,54 +508,58 @@ impl RxTask {
     }
 
     fn on_frame(&mut self, frame: &CanAnyFrame) {
-        let Some((kind, ch, data)) = self.classify(frame) else {
+        let (id, fd, data) = match frame {
+            CanAnyFrame::Normal(f) => (f.id(), false, f.data()),
+            CanAnyFrame::Fd(f) => (f.id(), true, f.data()),
+            // Remote and error frames (the kernel filter passes neither).
+            _ => {
+                self.shared.ignored.fetch_add(1, Ordering::Relaxed);
+                return;
+            }
+        };
+        let (id, extended) = match id {
+            Id::Standard(s) => (s.as_raw() as u32, false),
+            Id::Extended(e) => (e.as_raw(), true),
+        };
+        let f = RxFrame {
+            id,
+            extended,
+            fd,
+            data,
+        };
+        let Some(e) = self.decoder.on_frame(&f) else {
             self.shared.ignored.fetch_add(1, Ordering::Relaxed);
             return;
         };
-        let cfg = &self.cfg;
-        let len = match kind {
-            Kind::Command => wire::command_len(cfg),
-            Kind::Load => LOAD_LEN,
-        };
-        if data.len() != len {
-            return self.reject(ch, &kind, RejectClass::Dlc);
-        }
-        let mask = if cfg.counter_bits == 8 { 0xFF } else { 0x0F };
-        if data[2] & !mask != 0 {
-            return self.reject(ch, &kind, RejectClass::OutOfRange);
-        }
-        let tracker = match kind {
-            Kind::Command => &mut self.cmd_counters[ch],
-            Kind::Load => &mut self.load_counters[ch],
-        };
-        let seq = match tracker.accept(data[2]) {
-            Ok(seq) => seq,
-            Err(c) => return self.reject(ch, &kind, c),
-        };
-        let now = actemu_core::clock::now_ns();
+        let ch = e.ch;
         let a = &self.shared.acts[ch];
-        match kind {
-            Kind::Command => match wire::decode_command(cfg, data) {
-                Ok(c) if c.mode == Mode::Hold => {
-                    a.holds.fetch_add(1, Ordering::Relaxed);
+        if e.lost > 0 {
+            a.lost.fetch_add(e.lost, Ordering::Relaxed);
+        }
+        let now = actemu_core::clock::now_ns();
+        match e.action {
+            RxAction::Command { cmd_rad, seq } => {
+                if self.inputs.stage_cmd_with(ch, cmd_rad, seq, now).is_ok() {
+                    self.inputs.publish();
+                    self.last_cmd[ch] = Some(cmd_rad);
+                    a.commands.fetch_add(1, Ordering::Relaxed);
                 }
-                Ok(c) => {
-                    if self.inputs.stage_cmd_with(ch, c.cmd_rad, seq, now).is_ok() {
-                        self.inputs.publish();
-                        a.commands.fetch_add(1, Ordering::Relaxed);
-                    }
+            }
+            RxAction::Hold { seq } => {
+                a.holds.fetch_add(1, Ordering::Relaxed);
+                if let Some(v) = self.last_cmd[ch]
+                    && self.inputs.stage_cmd_with(ch, v, seq, now).is_ok()
+                {
+                    self.inputs.publish();
                 }
-                Err(class) => self.reject(ch, &kind, class),
-            },
-            Kind::Load => match wire::decode_load(cfg, data) {
-                Ok(l) => {
-                    if self.inputs.stage_load_with(ch, l.load, seq, now).is_ok() {
-                        self.inputs.publish();
-                        a.loads.fetch_add(1, Ordering::Relaxed);
-                    }
+            }
+            RxAction::Load { load, seq } => {
+                if self.inputs.stage_load_with(ch, load, seq, now).is_ok() {
+                    self.inputs.publish();
+                    a.loads.fetch_add(1, Ordering::Relaxed);
                 }
-                Err(class) => self.reject(ch, &kind, class),
-            },
+            }
+            RxAction::Reject(class) => self.reject(ch, e.kind, class),
         }
     }
 }

@@ -15,7 +15,8 @@
 //! echo: the counter of the last command applied (0 before any).
 //!
 //! The counter byte of a command or load frame holds a rolling counter of
-//! `counter_bits` (4: bits 0–3, bits 4–7 must be 0; or 8). The state counter
+//! `counter_bits` (4: bits 0–3, bits 4–7 must be 0; or 8), checked per id
+//! by [`CounterTracker`] (resynchronisation rules there). The state counter
 //! is `(tick / state_every_n_ticks) mod 16`, so a lost state frame shows.
 //!
 //! # Reserved values, clamping
@@ -76,8 +77,9 @@ pub enum RejectClass {
     /// The payload length is not the frame's length.
     #[error("wrong length")]
     Dlc,
-    /// The rolling counter is not the previous one + 1 (a jump or a repeat).
-    #[error("counter jump")]
+    /// The rolling counter repeats the last accepted one, or steps back
+    /// (see [`CounterTracker`]).
+    #[error("counter repeat or step back")]
     Counter,
     /// A value beyond its configured range, an unknown mode, or reserved
     /// counter bits set.
@@ -86,6 +88,44 @@ pub enum RejectClass {
     /// The reserved "invalid" raw value `0x8000`.
     #[error("invalid value (0x8000)")]
     Invalid,
+    /// A CAN FD frame on a classic-CAN rig (`mode = "classic"`): a classic
+    /// controller could not have received it.
+    #[error("CAN FD frame on a classic rig")]
+    Fd,
+}
+
+impl RejectClass {
+    /// Every class, in the order of [`RejectClass::index`].
+    pub const ALL: [RejectClass; 5] = [
+        RejectClass::Dlc,
+        RejectClass::Counter,
+        RejectClass::OutOfRange,
+        RejectClass::Invalid,
+        RejectClass::Fd,
+    ];
+
+    /// A dense index 0..5 (for per-class counter arrays).
+    pub const fn index(self) -> usize {
+        match self {
+            RejectClass::Dlc => 0,
+            RejectClass::Counter => 1,
+            RejectClass::OutOfRange => 2,
+            RejectClass::Invalid => 3,
+            RejectClass::Fd => 4,
+        }
+    }
+
+    /// The snake_case name of the class's counter (`dlc`, `counter`,
+    /// `out_of_range`, `invalid`, `fd`), as in `rejected_<name>`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            RejectClass::Dlc => "dlc",
+            RejectClass::Counter => "counter",
+            RejectClass::OutOfRange => "out_of_range",
+            RejectClass::Invalid => "invalid",
+            RejectClass::Fd => "fd",
+        }
+    }
 }
 
 /// The command frame's mode byte.
@@ -93,8 +133,10 @@ pub enum RejectClass {
 pub enum Mode {
     /// 0: apply δc.
     Active,
-    /// 1: frame accepted (counter advances), δc not applied: the servo keeps
-    /// its last command, and goes stale through the core's timeout.
+    /// 1: frame accepted (counter advances), δc ignored: the servo keeps
+    /// the last command it got on this port, as a fresh command (it
+    /// refreshes the command timeout, and the state echo names the HOLD's
+    /// counter).
     Hold,
 }
 
@@ -219,7 +261,9 @@ fn check_counter_byte(cfg: &CanConfig, b: u8) -> Result<u8, RejectClass> {
 
 /// Decodes a command payload; the counter is returned but not checked here
 /// (see [`CounterTracker`]). Checks, in order: length, reserved counter
-/// bits and mode byte, the invalid marker, the range.
+/// bits and mode byte, the invalid marker, the range (a value that is not
+/// finite is out of range). A pure function of any `data`: it never
+/// panics, and an `Ok` value is always finite.
 pub fn decode_command(cfg: &CanConfig, data: &[u8]) -> Result<Command, RejectClass> {
     if data.len() != command_len(cfg) {
         return Err(RejectClass::Dlc);
@@ -236,10 +280,13 @@ pub fn decode_command(cfg: &CanConfig, data: &[u8]) -> Result<Command, RejectCla
     };
     let cmd_rad = dequantize(get_i16(cfg.byte_order, data), cfg.scaling.cmd_rad_per_lsb)
         .ok_or(RejectClass::Invalid)?;
-    if cfg
-        .scaling
-        .cmd_max_abs_rad
-        .is_some_and(|m| cmd_rad.abs() > m)
+    // Not finite only with a resolution that `validate` refuses; checked
+    // anyway, so no config makes this decoder emit a non-finite value.
+    if !cmd_rad.is_finite()
+        || cfg
+            .scaling
+            .cmd_max_abs_rad
+            .is_some_and(|m| cmd_rad.abs() > m)
     {
         return Err(RejectClass::OutOfRange);
     }
@@ -258,7 +305,7 @@ pub fn decode_load(cfg: &CanConfig, data: &[u8]) -> Result<Load, RejectClass> {
     let counter = check_counter_byte(cfg, data[2])?;
     let load = dequantize(get_i16(cfg.byte_order, data), cfg.scaling.load_per_lsb)
         .ok_or(RejectClass::Invalid)?;
-    if cfg.scaling.load_max_abs.is_some_and(|m| load.abs() > m) {
+    if !load.is_finite() || cfg.scaling.load_max_abs.is_some_and(|m| load.abs() > m) {
         return Err(RejectClass::OutOfRange);
     }
     Ok(Load { load, counter })
@@ -332,55 +379,108 @@ pub fn fd_len(n: usize) -> Option<usize> {
         .find(|&l| l >= n)
 }
 
-/// Checks rolling counters and turns them into the core's sequence numbers.
+/// A counter the tracker accepted: the core's sequence number for the
+/// frame and the frames of this id missing before it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Accepted {
+    /// The sequence number (≥ 1; `(seq − 1) mod 2^bits` is the counter).
+    pub seq: u64,
+    /// Frames lost before this one: counter steps skipped, less the frames
+    /// of this id rejected since the last accepted one (those arrived).
+    pub lost: u64,
+}
+
+/// Checks the rolling counter of one frame id and turns it into the core's
+/// sequence numbers, resynchronising after a loss.
 ///
-/// The first frame is accepted whatever its counter. After that a frame is
-/// accepted only if its counter is the previous one + 1 (mod 2^bits);
-/// otherwise it is rejected ([`RejectClass::Counter`]) and, unless it
-/// repeats the previous counter, the tracker resynchronizes on it, so one
-/// lost frame costs one rejected frame, not all that follow. The sequence
-/// number (`counter + 1 + 2^bits · wraps`, never 0) counts every counter
-/// step seen, so `(seq − 1) mod 2^bits` is the frame's counter (the echo).
+/// With `M = 2^bits` and `d = (counter − last accepted counter) mod M`:
+///
+/// | d | verdict |
+/// |---|---|
+/// | the first frame | accepted |
+/// | 0 (a repeat) | rejected ([`RejectClass::Counter`]) |
+/// | 1 … M/2 (a step or a jump forward) | accepted; `d − 1` steps skipped |
+/// | M/2+1 … M−1 (a step back) | rejected ([`RejectClass::Counter`]), unless it is the successor of the previous step back: then accepted (the peer restarted its counter) |
+///
+/// So a lost frame costs only itself (the next frame is accepted and the
+/// jump counted in [`Accepted::lost`]); a frame rejected before its counter
+/// is read ([`CounterTracker::skip`]: wrong length, reserved bits, an FD
+/// frame on a classic rig) costs only itself too, as the jump after it is
+/// not counted as lost; a stray old frame is rejected without moving the
+/// tracker; a peer that restarts its counter loses one frame at most. A
+/// jump of more than M/2 frames (8 with 4-bit counters) reads as a step
+/// back and costs one more frame. The sequence number counts every
+/// counter step seen (`counter + 1 + M · wraps`, never 0), so `(seq − 1)
+/// mod M` is the frame's counter: the state frame's echo.
+///
+/// Pure state, no I/O: [`CounterTracker::accept`] never panics.
 #[derive(Debug, Clone, Copy)]
 pub struct CounterTracker {
     modulus: u16,
     last: Option<u8>,
     seq: u64,
+    /// The counter of the last frame rejected as a step back.
+    behind: Option<u8>,
+    /// Frames rejected before their counter was read since the last
+    /// accepted frame.
+    skipped: u64,
 }
 
 impl CounterTracker {
     /// A tracker for `bits`-wide counters (4 or 8).
     pub fn new(bits: u8) -> CounterTracker {
         CounterTracker {
-            modulus: 1u16 << bits.min(8),
+            modulus: 1u16 << bits.clamp(1, 8),
             last: None,
             seq: 0,
+            behind: None,
+            skipped: 0,
         }
     }
 
-    /// Offers a counter: `Ok(seq)` if in sequence.
-    pub fn accept(&mut self, counter: u8) -> Result<u64, RejectClass> {
-        let c = counter as u16 % self.modulus;
-        match self.last {
-            None => {
-                self.last = Some(c as u8);
-                self.seq = c as u64 + 1;
-                Ok(self.seq)
-            }
-            Some(last) => {
-                let d = (c + self.modulus - last as u16) % self.modulus;
-                if d == 0 {
-                    return Err(RejectClass::Counter);
-                }
-                self.last = Some(c as u8);
-                self.seq += d as u64;
-                if d == 1 {
-                    Ok(self.seq)
-                } else {
-                    Err(RejectClass::Counter)
-                }
-            }
+    /// Notes a frame of this id rejected before its counter was read: it
+    /// arrived, so the counter step it took is not counted as lost.
+    pub fn skip(&mut self) {
+        self.skipped = self.skipped.saturating_add(1);
+    }
+
+    /// Offers a counter (bits above the width are ignored): `Ok` if the
+    /// frame is to be taken (see the table above).
+    pub fn accept(&mut self, counter: u8) -> Result<Accepted, RejectClass> {
+        let m = self.modulus;
+        let c = counter as u16 % m;
+        let Some(last) = self.last else {
+            self.last = Some(c as u8);
+            self.seq = c as u64 + 1;
+            self.skipped = 0;
+            return Ok(Accepted {
+                seq: self.seq,
+                lost: 0,
+            });
+        };
+        let d = (c + m - last as u16) % m;
+        if d == 0 {
+            return Err(RejectClass::Counter);
         }
+        let lost = if d <= m / 2 {
+            (d as u64 - 1).saturating_sub(self.skipped)
+        } else if self.behind.is_some_and(|b| (b as u16 + 1) % m == c) {
+            // Two frames in sequence behind the last one: a new sequence
+            // (the peer restarted), not a stray old frame. How many frames
+            // were lost is unknowable.
+            0
+        } else {
+            self.behind = Some(c as u8);
+            return Err(RejectClass::Counter);
+        };
+        self.last = Some(c as u8);
+        self.seq += d as u64;
+        self.behind = None;
+        self.skipped = 0;
+        Ok(Accepted {
+            seq: self.seq,
+            lost,
+        })
     }
 
     /// The wire echo of a core sequence number: `(seq − 1) mod 2^bits`, 0
@@ -389,7 +489,7 @@ impl CounterTracker {
         if seq == 0 {
             0
         } else {
-            ((seq - 1) % (1u64 << bits.min(8))) as u8
+            ((seq - 1) % (1u64 << bits.clamp(1, 8))) as u8
         }
     }
 }
@@ -514,21 +614,114 @@ mod tests {
         assert_eq!(quantize(-3.27671, s.delta_rad_per_lsb), (-32767, false));
     }
 
+    fn ok(seq: u64, lost: u64) -> Result<Accepted, RejectClass> {
+        Ok(Accepted { seq, lost })
+    }
+
     #[test]
-    fn counters_accept_steps_reject_jumps_and_repeats_and_resync() {
+    fn counters_accept_steps_and_reject_repeats() {
         let mut t = CounterTracker::new(4);
-        assert_eq!(t.accept(14), Ok(15));
-        assert_eq!(t.accept(15), Ok(16));
-        assert_eq!(t.accept(0), Ok(17));
+        assert_eq!(t.accept(14), ok(15, 0));
+        assert_eq!(t.accept(15), ok(16, 0));
+        assert_eq!(t.accept(0), ok(17, 0));
         assert_eq!(CounterTracker::echo_of(4, 17), 0);
         assert_eq!(t.accept(0), Err(RejectClass::Counter));
-        assert_eq!(t.accept(3), Err(RejectClass::Counter));
-        assert_eq!(t.accept(4), Ok(21));
-        assert_eq!(CounterTracker::echo_of(4, 21), 4);
+        assert_eq!(t.accept(1), ok(18, 0));
         let mut t = CounterTracker::new(8);
-        assert_eq!(t.accept(255), Ok(256));
-        assert_eq!(t.accept(0), Ok(257));
+        assert_eq!(t.accept(255), ok(256, 0));
+        assert_eq!(t.accept(0), ok(257, 0));
         assert_eq!(CounterTracker::echo_of(8, 257), 0);
+    }
+
+    // Issue 11: one lost frame cost two (the next one was rejected).
+    #[test]
+    fn a_lost_frame_costs_only_itself_and_is_counted() {
+        let mut t = CounterTracker::new(4);
+        assert_eq!(t.accept(0), ok(1, 0));
+        // 1 lost: 2 is accepted, one frame counted lost.
+        assert_eq!(t.accept(2), ok(3, 1));
+        assert_eq!(t.accept(3), ok(4, 0));
+        // A jump of 8 (half the 4-bit range, 7 lost) is still forward.
+        assert_eq!(t.accept(11), ok(12, 7));
+        assert_eq!(CounterTracker::echo_of(4, 12), 11);
+        // Wrapping forward.
+        assert_eq!(t.accept(2), ok(19, 6));
+        assert_eq!(CounterTracker::echo_of(4, 19), 2);
+    }
+
+    // Issue 11: a bad frame also cost the next good one.
+    #[test]
+    fn a_frame_rejected_before_its_counter_costs_only_itself() {
+        let mut t = CounterTracker::new(4);
+        assert_eq!(t.accept(5), ok(6, 0));
+        // Counter 6 came in a frame of the wrong length.
+        t.skip();
+        assert_eq!(t.accept(7), ok(8, 0));
+        // Two bad frames and one lost: 1 lost.
+        t.skip();
+        t.skip();
+        assert_eq!(t.accept(11), ok(12, 1));
+        // Skips are forgotten at each accepted frame.
+        assert_eq!(t.accept(13), ok(14, 1));
+    }
+
+    #[test]
+    fn a_stray_old_frame_is_rejected_and_does_not_move_the_tracker() {
+        let mut t = CounterTracker::new(4);
+        assert_eq!(t.accept(10), ok(11, 0));
+        assert_eq!(t.accept(5), Err(RejectClass::Counter));
+        assert_eq!(t.accept(11), ok(12, 0));
+        // A step back of one.
+        assert_eq!(t.accept(10), Err(RejectClass::Counter));
+        assert_eq!(t.accept(12), ok(13, 0));
+    }
+
+    #[test]
+    fn a_peer_restarting_its_counter_costs_one_frame() {
+        // 8 bits: from 100 back to 0 is a step back of 100.
+        let mut t = CounterTracker::new(8);
+        assert_eq!(t.accept(100), ok(101, 0));
+        assert_eq!(t.accept(0), Err(RejectClass::Counter));
+        let a = t.accept(1).unwrap();
+        assert_eq!(a.lost, 0);
+        assert_eq!(CounterTracker::echo_of(8, a.seq), 1);
+        assert!(a.seq > 101, "sequence numbers only grow: {}", a.seq);
+        // From 200 to 0 is a jump forward of 56 (55 lost).
+        let mut t = CounterTracker::new(8);
+        assert_eq!(t.accept(200), ok(201, 0));
+        assert_eq!(t.accept(0), ok(257, 55));
+        assert_eq!(t.accept(2).unwrap().seq, a.seq + 1);
+        // 4 bits: from 3 back to 0 is a step back of 3.
+        let mut t = CounterTracker::new(4);
+        assert_eq!(t.accept(3), ok(4, 0));
+        assert_eq!(t.accept(0), Err(RejectClass::Counter));
+        assert_eq!(t.accept(1), ok(18, 0));
+    }
+
+    #[test]
+    fn sequence_numbers_always_name_the_counter_and_grow() {
+        // Every counter sequence: accepted frames get growing seqs whose
+        // echo is their counter, and nothing panics.
+        for bits in [4u8, 8] {
+            let mut t = CounterTracker::new(bits);
+            let mut last_seq = 0;
+            let mut x: u32 = 12345;
+            for _ in 0..20_000 {
+                x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                let c = (x >> 16) as u8;
+                if x & 0x100 != 0 {
+                    t.skip();
+                }
+                if let Ok(a) = t.accept(c) {
+                    assert!(a.seq > last_seq);
+                    assert_eq!(
+                        CounterTracker::echo_of(bits, a.seq) as u16,
+                        c as u16 % (1u16 << bits)
+                    );
+                    last_seq = a.seq;
+                }
+            }
+        }
     }
 
     #[test]

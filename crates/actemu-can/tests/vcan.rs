@@ -481,10 +481,12 @@ fn cansend_moves_an_actuator_candump_sees_states_and_every_reject_class_is_count
             cansend("100#701701"); // 6000 LSB = 0.6 rad > 0.5, counter 1: out of range
             cansend("100#008002"); // 0x8000, counter 2: invalid
             cansend("100#E80302"); // counter 2 again: counter (repeat)
-            cansend("100#E80309"); // counter 9 after 2: counter (jump; resync)
+            cansend("100#DC0509"); // 0.15 rad, counter 9 after 2: a jump, applied, 6 lost
+            cansend("100#E80307"); // counter 7 after 9: counter (a step back)
             cansend("123#E80300"); // an id the protocol does not use: ignored
             cansend("300#E80300"); // a state id: ignored
             cansend("100#D0070A"); // 2000 LSB = 0.2 rad, counter 10: applied
+            cansend("100##0E8030B"); // a CAN FD frame, counter 11: fd
             cansend("201#F40100"); // ch1 TL = 500 LSB = 5.0, counter 0: applied
             cansend("201#F401"); // ch1 load, length 2: dlc
             std::thread::sleep(std::time::Duration::from_millis(400));
@@ -499,21 +501,25 @@ fn cansend_moves_an_actuator_candump_sees_states_and_every_reject_class_is_count
             let a0 = f.stats.actuators[0];
             let a1 = f.stats.actuators[1];
             println!("{:?}", f.stats);
-            assert_eq!(a0.commands, 2);
+            assert_eq!((a0.commands, a0.lost), (3, 6));
             assert_eq!(
                 (
                     a0.rejected.dlc,
                     a0.rejected.out_of_range,
                     a0.rejected.invalid,
-                    a0.rejected.counter
+                    a0.rejected.counter,
+                    a0.rejected.fd
                 ),
-                (2, 2, 1, 2)
+                (2, 2, 1, 2, 1)
             );
             assert_eq!((a1.loads, a1.rejected.dlc, a1.rejected.total()), (1, 1, 1));
-            // Only the two accepted commands were ever applied.
+            // Only the three accepted commands were ever applied.
             let mut applied: Vec<f64> = f.ticks.iter().map(|t| t.inputs[0].cmd.value).collect();
             applied.dedup();
-            assert_eq!(applied, vec![0.0, 1000.0 * 1e-4, 2000.0 * 1e-4]);
+            assert_eq!(
+                applied,
+                vec![0.0, 1000.0 * 1e-4, 1500.0 * 1e-4, 2000.0 * 1e-4]
+            );
             let last = f.ticks.last().unwrap();
             assert!(
                 (last.status[0].delta - 0.2).abs() < 2e-3,
@@ -564,6 +570,60 @@ fn cansend_moves_an_actuator_candump_sees_states_and_every_reject_class_is_count
             );
             assert_eq!(ch0.last().unwrap().echo, 10);
             assert!(ch0.iter().any(|s| s.echo == 0 && s.raw[0] > 900));
+        },
+    );
+}
+
+/// Issue 11: a HOLD did not refresh the command timeout. A HOLD (cansend,
+/// mode byte 1) stages the last accepted command again with the HOLD's own
+/// sequence number: a fresh sample to the core (which is what refreshes
+/// the timeout), never the value the HOLD frame carries; a HOLD before any
+/// command is counted and stages nothing.
+#[test]
+fn a_hold_stages_the_last_command_again_as_a_fresh_sample() {
+    actemu_vcan::run_can_test(
+        "a_hold_stages_the_last_command_again_as_a_fresh_sample",
+        || {
+            let _serial = serial();
+            let cfg = CanConfig {
+                mode_byte: true,
+                ..Default::default()
+            };
+            let chan = ChannelConfig::default();
+            let run = start(&cfg, 1, 1e-3, chan.clone(), 60_000, Some(50));
+            let cpu0 = process_cpu_s();
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            cansend("100#B80B0001"); // HOLD (0.3 rad), counter 0: nothing to keep
+            cansend("100#E8030100"); // ACTIVE 0.1 rad, counter 1: applied, seq 2
+            cansend("100#B80B0201"); // HOLD, counter 2: 0.1 rad again, seq 3
+            cansend("100#B80B0401"); // HOLD, counter 4 (3 lost): seq 5
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            let f = run.finish(cpu0);
+            f.assert_lockstep_equal(1, 1e-3, &chan);
+            let a = f.stats.actuators[0];
+            println!("{a:?}");
+            assert_eq!(
+                (a.commands, a.holds, a.lost, a.rejected.total()),
+                (1, 3, 1, 0)
+            );
+            let mut samples: Vec<(u64, f64)> = f
+                .ticks
+                .iter()
+                .map(|t| (t.inputs[0].cmd.seq, t.inputs[0].cmd.value))
+                .collect();
+            samples.dedup();
+            // The ticks sample every publish but may miss one superseded
+            // within a tick; the first and last are certain.
+            assert_eq!(samples.first(), Some(&(0, 0.0)), "{samples:?}");
+            assert_eq!(samples.last(), Some(&(5, 1000.0 * 1e-4)), "{samples:?}");
+            assert!(
+                samples
+                    .iter()
+                    .all(|&(seq, v)| seq == 0 || v == 1000.0 * 1e-4),
+                "only the ACTIVE command's value is ever applied: {samples:?}"
+            );
+            assert!(samples.contains(&(3, 1000.0 * 1e-4)), "{samples:?}");
+            assert_eq!(f.ticks.last().unwrap().status[0].last_seq, 5);
         },
     );
 }

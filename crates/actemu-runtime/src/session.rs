@@ -407,6 +407,28 @@ fn summary(s: &Summary) -> String {
     )
 }
 
+/// The ports' counters of one actuator, for its summary line: a port
+/// names them `<actuator>.<counter>` (the CAN port's wire counts per
+/// actuator and reject class), shown as `  <port>: <counter> <value> …`.
+fn port_counters_of(reports: &[actemu_core::PortReport], actuator: &str) -> String {
+    let prefix = format!("{actuator}.");
+    let mut out = String::new();
+    for r in reports {
+        let mine: Vec<String> = r
+            .counters
+            .iter()
+            .filter_map(|c| {
+                let name = c.name.strip_prefix(&prefix)?;
+                Some(format!("{name} {}", c.value))
+            })
+            .collect();
+        if !mine.is_empty() {
+            out += &format!("  {}: {}", r.port, mine.join(" "));
+        }
+    }
+    out
+}
+
 #[allow(clippy::too_many_arguments)]
 fn summary_tail(
     rig: &LoadedRig,
@@ -418,7 +440,8 @@ fn summary_tail(
     t: &Ports,
     say: &mut dyn FnMut(&str),
 ) {
-    for r in t.reports() {
+    let reports = t.reports();
+    for r in &reports {
         say(&format!("  {}", r.summary));
     }
     say(&format!(
@@ -428,7 +451,7 @@ fn summary_tail(
     for (i, a) in rig.actuators.iter().enumerate() {
         if let Some(c) = r.counters(i) {
             say(&format!(
-                "  {:<16} delta {:+.6} rad  rejected cmds {}  stale ticks {}  position-limited {}  rate-limited {}  saturated {}  failure ticks {}",
+                "  {:<16} delta {:+.6} rad  rejected cmds {}  stale ticks {}  position-limited {}  rate-limited {}  saturated {}  failure ticks {}{}",
                 a.name,
                 r.status()[i].delta,
                 c.rejected_cmds,
@@ -436,7 +459,8 @@ fn summary_tail(
                 c.position_limited_ticks,
                 c.rate_limited_ticks,
                 c.saturated_ticks,
-                c.failure_ticks
+                c.failure_ticks,
+                port_counters_of(&reports, &a.name)
             ));
         }
     }
