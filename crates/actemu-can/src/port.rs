@@ -546,12 +546,12 @@ impl RxTask {
                 }
             }
             RxAction::Hold { seq } => {
-                a.holds.fetch_add(1, Ordering::Relaxed);
                 if let Some(v) = self.last_cmd[ch]
                     && self.inputs.stage_cmd_with(ch, v, seq, now).is_ok()
                 {
                     self.inputs.publish();
                 }
+                a.holds.fetch_add(1, Ordering::Relaxed);
             }
             RxAction::Load { load, seq } => {
                 if self.inputs.stage_load_with(ch, load, seq, now).is_ok() {

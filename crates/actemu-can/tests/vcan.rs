@@ -438,6 +438,23 @@ fn dbc_loads_in_cantools_and_decodes_what_the_port_encodes() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Waits (60 s at most) until the port's counters satisfy `done`; the
+/// counters seen last are in the panic message.
+fn wait_stats(run: &Running, what: &str, done: impl Fn(&actemu_can::CanStats) -> bool) {
+    let t0 = std::time::Instant::now();
+    loop {
+        let s = run.stats();
+        if done(&s) {
+            return;
+        }
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(60),
+            "no {what} in 60 s: {s:?}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
 fn cansend(frame: &str) {
     let ok = std::process::Command::new("cansend")
         .args(["vcan0", frame])
@@ -474,7 +491,10 @@ fn cansend_moves_an_actuator_candump_sees_states_and_every_reject_class_is_count
             let cpu0 = process_cpu_s();
             std::thread::sleep(std::time::Duration::from_millis(100));
             cansend("100#E80300"); // ch0 δc = 1000 LSB = 0.1 rad, counter 0: applied
-            std::thread::sleep(std::time::Duration::from_millis(300));
+            // 300 ticks for δ to get near 0.1 rad before the next command.
+            wait_stats(&run, "the first command", |s| s.actuators[0].commands == 1);
+            let p = run.stats().ticks_published;
+            wait_stats(&run, "300 ticks", |s| s.ticks_published >= p + 300);
             cansend("100#E803"); // length 2: dlc
             cansend("100#E8030001"); // length 4 without mode byte: dlc
             cansend("100#E80310"); // reserved counter bits: out of range
@@ -489,7 +509,11 @@ fn cansend_moves_an_actuator_candump_sees_states_and_every_reject_class_is_count
             cansend("100##0E8030B"); // a CAN FD frame, counter 11: fd
             cansend("201#F40100"); // ch1 TL = 500 LSB = 5.0, counter 0: applied
             cansend("201#F401"); // ch1 load, length 2: dlc
-            std::thread::sleep(std::time::Duration::from_millis(400));
+            // Every frame handled (in order: the last one's reject says so),
+            // then 400 ticks for REJECTED to clear and δ to settle.
+            wait_stats(&run, "the last frame", |s| s.actuators[1].rejected.dlc == 1);
+            let p = run.stats().ticks_published;
+            wait_stats(&run, "400 ticks", |s| s.ticks_published >= p + 400);
             let f = run.finish(cpu0);
             // candump (normal priority) may lag the SCHED_FIFO rig on one CPU.
             std::thread::sleep(std::time::Duration::from_millis(300));
@@ -597,7 +621,11 @@ fn a_hold_stages_the_last_command_again_as_a_fresh_sample() {
             cansend("100#E8030100"); // ACTIVE 0.1 rad, counter 1: applied, seq 2
             cansend("100#B80B0201"); // HOLD, counter 2: 0.1 rad again, seq 3
             cansend("100#B80B0401"); // HOLD, counter 4 (3 lost): seq 5
-            std::thread::sleep(std::time::Duration::from_millis(200));
+            // The port counts a HOLD after staging it; ticks published
+            // after that sampled it.
+            wait_stats(&run, "3 holds", |s| s.actuators[0].holds == 3);
+            let p = run.stats().ticks_published;
+            wait_stats(&run, "3 more ticks", |s| s.ticks_published >= p + 3);
             let f = run.finish(cpu0);
             f.assert_lockstep_equal(1, 1e-3, &chan);
             let a = f.stats.actuators[0];
@@ -827,17 +855,31 @@ fn an_interface_going_down_mid_run_is_reported_and_recovered() {
             };
             let run = start(&cfg, 1, 1e-3, chan.clone(), 60_000, Some(50));
             let cpu0 = process_cpu_s();
-            std::thread::sleep(std::time::Duration::from_millis(100));
+            // Paced by the port's counters (model ticks), not the clock.
+            let ticks = |n: u64| {
+                let p = run.stats().ticks_published;
+                wait_stats(&run, &format!("{n} ticks"), |s| s.ticks_published >= p + n);
+            };
+            ticks(100);
             cansend("100#E80300");
-            std::thread::sleep(std::time::Duration::from_millis(100));
+            wait_stats(&run, "the first command", |s| s.actuators[0].commands == 1);
+            ticks(100);
             let before = run.stats();
             ip("link set vcan0 down");
-            std::thread::sleep(std::time::Duration::from_millis(400));
+            wait_stats(&run, "the interface reported down", |s| {
+                !s.iface_up && s.tx_errors > 0
+            });
+            // The command timeout (50 ms) and 300 stale ticks.
+            ticks(400);
             let down = run.stats();
             ip("link set vcan0 up");
-            std::thread::sleep(std::time::Duration::from_millis(300));
+            wait_stats(&run, "the interface up again", |s| s.iface_up);
+            ticks(100);
             cansend("100#D00701");
-            std::thread::sleep(std::time::Duration::from_millis(200));
+            wait_stats(&run, "the command after the outage", |s| {
+                s.actuators[0].commands == 2
+            });
+            ticks(100);
             let f = run.finish(cpu0);
             println!("before {before:?}\ndown {down:?}\nend {:?}", f.stats);
             f.assert_lockstep_equal(1, 1e-3, &chan);
