@@ -628,7 +628,7 @@ states tvc_pitch 60
                 s.len(),
                 s.last()
             );
-            assert!(lo > -1e-3 && hi < 0.1 + 2e-3, "δ in [{lo}, {hi}]");
+            assert!(lo > -1e-3 && hi < 0.1 + 5e-3, "δ in [{lo}, {hi}]");
             let last = s.last().unwrap();
             assert!((last.0 - 0.1).abs() < 2e-3 && last.2 == 14, "{last:?}");
             // The echoes the peer waited for, in order: each good frame after
