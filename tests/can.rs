@@ -327,6 +327,15 @@ fn check_budgets_the_bus_and_the_dbc_loads_in_cantools() {
         err.contains("bad.toml:") && err.contains(": can.counter_bits: must be 4 or 8"),
         "{err}"
     );
+    // Issue 11: a resolution that would let a wire command reach 32767 rad.
+    let out = with("scale.toml", "scaling.cmd_rad_per_lsb = 1.0");
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("scale.toml:")
+            && err.contains(": can.scaling.cmd_rad_per_lsb: must keep the full scale (32767 LSB) within 1e2 (got 1e0: 3.2767e4)"),
+        "{err}"
+    );
     let out = with("unknown.toml", "bitrate = 1");
     assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
     assert!(
