@@ -14,9 +14,66 @@ fn main() -> ExitCode {
     match cmd::run(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_text(&e));
             actemu_runtime::Exit::Failed.into()
         }
+    }
+}
+
+/// An error and its causes, each said once: `outer: cause: cause`. Many
+/// library errors already print their source (`#[error("…: {source}")]`)
+/// and also return it from `source()`; a cause whose text the message
+/// already holds is skipped, so an OS message is never printed twice.
+pub(crate) fn error_text(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if out.is_empty() {
+            out = c;
+        } else if !out.contains(&c) {
+            out.push_str(": ");
+            out.push_str(&c);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shape of thiserror's `#[error("…: {source}")]` with a `source`.
+    #[derive(Debug)]
+    struct Wrapped {
+        source: std::io::Error,
+    }
+
+    impl std::fmt::Display for Wrapped {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "reading log x.mcap: {}", self.source)
+        }
+    }
+
+    impl std::error::Error for Wrapped {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.source)
+        }
+    }
+
+    #[test]
+    fn error_text_says_a_source_the_message_already_holds_once() {
+        let io = std::io::Error::from_raw_os_error(2);
+        let os = io.to_string();
+        let e = anyhow::Error::new(Wrapped { source: io }).context("replaying");
+        let text = error_text(&e);
+        assert_eq!(text.matches(&os).count(), 1, "{text}");
+        assert_eq!(text, format!("replaying: reading log x.mcap: {os}"));
+        // A source the message does not hold is still shown.
+        let e = anyhow::Error::new(std::io::Error::from_raw_os_error(13)).context("opening y");
+        assert_eq!(
+            error_text(&e),
+            format!("opening y: {}", std::io::Error::from_raw_os_error(13))
+        );
     }
 }
 

@@ -3,7 +3,7 @@
 
 use std::process::Child;
 use std::sync::mpsc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use actemu_testkit::sigterm;
 
@@ -98,16 +98,9 @@ fn real_time_run_with_a_duration_exits_0_with_a_summary() {
             describe(&out)
         );
     }
-    // A status line each second.
-    assert!(
-        stderr
-            .lines()
-            .filter(|l| l.starts_with('[') && l.contains(" ticks ") && l.contains("wake p99"))
-            .count()
-            >= 1,
-        "{}",
-        describe(&out)
-    );
+    // The status line (printed each wall-clock second) is not counted
+    // here: how many a 2 s run prints depends on the machine's load.
+    // `start_run` waits for one instead.
     // The real-time log holds every tick, equal to the offline computation
     // (the tick index is the time base; timing never enters the values).
     assert_eq!(
@@ -121,13 +114,25 @@ fn real_time_run_with_a_duration_exits_0_with_a_summary() {
 #[allow(clippy::zombie_processes)]
 fn start_run(dir: &std::path::Path, rig: &std::path::Path) -> (Child, mpsc::Receiver<String>) {
     let (child, rx) = crate::util::spawn_run(dir, rig, &[]);
-    // The first status line means the loop is running.
+    // The first status line means the loop is running: waited for with a
+    // generous deadline, saying what was seen if it passes.
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let mut seen = String::new();
     loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(30))
-            .expect("actemu run prints a status line");
-        if line.starts_with('[') && line.contains(" ticks ") {
-            return (child, rx);
+        let left = deadline.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left) {
+            Ok(line)
+                if line.starts_with('[')
+                    && line.contains(" ticks ")
+                    && line.contains("wake p99") =>
+            {
+                return (child, rx);
+            }
+            Ok(line) => {
+                seen.push_str(&line);
+                seen.push('\n');
+            }
+            Err(e) => panic!("no status line from actemu run ({e:?}); its stderr so far:\n{seen}"),
         }
     }
 }

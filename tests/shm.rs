@@ -124,10 +124,14 @@ fn the_python_client_steps_a_running_rig_and_reads_the_echo() {
         .args([
             "--load-torque",
             "500",
-            "--duration",
-            "0.3",
+            // The first 300 states after the echo (0.3 s of model time at
+            // 1 kHz), waited for: not a wall-clock window.
+            "--states",
+            "300",
             "--every",
             "50",
+            "--timeout",
+            "60",
             "--expect-echo",
         ])
         .output()
@@ -152,7 +156,7 @@ fn the_python_client_steps_a_running_rig_and_reads_the_echo() {
         .skip(1)
         .filter_map(|l| l.split_whitespace().nth(2)?.parse().ok())
         .collect();
-    assert!(deltas.len() >= 3, "{stdout}");
+    assert_eq!(deltas.len(), 6, "{stdout}");
     assert!(
         deltas.windows(2).all(|w| w[1] >= w[0]),
         "δ must rise monotonically at first: {deltas:?}"

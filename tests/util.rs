@@ -155,9 +155,10 @@ pub fn spawn_run(dir: &Path, rig: &Path, args: &[&str]) -> (Child, mpsc::Receive
     actemu_testkit::spawn_with_stderr_lines(cmd().current_dir(dir).arg("run").arg(rig).args(args))
 }
 
-/// The rest of a run's stderr (until it closes, or 10 s pass with no line).
+/// The rest of a run's stderr (until it closes, or 60 s pass with no line: a
+/// hang guard, generous on a busy machine).
 pub fn rest(rx: &mpsc::Receiver<String>) -> String {
-    actemu_testkit::drain_lines(rx, Duration::from_secs(10))
+    actemu_testkit::drain_lines(rx, Duration::from_secs(60))
 }
 
 /// SIGTERM to a run from [`spawn_run`], then the rest of its stderr; the

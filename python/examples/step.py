@@ -12,6 +12,7 @@ sequence number with the load torque sent (used by the tests).
 import argparse
 import os
 import sys
+import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
@@ -26,6 +27,9 @@ def main() -> int:
     ap.add_argument("--step", type=float, default=0.1, help="step size, rad (default 0.1)")
     ap.add_argument("--load-torque", type=float, default=0.0, help="TL on every channel")
     ap.add_argument("--duration", type=float, default=0.2, help="seconds of state to print")
+    ap.add_argument("--states", type=int, default=None,
+                    help="instead of --duration: the first n states after the echo, "
+                         "however long they take (up to --timeout)")
     ap.add_argument("--every", type=int, default=1, help="print every n-th state")
     ap.add_argument("--timeout", type=float, default=10.0, help="wait this long for the rig")
     ap.add_argument("--expect-echo", action="store_true")
@@ -59,13 +63,33 @@ def main() -> int:
 
     print(f"{'tick':>8} {'t_s':>9} {'delta':>12} {'delta_dot':>12} {'delta_ddot':>12} "
           f"{'seq':>4} flags")
-    for i, s in enumerate(client.states(a.duration, poll_s=0.0002)):
+    states = client.states(a.duration, poll_s=0.0002) if a.states is None \
+        else first_states(client, a.states, a.timeout)
+    for i, s in enumerate(states):
         if i % a.every:
             continue
         c = s.channels[a.channel]
         print(f"{s.tick:>8} {s.t_s:>9.4f} {c.delta:>12.6g} {c.delta_dot:>12.6g} "
               f"{c.delta_ddot:>12.6g} {c.last_seq:>4} {','.join(c.flag_names()) or '-'}")
     return 0
+
+
+def first_states(client, n, timeout_s):
+    """The next ``n`` states, waited for: a count that does not depend on
+    how fast this process is scheduled (tests use it on a busy machine)."""
+    end = time.monotonic() + timeout_s
+    got = 0
+    while got < n:
+        s = client.receive_state()
+        if s is None:
+            if time.monotonic() > end:
+                print(f"step.py: only {got} of {n} states arrived in {timeout_s} s",
+                      file=sys.stderr)
+                sys.exit(1)
+            time.sleep(0.0002)
+            continue
+        got += 1
+        yield s
 
 
 if __name__ == "__main__":

@@ -10,10 +10,24 @@ use actemu_models::{
     ActuatorData, ActuatorModel, InpFile, QdrSystem, function_name, read_inp, to_matlab,
 };
 
+use actemu_runtime::Exit;
+
 use crate::cli::{ModelCommand, QdrArgs, Select};
 
-/// Runs one `model` subcommand.
+/// Runs one `model` subcommand. Every way it can fail comes from its input
+/// (the file, the title, `--dt`): the error is printed and the exit code is
+/// 2 ([`Exit::BadInput`]).
 pub fn run(cmd: ModelCommand) -> anyhow::Result<ExitCode> {
+    match run_model(cmd) {
+        Ok(code) => Ok(code),
+        Err(e) => {
+            eprintln!("error: {}", crate::error_text(&e));
+            Ok(Exit::BadInput.into())
+        }
+    }
+}
+
+fn run_model(cmd: ModelCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         ModelCommand::List { file } => {
             let f = read_inp(&file)?;
@@ -94,15 +108,21 @@ fn qdr(a: &QdrArgs) -> anyhow::Result<String> {
     Ok(out)
 }
 
+/// The widest the TITLE column of `model list` gets.
+const MAX_TITLE_COLUMN: usize = 64;
+
 fn list(f: &InpFile) -> anyhow::Result<String> {
     let mut s = String::new();
+    // A longer title overflows its column rather than widening it: a width
+    // from the file would otherwise reach the formatter's limit (a title of
+    // 65,536 characters made `{:w$}` panic).
     let w = f
         .data_sets
         .iter()
-        .map(|d| d.title.len())
+        .map(|d| d.title.chars().count())
         .max()
         .unwrap_or(5)
-        .max(5);
+        .clamp(5, MAX_TITLE_COLUMN);
     let _ = writeln!(s, "{:w$}  {:24}  {:>6}  STABLE", "TITLE", "TYPE", "STATES");
     for d in &f.data_sets {
         let m = d.build()?;
@@ -228,6 +248,12 @@ fn show(f: &InpFile, d: &ActuatorData) -> anyhow::Result<String> {
     }
     if m.is_stable() {
         match sys.bandwidth_rad_s(0, 0, 1e-2, 1e5) {
+            // Built models have finite matrices and eigenvalues; these
+            // two guards keep a result of the analysis that overflowed
+            // anyway from printing as NaN.
+            Ok(Some(w)) if !w.is_finite() => {
+                let _ = writeln!(s, "\nBandwidth: n/a: not finite");
+            }
             Ok(Some(w)) => {
                 let _ = writeln!(
                     s,
@@ -243,6 +269,19 @@ fn show(f: &InpFile, d: &ActuatorData) -> anyhow::Result<String> {
             }
         }
         match sys.step_info(0, 0, StepOptions::default()) {
+            Ok(i)
+                if ![
+                    i.rise_time_s,
+                    i.overshoot_pct,
+                    i.peak_time_s,
+                    i.settling_time_s,
+                    i.final_value,
+                ]
+                .iter()
+                .all(|v| v.is_finite()) =>
+            {
+                let _ = writeln!(s, "Step: n/a: the response is not finite");
+            }
             Ok(i) => {
                 let _ = writeln!(
                     s,

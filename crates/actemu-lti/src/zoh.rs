@@ -281,6 +281,56 @@ mod tests {
     }
 
     #[test]
+    fn zoh_of_huge_or_tiny_entries_is_an_error_or_finite_never_nan() {
+        let sys = |a: [f64; 4], b: [f64; 2]| {
+            StateSpace::new(
+                DMatrix::from_row_slice(2, 2, &a),
+                DMatrix::from_row_slice(2, 1, &b),
+                DMatrix::identity(2, 2),
+                DMatrix::zeros(2, 1),
+            )
+            .unwrap()
+        };
+        let cases = [
+            // A·dt overflows.
+            sys([-1e308, 1e308, -1e308, -1e308], [1.0, 1.0]),
+            // Finite A·dt, e^{A·dt} overflows (an unstable mode).
+            sys([1e300, 0.0, 0.0, -1.0], [1.0, 1.0]),
+            // B·dt overflows.
+            sys([-1.0, 0.0, 0.0, -1.0], [f64::MAX, 1.0]),
+            // Stiff: a fast stable mode of 1e300 rad/s next to a slow one.
+            sys([-1e300, 1e-300, 0.0, -1.0], [1e300, 1.0]),
+            // Subnormal entries.
+            sys([-1e-320, 5e-324, 0.0, -1e-310], [1e-320, 5e-324]),
+        ];
+        let mut errors = 0;
+        for (k, s) in cases.iter().enumerate() {
+            for dt in [1e-3, 1.0, 1e-300] {
+                match zoh(s, dt) {
+                    Ok(d) => assert!(
+                        d.phi()
+                            .iter()
+                            .chain(d.gamma().iter())
+                            .all(|v| v.is_finite()),
+                        "case {k} dt {dt}: {} {}",
+                        d.phi(),
+                        d.gamma()
+                    ),
+                    Err(e) => {
+                        assert_eq!(e, ZohError::NonFiniteResult { dt_s: dt }, "case {k}");
+                        errors += 1;
+                    }
+                }
+            }
+        }
+        // The first three overflow at dt = 1 ms and 1 s at least.
+        assert!(errors >= 6, "{errors}");
+        // Subnormal entries discretize to (about) the identity.
+        let d = zoh(&cases[4], 1e-3).unwrap();
+        assert_eq!(d.phi()[(0, 0)], 1.0);
+    }
+
+    #[test]
     fn zoh_error_display_names_the_value() {
         let e = ZohError::NonPositiveDt { dt_s: -3.0 };
         assert_eq!(e.to_string(), "zoh: sample time dt_s must be > 0 (got -3)");

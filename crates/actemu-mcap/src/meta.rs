@@ -190,12 +190,31 @@ pub(crate) fn unix_now_ns() -> u64 {
     actemu_core::clock::realtime_ns()
 }
 
+/// An empty key means the record itself is missing: say that, not
+/// `has no key ""`.
+fn missing_message(record: &str, key: &str) -> String {
+    if key.is_empty() {
+        format!("metadata record {record:?} is missing")
+    } else {
+        format!("metadata record {record:?} has no key {key:?}")
+    }
+}
+
+/// A value being written has no record or key yet: no `metadata .:` prefix.
+fn json_message(record: &str, key: &str, message: &str) -> String {
+    if record.is_empty() && key.is_empty() {
+        format!("metadata: {message}")
+    } else {
+        format!("metadata {record}.{key}: {message}")
+    }
+}
+
 /// Why a log's rig description could not be written, read back or rebuilt.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum MetaError {
     /// A metadata record or key is missing.
-    #[error("metadata record {record:?} has no key {key:?}")]
+    #[error("{}", missing_message(record, key))]
     Missing {
         /// Record name.
         record: String,
@@ -215,8 +234,8 @@ pub enum MetaError {
         /// The text found (first 80 characters).
         value: String,
     },
-    /// A JSON value does not decode.
-    #[error("metadata {record}.{key}: {message}")]
+    /// A JSON value does not decode (or, with no record, does not encode).
+    #[error("{}", json_message(record, key, message))]
     Json {
         /// Record name.
         record: String,
@@ -238,6 +257,29 @@ pub enum MetaError {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_missing_record_is_said_without_an_empty_key() {
+        let e = super::MetaError::Missing {
+            record: "actemu".into(),
+            key: "",
+        };
+        assert_eq!(e.to_string(), "metadata record \"actemu\" is missing");
+        let e = super::MetaError::Missing {
+            record: "actemu".into(),
+            key: "dt_s",
+        };
+        assert_eq!(
+            e.to_string(),
+            "metadata record \"actemu\" has no key \"dt_s\""
+        );
+        let e = super::MetaError::Json {
+            record: String::new(),
+            key: "",
+            message: "bad".into(),
+        };
+        assert_eq!(e.to_string(), "metadata: bad");
+    }
+
     use super::*;
     use actemu_core::testing::servo_with_float;
     use actemu_core::{

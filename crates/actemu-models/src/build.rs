@@ -8,7 +8,7 @@
 //! last, as the printed Flixan systems do. The δ̈ output row of C and D is the
 //! δ̇ row of A and B (Flixan prints it that way).
 
-use actemu_lti::{DMatrix, StateSpace};
+use actemu_lti::{DMatrix, StateSpace, StateSpaceError};
 use nalgebra::DVector;
 
 use crate::params::{
@@ -82,7 +82,11 @@ pub(crate) const OUTPUT_NAMES: [&str; 3] = [
 
 /// Closes the servo loop through the compensator (Flixan §4.2) and builds
 /// the state space. Compensator states come last.
-pub(crate) fn assemble(core: Core, comp: &Compensator) -> Assembled {
+///
+/// # Errors
+/// A non-finite entry (the parameters overflowed), as the
+/// [`StateSpaceError`] of the system.
+pub(crate) fn assemble(core: Core, comp: &Compensator) -> Result<Assembled, StateSpaceError> {
     let n0 = core.a0.nrows();
     let nc = comp.order();
     let n = n0 + nc;
@@ -163,20 +167,16 @@ pub(crate) fn assemble(core: Core, comp: &Compensator) -> Assembled {
         }
         _ => {}
     }
-    let ss = StateSpace::new(a, b, c, d)
-        .and_then(|ss| {
-            ss.with_names(
-                states,
-                INPUT_NAMES.iter().map(|s| s.to_string()).collect(),
-                OUTPUT_NAMES.iter().map(|s| s.to_string()).collect(),
-            )
-        })
-        .expect("builders produce consistent sizes and names");
-    Assembled {
+    let ss = StateSpace::new(a, b, c, d)?.with_names(
+        states,
+        INPUT_NAMES.iter().map(|s| s.to_string()).collect(),
+        OUTPUT_NAMES.iter().map(|s| s.to_string()).collect(),
+    )?;
+    Ok(Assembled {
         ss,
         delta: core.delta,
         delta_dot: core.delta_dot,
-    }
+    })
 }
 
 /// `y = [δ, δ̇, δ̈]`: the δ̈ row is the δ̇ row of A and B.
@@ -206,7 +206,7 @@ pub(crate) fn float_variant(
     delta: usize,
     delta_dot: usize,
     h: Hinge,
-) -> StateSpace {
+) -> Result<StateSpace, StateSpaceError> {
     let mut a = ss.a().clone();
     let mut b = ss.b().clone();
     a.row_mut(delta_dot).fill(0.0);
@@ -215,15 +215,11 @@ pub(crate) fn float_variant(
     a[(delta_dot, delta_dot)] = -h.damping / h.inertia;
     b[(delta_dot, 1)] = 1.0 / h.inertia;
     let (c, d) = outputs(&a, &b, delta, delta_dot);
-    StateSpace::new(a, b, c, d)
-        .and_then(|f| {
-            f.with_names(
-                ss.state_names().to_vec(),
-                ss.input_names().to_vec(),
-                ss.output_names().to_vec(),
-            )
-        })
-        .expect("same sizes as the nominal model")
+    StateSpace::new(a, b, c, d)?.with_names(
+        ss.state_names().to_vec(),
+        ss.input_names().to_vec(),
+        ss.output_names().to_vec(),
+    )
 }
 
 fn zeros(n: usize) -> (DMatrix<f64>, DMatrix<f64>, DVector<f64>, DVector<f64>) {

@@ -36,6 +36,7 @@ use std::collections::HashMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use crate::input::{InputFileError, read_input_file, strip_bom};
 use crate::model::{ActuatorData, Source};
 use crate::params::{ActuatorKind, ActuatorParams, Compensator};
 
@@ -176,7 +177,17 @@ pub enum InpErrorKind {
     IncompleteMatlabBlock,
     /// A line outside any block.
     UnexpectedLine(String),
+    /// A title longer than [`MAX_TITLE_CHARS`].
+    TitleTooLong {
+        /// Its length in characters.
+        chars: usize,
+    },
 }
+
+/// The longest title a data set (or batch block) may have, in characters.
+/// Flixan's own titles fit a printed line (the seed's longest has 56); the
+/// bound keeps tables and messages that show a title readable.
+pub const MAX_TITLE_CHARS: usize = 256;
 
 impl fmt::Display for InpErrorKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -208,7 +219,7 @@ impl fmt::Display for InpErrorKind {
             }
             InpErrorKind::MissingValue { symbol } => write!(f, "parameter {symbol} has no value"),
             InpErrorKind::BadNumber { symbol, text } => {
-                write!(f, "parameter {symbol}: \"{text}\" is not a number")
+                write!(f, "parameter {symbol}: \"{}\" is not a number", clip(text))
             }
             InpErrorKind::BadCompensator { text, reason } => write!(
                 f,
@@ -226,17 +237,32 @@ impl fmt::Display for InpErrorKind {
             }
             InpErrorKind::BadBatchLine(l) => write!(
                 f,
-                "batch line \"{l}\" is not \"Actuator Model : <title>\" or \"To Matlab Format : <title>\""
+                "batch line \"{}\" is not \"Actuator Model : <title>\" or \"To Matlab Format : <title>\"",
+                clip(l)
             ),
             InpErrorKind::IncompleteMatlabBlock => write!(
                 f,
                 "CONVERT TO MATLAB FORMAT needs three lines: title, System|Matrix, m-filename"
             ),
+            InpErrorKind::TitleTooLong { chars } => write!(
+                f,
+                "title of {chars} characters is longer than the {MAX_TITLE_CHARS} a title may have"
+            ),
             InpErrorKind::UnexpectedLine(l) => write!(
                 f,
-                "unexpected line \"{l}\" (expected ACTUATOR INPUT DATA, BATCH MODE INSTRUCTIONS or CONVERT TO MATLAB FORMAT)"
+                "unexpected line \"{}\" (expected ACTUATOR INPUT DATA, BATCH MODE INSTRUCTIONS or CONVERT TO MATLAB FORMAT)",
+                clip(l)
             ),
         }
+    }
+}
+
+/// The first 80 characters of a text quoted in a message, so a
+/// megabyte-long line makes a readable error.
+fn clip(s: &str) -> String {
+    match s.char_indices().nth(80) {
+        Some((i, _)) => format!("{}…", &s[..i]),
+        None => s.to_string(),
     }
 }
 
@@ -252,22 +278,26 @@ impl InpFile {
     }
 }
 
-/// Reads and parses an `.Inp` file.
+/// Reads and parses an `.Inp` file (through [`read_input_file`]: a regular
+/// file of at most 16 MiB of UTF-8, a byte order mark allowed).
 pub fn read_inp(path: impl AsRef<Path>) -> Result<InpFile, InpParseError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|e| InpParseError {
+    let text = read_input_file(path).map_err(|e| InpParseError {
         path: path.to_path_buf(),
-        line: 0,
+        line: match e {
+            InputFileError::NotUtf8 { line, .. } => line,
+            _ => 0,
+        },
         kind: InpErrorKind::Io(e.to_string()),
     })?;
     parse_inp(&text, path)
 }
 
 /// Parses `.Inp` text; `path` is only used in error messages and
-/// [`Source`]s.
+/// [`Source`]s. A leading byte order mark is ignored.
 pub fn parse_inp(text: &str, path: impl AsRef<Path>) -> Result<InpFile, InpParseError> {
     Parser {
-        lines: text.lines().collect(),
+        lines: strip_bom(text).lines().collect(),
         pos: 0,
         path: path.as_ref().to_path_buf(),
     }
@@ -367,9 +397,14 @@ impl<'a> Parser<'a> {
     /// or a comment.
     fn title(&mut self, header_line: usize) -> Result<String, InpParseError> {
         match self.peek() {
-            Some((_, l)) if header(l).is_none() && comment(l).is_none() => {
+            Some((n, l)) if header(l).is_none() && comment(l).is_none() => {
                 self.pos += 1;
-                Ok(l.trim().to_string())
+                let title = l.trim();
+                let chars = title.chars().count();
+                if chars > MAX_TITLE_CHARS {
+                    return Err(self.err(n, InpErrorKind::TitleTooLong { chars }));
+                }
+                Ok(title.to_string())
             }
             _ => Err(self.err(header_line, InpErrorKind::MissingTitle)),
         }

@@ -9,6 +9,8 @@
 //! - [`read_inp`] / [`parse_inp`] → [`InpFile`] of [`ActuatorData`] sets.
 //! - [`ActuatorData::build`] validates a set and returns an [`ActuatorModel`]
 //!   (nominal and float state spaces, the indices of δ and δ̇).
+//! - [`read_input_file`] reads any file a user names (a regular file of at
+//!   most 16 MiB, UTF-8, BOM dropped); the rig and profile readers use it too.
 //! - [`QdrSystem`] writes (and [`read_qdr`] reads) Flixan `.Qdr` systems;
 //!   [`to_matlab`] writes a Matlab/Octave function.
 //!
@@ -44,6 +46,7 @@
 
 mod build;
 mod inp;
+mod input;
 mod matlab;
 mod model;
 mod params;
@@ -51,15 +54,18 @@ mod qdr;
 
 pub use crate::build::{Hinge, Stiffness};
 pub use crate::inp::{
-    Batch, BatchEntry, BatchOp, InpErrorKind, InpFile, InpParseError, MatlabConversion, parse_inp,
-    parse_number, read_inp,
+    Batch, BatchEntry, BatchOp, InpErrorKind, InpFile, InpParseError, MAX_TITLE_CHARS,
+    MatlabConversion, parse_inp, parse_number, read_inp,
 };
+pub use crate::input::{InputFileError, MAX_INPUT_FILE_BYTES, read_input_file, strip_bom};
 pub use crate::matlab::{function_name, to_matlab};
-pub use crate::model::{ActuatorData, ActuatorModel, Source, UnstableError, ValidationError};
+pub use crate::model::{
+    ActuatorData, ActuatorModel, MAX_MATRIX_ENTRY, Source, UnstableError, ValidationError,
+};
 pub use crate::params::{
     ActuatorKind, ActuatorParams, Compensator, EmaAParams, EmaBParams, HydraulicAParams,
     HydraulicBParams, ParamSpec, Rule, SimpleParams,
 };
 pub use crate::qdr::{
-    COLUMNS_PER_GROUP, QdrParseError, QdrSystem, format_entry, parse_qdr, read_qdr,
+    COLUMNS_PER_GROUP, MAX_QDR_SIZE, QdrParseError, QdrSystem, format_entry, parse_qdr, read_qdr,
 };

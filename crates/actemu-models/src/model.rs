@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use actemu_lti::StateSpace;
 use nalgebra::Complex;
 
-use crate::build::{self, Assembled, Core, Hinge, Stiffness};
-use crate::params::{ActuatorKind, ActuatorParams, Compensator};
+use crate::build::{self, Core, Hinge, Stiffness};
+use crate::params::{ActuatorKind, ActuatorParams, Compensator, Rule};
 
 /// Where a data set came from, for error messages.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -96,71 +96,274 @@ impl ActuatorData {
     }
 
     /// Validates the data and builds the continuous model.
+    ///
+    /// # Errors
+    /// A [`ValidationError`] if [`validate`](Self::validate) refuses the
+    /// data, or if values that are each valid but extreme (an arm of 1e300
+    /// ft, an inertia of 1e-320) make a model that cannot be used: a
+    /// non-finite matrix entry, an entry beyond ±[`MAX_MATRIX_ENTRY`], or
+    /// eigenvalues that do not compute. The error then names the parameter
+    /// (or compensator coefficient) to blame, with its row: the first, most
+    /// extreme first, whose replacement by 1 makes the model build, else the
+    /// most extreme one.
     pub fn build(&self) -> Result<ActuatorModel, ValidationError> {
         self.validate()?;
-        let (core, hinge, stiffness): (Core, Hinge, Option<Stiffness>) = match &self.params {
-            ActuatorParams::Simple(p) => (
-                build::simple(p),
-                Hinge {
-                    inertia: p.jl,
-                    damping: p.bg,
-                    spring: p.kg,
-                },
-                Some(Stiffness::series(p.kact, p.klod, p.kbck)),
+        match parts(&self.params, &self.compensator) {
+            Ok(p) => Ok(ActuatorModel {
+                data: self.clone(),
+                ss: p.ss,
+                float_ss: p.float_ss,
+                delta_state: p.delta,
+                delta_dot_state: p.delta_dot,
+                stiffness: p.stiffness,
+                hinge: p.hinge,
+                eigenvalues: p.eigenvalues,
+                coupled_eigenvalues: p.coupled_eigenvalues,
+            }),
+            Err(why) => Err(self.unbuildable(why)),
+        }
+    }
+
+    /// The error for data that validates but does not build: blames the
+    /// parameter whose taming (replacing it by 1) fixes the build, trying the
+    /// most extreme values (largest |ln |v||) first.
+    fn unbuildable(&self, why: Unbuildable) -> ValidationError {
+        let specs = self.kind().specs();
+        let values = self.params.values();
+        let comp = comp_coefs(&self.compensator);
+        // (index, |ln|v||): parameters 0..n, then compensator coefficients.
+        let mut order: Vec<(usize, f64)> = values
+            .iter()
+            .zip(specs)
+            .map(|(v, spec)| (*v, spec.rule != Rule::Flag))
+            .chain(comp.iter().map(|(_, v)| (*v, true)))
+            .enumerate()
+            .filter(|(_, (v, tamable))| *tamable && *v != 0.0)
+            .map(|(i, (v, _))| (i, v.abs().ln().abs()))
+            .collect();
+        order.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let tamed = |i: usize| {
+            if i < values.len() {
+                let mut v = values.clone();
+                v[i] = 1.0;
+                let p = ActuatorParams::from_values(self.kind(), &v).expect("one value per spec");
+                parts(&p, &self.compensator).is_ok()
+            } else {
+                parts(
+                    &self.params,
+                    &comp_with(&self.compensator, i - values.len(), 1.0),
+                )
+                .is_ok()
+            }
+        };
+        let blamed = order
+            .iter()
+            .map(|(i, _)| *i)
+            .find(|&i| tamed(i))
+            .or(order.first().map(|(i, _)| *i));
+        let place = |line: Option<usize>| match (&self.source, line) {
+            (Some(s), Some(l)) => format!("{}:{}: ", s.path.display(), l),
+            _ => String::new(),
+        };
+        let (what, line, value) = match blamed {
+            Some(i) if i < values.len() => (
+                specs[i].symbol.to_string(),
+                self.source.as_ref().map(|s| s.param_lines[i]),
+                values[i],
             ),
-            ActuatorParams::HydraulicA(p) => (
-                build::hydraulic_a(p),
-                Hinge {
-                    inertia: p.ie,
-                    damping: p.fv,
-                    spring: p.ksp,
-                },
-                None,
-            ),
-            ActuatorParams::HydraulicB(p) => (
-                build::hydraulic_b(p),
-                Hinge {
-                    inertia: p.ie,
-                    damping: p.be,
-                    spring: p.kb,
-                },
-                Some(Stiffness { kt: p.kt, kl: p.kl }),
-            ),
-            ActuatorParams::EmaA(p) => (
-                build::ema_a(p),
-                Hinge {
-                    inertia: p.je,
-                    damping: p.fv,
-                    spring: p.ksp,
-                },
-                None,
-            ),
-            ActuatorParams::EmaB(p) => (
-                build::ema_b(p),
-                Hinge {
-                    inertia: p.je,
-                    damping: p.be,
-                    spring: p.kg,
-                },
-                Some(Stiffness::series(p.kact, p.klod, p.kbck)),
+            Some(i) => {
+                let (coef, v) = comp[i - values.len()];
+                (
+                    format!("C(s) {coef}"),
+                    self.source.as_ref().map(|s| s.compensator_line),
+                    v,
+                )
+            }
+            // Every value is 0 or a flag: nothing to blame but the set.
+            None => (
+                "the data set".to_string(),
+                self.source.as_ref().map(|s| s.line),
+                f64::NAN,
             ),
         };
-        let Assembled {
-            ss,
-            delta,
-            delta_dot,
-        } = build::assemble(core, &self.compensator);
-        let float_ss = build::float_variant(&ss, delta, delta_dot, hinge);
-        Ok(ActuatorModel {
-            data: self.clone(),
-            ss,
-            float_ss,
-            delta_state: delta,
-            delta_dot_state: delta_dot,
-            stiffness,
-            hinge,
-        })
+        ValidationError {
+            place: place(line),
+            title: self.title.clone(),
+            what,
+            expectation: why.expectation(),
+            value,
+        }
     }
+}
+
+/// The largest magnitude an entry of a built model's A, B, C or D may have.
+/// The seed's stiffest model (hydraulic, lb/ft²) reaches about 1e7; beyond
+/// 1e100 products in the analysis and the ZOH (A², A·dt, LU pivots) would
+/// overflow or lose all precision, so such a model is refused as
+/// ill-conditioned rather than built.
+pub const MAX_MATRIX_ENTRY: f64 = 1e100;
+
+/// Why validated data did not build.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Unbuildable {
+    NonFinite,
+    TooLarge,
+    Eigenvalues,
+}
+
+impl Unbuildable {
+    fn expectation(self) -> &'static str {
+        match self {
+            Unbuildable::NonFinite => {
+                "is out of range: the model's matrices come out non-finite (give a physical value)"
+            }
+            Unbuildable::TooLarge => {
+                "is out of range: a matrix entry of the model exceeds 1e100 in magnitude, ill-conditioned (give a physical value)"
+            }
+            Unbuildable::Eigenvalues => {
+                "is out of range: the model's eigenvalues cannot be computed, ill-conditioned (give a physical value)"
+            }
+        }
+    }
+}
+
+/// Everything [`ActuatorData::build`] computes.
+struct Parts {
+    ss: StateSpace,
+    float_ss: StateSpace,
+    delta: usize,
+    delta_dot: usize,
+    stiffness: Option<Stiffness>,
+    hinge: Hinge,
+    eigenvalues: Vec<Complex<f64>>,
+    coupled_eigenvalues: Vec<Complex<f64>>,
+}
+
+fn parts(params: &ActuatorParams, comp: &Compensator) -> Result<Parts, Unbuildable> {
+    let (core, hinge, stiffness): (Core, Hinge, Option<Stiffness>) = match params {
+        ActuatorParams::Simple(p) => (
+            build::simple(p),
+            Hinge {
+                inertia: p.jl,
+                damping: p.bg,
+                spring: p.kg,
+            },
+            Some(Stiffness::series(p.kact, p.klod, p.kbck)),
+        ),
+        ActuatorParams::HydraulicA(p) => (
+            build::hydraulic_a(p),
+            Hinge {
+                inertia: p.ie,
+                damping: p.fv,
+                spring: p.ksp,
+            },
+            None,
+        ),
+        ActuatorParams::HydraulicB(p) => (
+            build::hydraulic_b(p),
+            Hinge {
+                inertia: p.ie,
+                damping: p.be,
+                spring: p.kb,
+            },
+            Some(Stiffness { kt: p.kt, kl: p.kl }),
+        ),
+        ActuatorParams::EmaA(p) => (
+            build::ema_a(p),
+            Hinge {
+                inertia: p.je,
+                damping: p.fv,
+                spring: p.ksp,
+            },
+            None,
+        ),
+        ActuatorParams::EmaB(p) => (
+            build::ema_b(p),
+            Hinge {
+                inertia: p.je,
+                damping: p.be,
+                spring: p.kg,
+            },
+            Some(Stiffness::series(p.kact, p.klod, p.kbck)),
+        ),
+    };
+    if let Some(k) = stiffness {
+        // KT/KL is printed and enters the sensor equations.
+        if !(k.kt.is_finite() && k.kl.is_finite() && (k.kt / k.kl).is_finite()) {
+            return Err(Unbuildable::NonFinite);
+        }
+    }
+    let build::Assembled {
+        ss,
+        delta,
+        delta_dot,
+    } = build::assemble(core, comp).map_err(|_| Unbuildable::NonFinite)?;
+    let float_ss =
+        build::float_variant(&ss, delta, delta_dot, hinge).map_err(|_| Unbuildable::NonFinite)?;
+    for sys in [&ss, &float_ss] {
+        let entries = sys.a().iter().chain(sys.b().iter());
+        if entries
+            .chain(sys.c().iter())
+            .chain(sys.d().iter())
+            .any(|v| v.abs() > MAX_MATRIX_ENTRY)
+        {
+            return Err(Unbuildable::TooLarge);
+        }
+    }
+    let eigenvalues = sorted_eigenvalues(&ss).ok_or(Unbuildable::Eigenvalues)?;
+    let dead = decoupled(&ss);
+    let coupled_eigenvalues = if dead.is_empty() {
+        eigenvalues.clone()
+    } else {
+        sorted_eigenvalues(&without(&ss, &dead)).ok_or(Unbuildable::Eigenvalues)?
+    };
+    Ok(Parts {
+        ss,
+        float_ss,
+        delta,
+        delta_dot,
+        stiffness,
+        hinge,
+        eigenvalues,
+        coupled_eigenvalues,
+    })
+}
+
+/// The compensator's coefficients, named as in [`Compensator::check`].
+fn comp_coefs(c: &Compensator) -> Vec<(&'static str, f64)> {
+    match *c {
+        Compensator::None => vec![],
+        Compensator::FirstOrder { tau_n_s, tau_d_s } => {
+            vec![("tau_n", tau_n_s), ("tau_d", tau_d_s)]
+        }
+        Compensator::SecondOrder {
+            zeta_n,
+            wn_rad_s,
+            zeta_d,
+            wd_rad_s,
+        } => vec![
+            ("zeta_n", zeta_n),
+            ("wn", wn_rad_s),
+            ("zeta_d", zeta_d),
+            ("wd", wd_rad_s),
+        ],
+    }
+}
+
+/// `c` with its coefficient `i` (in [`comp_coefs`] order) set to `v`.
+fn comp_with(c: &Compensator, i: usize, v: f64) -> Compensator {
+    let mut c = *c;
+    match &mut c {
+        Compensator::None => {}
+        Compensator::FirstOrder { tau_n_s, tau_d_s } => *[tau_n_s, tau_d_s][i] = v,
+        Compensator::SecondOrder {
+            zeta_n,
+            wn_rad_s,
+            zeta_d,
+            wd_rad_s,
+        } => *[zeta_n, wn_rad_s, zeta_d, wd_rad_s][i] = v,
+    }
+    c
 }
 
 /// A built actuator model: the continuous state space with inputs
@@ -182,6 +385,10 @@ pub struct ActuatorModel {
     pub stiffness: Option<Stiffness>,
     /// The hinge (load) inertia, damping and spring.
     pub hinge: Hinge,
+    /// The eigenvalues of A, computed (and checked) once by the build.
+    eigenvalues: Vec<Complex<f64>>,
+    /// The eigenvalues of the coupled part of A.
+    coupled_eigenvalues: Vec<Complex<f64>>,
 }
 
 /// The model is unstable: the eigenvalues with a non-negative real part.
@@ -215,9 +422,11 @@ impl ActuatorModel {
         self.data.kind()
     }
 
-    /// The eigenvalues of A, sorted by real part then imaginary part.
+    /// The eigenvalues of A, sorted by real part then imaginary part
+    /// (computed by [`ActuatorData::build`], which refuses a model whose
+    /// eigenvalues do not compute).
     pub fn eigenvalues(&self) -> Vec<Complex<f64>> {
-        sorted_eigenvalues(self.ss.a())
+        self.eigenvalues.clone()
     }
 
     /// States nothing depends on: their columns of A and C are zero, so they
@@ -226,29 +435,13 @@ impl ActuatorModel {
     /// contributes an eigenvalue at 0 that is not an instability of the
     /// actuator.
     pub fn decoupled_states(&self) -> Vec<usize> {
-        let (a, c) = (self.ss.a(), self.ss.c());
-        (0..a.ncols())
-            .filter(|&j| {
-                a.column(j)
-                    .iter()
-                    .chain(c.column(j).iter())
-                    .all(|v| *v == 0.0)
-            })
-            .collect()
+        decoupled(&self.ss)
     }
 
     /// The eigenvalues of the coupled part of A (A without its
     /// [decoupled states](Self::decoupled_states)), which decide stability.
     pub fn coupled_eigenvalues(&self) -> Vec<Complex<f64>> {
-        let dead = self.decoupled_states();
-        if dead.is_empty() {
-            return self.eigenvalues();
-        }
-        let keep: Vec<usize> = (0..self.ss.n_states())
-            .filter(|j| !dead.contains(j))
-            .collect();
-        let a = self.ss.a().select_rows(&keep).select_columns(&keep);
-        sorted_eigenvalues(&a)
+        self.coupled_eigenvalues.clone()
     }
 
     /// The model without its [decoupled states](Self::decoupled_states):
@@ -256,28 +449,7 @@ impl ActuatorModel {
     /// is singular only because of them. Analysis (DC gain, bandwidth, step
     /// response) uses this.
     pub fn coupled_system(&self) -> StateSpace {
-        let dead = self.decoupled_states();
-        if dead.is_empty() {
-            return self.ss.clone();
-        }
-        let keep: Vec<usize> = (0..self.ss.n_states())
-            .filter(|j| !dead.contains(j))
-            .collect();
-        let ss = &self.ss;
-        StateSpace::new(
-            ss.a().select_rows(&keep).select_columns(&keep),
-            ss.b().select_rows(&keep),
-            ss.c().select_columns(&keep),
-            ss.d().clone(),
-        )
-        .and_then(|r| {
-            r.with_names(
-                keep.iter().map(|&j| ss.state_names()[j].clone()).collect(),
-                ss.input_names().to_vec(),
-                ss.output_names().to_vec(),
-            )
-        })
-        .expect("a sub-system of a valid system")
+        without(&self.ss, &self.decoupled_states())
     }
 
     /// True if every eigenvalue of A has a negative real part.
@@ -306,8 +478,47 @@ impl ActuatorModel {
     }
 }
 
-fn sorted_eigenvalues(a: &actemu_lti::DMatrix<f64>) -> Vec<Complex<f64>> {
-    let mut e: Vec<Complex<f64>> = a.complex_eigenvalues().iter().copied().collect();
+/// The eigenvalues of `ss`'s A by the bounded, balanced real Schur
+/// iteration of `actemu-lti`, sorted by real part then imaginary part;
+/// `None` if it does not converge.
+fn sorted_eigenvalues(ss: &StateSpace) -> Option<Vec<Complex<f64>>> {
+    let mut e = ss.eigenvalues().ok()?;
     e.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
-    e
+    Some(e)
+}
+
+/// The states whose columns of A and C are zero.
+fn decoupled(ss: &StateSpace) -> Vec<usize> {
+    let (a, c) = (ss.a(), ss.c());
+    (0..a.ncols())
+        .filter(|&j| {
+            a.column(j)
+                .iter()
+                .chain(c.column(j).iter())
+                .all(|v| *v == 0.0)
+        })
+        .collect()
+}
+
+/// `ss` without the states `dead`.
+fn without(ss: &StateSpace, dead: &[usize]) -> StateSpace {
+    if dead.is_empty() {
+        return ss.clone();
+    }
+    let keep: Vec<usize> = (0..ss.n_states()).filter(|j| !dead.contains(j)).collect();
+    StateSpace::new(
+        ss.a().select_rows(&keep).select_columns(&keep),
+        ss.b().select_rows(&keep),
+        ss.c().select_columns(&keep),
+        ss.d().clone(),
+    )
+    .and_then(|r| {
+        r.with_names(
+            keep.iter().map(|&j| ss.state_names()[j].clone()).collect(),
+            ss.input_names().to_vec(),
+            ss.output_names().to_vec(),
+        )
+    })
+    // A sub-system of a valid system: finite entries, matching names.
+    .unwrap_or_else(|_| ss.clone())
 }

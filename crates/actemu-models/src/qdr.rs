@@ -34,6 +34,10 @@ use actemu_lti::{DMatrix, Discrete, StateSpace};
 /// column group.
 pub const COLUMNS_PER_GROUP: usize = 6;
 
+/// The most inputs, states or outputs [`parse_qdr`] takes (Flixan's
+/// actuator systems have at most 9 states; a vehicle model a few hundred).
+pub const MAX_QDR_SIZE: usize = 1000;
+
 /// A system as a `.Qdr` file holds it: continuous (`dt_s == 0`) or discrete.
 #[derive(Debug, Clone, PartialEq)]
 pub struct QdrSystem {
@@ -143,17 +147,31 @@ fn format_dt(dt: f64) -> String {
     }
 }
 
-/// One entry in the Flixan form `±0.dddddddddddd E±XX`.
+/// One entry in the Flixan form `±0.dddddddddddd E±XX`. A non-finite
+/// value (which no built model has) is written as `NaN`, `Infinity` or
+/// `-Infinity`, right-aligned in the same 19 columns; [`parse_qdr`] refuses
+/// it, as a system with such an entry describes nothing.
 pub fn format_entry(v: f64) -> String {
     if v == 0.0 {
         return " 0.000000000000E+00".to_string();
     }
+    if !v.is_finite() {
+        let word = if v.is_nan() {
+            "NaN"
+        } else if v > 0.0 {
+            "Infinity"
+        } else {
+            "-Infinity"
+        };
+        return format!("{word:>19}");
+    }
     // Rust's `{:.11e}` rounds correctly to 12 significant digits as
     // d.ddddddddddd e X; move the point one place left.
     let e = format!("{:.11e}", v.abs());
-    let (mant, exp) = e.split_once('e').expect("exponent form");
+    // Finite and non-zero: `{:e}` always writes `<mantissa>e<exponent>`.
+    let (mant, exp) = e.split_once('e').unwrap_or((&e, "0"));
     let digits: String = mant.chars().filter(|c| *c != '.').collect();
-    let exp: i32 = exp.parse::<i32>().expect("integer exponent") + 1;
+    let exp: i32 = exp.parse::<i32>().unwrap_or(0) + 1;
     let sign = if v < 0.0 { '-' } else { ' ' };
     let esign = if exp < 0 { '-' } else { '+' };
     format!("{sign}0.{digits}E{esign}{:02}", exp.abs())
@@ -204,9 +222,12 @@ pub struct QdrParseError {
 /// Reads every system of a `.Qdr` file.
 pub fn read_qdr(path: impl AsRef<Path>) -> Result<Vec<QdrSystem>, QdrParseError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|e| QdrParseError {
+    let text = crate::input::read_input_file(path).map_err(|e| QdrParseError {
         path: path.to_path_buf(),
-        line: 0,
+        line: match e {
+            crate::input::InputFileError::NotUtf8 { line, .. } => line,
+            _ => 0,
+        },
         message: format!("cannot read file: {e}"),
     })?;
     parse_qdr(&text, path)
@@ -215,7 +236,7 @@ pub fn read_qdr(path: impl AsRef<Path>) -> Result<Vec<QdrSystem>, QdrParseError>
 /// Parses `.Qdr` text; `path` is only used in error messages.
 pub fn parse_qdr(text: &str, path: impl AsRef<Path>) -> Result<Vec<QdrSystem>, QdrParseError> {
     let mut r = QdrReader {
-        lines: text.lines().collect(),
+        lines: crate::input::strip_bom(text).lines().collect(),
         pos: 0,
         path: path.as_ref().to_path_buf(),
     };
@@ -292,6 +313,21 @@ impl<'a> QdrReader<'a> {
         ) else {
             return Err(self.err(n, format!("bad size line \"{}\"", line.trim())));
         };
+        if !(dt_s.is_finite() && dt_s >= 0.0) {
+            return Err(self.err(
+                n,
+                format!("sample time dT must be finite and >= 0 (got {dt_s})"),
+            ));
+        }
+        // Each size allocates a matrix before its rows are read.
+        if let Some(big) = [m, ns, p].into_iter().find(|&k| k > MAX_QDR_SIZE) {
+            return Err(self.err(
+                n,
+                format!(
+                    "a system of {big} inputs, states or outputs is more than the {MAX_QDR_SIZE} this reader takes"
+                ),
+            ));
+        }
         let (n, l) = self.expect("\"Matrices: (A,B,C,D)\"")?;
         if !l.trim_start().starts_with("Matrices") {
             return Err(self.err(
@@ -376,9 +412,9 @@ impl<'a> QdrReader<'a> {
                     ));
                 }
                 let vals: Vec<f64> = w
-                    .map(|v| v.parse::<f64>())
-                    .collect::<Result<_, _>>()
-                    .map_err(|_| {
+                    .map(|v| v.parse::<f64>().ok().filter(|v| v.is_finite()))
+                    .collect::<Option<_>>()
+                    .ok_or_else(|| {
                         self.err(n, format!("bad number in row {} of Matrix {name}", i + 1))
                     })?;
                 if vals.len() != group.len() {
@@ -419,5 +455,60 @@ impl<'a> QdrReader<'a> {
                     .map(|(_, l)| l.trim().to_string())
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn format_entry_writes_non_finite_values_without_panicking() {
+        assert_eq!(format_entry(f64::NAN), "                NaN");
+        assert_eq!(format_entry(f64::INFINITY), "           Infinity");
+        assert_eq!(format_entry(f64::NEG_INFINITY), "          -Infinity");
+        assert_eq!(format_entry(f64::NAN).len(), format_entry(1.0).len());
+    }
+
+    #[test]
+    fn format_entry_writes_extreme_finite_values_in_flixan_form() {
+        assert_eq!(format_entry(1e300), " 0.100000000000E+301");
+        assert_eq!(format_entry(-f64::MAX), "-0.179769313486E+309");
+        assert_eq!(format_entry(5e-324), " 0.494065645841E-323");
+        assert_eq!(format_entry(1.0), " 0.100000000000E+01");
+    }
+
+    fn one_state(entry: &str, dt: &str, states: &str) -> String {
+        format!(
+            "STATE-SPACE SYSTEM ...\nT\n\
+             Number of Inputs, States, Outputs, Sample Time dT (for discrete)=    1 {states}    1 {dt}\n\
+             Matrices: (A,B,C,D)\n\
+             Matrix A  Size =  1 X  1\n 1-Column\n 1-Row {entry}\n\
+             Matrix B  Size =  1 X  1\n 1-Column\n 1-Row 1.0\n\
+             Matrix C  Size =  1 X  1\n 1-Column\n 1-Row 1.0\n\
+             Matrix D  Size =  1 X  1\n 1-Column\n 1-Row 0.0\n\
+             Definition of System Variables\nInputs =  1\n u\nOutputs =  1\n y\nStates =  1\n x\n"
+        )
+    }
+
+    #[test]
+    fn parse_qdr_refuses_non_finite_entries_and_sizes_it_would_not_allocate() {
+        assert!(parse_qdr(&one_state("-1.0", "0.0", "1"), "t.qdr").is_ok());
+        for bad in ["Infinity", "NaN", "-inf"] {
+            let e = parse_qdr(&one_state(bad, "0.0", "1"), "t.qdr").unwrap_err();
+            assert_eq!(e.line, 7, "{bad}: {e}");
+            assert!(e.message.contains("bad number in row 1 of Matrix A"), "{e}");
+        }
+        let e = parse_qdr(&one_state("-1.0", "NaN", "1"), "t.qdr").unwrap_err();
+        assert!(e.message.contains("sample time dT"), "{e}");
+        let e = parse_qdr(&one_state("-1.0", "0.0", "1000000000"), "t.qdr").unwrap_err();
+        assert_eq!(e.line, 3);
+        assert!(e.message.contains("more than the 1000"), "{e}");
+    }
+
+    #[test]
+    fn a_bom_before_the_first_system_is_ignored() {
+        let text = format!("\u{feff}{}", one_state("-1.0", "0.0", "1"));
+        assert_eq!(parse_qdr(&text, "t.qdr").unwrap()[0].a[(0, 0)], -1.0);
     }
 }

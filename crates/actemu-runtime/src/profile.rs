@@ -80,9 +80,11 @@ pub struct Profile {
     pub rows: Vec<ProfileRow>,
 }
 
-/// Reads a profile for a rig whose actuators are `names` (channel order).
+/// Reads a profile for a rig whose actuators are `names` (channel order),
+/// through [`actemu_models::read_input_file`] (a regular file of at most
+/// 16 MiB of UTF-8).
 pub fn read(path: &Path, names: &[String]) -> Result<Profile, ProfileError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ProfileError {
+    let text = actemu_models::read_input_file(path).map_err(|e| ProfileError {
         path: path.to_path_buf(),
         line: 0,
         column: None,
@@ -91,7 +93,8 @@ pub fn read(path: &Path, names: &[String]) -> Result<Profile, ProfileError> {
     parse(path, &text, names)
 }
 
-/// Parses profile `text` (see the module docs).
+/// Parses profile `text` (see the module docs); a leading UTF-8 byte order
+/// mark is ignored.
 pub fn parse(path: &Path, text: &str, names: &[String]) -> Result<Profile, ProfileError> {
     let err = |line: usize, column: Option<&str>, message: String| ProfileError {
         path: path.to_path_buf(),
@@ -99,7 +102,8 @@ pub fn parse(path: &Path, text: &str, names: &[String]) -> Result<Profile, Profi
         column: column.map(str::to_string),
         message,
     };
-    let mut lines = text
+    // A spreadsheet's "CSV UTF-8" starts with a byte order mark.
+    let mut lines = actemu_models::strip_bom(text)
         .lines()
         .enumerate()
         .map(|(i, l)| (i + 1, l.trim()))
@@ -293,6 +297,28 @@ mod tests {
         assert_eq!((i3[0].cmd.value, i3[0].cmd.seq), (0.2, 3));
         assert_eq!(s.inputs(10)[0].cmd.value, 0.2);
         assert_eq!(p.ticks_through_last_row(1e-3), 4);
+    }
+
+    #[test]
+    fn a_byte_order_mark_before_the_header_is_ignored() {
+        // Spreadsheets write "CSV UTF-8" with a BOM; the header's first
+        // cell must still be `t`.
+        let bom = parse(Path::new("p.csv"), "\u{feff}t, a.cmd\n0, 0.1\n", &names()).unwrap();
+        let plain = parse(Path::new("p.csv"), "t, a.cmd\n0, 0.1\n", &names()).unwrap();
+        assert_eq!(bom, plain);
+        let dir = std::env::temp_dir().join(format!("actemu-profile-bom-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("p.csv");
+        std::fs::write(&file, b"\xEF\xBB\xBFt, a.cmd\n0, 0.1\n").unwrap();
+        assert_eq!(read(&file, &names()).unwrap(), plain);
+        // A directory is not a profile, and says so.
+        let e = read(&dir, &names()).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("not a regular file (it is a directory)"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -117,8 +117,11 @@ fn python_client_round_trip_step_and_load_torque() {
             "0.125".into(),
             "--load-torque".into(),
             "7.5".into(),
-            "--duration".into(),
-            "0.05".into(),
+            // A count of states, waited for (not a wall-clock window).
+            "--states".into(),
+            "3".into(),
+            "--timeout".into(),
+            "60".into(),
             "--expect-echo".into(),
         ],
     )
@@ -147,10 +150,13 @@ fn python_client_round_trip_step_and_load_torque() {
         stdout.contains("ECHO seq=1 ") && stdout.contains("cmd_applied=0.125 load_torque=7.5"),
         "{stdout}"
     );
-    assert!(
-        stdout.lines().count() > 4,
-        "no state rows printed: {stdout}"
-    );
+    // The 3 states after the echo: one row each (every = 1).
+    let rows = stdout
+        .lines()
+        .skip_while(|l| !l.trim_start().starts_with("tick"))
+        .skip(1)
+        .count();
+    assert_eq!(rows, 3, "state rows printed: {stdout}");
 }
 
 #[test]

@@ -132,7 +132,7 @@ impl LogConfig {
 
 /// Reads and resolves a rig file.
 pub fn load(path: &Path) -> Result<LoadedRig, RigErrors> {
-    let text = std::fs::read_to_string(path).map_err(|e| {
+    let text = actemu_models::read_input_file(path).map_err(|e| {
         RigErrors(vec![RigError {
             path: path.to_path_buf(),
             line: 0,

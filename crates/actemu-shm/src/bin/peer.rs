@@ -93,6 +93,10 @@ fn usage(e: String) -> (u8, String) {
     (64, e)
 }
 
+/// How long the peer waits for the rig (to open, to echo): generous, as a
+/// hang guard on a busy machine, never a timing assertion.
+const PATIENCE: Duration = Duration::from_secs(60);
+
 fn fail(e: impl std::fmt::Display) -> (u8, String) {
     (1, e.to_string())
 }
@@ -100,7 +104,7 @@ fn fail(e: impl std::fmt::Display) -> (u8, String) {
 fn connect(args: &Args) -> Result<ShmClient, (u8, String)> {
     let rig = args.get("rig").map_err(usage)?;
     let n = args.num("channels").map_err(usage)?;
-    ShmClient::open_with_timeout(rig, n, Duration::from_secs(10)).map_err(|e| (2, e.to_string()))
+    ShmClient::open_with_timeout(rig, n, PATIENCE).map_err(|e| (2, e.to_string()))
 }
 
 /// The expected command of message `k` (1-based) for channel `ch`.
@@ -157,8 +161,11 @@ fn script(args: &Args) -> R {
         let start = Instant::now();
         loop {
             let Some(s) = c.receive_state().map_err(fail)? else {
-                if start.elapsed() > Duration::from_secs(10) {
-                    return Err(fail(format!("no echo of command {k} within 10 s")));
+                if start.elapsed() > PATIENCE {
+                    return Err(fail(format!(
+                        "no echo of command {k} within {} s (seen {states} states; last tick {last_tick:?})",
+                        PATIENCE.as_secs()
+                    )));
                 }
                 std::thread::sleep(Duration::from_micros(50));
                 continue;
@@ -212,7 +219,7 @@ fn script(args: &Args) -> R {
 fn open(args: &Args) -> R {
     let rig = args.get("rig").map_err(usage)?;
     let n = args.num("channels").map_err(usage)?;
-    match ShmClient::open_with_timeout(rig, n, Duration::from_secs(10)) {
+    match ShmClient::open_with_timeout(rig, n, PATIENCE) {
         Ok(_) => {
             println!("OPENED");
             Ok(())
@@ -255,8 +262,9 @@ fn raw_send(args: &Args) -> R {
     m.values[0] = 0.5;
     publisher.send_copy(m).map_err(fail)?;
     println!("SENT");
-    // Stay until the test has drained (it kills us).
-    std::thread::sleep(Duration::from_secs(30));
+    // Stay until the test has drained (it kills us); the bound only keeps
+    // an orphan of a crashed test from lingering for ever.
+    std::thread::sleep(Duration::from_secs(600));
     Ok(())
 }
 
