@@ -40,7 +40,7 @@ pub struct ActuatorData {
 
 /// A non-physical value in a data set.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{place}{title}: {what} {expectation} (got {value})")]
+#[error("{place}{title}: {what} {expectation} (got {})", show_value(*value))]
 pub struct ValidationError {
     /// `path:line: ` of the offending row, or empty.
     pub place: String,
@@ -52,6 +52,16 @@ pub struct ValidationError {
     pub expectation: &'static str,
     /// The value found.
     pub value: f64,
+}
+
+/// A value as a message shows it: `1e300`, not its 301 digits.
+fn show_value(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && a.is_finite() && !(1e-6..1e16).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }
 
 impl ActuatorData {
