@@ -218,3 +218,69 @@ fn a_bad_duration_is_refused() {
             .contains("--duration must be a finite number of seconds > 0 (got -1)")
     );
 }
+
+#[test]
+fn a_symlink_planted_at_the_lock_path_is_refused_and_its_target_untouched() {
+    let (dir, rig, name) = rig_copy("lock-symlink", "ema-rudder.toml", false);
+    // A private runtime directory of this test, as the lock directory's
+    // parent (`$XDG_RUNTIME_DIR/actemu`).
+    let runtime = dir.join("runtime");
+    std::fs::create_dir_all(runtime.join("actemu")).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(
+        runtime.join("actemu"),
+        std::fs::Permissions::from_mode(0o700),
+    )
+    .unwrap();
+    let target = dir.join("precious");
+    std::fs::write(&target, "root-only data\n").unwrap();
+    std::os::unix::fs::symlink(&target, runtime.join("actemu").join(format!("{name}.lock")))
+        .unwrap();
+    let run = || {
+        cmd()
+            .current_dir(&dir)
+            .env("XDG_RUNTIME_DIR", &runtime)
+            .arg("run")
+            .arg(&rig)
+            .args(["--lockstep", "--duration", "0.01"])
+            .output()
+            .unwrap()
+    };
+    let out = run();
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("refusing the rig lock") && stderr.contains("it is a symbolic link"),
+        "{}",
+        describe(&out)
+    );
+    assert_eq!(
+        std::fs::read_to_string(&target).unwrap(),
+        "root-only data\n"
+    );
+    // A lock directory others may write to is refused as well.
+    std::fs::remove_file(runtime.join("actemu").join(format!("{name}.lock"))).unwrap();
+    std::fs::set_permissions(
+        runtime.join("actemu"),
+        std::fs::Permissions::from_mode(0o777),
+    )
+    .unwrap();
+    let out = run();
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("writable by group or others (mode 0777)"),
+        "{}",
+        describe(&out)
+    );
+    // Made private again, the rig runs and its lock file holds its pid.
+    std::fs::set_permissions(
+        runtime.join("actemu"),
+        std::fs::Permissions::from_mode(0o700),
+    )
+    .unwrap();
+    let out = run();
+    assert!(out.status.success(), "{}", describe(&out));
+    let lock =
+        std::fs::read_to_string(runtime.join("actemu").join(format!("{name}.lock"))).unwrap();
+    assert!(lock.trim().parse::<u32>().is_ok(), "{lock:?}");
+}

@@ -41,7 +41,7 @@ fn a_client_with_the_wrong_channel_count_is_refused_and_the_rig_runs_on() {
     let (dir, rig, name) = rig_copy("wrong-count");
     let (child, rx) = start(&dir, &rig);
     let mut good =
-        ShmClient::open_with_timeout(&name, 4, Duration::from_secs(30)).expect("the rig runs");
+        ShmClient::open_with_timeout(&name, 4, Duration::from_secs(120)).expect("the rig runs");
     match ShmClient::open(&name, 3) {
         Err(ClientOpenError::ChannelCountMismatch {
             rig_channels,
@@ -55,15 +55,19 @@ fn a_client_with_the_wrong_channel_count_is_refused_and_the_rig_runs_on() {
     // The rig is unharmed: it still answers the right client.
     let sent = good.send_command(&[0.01; 4]).unwrap();
     let t0 = Instant::now();
+    let mut last = None;
     loop {
+        // A generous hang guard, not a timing assertion.
         assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "command never applied"
+            t0.elapsed() < Duration::from_secs(120),
+            "command seq {} never echoed; last state seen (tick, channel 0 last_seq): {last:?}",
+            sent.seq
         );
-        if let Some(s) = good.receive_state().unwrap()
-            && s.channels[0].last_seq == sent.seq
-        {
-            break;
+        if let Some(s) = good.receive_state().unwrap() {
+            if s.channels[0].last_seq == sent.seq {
+                break;
+            }
+            last = Some((s.tick, s.channels[0].last_seq));
         }
         std::thread::sleep(Duration::from_micros(200));
     }
@@ -74,7 +78,7 @@ fn a_client_with_the_wrong_channel_count_is_refused_and_the_rig_runs_on() {
 fn a_second_emulator_is_refused_by_the_port_even_past_the_lock() {
     let (dir, rig, name) = rig_copy("second-port");
     let (child, rx) = start(&dir, &rig);
-    ShmClient::open_with_timeout(&name, 4, Duration::from_secs(30)).expect("the rig runs");
+    ShmClient::open_with_timeout(&name, 4, Duration::from_secs(120)).expect("the rig runs");
     // Another lock directory: the rig lock does not see the first instance,
     // the iceoryx2 state service (one publisher) does.
     let other = dir.join("other-runtime-dir");

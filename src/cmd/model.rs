@@ -109,7 +109,7 @@ fn qdr(a: &QdrArgs) -> anyhow::Result<String> {
 }
 
 /// The widest the TITLE column of `model list` gets.
-const MAX_TITLE_COLUMN: usize = 64;
+const MAX_TITLE_COLUMN: usize = 80;
 
 fn list(f: &InpFile) -> anyhow::Result<String> {
     let mut s = String::new();
