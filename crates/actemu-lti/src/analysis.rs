@@ -208,6 +208,10 @@ pub enum StepInfoError {
     /// The discretization failed.
     #[error("step info: {0}")]
     Zoh(#[from] ZohError),
+    /// The simulated response overflowed (an extreme, ill-conditioned
+    /// system): no metric is returned rather than a NaN one.
+    #[error("step info: the simulated response is not finite (ill-conditioned system)")]
+    NonFiniteResponse,
     /// The response is still outside the 2 % band at the end of the
     /// horizon.
     #[error("step info: response not settled within the {horizon_s} s horizon")]
@@ -634,6 +638,10 @@ impl StateSpace {
             next.gemv(1.0, disc.phi(), &x, 1.0);
             std::mem::swap(&mut x, &mut next);
         }
+        // f64::max and the crossings skip NaN: check the samples themselves.
+        if !z.iter().all(|v| v.is_finite()) {
+            return Err(StepInfoError::NonFiniteResponse);
+        }
         let t_at = |k: usize| k as f64 * dt_s;
         let crossing = |level: f64| -> Option<f64> {
             if z[0] >= level {
@@ -678,7 +686,7 @@ impl StateSpace {
                 zpk = b - 0.25 * (a - c) * off;
             }
         }
-        Ok(StepInfo {
+        let info = StepInfo {
             rise_time_s: t90 - t10,
             overshoot_pct: ((zpk - 1.0) * 100.0).max(0.0),
             peak_time_s,
@@ -687,7 +695,20 @@ impl StateSpace {
             final_value,
             dt_s,
             horizon_s,
-        })
+        };
+        let fields = [
+            info.rise_time_s,
+            info.overshoot_pct,
+            info.peak_time_s,
+            info.peak,
+            info.settling_time_s,
+            info.final_value,
+        ];
+        if fields.iter().all(|v| v.is_finite()) {
+            Ok(info)
+        } else {
+            Err(StepInfoError::NonFiniteResponse)
+        }
     }
 }
 
