@@ -3,7 +3,7 @@
 
 use std::process::Child;
 use std::sync::mpsc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use actemu_testkit::sigterm;
 
@@ -98,16 +98,9 @@ fn real_time_run_with_a_duration_exits_0_with_a_summary() {
             describe(&out)
         );
     }
-    // A status line each second.
-    assert!(
-        stderr
-            .lines()
-            .filter(|l| l.starts_with('[') && l.contains(" ticks ") && l.contains("wake p99"))
-            .count()
-            >= 1,
-        "{}",
-        describe(&out)
-    );
+    // The status line (printed each wall-clock second) is not counted
+    // here: how many a 2 s run prints depends on the machine's load.
+    // `start_run` waits for one instead.
     // The real-time log holds every tick, equal to the offline computation
     // (the tick index is the time base; timing never enters the values).
     assert_eq!(
@@ -121,13 +114,25 @@ fn real_time_run_with_a_duration_exits_0_with_a_summary() {
 #[allow(clippy::zombie_processes)]
 fn start_run(dir: &std::path::Path, rig: &std::path::Path) -> (Child, mpsc::Receiver<String>) {
     let (child, rx) = crate::util::spawn_run(dir, rig, &[]);
-    // The first status line means the loop is running.
+    // The first status line means the loop is running: waited for with a
+    // generous deadline, saying what was seen if it passes.
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let mut seen = String::new();
     loop {
-        let line = rx
-            .recv_timeout(Duration::from_secs(30))
-            .expect("actemu run prints a status line");
-        if line.starts_with('[') && line.contains(" ticks ") {
-            return (child, rx);
+        let left = deadline.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left) {
+            Ok(line)
+                if line.starts_with('[')
+                    && line.contains(" ticks ")
+                    && line.contains("wake p99") =>
+            {
+                return (child, rx);
+            }
+            Ok(line) => {
+                seen.push_str(&line);
+                seen.push('\n');
+            }
+            Err(e) => panic!("no status line from actemu run ({e:?}); its stderr so far:\n{seen}"),
         }
     }
 }
@@ -212,4 +217,70 @@ fn a_bad_duration_is_refused() {
         String::from_utf8_lossy(&out.stderr)
             .contains("--duration must be a finite number of seconds > 0 (got -1)")
     );
+}
+
+#[test]
+fn a_symlink_planted_at_the_lock_path_is_refused_and_its_target_untouched() {
+    let (dir, rig, name) = rig_copy("lock-symlink", "ema-rudder.toml", false);
+    // A private runtime directory of this test, as the lock directory's
+    // parent (`$XDG_RUNTIME_DIR/actemu`).
+    let runtime = dir.join("runtime");
+    std::fs::create_dir_all(runtime.join("actemu")).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(
+        runtime.join("actemu"),
+        std::fs::Permissions::from_mode(0o700),
+    )
+    .unwrap();
+    let target = dir.join("precious");
+    std::fs::write(&target, "root-only data\n").unwrap();
+    std::os::unix::fs::symlink(&target, runtime.join("actemu").join(format!("{name}.lock")))
+        .unwrap();
+    let run = || {
+        cmd()
+            .current_dir(&dir)
+            .env("XDG_RUNTIME_DIR", &runtime)
+            .arg("run")
+            .arg(&rig)
+            .args(["--lockstep", "--duration", "0.01"])
+            .output()
+            .unwrap()
+    };
+    let out = run();
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("refusing the rig lock") && stderr.contains("it is a symbolic link"),
+        "{}",
+        describe(&out)
+    );
+    assert_eq!(
+        std::fs::read_to_string(&target).unwrap(),
+        "root-only data\n"
+    );
+    // A lock directory others may write to is refused as well.
+    std::fs::remove_file(runtime.join("actemu").join(format!("{name}.lock"))).unwrap();
+    std::fs::set_permissions(
+        runtime.join("actemu"),
+        std::fs::Permissions::from_mode(0o777),
+    )
+    .unwrap();
+    let out = run();
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("writable by group or others (mode 0777)"),
+        "{}",
+        describe(&out)
+    );
+    // Made private again, the rig runs and its lock file holds its pid.
+    std::fs::set_permissions(
+        runtime.join("actemu"),
+        std::fs::Permissions::from_mode(0o700),
+    )
+    .unwrap();
+    let out = run();
+    assert!(out.status.success(), "{}", describe(&out));
+    let lock =
+        std::fs::read_to_string(runtime.join("actemu").join(format!("{name}.lock"))).unwrap();
+    assert!(lock.trim().parse::<u32>().is_ok(), "{lock:?}");
 }

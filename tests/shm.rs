@@ -41,7 +41,7 @@ fn a_client_with_the_wrong_channel_count_is_refused_and_the_rig_runs_on() {
     let (dir, rig, name) = rig_copy("wrong-count");
     let (child, rx) = start(&dir, &rig);
     let mut good =
-        ShmClient::open_with_timeout(&name, 4, Duration::from_secs(30)).expect("the rig runs");
+        ShmClient::open_with_timeout(&name, 4, Duration::from_secs(120)).expect("the rig runs");
     match ShmClient::open(&name, 3) {
         Err(ClientOpenError::ChannelCountMismatch {
             rig_channels,
@@ -55,15 +55,19 @@ fn a_client_with_the_wrong_channel_count_is_refused_and_the_rig_runs_on() {
     // The rig is unharmed: it still answers the right client.
     let sent = good.send_command(&[0.01; 4]).unwrap();
     let t0 = Instant::now();
+    let mut last = None;
     loop {
+        // A generous hang guard, not a timing assertion.
         assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "command never applied"
+            t0.elapsed() < Duration::from_secs(120),
+            "command seq {} never echoed; last state seen (tick, channel 0 last_seq): {last:?}",
+            sent.seq
         );
-        if let Some(s) = good.receive_state().unwrap()
-            && s.channels[0].last_seq == sent.seq
-        {
-            break;
+        if let Some(s) = good.receive_state().unwrap() {
+            if s.channels[0].last_seq == sent.seq {
+                break;
+            }
+            last = Some((s.tick, s.channels[0].last_seq));
         }
         std::thread::sleep(Duration::from_micros(200));
     }
@@ -74,7 +78,7 @@ fn a_client_with_the_wrong_channel_count_is_refused_and_the_rig_runs_on() {
 fn a_second_emulator_is_refused_by_the_port_even_past_the_lock() {
     let (dir, rig, name) = rig_copy("second-port");
     let (child, rx) = start(&dir, &rig);
-    ShmClient::open_with_timeout(&name, 4, Duration::from_secs(30)).expect("the rig runs");
+    ShmClient::open_with_timeout(&name, 4, Duration::from_secs(120)).expect("the rig runs");
     // Another lock directory: the rig lock does not see the first instance,
     // the iceoryx2 state service (one publisher) does.
     let other = dir.join("other-runtime-dir");
@@ -124,10 +128,14 @@ fn the_python_client_steps_a_running_rig_and_reads_the_echo() {
         .args([
             "--load-torque",
             "500",
-            "--duration",
-            "0.3",
+            // The first 300 states after the echo (0.3 s of model time at
+            // 1 kHz), waited for: not a wall-clock window.
+            "--states",
+            "300",
             "--every",
             "50",
+            "--timeout",
+            "60",
             "--expect-echo",
         ])
         .output()
@@ -152,7 +160,7 @@ fn the_python_client_steps_a_running_rig_and_reads_the_echo() {
         .skip(1)
         .filter_map(|l| l.split_whitespace().nth(2)?.parse().ok())
         .collect();
-    assert!(deltas.len() >= 3, "{stdout}");
+    assert_eq!(deltas.len(), 6, "{stdout}");
     assert!(
         deltas.windows(2).all(|w| w[1] >= w[0]),
         "δ must rise monotonically at first: {deltas:?}"
