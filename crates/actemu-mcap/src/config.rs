@@ -47,6 +47,7 @@ impl LogCompression {
 /// compression_level = 0       # default 0 = the library default (zstd 3)
 /// chunk_size_bytes = 1048576  # default 1 MiB (uncompressed); a kill -9 loses at most one chunk
 /// joint_states_every = 1      # decimation of /<rig>/joint_states, ticks (default 1)
+/// overwrite = false           # replace an existing file at `path` (default false; `--overwrite`)
 /// ```
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -77,6 +78,10 @@ pub struct LogConfig {
     /// (default 1.0, 0.01..=10): sizes the ring with [`ring_capacity_ticks_for`](crate::ring_capacity_ticks_for),
     /// whose 64 MiB cap per ring shortens it for large fast rigs.
     pub buffer_s: f64,
+    /// Replace an existing regular file at the log path (default false: an
+    /// existing file is refused, `run --overwrite` / `sim --overwrite` set
+    /// this). Never follows a symlink at the path either way.
+    pub overwrite: bool,
 }
 
 impl Default for LogConfig {
@@ -93,6 +98,7 @@ impl Default for LogConfig {
             load_torque_every: 1,
             timing_every: 1,
             buffer_s: 1.0,
+            overwrite: false,
         }
     }
 }

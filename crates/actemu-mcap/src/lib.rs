@@ -16,7 +16,22 @@
 //!   description is the core's, and its
 //!   [`build_rig`](actemu_core::RigDescription::build_rig) rebuilds the rig
 //!   for replay.
-//! - [`log_info`], [`log_csv`], [`recover`], [`verify`]: the tools.
+//! - [`log_info`], [`log_csv`], [`recover`], [`verify`]: the tools;
+//!   [`read_log_bytes`]: a whole log from memory, strictly (the fuzz entry
+//!   point).
+//!
+//! # Damage
+//! Every length in the file is bounded by the bytes that remain before
+//! anything is allocated, every chunk's CRC is checked before any of its
+//! records is used, the data-section and summary CRCs at their records, and
+//! every actemu metadata record carries its own `crc32` key (metadata lies
+//! outside the chunks, so an unfinished log is covered too). `log csv`,
+//! `replay` and [`read_log_bytes`] refuse a damaged log
+//! ([`ReadError::Damaged`]); `log csv` and [`read_log_bytes`] also refuse
+//! an unfinished one (`log csv --partial` writes every intact tick and says
+//! what it left out); `log info` lists the damage; `log recover` keeps every
+//! intact chunk and whole ticks only, and reads its output back before
+//! renaming it into place.
 //! - [`LogConfig`]: the rig TOML's `[log]` section.
 //!
 //! # Topics (all `ros2msg` schemas with dependencies appended, `cdr` encoding)
@@ -94,16 +109,18 @@ mod tools;
 mod writer;
 
 pub use crate::config::{LogCompression, LogConfig, LogConfigError, default_log_path};
+pub use crate::meta::MAX_MODEL_STATES;
 pub use crate::meta::{FORMAT, MetaError};
 pub use crate::msgs::{EventMsg, TickMsg, TimingMsg};
-pub use crate::reader::ReadError;
+pub use crate::reader::{Damage, MAX_CHUNK_BYTES, MAX_CHUNK_RATIO, MAX_RECORD_BYTES, ReadError};
 pub use crate::recorder::{
     Note, RING_RECORD_BYTES, Recorder, RecorderHandle, ring_capacity_ticks,
     ring_capacity_ticks_for, thread_cpu_ns,
 };
 pub use crate::tools::{
-    ChannelInfo, CsvError, FailureInfo, LogInfo, Mismatch, VerifyError, VerifyReport, VerifyStop,
-    log_csv, log_info, recorded_rig, recover, rewrite, verify,
+    ChannelInfo, CsvError, CsvReport, DamageInfo, FailureInfo, LogContents, LogInfo, LoggedMessage,
+    Mismatch, VerifyError, VerifyReport, VerifyStop, log_csv, log_info, read_log_bytes,
+    recorded_rig, recover, rewrite, verify,
 };
 pub use crate::writer::{
     LogWriter, RecordError, RecordOpenError, RecordSummary, RecorderStats, Topics,

@@ -5,7 +5,11 @@
 //! metadata records (see the crate docs for the layout); numbers are JSON in
 //! shortest round-trip form, so every `f64` reads back bit for bit.
 
-use actemu_core::{ActuatorDescription, DescriptionError, RigDescription};
+use actemu_core::MAX_CHANNELS;
+use actemu_core::{
+    ActuatorDescription, ContinuousDescription, DescriptionError, DiscreteDescription,
+    RigDescription, RowMajorMatrix,
+};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -15,24 +19,53 @@ pub(crate) type MetadataRecords = Vec<(String, BTreeMap<String, String>)>;
 /// The format tag written in the `actemu` metadata record.
 pub const FORMAT: &str = "actemu-mcap/1";
 
-/// The topic prefix `/<rig>` of a log, with the rig name sanitized for ROS
-/// (`[A-Za-z0-9_]`; `/rig` if nothing is left).
+/// The topic prefix `/<rig>` of a log: [`actemu_core::ros_namespace`]
+/// (the one rule the ROS 2 port uses too).
 pub(crate) fn topic_prefix(rig: &RigDescription) -> String {
-    let s: String = rig
-        .rig
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    if s.is_empty() {
-        "/rig".into()
-    } else {
-        format!("/{s}")
+    actemu_core::ros_namespace(&rig.rig)
+}
+
+/// The key of the CRC-32 each actemu metadata record carries over its other
+/// keys and values: metadata records lie outside the chunks, so only the
+/// data-section CRC of a *finished* log would otherwise cover them.
+pub(crate) const CRC_KEY: &str = "crc32";
+
+/// The CRC of a metadata record's keys and values (without [`CRC_KEY`]),
+/// as 8 hex digits.
+pub(crate) fn record_crc(m: &BTreeMap<String, String>) -> String {
+    let mut h = crc32fast::Hasher::new();
+    for (k, v) in m {
+        if k == CRC_KEY {
+            continue;
+        }
+        h.update(&(k.len() as u64).to_le_bytes());
+        h.update(k.as_bytes());
+        h.update(&(v.len() as u64).to_le_bytes());
+        h.update(v.as_bytes());
+    }
+    format!("{:08x}", h.finalize())
+}
+
+/// Adds the [`CRC_KEY`] entry to `m`.
+pub(crate) fn seal(mut m: BTreeMap<String, String>) -> BTreeMap<String, String> {
+    let crc = record_crc(&m);
+    m.insert(CRC_KEY.into(), crc);
+    m
+}
+
+/// Checks the [`CRC_KEY`] entry of the record `name`.
+pub(crate) fn check_seal(name: &str, m: &BTreeMap<String, String>) -> Result<(), MetaError> {
+    match m.get(CRC_KEY) {
+        None => Err(MetaError::Missing {
+            record: name.into(),
+            key: CRC_KEY,
+        }),
+        Some(saved) if *saved == record_crc(m) => Ok(()),
+        Some(saved) => Err(MetaError::Damaged {
+            record: name.into(),
+            saved: saved.chars().take(16).collect(),
+            computed: record_crc(m),
+        }),
     }
 }
 
@@ -83,17 +116,22 @@ pub(crate) fn to_metadata(rig: &RigDescription) -> Result<MetadataRecords, MetaE
         m.insert("initial_state".into(), json(&a.initial_state)?);
         out.push((format!("actemu.actuator.{i}"), m));
     }
-    Ok(out)
+    Ok(out.into_iter().map(|(n, m)| (n, seal(m))).collect())
 }
 
 /// Rebuilds the rig description from the metadata records of a log.
 pub(crate) fn from_metadata(
     meta: &[(String, BTreeMap<String, String>)],
 ) -> Result<RigDescription, MetaError> {
-    let find = |name: &str| meta.iter().find(|(n, _)| n == name).map(|(_, m)| m);
-    let head = find("actemu").ok_or(MetaError::Missing {
+    let find = |name: &str| -> Result<Option<&BTreeMap<String, String>>, MetaError> {
+        match meta.iter().find(|(n, _)| n == name) {
+            Some((n, m)) => check_seal(n, m).map(|()| Some(m)),
+            None => Ok(None),
+        }
+    };
+    let head = find("actemu")?.ok_or(MetaError::Missing {
         record: "actemu".into(),
-        key: "",
+        key: "record",
     })?;
     let get = |m: &BTreeMap<String, String>, rec: &str, key: &'static str| {
         m.get(key).cloned().ok_or(MetaError::Missing {
@@ -110,14 +148,22 @@ pub(crate) fn from_metadata(
         "actemu",
         "n_actuators",
     )?;
+    // Bounded before anything is allocated for it.
+    if n > MAX_CHANNELS {
+        return Err(MetaError::TooMany {
+            key: "n_actuators",
+            value: n,
+            max: MAX_CHANNELS,
+        });
+    }
     let mut actuators = Vec::with_capacity(n);
     for i in 0..n {
         let rec = format!("actemu.actuator.{i}");
-        let m = find(&rec).ok_or(MetaError::Missing {
+        let m = find(&rec)?.ok_or(MetaError::Missing {
             record: rec.clone(),
-            key: "",
+            key: "record",
         })?;
-        actuators.push(ActuatorDescription {
+        let a = ActuatorDescription {
             name: get(m, &rec, "name")?,
             model: get(m, &rec, "model")?,
             channel: from_json(&get(m, &rec, "channel_config")?, &rec, "channel_config")?,
@@ -132,9 +178,11 @@ pub(crate) fn from_metadata(
                 "continuous_float",
             )?,
             initial_state: from_json(&get(m, &rec, "initial_state")?, &rec, "initial_state")?,
-        });
+        };
+        check_actuator(&rec, &a)?;
+        actuators.push(a);
     }
-    let (config_path, config_text) = match find("actemu.rig_config") {
+    let (config_path, config_text) = match find("actemu.rig_config")? {
         Some(m) => (
             m.get("path").cloned().unwrap_or_default(),
             m.get("text").cloned().unwrap_or_default(),
@@ -155,6 +203,69 @@ pub(crate) fn from_metadata(
         )?,
         actuators,
     })
+}
+
+/// Most states a recorded model may have (Flixan actuator models have a
+/// handful; the bound keeps a damaged shape from sizing an allocation).
+pub const MAX_MODEL_STATES: usize = 64;
+
+/// The checks a recorded actuator passes before the rig is rebuilt from it:
+/// the channel config through the core's own validation, every matrix's
+/// shape bounded and consistent with its data.
+fn check_actuator(rec: &str, a: &ActuatorDescription) -> Result<(), MetaError> {
+    a.channel.validate().map_err(|e| MetaError::Config {
+        record: rec.into(),
+        message: e.to_string(),
+    })?;
+    let shape = |key: &'static str, what: &str, m: &RowMajorMatrix| {
+        let ok = m.rows <= MAX_MODEL_STATES
+            && m.cols <= MAX_MODEL_STATES
+            && m.rows.checked_mul(m.cols) == Some(m.data.len());
+        if ok {
+            Ok(())
+        } else {
+            Err(MetaError::Json {
+                record: rec.into(),
+                key,
+                message: format!(
+                    "matrix {what} is {}x{} with {} values (at most {MAX_MODEL_STATES} rows and columns, rows x cols values)",
+                    m.rows,
+                    m.cols,
+                    m.data.len()
+                ),
+            })
+        }
+    };
+    let discrete = |key: &'static str, d: &DiscreteDescription| {
+        shape(key, "phi", &d.phi)?;
+        shape(key, "gamma", &d.gamma)?;
+        shape(key, "c", &d.c)?;
+        shape(key, "d", &d.d)
+    };
+    let continuous = |key: &'static str, c: &ContinuousDescription| {
+        shape(key, "a", &c.a)?;
+        shape(key, "b", &c.b)?;
+        shape(key, "c", &c.c)?;
+        shape(key, "d", &c.d)
+    };
+    discrete("nominal", &a.nominal)?;
+    if let Some(f) = &a.float {
+        discrete("float", f)?;
+    }
+    if let Some(c) = &a.continuous {
+        continuous("continuous", c)?;
+    }
+    if let Some(c) = &a.continuous_float {
+        continuous("continuous_float", c)?;
+    }
+    if a.initial_state.len() > MAX_MODEL_STATES {
+        return Err(MetaError::TooMany {
+            key: "initial_state",
+            value: a.initial_state.len(),
+            max: MAX_MODEL_STATES,
+        });
+    }
+    Ok(())
 }
 
 fn parse<T: core::str::FromStr>(s: &str, record: &str, key: &'static str) -> Result<T, MetaError> {
@@ -190,16 +301,24 @@ pub(crate) fn unix_now_ns() -> u64 {
     actemu_core::clock::realtime_ns()
 }
 
+fn missing(record: &str, key: &str) -> String {
+    if key == "record" {
+        format!("metadata record {record:?} is missing")
+    } else {
+        format!("metadata record {record:?} has no key {key:?}")
+    }
+}
+
 /// Why a log's rig description could not be written, read back or rebuilt.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum MetaError {
     /// A metadata record or key is missing.
-    #[error("metadata record {record:?} has no key {key:?}")]
+    #[error("{}", missing(record, key))]
     Missing {
         /// Record name.
         record: String,
-        /// Key ("" = the record itself is missing).
+        /// Key (`"record"` = the record itself is missing).
         key: &'static str,
     },
     /// The log was written in another format.
@@ -231,6 +350,36 @@ pub enum MetaError {
         "the rig description does not read back unchanged (a non-finite value in a config, matrix or initial state?)"
     )]
     NotReproducible,
+    /// A metadata record's CRC does not match its content.
+    #[error(
+        "metadata record {record:?} is damaged (CRC {saved:?}, its content gives {computed:?})"
+    )]
+    Damaged {
+        /// Record name.
+        record: String,
+        /// The CRC found.
+        saved: String,
+        /// The CRC of the content.
+        computed: String,
+    },
+    /// A count is beyond its bound.
+    #[error("metadata {key} = {value} is more than the {max} allowed")]
+    TooMany {
+        /// Key.
+        key: &'static str,
+        /// The count found.
+        value: usize,
+        /// The bound.
+        max: usize,
+    },
+    /// A recorded channel config fails the core's validation.
+    #[error("metadata {record}.channel_config: {message}")]
+    Config {
+        /// Record name.
+        record: String,
+        /// The validation error.
+        message: String,
+    },
     /// The recorded rig does not build ([`RigDescription::build_rig`]).
     #[error("recorded rig: {0}")]
     Rig(DescriptionError),

@@ -3,7 +3,10 @@
 use crate::config::LogConfig;
 use crate::meta::{MetaError, topic_prefix};
 use crate::msgs::{EventMsg, TickMsg};
-use crate::reader::{ChannelFacts, Item, ReadError, decode_tick, read_header, read_log, scan};
+use crate::reader::{
+    ChannelFacts, Damage, Item, ReadError, ScanEnd, decode_tick, header_from, read_header,
+    read_log, read_log_source, scan,
+};
 use crate::writer::{RecordOpenError, RecordSummary, Topics};
 use actemu_core::RigDescription;
 use actemu_core::{
@@ -76,10 +79,58 @@ pub struct LogInfo {
     pub failures: Vec<FailureInfo>,
     /// Event counts by kind.
     pub events: BTreeMap<String, u64>,
-    /// The log was finished (false after a crash: run `actemu log recover`).
+    /// The log was finished: data end, summary, footer and end magic all
+    /// there (false after a crash: run `actemu log recover`).
     pub finished: bool,
     /// Where and why reading stopped early, if it did.
     pub cut: Option<String>,
+    /// Damaged parts (CRC mismatches, records that do not parse), skipped.
+    pub damage: Vec<DamageInfo>,
+    /// Tick ranges missing between recorded ticks (`first..=last`): ticks
+    /// the recorder ring dropped (see `dropped_ticks`) or lost to damage.
+    pub gaps: Vec<(u64, u64)>,
+}
+
+/// A damaged part of a log as `log info` reports it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DamageInfo {
+    /// Where and what.
+    pub damage: Damage,
+    /// The ticks the damaged chunk held, from its header's time range
+    /// (`None` if that is unknown or implausible).
+    pub ticks: Option<(u64, u64)>,
+}
+
+impl fmt::Display for DamageInfo {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.damage)?;
+        if let Some((a, b)) = self.ticks {
+            write!(f, "; ticks {a}..={b} ({} ticks)", b - a + 1)?;
+        }
+        if let Some(m) = self.damage.messages {
+            write!(f, "; {m} messages")?;
+        }
+        Ok(())
+    }
+}
+
+/// The ticks of a chunk time range, if plausible (inside the recorded range).
+fn chunk_ticks(
+    rig: &RigDescription,
+    t: Option<(u64, u64)>,
+    last: Option<u64>,
+) -> Option<(u64, u64)> {
+    let (a, b) = t?;
+    let p = rig.period_ns().max(1);
+    let o = rig.time_origin_ns;
+    if a < o || b < a {
+        return None;
+    }
+    let (ka, kb) = ((a - o) / p, (b - o) / p);
+    // A damaged header can claim anything: only ranges inside what the
+    // log covers (up to its last tick, plus a chunk's worth) are shown.
+    let limit = last.unwrap_or(0).saturating_add(1 << 24);
+    (kb <= limit).then_some((ka, kb))
 }
 
 impl fmt::Display for LogInfo {
@@ -111,12 +162,38 @@ impl fmt::Display for LogInfo {
         writeln!(
             f,
             "state:      {}",
-            match (&self.cut, self.finished) {
-                (_, true) => "finished".to_string(),
-                (Some(c), false) => format!("unfinished, cut: {c} (run `actemu log recover`)"),
-                (None, false) => "unfinished (run `actemu log recover`)".to_string(),
+            match (&self.cut, self.finished, self.damage.is_empty()) {
+                (None, true, true) => "finished".to_string(),
+                (None, true, false) => format!(
+                    "finished, DAMAGED: {} damaged part(s) (run `actemu log recover` to keep every intact chunk)",
+                    self.damage.len()
+                ),
+                (Some(c), _, _) => format!("unfinished, cut: {c} (run `actemu log recover`)"),
+                (None, false, _) => "unfinished (run `actemu log recover`)".to_string(),
             }
         )?;
+        if !self.damage.is_empty() {
+            writeln!(f, "damage:")?;
+            for d in &self.damage {
+                writeln!(f, "  {d}")?;
+            }
+        }
+        if !self.gaps.is_empty() {
+            let total: u64 = self.gaps.iter().map(|(a, b)| b - a + 1).sum();
+            let shown: Vec<String> = self
+                .gaps
+                .iter()
+                .take(8)
+                .map(|(a, b)| format!("{a}..={b}"))
+                .collect();
+            writeln!(
+                f,
+                "missing:    {total} ticks in {} gap(s): {}{}",
+                self.gaps.len(),
+                shown.join(", "),
+                if self.gaps.len() > 8 { ", …" } else { "" }
+            )?;
+        }
         writeln!(f, "channels:")?;
         for c in &self.channels {
             writeln!(
@@ -159,7 +236,9 @@ fn decode_event(path: &Path, topic: &str, seq: u32, data: &[u8]) -> Result<Event
 }
 
 /// `actemu log info LOG`: rig, duration, ticks, channels, drops, overruns,
-/// failures. Reads finished and cut-short logs alike.
+/// failures, and whether the log is finished and intact. Reads finished,
+/// cut-short and damaged logs alike: a damaged chunk is skipped and listed
+/// in [`LogInfo::damage`], the ticks it held show in [`LogInfo::gaps`].
 pub fn log_info(path: &Path) -> Result<LogInfo, ReadError> {
     let h = read_header(path)?;
     let topics = Topics::new(&topic_prefix(&h.rig));
@@ -168,6 +247,7 @@ pub fn log_info(path: &Path) -> Result<LogInfo, ReadError> {
     let mut failures = Vec::new();
     let mut events = BTreeMap::new();
     let mut summary = None;
+    let mut gaps = Vec::new();
     let dt = h.rig.dt_s;
     let (end, facts) = read_log(path, |item| {
         match item {
@@ -182,6 +262,11 @@ pub fn log_info(path: &Path) -> Result<LogInfo, ReadError> {
                 if topic == topics.tick {
                     let t = decode_tick(path, topic, sequence, data)?;
                     ticks += 1;
+                    if let Some(l) = last
+                        && t.tick > l + 1
+                    {
+                        gaps.push((l + 1, t.tick - 1));
+                    }
                     first.get_or_insert(t.tick);
                     last = Some(t.tick);
                     dropped = dropped.max(t.dropped_ticks);
@@ -238,6 +323,15 @@ pub fn log_info(path: &Path) -> Result<LogInfo, ReadError> {
         overruns,
         failures,
         events,
+        damage: end
+            .damage
+            .into_iter()
+            .map(|d| DamageInfo {
+                ticks: chunk_ticks(&h.rig, d.time_ns, last),
+                damage: d,
+            })
+            .collect(),
+        gaps,
         finished: end.finished,
         cut: end.cut,
     })
@@ -255,9 +349,26 @@ pub enum CsvError {
     Write(std::io::Error),
 }
 
+/// What `log csv` wrote.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CsvReport {
+    /// Rows (ticks) written.
+    pub rows: u64,
+    /// What was left out (`--partial` on a damaged or unfinished log): one
+    /// line per damaged part, cut and tick gap; empty for an intact log.
+    pub left_out: Vec<String>,
+}
+
 /// `actemu log csv LOG OUT.csv`: one row per recorded tick with the columns
-/// of [`actemu_core::csv_header`]; returns the number of rows.
-pub fn log_csv(path: &Path, out: &mut dyn Write) -> Result<u64, CsvError> {
+/// of [`actemu_core::csv_header`].
+///
+/// A damaged or unfinished log is refused ([`ReadError::Damaged`], before
+/// anything is written) unless `partial`: then every intact tick is written
+/// and [`CsvReport::left_out`] says what is missing.
+pub fn log_csv(path: &Path, out: &mut dyn Write, partial: bool) -> Result<CsvReport, CsvError> {
+    if !partial {
+        check(path)?.require_intact(path, ", `log csv --partial` writes every intact tick")?;
+    }
     let h = read_header(path)?;
     let topic = Topics::new(&topic_prefix(&h.rig)).tick;
     writeln!(out, "{}", csv_header(&h.rig.names())).map_err(CsvError::Write)?;
@@ -265,7 +376,9 @@ pub fn log_csv(path: &Path, out: &mut dyn Write) -> Result<u64, CsvError> {
     let mut line = String::new();
     let mut status = Vec::new();
     let mut werr = None;
-    read_log(path, |item| {
+    let mut last: Option<u64> = None;
+    let mut gaps = Vec::new();
+    let (end, _) = read_log(path, |item| {
         if let Item::Message {
             topic: t,
             sequence,
@@ -275,6 +388,12 @@ pub fn log_csv(path: &Path, out: &mut dyn Write) -> Result<u64, CsvError> {
             && t == topic
         {
             let m = decode_tick(path, t, sequence, data)?;
+            if let Some(l) = last
+                && m.tick > l + 1
+            {
+                gaps.push((l + 1, m.tick - 1));
+            }
+            last = Some(m.tick);
             tick_status(&m, &mut status);
             csv_row(&mut line, m.tick, m.t_s, &status);
             if let Err(e) = writeln!(out, "{line}") {
@@ -285,10 +404,111 @@ pub fn log_csv(path: &Path, out: &mut dyn Write) -> Result<u64, CsvError> {
         }
         Ok(true)
     })?;
-    match werr {
-        Some(e) => Err(CsvError::Write(e)),
-        None => Ok(rows),
+    if let Some(e) = werr {
+        return Err(CsvError::Write(e));
     }
+    if !partial {
+        // The file changed between the check and the export.
+        end.require_intact(path, "")?;
+    }
+    let mut left_out: Vec<String> = end
+        .damage
+        .iter()
+        .map(|d| {
+            let ticks = chunk_ticks(&h.rig, d.time_ns, last)
+                .map(|(a, b)| format!(" (ticks {a}..={b})"))
+                .unwrap_or_default();
+            format!("damaged, skipped: {d}{ticks}")
+        })
+        .collect();
+    left_out.extend(
+        gaps.iter()
+            .map(|(a, b)| format!("ticks {a}..={b} missing ({} ticks)", b - a + 1)),
+    );
+    if let Some(c) = &end.cut {
+        left_out.push(format!(
+            "cut: {c}; ticks after {} are not in the file",
+            last.map(|l| l.to_string())
+                .unwrap_or_else(|| "the start".into())
+        ));
+    } else if !end.finished {
+        left_out.push("unfinished log".into());
+    }
+    Ok(CsvReport { rows, left_out })
+}
+
+/// Walks the whole log, checking every CRC, and says how it ended.
+pub(crate) fn check(path: &Path) -> Result<ScanEnd, ReadError> {
+    scan(path, |_| Ok(true))
+}
+
+/// A message of a log, as [`read_log_bytes`] returns it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LoggedMessage {
+    /// Topic.
+    pub topic: String,
+    /// Sequence (tick mod 2³²).
+    pub sequence: u32,
+    /// Log time, ns.
+    pub log_time: u64,
+    /// CDR payload.
+    pub data: Vec<u8>,
+}
+
+/// Everything an intact log holds, as [`read_log_bytes`] reads it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogContents {
+    /// The rig record.
+    pub rig: RigDescription,
+    /// Every metadata record, in order.
+    pub metadata: Vec<(String, BTreeMap<String, String>)>,
+    /// Every message, in order.
+    pub messages: Vec<LoggedMessage>,
+    /// Every `/<rig>/actemu/tick` message, decoded.
+    pub ticks: Vec<TickMsg>,
+}
+
+/// Reads a whole log from memory, strictly: the rig record, every metadata
+/// record, every message, every tick decoded; any damage, an unfinished log
+/// or a tick that does not decode is an error. Never panics and allocates
+/// at most about the input's size plus one chunk (bounded by
+/// [`MAX_CHUNK_BYTES`](crate::MAX_CHUNK_BYTES)): the entry point of the
+/// fuzz target and of the bit-flip test.
+pub fn read_log_bytes(bytes: &[u8]) -> Result<LogContents, ReadError> {
+    let path = Path::new("<bytes>");
+    let mut cur = std::io::Cursor::new(bytes);
+    let mut metadata = Vec::new();
+    let mut messages = Vec::new();
+    let (end, _) = read_log_source(path, &mut cur, bytes.len() as u64, |item| {
+        match item {
+            Item::Metadata(n, m) => metadata.push((n.to_string(), m.clone())),
+            Item::Message {
+                topic,
+                sequence,
+                log_time,
+                data,
+            } => messages.push(LoggedMessage {
+                topic: topic.to_string(),
+                sequence,
+                log_time,
+                data: data.to_vec(),
+            }),
+        }
+        Ok(true)
+    })?;
+    end.require_intact(path, "")?;
+    let h = header_from(path, &metadata)?;
+    let topic = Topics::new(&topic_prefix(&h.rig)).tick;
+    let mut ticks = Vec::new();
+    for m in messages.iter().filter(|m| m.topic == topic) {
+        ticks.push(decode_tick(path, &m.topic, m.sequence, &m.data)?);
+    }
+    Ok(LogContents {
+        rig: h.rig,
+        metadata,
+        messages,
+        ticks,
+    })
 }
 
 /// The statuses of a tick message.
@@ -351,19 +571,105 @@ fn tick_is_consistent(m: &TickMsg, n: usize) -> bool {
 /// payload)` (which may change the payload), metadata and all, and finishes
 /// `output` properly. If `input` has no `actemu.summary` record (a killed
 /// run), one is written from the tick and event messages, marked
-/// `finished_by = "recover"`. Returns that summary.
+/// `finished_by = "recover"`. Returns that summary. A damaged input is
+/// refused (see [`recover`]).
 pub fn rewrite(
     input: &Path,
     output: &Path,
     cfg: &LogConfig,
+    f: impl FnMut(&str, u32, &mut Vec<u8>),
+) -> Result<RecordSummary, ReadError> {
+    let end = check(input)?;
+    if !end.damage.is_empty() {
+        end.require_intact(input, "")?;
+    }
+    copy_log(input, output, cfg, None, f)
+}
+
+/// The channel-id bit of a message group's mask (channels beyond 64 are
+/// not tracked, and never required).
+fn bit(order: &mut Vec<u16>, id: u16) -> u64 {
+    let i = match order.iter().position(|&c| c == id) {
+        Some(i) => i,
+        None => {
+            order.push(id);
+            order.len() - 1
+        }
+    };
+    if i < 64 { 1 << i } else { 0 }
+}
+
+/// The channels every whole tick has: the most common set of channels of
+/// the ticks (message groups of one sequence) that have a tick message.
+fn per_tick_channels(input: &Path, tick_topic: &str) -> Result<(u64, Vec<u16>), ReadError> {
+    let mut order = Vec::new();
+    let mut tick_ids: Vec<u16> = Vec::new();
+    let mut counts: BTreeMap<u64, u64> = BTreeMap::new();
+    let mut cur: Option<(u32, u64)> = None;
+    scan(input, |rec| {
+        match rec {
+            Record::Channel(c) if c.topic == tick_topic => tick_ids.push(c.id),
+            Record::Message { header, .. } => {
+                let b = bit(&mut order, header.channel_id);
+                match &mut cur {
+                    Some((seq, mask)) if *seq == header.sequence => *mask |= b,
+                    _ => {
+                        if let Some((_, m)) = cur.take() {
+                            *counts.entry(m).or_insert(0) += 1;
+                        }
+                        cur = Some((header.sequence, b));
+                    }
+                }
+            }
+            _ => {}
+        }
+        Ok(true)
+    })?;
+    if let Some((_, m)) = cur {
+        *counts.entry(m).or_insert(0) += 1;
+    }
+    let tick_bits: u64 = tick_ids
+        .iter()
+        .filter_map(|id| order.iter().position(|c| c == id))
+        .filter(|&i| i < 64)
+        .map(|i| 1u64 << i)
+        .fold(0, |a, b| a | b);
+    let mode = counts
+        .iter()
+        .filter(|(m, _)| *m & tick_bits != 0)
+        .max_by_key(|(m, c)| (**c, m.count_ones()))
+        .map(|(m, _)| *m)
+        .unwrap_or(0);
+    Ok((mode, order))
+}
+
+/// What [`copy_log`] keeps of a damaged or cut input.
+struct Salvage {
+    /// The channels a whole tick has ([`per_tick_channels`]).
+    mode: u64,
+    /// Channel-id order of the mask bits.
+    order: Vec<u16>,
+    /// Drop the input's summary record (its counts no longer hold).
+    drop_summary: bool,
+}
+
+/// Copies `input` to `output` (through `f`), or with `salvage` only the
+/// whole ticks; writes a summary if the input has none (or it is dropped).
+fn copy_log(
+    input: &Path,
+    output: &Path,
+    cfg: &LogConfig,
+    salvage: Option<Salvage>,
     mut f: impl FnMut(&str, u32, &mut Vec<u8>),
 ) -> Result<RecordSummary, ReadError> {
     let h = read_header(input)?;
     let topics = Topics::new(&topic_prefix(&h.rig));
     cfg.validate().map_err(RecordOpenError::from)?;
-    let file = std::fs::File::create(output).map_err(|source| ReadError::Io {
-        path: output.to_path_buf(),
-        source,
+    let file = crate::writer::create_log_file(output, cfg.overwrite).map_err(|source| {
+        ReadError::Open(RecordOpenError::Io {
+            path: output.to_path_buf(),
+            source,
+        })
     })?;
     let werr = |source| {
         ReadError::Write(crate::writer::RecordError::Mcap {
@@ -379,7 +685,7 @@ pub fn rewrite(
         .compression_threads(0)
         .chunk_size(Some(cfg.chunk_size_bytes))
         .disable_seeking(true)
-        .create(file)
+        .create(std::io::BufWriter::new(file))
         .map_err(werr)?;
     let mut schema_ids: BTreeMap<u16, u16> = BTreeMap::new();
     let mut channel_ids: BTreeMap<u16, (u16, String)> = BTreeMap::new();
@@ -396,9 +702,70 @@ pub fn rewrite(
         events: 0,
         messages: 0,
         writer_cpu_ns: 0,
+        write_error: None,
+        unrecorded_ticks: 0,
     };
     let mut buf = Vec::new();
-    scan(input, |rec| {
+    let mut order = salvage
+        .as_ref()
+        .map(|v| v.order.clone())
+        .unwrap_or_default();
+    // The message group (one sequence) being collected when salvaging.
+    let mut group: Vec<(mcap::records::MessageHeader, Vec<u8>)> = Vec::new();
+    let mut group_mask = 0u64;
+    let write_msg = |w: &mut mcap::Writer<std::io::BufWriter<std::fs::File>>,
+                     s: &mut RecordSummary,
+                     topic: &str,
+                     hdr: &mcap::records::MessageHeader,
+                     data: &[u8]|
+     -> Result<(), ReadError> {
+        if topic == topics.tick {
+            if let Ok(t) = actemu_msgs::decode_cdr::<TickMsg>(data) {
+                s.ticks += 1;
+                s.first_tick.get_or_insert(t.tick);
+                s.last_tick = Some(t.tick);
+                s.dropped_ticks = s.dropped_ticks.max(t.dropped_ticks);
+                s.overruns = s.overruns.max(t.overruns);
+            }
+        } else if topic == topics.events {
+            s.events += 1;
+            if let Ok(e) = actemu_msgs::decode_cdr::<EventMsg>(data) {
+                if matches!(
+                    e.kind.as_str(),
+                    "failure_set" | "failure_cleared" | "failure_clear_all" | "failure_refused"
+                ) {
+                    s.failure_commands += 1;
+                }
+                if e.kind == "dropped_ticks" {
+                    s.dropped_ticks = s.dropped_ticks.max(e.count);
+                }
+            }
+        }
+        w.write_to_known_channel(hdr, data).map_err(werr)?;
+        s.messages += 1;
+        Ok(())
+    };
+    let flush_group = |w: &mut mcap::Writer<std::io::BufWriter<std::fs::File>>,
+                       s: &mut RecordSummary,
+                       group: &mut Vec<(mcap::records::MessageHeader, Vec<u8>)>,
+                       mask: u64,
+                       channel_ids: &BTreeMap<u16, (u16, String)>,
+                       mode: u64|
+     -> Result<(), ReadError> {
+        if mask & mode == mode {
+            for (hdr, data) in group.iter() {
+                let topic = channel_ids
+                    .values()
+                    .find(|(id, _)| *id == hdr.channel_id)
+                    .map(|(_, t)| t.as_str())
+                    .unwrap_or("");
+                write_msg(w, s, topic, hdr, data)?;
+            }
+        }
+        group.clear();
+        Ok(())
+    };
+    let end = scan(input, |rec| {
         match rec {
             Record::Schema { header, data } => {
                 let id = w
@@ -414,54 +781,65 @@ pub fn rewrite(
                 channel_ids.insert(c.id, (id, c.topic.clone()));
             }
             Record::Metadata(m) => {
-                had_summary |= m.name == "actemu.summary";
+                let is_summary = m.name == "actemu.summary";
+                if is_summary && salvage.as_ref().is_some_and(|v| v.drop_summary) {
+                    return Ok(true);
+                }
+                // A damaged actemu record is left out (its readers would
+                // refuse the whole file).
+                if m.name.starts_with("actemu")
+                    && crate::meta::check_seal(&m.name, &m.metadata).is_err()
+                {
+                    return Ok(true);
+                }
+                had_summary |= is_summary;
                 w.write_metadata(m).map_err(werr)?;
             }
             Record::Message { header, data } => {
                 let Some((id, topic)) = channel_ids.get(&header.channel_id) else {
                     return Ok(true);
                 };
-                buf.clear();
-                buf.extend_from_slice(data);
-                f(topic, header.sequence, &mut buf);
-                if *topic == topics.tick {
-                    if let Ok(t) = actemu_msgs::decode_cdr::<TickMsg>(&buf) {
-                        s.ticks += 1;
-                        s.first_tick.get_or_insert(t.tick);
-                        s.last_tick = Some(t.tick);
-                        s.dropped_ticks = s.dropped_ticks.max(t.dropped_ticks);
-                        s.overruns = s.overruns.max(t.overruns);
-                    }
-                } else if *topic == topics.events {
-                    s.events += 1;
-                    if let Ok(e) = actemu_msgs::decode_cdr::<EventMsg>(&buf) {
-                        if matches!(
-                            e.kind.as_str(),
-                            "failure_set"
-                                | "failure_cleared"
-                                | "failure_clear_all"
-                                | "failure_refused"
-                        ) {
-                            s.failure_commands += 1;
-                        }
-                        if e.kind == "dropped_ticks" {
-                            s.dropped_ticks = s.dropped_ticks.max(e.count);
-                        }
-                    }
-                }
                 let hdr = mcap::records::MessageHeader {
                     channel_id: *id,
                     ..*header
                 };
-                w.write_to_known_channel(&hdr, &buf).map_err(werr)?;
-                s.messages += 1;
+                match &salvage {
+                    None => {
+                        buf.clear();
+                        buf.extend_from_slice(data);
+                        f(topic, header.sequence, &mut buf);
+                        write_msg(&mut w, &mut s, topic, &hdr, &buf)?;
+                    }
+                    Some(v) => {
+                        if group
+                            .first()
+                            .is_some_and(|(g, _)| g.sequence != header.sequence)
+                        {
+                            flush_group(
+                                &mut w,
+                                &mut s,
+                                &mut group,
+                                group_mask,
+                                &channel_ids,
+                                v.mode,
+                            )?;
+                            group_mask = 0;
+                        }
+                        group_mask |= bit(&mut order, header.channel_id);
+                        group.push((hdr, data.to_vec()));
+                    }
+                }
             }
             _ => {}
         }
         Ok(true)
     })?;
+    if let Some(v) = &salvage {
+        flush_group(&mut w, &mut s, &mut group, group_mask, &channel_ids, v.mode)?;
+    }
+    let _ = end;
     if !had_summary {
-        let metadata = s.to_metadata("recover");
+        let metadata = crate::meta::seal(s.to_metadata("recover"));
         w.write_metadata(&mcap::records::Metadata {
             name: "actemu.summary".into(),
             metadata,
@@ -469,15 +847,96 @@ pub fn rewrite(
         .map_err(werr)?;
     }
     w.finish().map_err(werr)?;
+    let file = w.into_inner().into_inner().map_err(|e| ReadError::Io {
+        path: output.to_path_buf(),
+        source: e.into_error(),
+    })?;
+    file.sync_all().map_err(|source| ReadError::Io {
+        path: output.to_path_buf(),
+        source,
+    })?;
     Ok(s)
 }
 
 /// `actemu log recover IN OUT`: rewrites a log cut short by a crash or
-/// `kill -9` (everything up to its last complete chunk) into a finished
-/// file with summary, indexes and footer. Also works on finished logs (a
-/// plain copy).
+/// `kill -9`, or damaged, into a finished file with summary, indexes and
+/// footer. Every intact chunk is kept (a damaged one is skipped, the ones
+/// after it are kept), and only whole ticks: a tick whose messages on the
+/// per-tick channels are not all there (cut at the end, or split by a
+/// damaged chunk) is left out. The output is written to a temporary file
+/// next to `output`, read back with every check of the strict readers and
+/// only then renamed to `output`. An intact finished log is copied as is.
 pub fn recover(input: &Path, output: &Path) -> Result<RecordSummary, ReadError> {
-    rewrite(input, output, &LogConfig::default(), |_, _, _| {})
+    let end = check(input)?;
+    let h = read_header(input)?;
+    let tick_topic = Topics::new(&topic_prefix(&h.rig)).tick;
+    let salvage = if end.intact() {
+        None
+    } else {
+        let (mode, order) = per_tick_channels(input, &tick_topic)?;
+        Some(Salvage {
+            mode,
+            order,
+            drop_summary: true,
+        })
+    };
+    let name = output
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "recovered.mcap".into());
+    let tmp = output.with_file_name(format!(".{name}.recover-{}.tmp", std::process::id()));
+    let cfg = LogConfig::default();
+    let result = copy_log(input, &tmp, &cfg, salvage, |_, _, _| {}).and_then(|s| {
+        // Read back what was written with the strict readers' checks.
+        let back = read_back(&tmp, &tick_topic)?;
+        if back != (s.ticks, s.messages) {
+            return Err(ReadError::Damaged {
+                path: tmp.clone(),
+                problem: format!(
+                    "read back as {} ticks and {} messages, {} and {} were written",
+                    back.0, back.1, s.ticks, s.messages
+                ),
+                partial: "",
+            });
+        }
+        std::fs::rename(&tmp, output).map_err(|source| ReadError::Io {
+            path: output.to_path_buf(),
+            source,
+        })?;
+        Ok(RecordSummary {
+            path: output.to_path_buf(),
+            ..s
+        })
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Reads `path` as the strict readers do (intact, rig record, every tick
+/// decodes): its tick and message counts.
+fn read_back(path: &Path, tick_topic: &str) -> Result<(u64, u64), ReadError> {
+    read_header(path)?;
+    let (mut ticks, mut messages) = (0u64, 0u64);
+    let (end, _) = read_log(path, |item| {
+        if let Item::Message {
+            topic,
+            sequence,
+            data,
+            ..
+        } = item
+        {
+            messages += 1;
+            if topic == tick_topic {
+                decode_tick(path, topic, sequence, data)?;
+                ticks += 1;
+            }
+        }
+        Ok(true)
+    })?;
+    end.require_intact(path, "")?;
+    Ok((ticks, messages))
 }
 
 /// Where verification found the first difference.
@@ -672,6 +1131,13 @@ fn compare(
 /// `joint_states` topic carries the same δ, δ̇ and TL as the tick records.
 /// Stops at the first difference.
 pub fn verify(path: &Path) -> Result<VerifyReport, VerifyError> {
+    // Every CRC first: a damaged log is refused before anything is
+    // replayed; an unfinished one (every chunk checked) is verified up to
+    // its cut.
+    let end = check(path)?;
+    if !end.damage.is_empty() {
+        end.require_intact(path, "")?;
+    }
     let h = read_header(path)?;
     let rig_rec: &RigDescription = &h.rig;
     let names = rig_rec.names();

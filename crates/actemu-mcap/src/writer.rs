@@ -22,6 +22,85 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+/// The log file under the MCAP writer: after the first failed write (a full
+/// disk) every later write fails too, so nothing (a footer after a torn
+/// chunk) is appended to a file whose tail is already broken; the file
+/// stays readable up to its last whole chunk for `log recover`.
+pub(crate) struct LogFile {
+    f: File,
+    failed: Option<std::io::ErrorKind>,
+}
+
+impl LogFile {
+    pub(crate) fn new(f: File) -> LogFile {
+        LogFile { f, failed: None }
+    }
+
+    fn check<T>(&mut self, r: std::io::Result<T>) -> std::io::Result<T> {
+        if let Err(e) = &r {
+            self.failed.get_or_insert(e.kind());
+        }
+        r
+    }
+
+    fn refused(&self) -> Option<std::io::Error> {
+        self.failed
+            .map(|k| std::io::Error::new(k, "an earlier write to the log failed"))
+    }
+}
+
+impl std::io::Write for LogFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if let Some(e) = self.refused() {
+            return Err(e);
+        }
+        let r = self.f.write(buf);
+        self.check(r)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        if let Some(e) = self.refused() {
+            return Err(e);
+        }
+        let r = self.f.flush();
+        self.check(r)
+    }
+}
+
+impl std::io::Seek for LogFile {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        if let Some(e) = self.refused() {
+            return Err(e);
+        }
+        let r = self.f.seek(pos);
+        self.check(r)
+    }
+}
+
+/// Creates a log file: never through a symlink (`O_NOFOLLOW`), a new file
+/// unless `overwrite` (`create_new`: an existing path is `AlreadyExists`),
+/// and with `overwrite` only ever truncating a regular file.
+pub(crate) fn create_log_file(path: &Path, overwrite: bool) -> std::io::Result<File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut o = std::fs::OpenOptions::new();
+    o.write(true)
+        .mode(0o644)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC);
+    if !overwrite {
+        return o.create_new(true).open(path);
+    }
+    // Opened without truncation first, so a FIFO or device at the path is
+    // refused before anything is cut (non-blocking: a FIFO without a
+    // reader fails at once instead of waiting).
+    o.custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC | libc::O_NONBLOCK);
+    let f = o.create(true).open(path)?;
+    let m = f.metadata()?;
+    if !m.is_file() {
+        return Err(std::io::Error::other("not a regular file"));
+    }
+    f.set_len(0)?;
+    Ok(f)
+}
+
 /// The topics of a log, for rig prefix `p` = `/<rig>`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Topics {
@@ -71,6 +150,14 @@ pub enum RecordOpenError {
         path: PathBuf,
         /// The OS error.
         source: std::io::Error,
+    },
+    /// A file exists at the log path and overwriting was not asked for.
+    #[error(
+        "creating log {path}: the file exists (give --overwrite, or set `overwrite = true` in [log], to replace it)"
+    )]
+    Exists {
+        /// The log file.
+        path: PathBuf,
     },
     /// The MCAP header, schemas or metadata could not be written.
     #[error("writing log {path}: {source}")]
@@ -145,11 +232,23 @@ pub struct RecorderStats {
     pub overruns: u64,
     /// The last tick written (0 before the first).
     pub last_tick: u64,
+    /// A write failed (a full disk): recording has stopped.
+    pub write_failed: bool,
+    /// Ticks not recorded since.
+    pub unrecorded_ticks: u64,
 }
 
 impl core::fmt::Display for RecorderStats {
-    /// For the status line: `log 12345 ticks, 0 dropped`.
+    /// For the status line: `log 12345 ticks, 0 dropped`, or after a
+    /// write error `log FAILED after 12345 ticks, 678 not recorded`.
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        if self.write_failed {
+            return write!(
+                f,
+                "log FAILED after {} ticks, {} not recorded",
+                self.ticks_written, self.unrecorded_ticks
+            );
+        }
         write!(
             f,
             "log {} ticks, {} dropped",
@@ -165,6 +264,15 @@ impl core::fmt::Display for RecordSummary {
             (Some(a), Some(b)) => format!(" (ticks {a}..={b})"),
             _ => String::new(),
         };
+        if let Some(e) = &self.write_error {
+            return write!(
+                f,
+                "log {} FAILED: {e}; {} ticks recorded{range} before it, {} ticks not recorded after it; the file is unfinished (run `actemu log recover` on it)",
+                self.path.display(),
+                self.ticks,
+                self.unrecorded_ticks
+            );
+        }
         write!(
             f,
             "log written to {}: {} ticks{range}, {} dropped, {} overruns, {} failure commands, {} events, {} messages",
@@ -187,6 +295,8 @@ pub(crate) struct SharedStats {
     events: AtomicU64,
     overruns: AtomicU64,
     last_tick: AtomicU64,
+    write_failed: std::sync::atomic::AtomicBool,
+    unrecorded_ticks: AtomicU64,
 }
 
 impl SharedStats {
@@ -198,6 +308,8 @@ impl SharedStats {
             events: self.events.load(Ordering::Relaxed),
             overruns: self.overruns.load(Ordering::Relaxed),
             last_tick: self.last_tick.load(Ordering::Relaxed),
+            write_failed: self.write_failed.load(Ordering::Relaxed),
+            unrecorded_ticks: self.unrecorded_ticks.load(Ordering::Relaxed),
         }
     }
 }
@@ -229,6 +341,12 @@ pub struct RecordSummary {
     /// CPU time of the recorder thread, ns (0 for a [`LogWriter`] driven
     /// by the caller).
     pub writer_cpu_ns: u64,
+    /// The write error that stopped recording (a full disk), if one did:
+    /// the file is then unfinished, readable up to its last whole chunk
+    /// (`actemu log recover`).
+    pub write_error: Option<String>,
+    /// Ticks not recorded after that error.
+    pub unrecorded_ticks: u64,
 }
 
 impl RecordSummary {
@@ -272,7 +390,9 @@ struct Ids {
 /// "no seeking" mode) straight to the file, so after a `kill -9` the file
 /// holds every complete chunk and [`recover`](crate::recover) restores it.
 pub struct LogWriter {
-    w: mcap::Writer<File>,
+    w: mcap::Writer<LogFile>,
+    /// The first write error (a full disk): recording has stopped.
+    failed: Option<String>,
     path: PathBuf,
     ids: Ids,
     names: Vec<String>,
@@ -311,9 +431,15 @@ impl LogWriter {
             path: pb.clone(),
             source,
         })?;
-        let file = File::create(path).map_err(|source| RecordOpenError::Io {
-            path: pb.clone(),
-            source,
+        let file = create_log_file(path, cfg.overwrite).map_err(|source| {
+            if source.kind() == std::io::ErrorKind::AlreadyExists {
+                RecordOpenError::Exists { path: pb.clone() }
+            } else {
+                RecordOpenError::Io {
+                    path: pb.clone(),
+                    source,
+                }
+            }
         })?;
         let mcap_err = |source| RecordOpenError::Mcap {
             path: pb.clone(),
@@ -332,7 +458,7 @@ impl LogWriter {
             // holds a half-patched chunk header, so a killed run stays
             // readable up to its last chunk.
             .disable_seeking(true);
-        let mut w = opts.create(file).map_err(mcap_err)?;
+        let mut w = opts.create(LogFile::new(file)).map_err(mcap_err)?;
         for (name, metadata) in meta {
             w.write_metadata(&mcap::records::Metadata { name, metadata })
                 .map_err(mcap_err)?;
@@ -375,6 +501,7 @@ impl LogWriter {
         let n = rig.actuators.len();
         Ok(LogWriter {
             w,
+            failed: None,
             path: pb.clone(),
             ids,
             names: rig.names(),
@@ -405,6 +532,8 @@ impl LogWriter {
                 events: 0,
                 messages: 0,
                 writer_cpu_ns: 0,
+                write_error: None,
+                unrecorded_ticks: 0,
             },
             shared: Arc::new(SharedStats::default()),
         })
@@ -451,8 +580,56 @@ impl LogWriter {
         Ok(())
     }
 
-    /// Writes one event message at `tick`. `channel` is `None` for the whole rig.
+    /// The first write error (a full disk) that stopped recording, if any.
+    pub fn write_error(&self) -> Option<&str> {
+        self.failed.as_deref()
+    }
+
+    /// Turns a write error into the stopped state: said on stderr at once,
+    /// kept for the summary; the caller's run goes on. Other errors pass.
+    fn absorb(&mut self, r: Result<(), RecordError>) -> Result<(), RecordError> {
+        match r {
+            Err(RecordError::Mcap { .. }) if self.failed.is_some() => Ok(()),
+            Err(RecordError::Mcap { path, source }) => {
+                let msg = format!("writing log {}: {source}", path.display());
+                eprintln!(
+                    "error: {msg}; recording stops (the run goes on; ticks from here on are counted as not recorded)"
+                );
+                self.failed = Some(msg);
+                self.shared.write_failed.store(true, Ordering::Relaxed);
+                Ok(())
+            }
+            r => r,
+        }
+    }
+
+    fn unrecorded(&mut self, n: u64) {
+        self.summary.unrecorded_ticks += n;
+        self.shared
+            .unrecorded_ticks
+            .store(self.summary.unrecorded_ticks, Ordering::Relaxed);
+    }
+
+    /// Writes one event message at `tick`. `channel` is `None` for the whole
+    /// rig. After a write error (see [`write_tick`](LogWriter::write_tick))
+    /// nothing is written.
     pub fn write_event(
+        &mut self,
+        tick: u64,
+        kind: &str,
+        channel: Option<usize>,
+        count: u64,
+        detail: &str,
+        data: &str,
+    ) -> Result<(), RecordError> {
+        if self.failed.is_some() {
+            return Ok(());
+        }
+        let r = self.write_event_inner(tick, kind, channel, count, detail, data);
+        self.absorb(r)
+    }
+
+    fn write_event_inner(
         &mut self,
         tick: u64,
         kind: &str,
@@ -508,7 +685,7 @@ impl LogWriter {
                 Err(e) => format!("{}: {e}", f.command.action),
             };
             let data = serde_json::to_string(&f.command).unwrap_or_default();
-            self.write_event(
+            self.write_event_inner(
                 f.tick,
                 kind,
                 Some(f.command.channel as usize),
@@ -524,7 +701,32 @@ impl LogWriter {
     /// Writes one tick: pending failure events of ticks ≤ `tick`, events
     /// for flag edges and overruns, then the tick, joint-state, command,
     /// load and timing messages (each as decimated).
+    ///
+    /// A write error (a full disk) is said on stderr at once and stops the
+    /// recording, not the caller: this and every later write returns `Ok`
+    /// and counts the tick as not recorded ([`RecorderStats::write_failed`],
+    /// [`RecordSummary::write_error`]).
     pub fn write_tick(
+        &mut self,
+        tick: u64,
+        t_s: f64,
+        timing: TickTiming,
+        inputs: &[ChannelInput],
+        status: &[ChannelStatus],
+    ) -> Result<(), RecordError> {
+        if self.failed.is_some() {
+            self.unrecorded(1);
+            return Ok(());
+        }
+        let r = self.write_tick_inner(tick, t_s, timing, inputs, status);
+        let r = self.absorb(r);
+        if self.failed.is_some() {
+            self.unrecorded(1);
+        }
+        r
+    }
+
+    fn write_tick_inner(
         &mut self,
         tick: u64,
         t_s: f64,
@@ -647,16 +849,30 @@ impl LogWriter {
             ] {
                 let (was, is) = (prev.contains(flag), now.contains(flag));
                 if is && !was {
-                    self.write_event(tick, on, Some(i), 1, &format!("flags {:#x}", now.0), "")?;
+                    self.write_event_inner(
+                        tick,
+                        on,
+                        Some(i),
+                        1,
+                        &format!("flags {:#x}", now.0),
+                        "",
+                    )?;
                 } else if was && !is && !off.is_empty() {
-                    self.write_event(tick, off, Some(i), 1, &format!("flags {:#x}", now.0), "")?;
+                    self.write_event_inner(
+                        tick,
+                        off,
+                        Some(i),
+                        1,
+                        &format!("flags {:#x}", now.0),
+                        "",
+                    )?;
                 }
             }
         }
         if timing.overruns > self.last_overruns {
             let new = timing.overruns - self.last_overruns;
             self.last_overruns = timing.overruns;
-            self.write_event(
+            self.write_event_inner(
                 tick,
                 "overrun",
                 None,
@@ -700,6 +916,20 @@ impl LogWriter {
         // `write_tick` borrows the writer whole, so the tick being written
         // lives outside it meanwhile (an empty TickBuf allocates nothing).
         let mut t = std::mem::replace(&mut self.tick_buf, TickBuf::new(0));
+        if self.failed.is_some() {
+            // Recording has stopped: the ring is still emptied (the
+            // real-time side never sees it full), its ticks counted.
+            let mut n = 0;
+            while rx.pop_tick(&mut t) {
+                n += 1;
+            }
+            self.tick_buf = t;
+            self.unrecorded(n);
+            if let Some(f) = failures {
+                while f.pop().is_some() {}
+            }
+            return Ok(0);
+        }
         let r = self.drain_into(&mut t, rx, failures);
         self.tick_buf = t;
         let written = r?;
@@ -746,7 +976,11 @@ impl LogWriter {
     /// Finishes the current chunk and pushes it to the OS (readable after
     /// a crash from here on).
     pub fn flush(&mut self) -> Result<(), RecordError> {
-        self.w.flush().map_err(|e| self.err(e))
+        if self.failed.is_some() {
+            return Ok(());
+        }
+        let r = self.w.flush().map_err(|e| self.err(e));
+        self.absorb(r)
     }
 
     /// Writes the remaining failure events and the `actemu.summary`
@@ -760,8 +994,21 @@ impl LogWriter {
         writer_cpu_ns: u64,
     ) -> Result<RecordSummary, RecordError> {
         self.summary.writer_cpu_ns = writer_cpu_ns;
+        if self.failed.is_none() {
+            let r = self.finish_file();
+            self.absorb(r)?;
+        }
+        if let Some(e) = &self.failed {
+            // The file is left as the failed write left it (the MCAP
+            // writer's own finish on drop is refused by `LogFile`).
+            self.summary.write_error = Some(e.clone());
+        }
+        Ok(self.summary.clone())
+    }
+
+    fn finish_file(&mut self) -> Result<(), RecordError> {
         self.flush_failures(None)?;
-        let metadata = self.summary.to_metadata("recorder");
+        let metadata = crate::meta::seal(self.summary.to_metadata("recorder"));
         self.w
             .write_metadata(&mcap::records::Metadata {
                 name: "actemu.summary".into(),
@@ -769,7 +1016,7 @@ impl LogWriter {
             })
             .map_err(|e| self.err(e))?;
         self.w.finish().map_err(|e| self.err(e))?;
-        Ok(self.summary.clone())
+        Ok(())
     }
 }
 

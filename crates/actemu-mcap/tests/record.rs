@@ -238,7 +238,7 @@ fn lockstep_log_decodes_in_python_matches_csv_and_replays_bit_for_bit() {
     assert_eq!(report.joint_states_checked, ticks);
 
     let mut csv = Vec::new();
-    assert_eq!(log_csv(&log, &mut csv).unwrap(), ticks);
+    assert_eq!(log_csv(&log, &mut csv, false).unwrap().rows, ticks);
     let csv = String::from_utf8(csv).unwrap();
     assert!(
         csv.starts_with("tick,t,act0.delta,act0.delta_dot,act0.delta_ddot,act0.flags,act1.delta")
@@ -536,17 +536,36 @@ fn kill_9_mid_run_keeps_every_complete_chunk_and_recover_finishes_the_log() {
 
     let fixed = dir.join("recovered.mcap");
     let s = recover(&log, &fixed).unwrap();
-    assert_eq!(s.ticks, cut.ticks);
+    // The kill can split the last tick across the lost chunk: recover
+    // keeps whole ticks only, so exactly the ticks every per-tick channel
+    // has (here every channel but the events is per tick).
+    let whole = cut
+        .channels
+        .iter()
+        .filter(|c| !c.topic.ends_with("/events"))
+        .map(|c| c.messages)
+        .min()
+        .unwrap();
+    assert!(whole + 1 >= cut.ticks && whole <= cut.ticks, "{cut}");
+    assert_eq!(s.ticks, whole, "{s}");
     let info = log_info(&fixed).unwrap();
-    assert!(info.finished);
-    assert_eq!(info.ticks, cut.ticks);
-    assert_eq!(info.last_tick, cut.last_tick);
+    assert!(info.finished && info.damage.is_empty(), "{info}");
+    assert_eq!(info.ticks, whole);
+    assert_eq!(info.last_tick, Some(whole - 1));
+    for c in info
+        .channels
+        .iter()
+        .filter(|c| !c.topic.ends_with("/events"))
+    {
+        assert_eq!(
+            c.messages, whole,
+            "{} ends on a whole tick:\n{info}",
+            c.topic
+        );
+    }
     assert!(verify(&fixed).unwrap().passed());
     if let Some((counts, _)) = python_decode(&fixed, &dir) {
-        assert_eq!(
-            counts["counts"]["/test_rig/actemu/tick"], cut.ticks,
-            "{counts}"
-        );
+        assert_eq!(counts["counts"]["/test_rig/actemu/tick"], whole, "{counts}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
