@@ -326,7 +326,7 @@ pub(crate) fn scan_source(
             h.update(&hdr);
             h.update(&body[..body.len().min(16)]);
             let calculated = summary_crc.take().expect("in the summary").finalize();
-            match mcap::parse_record(op::FOOTER, &body) {
+            match parse_record(op::FOOTER, &body) {
                 Ok(Record::Footer(ft)) => {
                     if ft.summary_crc != 0 && ft.summary_crc != calculated {
                         damage!(
@@ -375,7 +375,7 @@ pub(crate) fn scan_source(
         }
         if opcode == op::DATA_END {
             let calculated = data_crc.clone().finalize();
-            match mcap::parse_record(op::DATA_END, &body) {
+            match parse_record(op::DATA_END, &body) {
                 Ok(Record::DataEnd(d)) => {
                     if d.data_section_crc != 0 && d.data_section_crc != calculated {
                         // Chunk damage also breaks this CRC: say so only
@@ -410,7 +410,7 @@ pub(crate) fn scan_source(
                         for (op, data) in &recs {
                             // Checked by the chunk's CRC: a record that does
                             // not parse was written so; skip it.
-                            let Ok(rec) = mcap::parse_record(*op, data) else {
+                            let Ok(rec) = parse_record(*op, data) else {
                                 continue;
                             };
                             end.records += 1;
@@ -434,7 +434,7 @@ pub(crate) fn scan_source(
             // The message indexes after a damaged chunk count what it held.
             op::MESSAGE_INDEX if after_bad => {
                 after_bad_chunk = true;
-                if let Ok(Record::MessageIndex(mi)) = mcap::parse_record(opcode, &body)
+                if let Ok(Record::MessageIndex(mi)) = parse_record(opcode, &body)
                     && let Some(d) = end.damage.last_mut()
                 {
                     *d.messages.get_or_insert(0) += mi.records.len() as u64;
@@ -448,7 +448,7 @@ pub(crate) fn scan_source(
             | op::SUMMARY_OFFSET
             | op::STATISTICS => {}
             op::HEADER if seen_header => damage!("a second header record".into(), None, None),
-            _ => match mcap::parse_record(opcode, &body) {
+            _ => match parse_record(opcode, &body) {
                 Ok(rec) => {
                     seen_header |= opcode == op::HEADER;
                     end.records += 1;
@@ -468,6 +468,89 @@ pub(crate) fn scan_source(
     Ok(end)
 }
 
+/// [`mcap::parse_record`] after [`lint`]: the MCAP parser sizes a string's
+/// buffer by its 32-bit length field before reading it (up to 4 GiB), so
+/// every length is checked against the record's bytes first. Records of
+/// kinds actemu does not write are not parsed.
+fn parse_record(opcode: u8, body: &[u8]) -> mcap::McapResult<Record<'_>> {
+    lint(opcode, body).map_err(|e| {
+        mcap::McapError::DecompressionError(format!(
+            "record (opcode {opcode:#04x}) does not fit its length: {e}"
+        ))
+    })?;
+    mcap::parse_record(opcode, body)
+}
+
+/// Checks that the strings and maps of a record of kind `opcode` fit in
+/// `body`; refuses kinds that are not read.
+fn lint(opcode: u8, body: &[u8]) -> Result<(), String> {
+    struct Cur<'a>(&'a [u8]);
+    impl Cur<'_> {
+        fn skip(&mut self, n: usize) -> Result<(), String> {
+            if n > self.0.len() {
+                return Err(format!("{n} bytes wanted, {} left", self.0.len()));
+            }
+            self.0 = &self.0[n..];
+            Ok(())
+        }
+        fn u32(&mut self) -> Result<usize, String> {
+            let b: [u8; 4] = self
+                .0
+                .get(..4)
+                .ok_or("the record ends early")?
+                .try_into()
+                .expect("4 bytes");
+            self.0 = &self.0[4..];
+            Ok(u32::from_le_bytes(b) as usize)
+        }
+        fn string(&mut self) -> Result<(), String> {
+            let n = self.u32()?;
+            self.skip(n)
+        }
+        fn map(&mut self) -> Result<(), String> {
+            let n = self.u32()?;
+            if n > self.0.len() {
+                return Err(format!("a map of {n} bytes, {} left", self.0.len()));
+            }
+            let mut m = Cur(&self.0[..n]);
+            while !m.0.is_empty() {
+                m.string()?;
+                m.string()?;
+            }
+            self.skip(n)
+        }
+    }
+    let mut c = Cur(body);
+    match opcode {
+        op::HEADER => {
+            c.string()?;
+            c.string()
+        }
+        op::SCHEMA => {
+            c.skip(2)?;
+            c.string()?;
+            c.string()?;
+            c.string()
+        }
+        op::CHANNEL => {
+            c.skip(4)?;
+            c.string()?;
+            c.string()?;
+            c.map()
+        }
+        op::METADATA => {
+            c.string()?;
+            c.map()
+        }
+        op::CHUNK => {
+            c.skip(28)?;
+            c.string()
+        }
+        op::MESSAGE | op::MESSAGE_INDEX | op::FOOTER | op::DATA_END => Ok(()),
+        _ => Err("not a record kind actemu reads".into()),
+    }
+}
+
 /// A source a scan can seek in.
 pub(crate) trait SourceDyn: Read + Seek {}
 impl<T: Read + Seek + ?Sized> SourceDyn for T {}
@@ -480,7 +563,7 @@ fn decode_chunk(
     hdr: &[u8; 9],
     body: &[u8],
 ) -> Result<Vec<(u8, Vec<u8>)>, (String, Option<(u64, u64)>)> {
-    let header = match mcap::parse_record(op::CHUNK, body) {
+    let header = match parse_record(op::CHUNK, body) {
         Ok(Record::Chunk { header, .. }) => header,
         Ok(_) => return Err(("not a chunk".into(), None)),
         Err(e) => return Err((format!("the chunk header does not parse: {e}"), None)),
@@ -576,7 +659,7 @@ fn resync(
             r.seek(SeekFrom::Start(p + 9)).map_err(io)?;
             r.read_exact(&mut body).map_err(io)?;
             let crc_ok = matches!(
-                mcap::parse_record(op::CHUNK, &body),
+                parse_record(op::CHUNK, &body),
                 Ok(Record::Chunk { ref header, .. }) if header.uncompressed_crc != 0
             );
             if crc_ok && decode_chunk(&hdr, &body).is_ok() {

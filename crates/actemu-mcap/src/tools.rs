@@ -998,9 +998,12 @@ pub struct VerifyReport {
 }
 
 impl VerifyReport {
-    /// True if every recorded tick replayed bit for bit (and at least one did).
+    /// True if every recorded tick of a finished log replayed bit for bit
+    /// (and at least one did). An unfinished log (cut short, or damaged at
+    /// its end) does not pass however many of its ticks match: recover it
+    /// first.
     pub fn passed(&self) -> bool {
-        self.mismatch.is_none() && self.stopped.is_none() && self.ticks_checked > 0
+        self.mismatch.is_none() && self.stopped.is_none() && self.ticks_checked > 0 && self.finished
     }
 }
 
@@ -1039,18 +1042,21 @@ impl fmt::Display for VerifyReport {
             (None, None) if self.ticks_checked == 0 => {
                 write!(f, "{}: no tick to verify", self.path.display())
             }
-            (None, None) => write!(
+            (None, None) if !self.finished => write!(
                 f,
-                "{}: OK, {} ticks{range} replayed bit for bit ({} failure commands re-applied, {} joint_states cross-checked){}",
+                "{}: NOT passed: the log is unfinished (cut short); its {} ticks{range} replay bit for bit up to the cut ({} failure commands re-applied, {} joint_states cross-checked); verify the output of `actemu log recover`",
                 self.path.display(),
                 self.ticks_checked,
                 self.failures_applied,
                 self.joint_states_checked,
-                if self.finished {
-                    ""
-                } else {
-                    "; the log is unfinished (cut short)"
-                }
+            ),
+            (None, None) => write!(
+                f,
+                "{}: OK, {} ticks{range} replayed bit for bit ({} failure commands re-applied, {} joint_states cross-checked)",
+                self.path.display(),
+                self.ticks_checked,
+                self.failures_applied,
+                self.joint_states_checked,
             ),
         }
     }

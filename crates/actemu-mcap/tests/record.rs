@@ -529,10 +529,12 @@ fn kill_9_mid_run_keeps_every_complete_chunk_and_recover_finishes_the_log() {
     assert!(!cut.finished);
     assert!(cut.ticks > 100, "{cut}");
     assert_eq!(cut.first_tick, Some(0));
-    // What is there replays.
+    // What is there replays, but an unfinished log does not pass.
     let r = verify(&log).unwrap();
-    assert!(r.passed(), "{r}");
-    assert!(!r.finished);
+    assert!(r.mismatch.is_none() && r.stopped.is_none(), "{r}");
+    assert!(r.ticks_checked > 100, "{r}");
+    assert!(!r.finished && !r.passed(), "{r}");
+    assert!(r.to_string().contains("NOT passed"), "{r}");
 
     let fixed = dir.join("recovered.mcap");
     let s = recover(&log, &fixed).unwrap();
