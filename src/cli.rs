@@ -76,6 +76,11 @@ pub enum LogCommand {
         log: PathBuf,
         /// The CSV file to write ("-" = stdout).
         out: PathBuf,
+        /// Write every intact tick of a damaged or unfinished log (without
+        /// it such a log is refused, exit 2), and say on stderr what was
+        /// left out.
+        #[arg(long)]
+        partial: bool,
     },
     /// Rewrite a log cut short (kill -9, power loss) into a finished file:
     /// every complete chunk is kept, a summary is added.
@@ -142,6 +147,10 @@ pub struct RunArgs {
     /// the rig's [log] section says.
     #[arg(long, value_name = "PATH")]
     pub log: Option<PathBuf>,
+    /// Replace an existing MCAP log file at the log path (without it an
+    /// existing file is refused; a symlink there is refused either way).
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// `actemu sim`
@@ -161,9 +170,15 @@ pub struct SimArgs {
     pub out: Option<PathBuf>,
     /// Also record the run as MCAP to this file (deterministic: the same
     /// rig and profile give the same bytes). Without --out, no CSV is
-    /// written to stdout. A rig's enabled MCAP [log] records too.
+    /// written to stdout. Without --log, a rig's enabled MCAP [log] records
+    /// to its path (default <rig>-<UTC timestamp>.mcap in the working
+    /// directory), and the CSV still goes to stdout.
     #[arg(long, value_name = "PATH.mcap")]
     pub log: Option<PathBuf>,
+    /// Replace an existing MCAP log file (without it an existing file is
+    /// refused; a symlink there is refused either way).
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// `actemu model …`

@@ -285,3 +285,233 @@ fn kill_9_leaves_a_readable_log_that_recover_finishes_and_that_verifies() {
         .unwrap();
     assert!(ticks > 500, "{v}");
 }
+
+/// `sim` on a rig whose `[log]` is enabled records it: a log whose ticks
+/// (`log csv`) equal the sim CSV. An existing log is not overwritten
+/// without `--overwrite`, and a symlink at the path is never followed.
+#[test]
+fn sim_records_the_rigs_log_refuses_to_overwrite_and_never_follows_a_symlink() {
+    let dir = temp_dir("mcap-sim-rig-log");
+    let mut text = shipped_with_name("shuttle-elevons.toml", "sim-log");
+    text = text.replace("[log]\n", "[log]\npath = \"rig.mcap\"\n");
+    let rig = write(&dir, "rig.toml", &text);
+    let profile = write(&dir, "p.csv", PROFILE);
+    let sim = |extra: &[&str]| {
+        cmd()
+            .current_dir(&dir)
+            .arg("sim")
+            .arg(&rig)
+            .arg("--profile")
+            .arg(&profile)
+            .args(["--duration", "0.5", "--out", "sim.csv"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = sim(&[]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let log = dir.join("rig.mcap");
+    assert!(log.exists(), "the rig's [log] recorded: {}", describe(&out));
+    run_ok(
+        cmd()
+            .current_dir(&dir)
+            .args(["log", "csv", "rig.mcap", "log.csv"]),
+    );
+    let (a, b) = (
+        std::fs::read_to_string(dir.join("sim.csv")).unwrap(),
+        std::fs::read_to_string(dir.join("log.csv")).unwrap(),
+    );
+    assert_eq!(a.lines().count(), 501);
+    assert!(a == b, "the log's ticks differ from the sim CSV");
+    // A second run does not overwrite it …
+    let before = std::fs::read(&log).unwrap();
+    let out = sim(&[]);
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("exists (give --overwrite"),
+        "{}",
+        describe(&out)
+    );
+    assert!(
+        std::fs::read(&log).unwrap() == before,
+        "the log was touched"
+    );
+    // … unless asked.
+    let out = sim(&["--overwrite"]);
+    assert!(out.status.success(), "{}", describe(&out));
+    // A symlink at the log path: refused, even with --overwrite, and its
+    // target is untouched.
+    let target = write(&dir, "precious.txt", "keep me\n");
+    std::fs::remove_file(&log).unwrap();
+    std::os::unix::fs::symlink(&target, &log).unwrap();
+    for extra in [&[][..], &["--overwrite"][..]] {
+        let out = sim(extra);
+        assert!(!out.status.success(), "{extra:?}: {}", describe(&out));
+        assert_eq!(std::fs::read_to_string(&target).unwrap(), "keep me\n");
+    }
+}
+
+/// A log with one damaged chunk: `log csv` refuses it (exit 2) and writes
+/// no CSV; `--partial` writes the rest and says on stderr what it left
+/// out; `log info` names the damage; `replay` refuses (exit 2); `log
+/// recover` keeps the other chunks.
+#[test]
+fn a_damaged_log_is_refused_by_csv_and_replay_and_reported_by_info() {
+    let dir = temp_dir("mcap-damaged");
+    let mut text = shipped_with_name("shuttle-elevons.toml", "dmg");
+    text = text.replace("chunk_size_bytes = 1048576", "chunk_size_bytes = 4096");
+    let rig = write(&dir, "rig.toml", &text);
+    let profile = write(&dir, "p.csv", PROFILE);
+    run_ok(
+        cmd()
+            .current_dir(&dir)
+            .arg("sim")
+            .arg(&rig)
+            .arg("--profile")
+            .arg(&profile)
+            .args(["--duration", "0.5", "--log", "a.mcap"]),
+    );
+    let mut b = std::fs::read(dir.join("a.mcap")).unwrap();
+    // The middle of the file is inside a chunk's compressed records.
+    let mid = b.len() / 2;
+    b[mid] ^= 0x04;
+    std::fs::write(dir.join("bad.mcap"), &b).unwrap();
+    let c = |args: &[&str]| cmd().current_dir(&dir).args(args).output().unwrap();
+    let out = c(&["log", "csv", "bad.mcap", "bad.csv"]);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("damaged at chunk"));
+    assert!(!dir.join("bad.csv").exists(), "no CSV from a refused log");
+    let out = c(&["log", "csv", "--partial", "bad.mcap", "bad.csv"]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("left out: damaged, skipped: chunk"), "{err}");
+    let rows = std::fs::read_to_string(dir.join("bad.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert!(rows > 400 && rows < 501, "{rows} rows");
+    let out = c(&["log", "info", "bad.mcap"]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let info = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        info.contains("DAMAGED") && info.contains("missing:"),
+        "{info}"
+    );
+    let out = c(&["replay", "bad.mcap", "--verify"]);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    run_ok(
+        &mut cmd()
+            .current_dir(&dir)
+            .args(["log", "recover", "bad.mcap", "fixed.mcap"]),
+    );
+    run_ok(
+        &mut cmd()
+            .current_dir(&dir)
+            .args(["log", "csv", "fixed.mcap", "fixed.csv"]),
+    );
+    let fixed = std::fs::read_to_string(dir.join("fixed.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert!(
+        fixed + 1 >= rows,
+        "recover kept {fixed} rows, --partial {rows}"
+    );
+}
+
+/// Rig names that cannot make a valid ROS 2 name are refused at load with
+/// their place; the MCAP topics of a valid one are `/<name with - and .
+/// made _>/…`.
+#[test]
+fn rig_names_that_make_no_ros_name_are_refused_and_topics_follow_the_rule() {
+    let dir = temp_dir("mcap-rig-names");
+    for bad in ["9.rig-x", "a-_b"] {
+        let text = shipped_with_name("shuttle-elevons.toml", bad);
+        let rig = write(&dir, "bad.toml", &text);
+        let out = cmd().arg("check").arg(&rig).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{bad}: {}", describe(&out));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("bad.toml:") && err.contains("rig.name"),
+            "{err}"
+        );
+        assert!(err.contains("not starting with . or a digit"), "{err}");
+    }
+    let text = shipped_with_name("shuttle-elevons.toml", "r-1.b");
+    let rig = write(&dir, "ok.toml", &text);
+    let profile = write(&dir, "p.csv", PROFILE);
+    run_ok(
+        cmd()
+            .current_dir(&dir)
+            .arg("sim")
+            .arg(&rig)
+            .arg("--profile")
+            .arg(&profile)
+            .args(["--duration", "0.01", "--log", "n.mcap"]),
+    );
+    let info = run_ok(cmd().current_dir(&dir).args(["log", "info", "n.mcap"]));
+    let info = String::from_utf8_lossy(&info.stdout);
+    assert!(info.contains("/r_1_b/actemu/tick"), "{info}");
+}
+
+/// A full disk mid-run: the write error shows at once (stderr and status
+/// line), the loop runs to its end, the summary says how many ticks were
+/// not recorded, exit 4; the file reads back up to its last whole chunk and
+/// `log recover` finishes it. A 64 KiB tmpfs in a private mount namespace.
+#[test]
+fn a_full_disk_stops_the_recording_not_the_run() {
+    if !nix_root() {
+        panic!("this test mounts a tmpfs: run it as root (CI does)");
+    }
+    let (dir, rig, _name) = rig_copy("fulldisk");
+    let mnt = dir.join("small");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let script = format!(
+        "mount -t tmpfs -o size=64k tmpfs {m} || exit 97; {bin} run {rig} --duration 3 --log {m}/run.mcap; rc=$?; cp {m}/run.mcap {d}/kept.mcap; exit $rc",
+        m = mnt.display(),
+        bin = env!("CARGO_BIN_EXE_actemu"),
+        rig = rig.display(),
+        d = dir.display()
+    );
+    let out = Command::new("unshare")
+        .args(["-m", "--propagation", "private", "sh", "-c", &script])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_ne!(out.status.code(), Some(97), "mount failed: {err}");
+    assert_eq!(out.status.code(), Some(4), "{}", describe(&out));
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(err.contains("recording stops"), "{err}");
+    assert!(
+        err.contains("log FAILED after"),
+        "the status line shows it: {err}"
+    );
+    assert!(
+        err.contains("actemu run: duration reached after 3000 ticks"),
+        "{err}"
+    );
+    assert!(err.contains("ticks not recorded after it"), "{err}");
+    let kept = dir.join("kept.mcap");
+    let info = run_ok(cmd().arg("log").arg("info").arg(&kept));
+    let info = String::from_utf8_lossy(&info.stdout);
+    assert!(info.contains("unfinished"), "{info}");
+    run_ok(
+        cmd()
+            .args(["log", "recover"])
+            .arg(&kept)
+            .arg(dir.join("fixed.mcap")),
+    );
+    run_ok(
+        cmd()
+            .arg("log")
+            .arg("csv")
+            .arg(dir.join("fixed.mcap"))
+            .arg(dir.join("f.csv")),
+    );
+}
+
+fn nix_root() -> bool {
+    // SAFETY: geteuid has no preconditions.
+    unsafe { libc::geteuid() == 0 }
+}

@@ -38,6 +38,7 @@ fn every_shipped_rig_simulates_a_step_as_shipped() {
             .collect();
         let profile = write(&dir, "step.csv", &format!("t,{}\n{rows}", header.join(",")));
         let out = cmd()
+            .current_dir(&dir)
             .arg("sim")
             .arg(&rig)
             .arg("--profile")
@@ -140,6 +141,7 @@ fn sim_equals_a_hand_built_lockstep_runner_bit_for_bit() {
     let rig = root().join("launch-configs/shuttle-elevons.toml");
     let out_csv = dir.join("out.csv");
     let out = cmd()
+        .current_dir(&dir)
         .arg("sim")
         .arg(&rig)
         .arg("--profile")
@@ -235,6 +237,7 @@ fn sim_is_deterministic_across_runs() {
     let rig = root().join("launch-configs/shuttle-elevons.toml");
     let run = || {
         let out = cmd()
+            .current_dir(&dir)
             .arg("sim")
             .arg(&rig)
             .arg("--profile")
@@ -278,6 +281,7 @@ fn inline_parameters_and_degrees_give_the_same_rig_as_the_file_and_radians() {
             },
         );
         let out = cmd()
+            .current_dir(&dir)
             .arg("sim")
             .arg(&path)
             .arg("--profile")
@@ -341,6 +345,7 @@ fn scheduled_failures_act_on_the_ticks_their_triggers_name() {
     );
     let profile = write(&dir, "p.csv", "t,fin.cmd\n0,0.1\n");
     let out = cmd()
+        .current_dir(&dir)
         .arg("sim")
         .arg(&rig)
         .arg("--profile")

@@ -1,6 +1,9 @@
 //! `actemu sim RIG.toml --profile P.csv [--duration S] [--out OUT.csv]
-//! [--log OUT.mcap]`: offline lockstep, as fast as possible, every tick
-//! written as CSV and/or MCAP.
+//! [--log OUT.mcap] [--overwrite]`: offline lockstep, as fast as possible,
+//! every tick written as CSV and/or MCAP. Without `--log`, a rig whose
+//! `[log]` is enabled with format MCAP records to its `[log] path` (default
+//! `<rig>-<UTC timestamp>.mcap`); a CSV-format `[log]` is not used by `sim`
+//! (its CSV is `--out`).
 //!
 //! The MCAP log of `sim` is deterministic: its time origin is 0 and its
 //! timing fields (wake latency, TET) are 0, so the same rig file and
@@ -44,6 +47,23 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
             a.profile.display()
         );
     }
+    #[cfg(feature = "mcap")]
+    let plan = {
+        use actemu_runtime::record::McapPlan;
+        match &a.log {
+            Some(p) => Some(McapPlan::new(&rig, p)),
+            None => (rig.log.enabled && rig.log.format == actemu_runtime::rig::LogFormat::Mcap)
+                .then(|| McapPlan::for_rig(&rig)),
+        }
+    };
+    #[cfg(feature = "mcap")]
+    let mut mcap = match plan {
+        Some(p) => Some(actemu_runtime::record::DirectLog::new(
+            p.time_origin_ns(0).overwrite(a.overwrite).writer()?,
+            dt,
+        )),
+        None => None,
+    };
     // CSV to --out, else to stdout unless an MCAP log is the output.
     let out: Option<Box<dyn Write>> = match &a.out {
         Some(p) => Some(Box::new(BufWriter::new(
@@ -53,16 +73,6 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         None => Some(Box::new(BufWriter::new(std::io::stdout().lock()))),
     };
     let mut csv = out.map(|o| CsvSink::new(o, &names, dt)).transpose()?;
-    #[cfg(feature = "mcap")]
-    let mut mcap = match &a.log {
-        Some(p) => Some(actemu_runtime::record::DirectLog::new(
-            actemu_runtime::record::McapPlan::new(&rig, p)
-                .time_origin_ns(0)
-                .writer()?,
-            dt,
-        )),
-        None => None,
-    };
     #[cfg(not(feature = "mcap"))]
     if a.log.is_some() {
         anyhow::bail!("--log needs the `mcap` feature, not in this build");
@@ -101,25 +111,33 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         c.finish()?;
     }
     #[cfg(feature = "mcap")]
-    let log_line = match mcap {
-        Some(log) => format!("; {}", log.writer.finish()?),
-        None => String::new(),
+    let (log_line, log_failed) = match mcap {
+        Some(log) => {
+            let s = log.writer.finish()?;
+            (format!("; {s}"), s.write_error.is_some())
+        }
+        None => (String::new(), false),
     };
     #[cfg(not(feature = "mcap"))]
-    let log_line = String::new();
+    let (log_line, log_failed) = (String::new(), false);
     if let Some(pb) = bar {
         pb.finish_and_clear();
     }
+    let mcap_out = a.log.is_some();
     let wall = started.elapsed().as_secs_f64();
     let model = n as f64 * dt;
     eprintln!(
         "sim: {n} ticks ({model} s of model time) in {wall:.3} s ({:.0}x real time); output: {}{log_line}",
         model / wall.max(1e-9),
-        match (&a.out, &a.log) {
+        match (&a.out, mcap_out) {
             (Some(p), _) => p.display().to_string(),
-            (None, Some(_)) => "no CSV".to_string(),
-            (None, None) => "stdout".to_string(),
+            (None, true) => "no CSV".to_string(),
+            (None, false) => "stdout".to_string(),
         }
     );
-    Ok(Exit::Ok.into())
+    Ok(if log_failed {
+        Exit::LogFailed.into()
+    } else {
+        Exit::Ok.into()
+    })
 }

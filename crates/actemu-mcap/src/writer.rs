@@ -591,7 +591,13 @@ impl LogWriter {
         match r {
             Err(RecordError::Mcap { .. }) if self.failed.is_some() => Ok(()),
             Err(RecordError::Mcap { path, source }) => {
-                let msg = format!("writing log {}: {source}", path.display());
+                // The MCAP error's text alone does not name the OS error.
+                let mut msg = format!("writing log {}: {source}", path.display());
+                let mut cause = std::error::Error::source(&source);
+                while let Some(c) = cause {
+                    msg.push_str(&format!(": {c}"));
+                    cause = c.source();
+                }
                 eprintln!(
                     "error: {msg}; recording stops (the run goes on; ticks from here on are counted as not recorded)"
                 );

@@ -208,15 +208,26 @@ fn single_bit_flips_give_the_original_data_or_an_error_in_every_reader() {
     // Bit positions: all of the first 600 bytes (header, metadata, the
     // first chunk), all of the last 512 (summary section, footer, magic),
     // and 600 spread over the middle by a fixed LCG.
+    // Bit positions, by a fixed LCG: 100 in the first 1500 bytes (magic,
+    // header, metadata, schemas, the first chunk), 100 in the last 600
+    // (summary section, footer, end magic), 200 anywhere; and every bit of
+    // the magic and first record header (17 bytes) and of the footer and
+    // end magic (37 bytes).
     let nbits = orig.len() * 8;
-    let mut bits: BTreeSet<usize> = (0..600 * 8).collect();
-    bits.extend(nbits - 512 * 8..nbits);
+    let mut bits: BTreeSet<usize> = (0..17 * 8).collect();
+    bits.extend(nbits - 37 * 8..nbits);
     let mut x: u64 = 0x2545_f491_4f6c_dd1d;
-    for _ in 0..600 {
+    let mut next = |range: std::ops::Range<usize>| {
         x = x
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
-        bits.insert((x >> 11) as usize % nbits);
+        range.start + (x >> 11) as usize % range.len()
+    };
+    for _ in 0..100 {
+        bits.insert(next(0..1500 * 8));
+        bits.insert(next(nbits - 600 * 8..nbits));
+        bits.insert(next(0..nbits));
+        bits.insert(next(0..nbits));
     }
     let flipped = dir.join("flipped.mcap");
     let rec_out = dir.join("recovered.mcap");

@@ -14,6 +14,11 @@ pub enum Exit {
     BadInput = 2,
     /// The run was halted by `rig.overrun = "halt"`.
     Halted = 3,
+    /// The run went to its end but its log could not be written whole (a
+    /// full disk): the write error was shown when it happened, the loop
+    /// kept running, the summary says how many ticks were not recorded; the
+    /// file is unfinished (`actemu log recover`).
+    LogFailed = 4,
     /// A second Ctrl-C/SIGTERM while stopping: exited at once.
     Interrupted = 130,
 }

@@ -60,13 +60,33 @@ pub struct McapPlan {
 }
 
 impl McapPlan {
-    /// The plan for `rig` writing `path`.
+    /// The plan for `rig` writing `path`. An existing file at `path` is
+    /// refused when the log is created (unless [`overwrite`](Self::overwrite)).
     pub fn new(rig: &LoadedRig, path: &Path) -> McapPlan {
         McapPlan {
             path: path.to_path_buf(),
             cfg: rig.log.mcap.clone(),
             record: rig.description(),
         }
+    }
+
+    /// The plan for `rig`'s own `[log]`: its `path`, or when it has none
+    /// the default `<rig>-<UTC timestamp>.mcap`, with `-2`, `-3`, … added if
+    /// that name is taken (two runs in one second).
+    pub fn for_rig(rig: &LoadedRig) -> McapPlan {
+        let path = rig.log.resolve_path(&rig.name);
+        let path = if rig.log.path.is_none() {
+            free_name(&path)
+        } else {
+            path
+        };
+        McapPlan::new(rig, &path)
+    }
+
+    /// The same plan replacing an existing log file if `on` (`--overwrite`).
+    pub fn overwrite(mut self, on: bool) -> McapPlan {
+        self.cfg.overwrite |= on;
+        self
     }
 
     /// The same plan with the log's time origin at `ns` (0 for `sim`, so
@@ -112,6 +132,27 @@ impl McapPlan {
             source: Box::new(source),
         })
     }
+}
+
+/// `path`, or the first of `<stem>-2.<ext>`, `<stem>-3.<ext>`, … that does
+/// not exist (the log is then created with `create_new`, so a race is an
+/// error, never an overwrite).
+fn free_name(path: &Path) -> PathBuf {
+    if std::fs::symlink_metadata(path).is_err() {
+        return path.to_path_buf();
+    }
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = path
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    (2..1000)
+        .map(|i| path.with_file_name(format!("{stem}-{i}{ext}")))
+        .find(|p| std::fs::symlink_metadata(p).is_err())
+        .unwrap_or_else(|| path.to_path_buf())
 }
 
 /// Finishes the recorder once every other holder (the monitor) is gone.

@@ -58,7 +58,9 @@ pub enum RunError {
 /// Runs `rig` as `opts` say until `stop` is raised (a signal handler's
 /// flag) or the run ends by itself; every line for the operator goes to
 /// `say`. Returns the exit status: [`Exit::Halted`] after `overrun =
-/// "halt"`, else [`Exit::Ok`].
+/// "halt"`, [`Exit::LogFailed`] if the MCAP log could not be written whole
+/// (a full disk: the run went on, the summary was printed), else
+/// [`Exit::Ok`].
 pub fn run(
     rig: &LoadedRig,
     opts: RunOptions,
@@ -81,7 +83,7 @@ pub fn run(
     // The MCAP log, and the rig built from its record.
     #[cfg(feature = "mcap")]
     let mcap = (rig.log.enabled && rig.log.format == LogFormat::Mcap)
-        .then(|| crate::record::McapPlan::new(rig, &log_path));
+        .then(|| crate::record::McapPlan::for_rig(rig));
     say(&format!(
         "actemu run: rig {:?} from {}: {} actuator{} at {} Hz, {}{}",
         rig.name,
@@ -213,13 +215,20 @@ fn real_time(
         }
     }
     #[cfg(feature = "mcap")]
-    let mcap_line = recorder
+    let mcap_summary = recorder
         .map(crate::record::finish)
         .transpose()
-        .map_err(|e| RunError::Log(e.to_string()))?
-        .map(|s| s.to_string());
+        .map_err(|e| RunError::Log(e.to_string()))?;
+    // A write error (a full disk) stopped the recording, not the run: the
+    // summary is printed and the exit code says so.
+    #[cfg(feature = "mcap")]
+    let log_failed = mcap_summary
+        .as_ref()
+        .is_some_and(|s| s.write_error.is_some());
+    #[cfg(feature = "mcap")]
+    let mcap_line = mcap_summary.map(|s| s.to_string());
     #[cfg(not(feature = "mcap"))]
-    let mcap_line: Option<String> = None;
+    let (mcap_line, log_failed): (Option<String>, bool) = (None, false);
     if let Some(e) = t.open_error() {
         return Err(RunError::PortFailed(e));
     }
@@ -257,6 +266,8 @@ fn real_time(
     );
     Ok(if report.outcome == RunOutcome::HaltedOnOverruns {
         Exit::Halted
+    } else if log_failed {
+        Exit::LogFailed
     } else {
         Exit::Ok
     })
@@ -338,7 +349,7 @@ fn lockstep(
     #[cfg(feature = "mcap")]
     crate::log_events::stop_recording_events();
     #[cfg(feature = "mcap")]
-    let mcap_line = match mcap {
+    let mcap_summary = match mcap {
         Some(m) => Some(
             m.finish(
                 &t.reports()
@@ -346,13 +357,18 @@ fn lockstep(
                     .map(crate::record::port_report_note)
                     .collect::<Vec<_>>(),
             )
-            .map_err(|e| RunError::Log(e.to_string()))?
-            .to_string(),
+            .map_err(|e| RunError::Log(e.to_string()))?,
         ),
         None => None,
     };
+    #[cfg(feature = "mcap")]
+    let log_failed = mcap_summary
+        .as_ref()
+        .is_some_and(|s| s.write_error.is_some());
+    #[cfg(feature = "mcap")]
+    let mcap_line = mcap_summary.map(|s| s.to_string());
     #[cfg(not(feature = "mcap"))]
-    let mcap_line: Option<String> = None;
+    let (mcap_line, log_failed): (Option<String>, bool) = (None, false);
     let ticks = driver.rig().tick();
     let wall = started.elapsed().as_secs_f64();
     say(&format!(
@@ -378,7 +394,11 @@ fn lockstep(
         t,
         say,
     );
-    Ok(Exit::Ok)
+    Ok(if log_failed {
+        Exit::LogFailed
+    } else {
+        Exit::Ok
+    })
 }
 
 /// The run's CSV log as a lockstep sink.

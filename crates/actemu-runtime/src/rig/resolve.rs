@@ -289,7 +289,10 @@ fn rig_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<(String, f64, SchedCo
             r.name.span(),
             "rig.name",
             EValue,
-            format!("{name:?} is not a valid rig name: use 1 to 64 characters of A-Z a-z 0-9 _ - . (not starting with .)"),
+            format!(
+                "{name:?} is not a valid rig name: use {}",
+                actemu_core::RIG_NAME_RULE
+            ),
         );
         ok = false;
     }
