@@ -400,12 +400,12 @@ fn a_damaged_log_is_refused_by_csv_and_replay_and_reported_by_info() {
     let out = c(&["replay", "bad.mcap", "--verify"]);
     assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
     run_ok(
-        &mut cmd()
+        cmd()
             .current_dir(&dir)
             .args(["log", "recover", "bad.mcap", "fixed.mcap"]),
     );
     run_ok(
-        &mut cmd()
+        cmd()
             .current_dir(&dir)
             .args(["log", "csv", "fixed.mcap", "fixed.csv"]),
     );

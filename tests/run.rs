@@ -29,7 +29,7 @@ fn rig_copy(test: &str, file: &str, log: bool) -> (std::path::PathBuf, std::path
 fn sim_without_inputs(dir: &std::path::Path, rig: &std::path::Path, duration: &str) -> String {
     let profile = write(dir, "empty.csv", "t\n");
     let out = cmd()
-        .current_dir(&dir)
+        .current_dir(dir)
         .arg("sim")
         .arg(rig)
         .arg("--profile")

@@ -136,7 +136,7 @@ pub fn sim_rows(
 ) -> Vec<Vec<String>> {
     let p = write(dir, "applied.csv", profile.text());
     let out = cmd()
-        .current_dir(&dir)
+        .current_dir(dir)
         .arg("sim")
         .arg(rig)
         .arg("--profile")
