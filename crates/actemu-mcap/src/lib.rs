@@ -66,6 +66,9 @@
 //!   `first_tick`, `last_tick`, `dropped_ticks`, `dropped_failures`,
 //!   `overruns`, `failure_commands`, `events`, `messages`, `finished_by`.
 //!
+//! Every actemu metadata record also carries `crc32`: the CRC-32 of its
+//! other keys and values (each length-prefixed), checked on read.
+//!
 //! JSON numbers are shortest round-trip, so every `f64` reads back bit for bit.
 //!
 //! # Example
