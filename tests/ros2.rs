@@ -43,7 +43,8 @@ fn peer() -> PathBuf {
 }
 
 /// The shuttle elevon rig (4 actuators, 1 kHz) with the iceoryx2 port off
-/// and `[ros2]` at `/hil/<node>`.
+/// and `[ros2]` at `/hil/<node>`, with tick-indexed stamps (the tests read
+/// each state's tick from its stamp).
 fn rig_copy(test: &str, node: &str) -> (PathBuf, PathBuf) {
     rig_copy_with(test, node, "")
 }
@@ -53,7 +54,7 @@ fn rig_copy_with(test: &str, node: &str, ros2_keys: &str) -> (PathBuf, PathBuf) 
     let dir = temp_dir(&format!("ros2-{test}"));
     let name = format!("t-ros2-{test}-{}", std::process::id());
     let text = format!(
-        "{}\n[shm]\nenabled = false\n\n[ros2]\nnamespace = \"/hil\"\nnode_name = \"{node}\"\ndiagnostics_period_s = 0.25\n{ros2_keys}",
+        "{}\n[shm]\nenabled = false\n\n[ros2]\nnamespace = \"/hil\"\nnode_name = \"{node}\"\ndiagnostics_period_s = 0.25\nstamps = \"tick\"\n{ros2_keys}",
         shipped_with_name("shuttle-elevons.toml", &name)
     );
     let path = write(&dir, "rig.toml", &text);
@@ -119,16 +120,19 @@ fn parse_peer(stdout: &str, epoch: i64) -> Vec<Djs> {
 }
 
 #[test]
-fn actemu_run_refuses_ros2_in_the_host_network_namespace() {
+fn actemu_run_refuses_ros2_in_the_host_network_namespace_under_the_test_interlock() {
     // In the host namespace on purpose, only where the independent check
-    // agrees this is not a private namespace: the port's guard must refuse
-    // before any DDS entity exists, and the run must not start.
-    if netns::check_private_netns().is_ok() {
+    // agrees this is PID 1's namespace: with ACTEMU_DDS_REQUIRE_PRIVATE_NETNS=1
+    // the port's guard must refuse before any DDS entity exists, and the run
+    // must not start. (Without it the product runs in any namespace; that is
+    // shown inside a private namespace with a veth pair, never here.)
+    if netns::refuse_host_netns().is_ok() {
         return;
     }
     let (dir, rig) = rig_copy("host", "emu_host");
     let out = cmd()
         .current_dir(&dir)
+        .env(netns::REQUIRE_ENV, "1")
         .arg("run")
         .arg(&rig)
         .arg("--duration=1")
@@ -137,7 +141,7 @@ fn actemu_run_refuses_ros2_in_the_host_network_namespace() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
     assert!(
-        err.contains("error: ros2 port: refusing to start a DDS participant: network interfaces"),
+        err.contains("error: ros2 port: refusing to start a DDS participant: this is the host's network namespace"),
         "{}",
         describe(&out)
     );
@@ -253,8 +257,9 @@ fn named_commands_and_failure_requests_apply_and_diagnostics_are_published() {
     );
     let diag = peer.wait_diagnostics();
     assert!(
-        diag.iter().any(|d| d == "actemu: ros2 port")
-            && diag.iter().any(|d| d == "actemu: shm port"),
+        diag.iter().any(|d| d == "emu: ros2 port")
+            && diag.iter().any(|d| d == "emu: shm port")
+            && diag.iter().any(|d| d == &format!("emu/{}", NAMES[0])),
         "the ports' reports on /diagnostics: {diag:?}"
     );
     run.wait_line("with the port's status", |l| l.contains("ros2 cmds "));
@@ -293,7 +298,8 @@ fn a_killed_peer_is_replaced_while_the_run_keeps_its_rate() {
         .as_nanos() as i64;
     let t_kill = ((now - epoch) as f64 / (DT * 1e9)) as u64;
     let out = Command::new(peer())
-        .args(["scenario", "/hil/emu", &names, "5", "50"])
+        // Until 400 joint states arrived (besides the scenario's events).
+        .args(["scenario", "/hil/emu", &names, "5", "50", "400"])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", describe(&out));
@@ -382,9 +388,16 @@ fn cyclone_dds_python_peer_against_actemu_run() {
     let stdout = String::from_utf8(out.stdout.clone()).unwrap();
     assert!(out.status.success(), "{}\n{stderr}", describe(&out));
     let kv: HashMap<&str, &str> = stdout.lines().filter_map(|l| l.split_once('=')).collect();
-    assert!(kv["joint_states"].parse::<u32>().unwrap() > 100, "{stdout}");
+    assert_eq!(
+        kv["done"], "True",
+        "the states never carried the command: {stdout}"
+    );
     assert!(
-        kv["dynamic_joint_states"].parse::<u32>().unwrap() > 100,
+        kv["joint_states"].parse::<u32>().unwrap() >= 150,
+        "{stdout}"
+    );
+    assert!(
+        kv["dynamic_joint_states"].parse::<u32>().unwrap() >= 150,
         "{stdout}"
     );
     assert_eq!(kv["names"], NAMES.join(","));

@@ -34,6 +34,9 @@ if [ ! -x .venv/bin/python ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; th
   echo "$want" > "$stamp"
 fi
 export ACTEMU_PYTHON="$root/.venv/bin/python"
+# The ROS 2 test interlock: a DDS participant in the host network namespace
+# (a test that forgot its private namespace) is refused.
+export ACTEMU_DDS_REQUIRE_PRIVATE_NETNS=1
 
 # --- vcan micro-VM cache (CAN tests) -------------------------------------
 if [ -x tools/vcan-vm/ci-prepare.sh ]; then

@@ -244,6 +244,8 @@ impl Peer for Ros2Peer {
         }
     }
 
+    /// Tick-indexed stamps (`stamps = "tick"`): the suite reads each
+    /// state's tick from its stamp.
     fn rig(test: &str, with_shm: bool) -> RigFile {
         let shm = if with_shm {
             "[shm]\nstate_buffer_size = 4096\n"
@@ -256,7 +258,7 @@ impl Peer for Ros2Peer {
             "shuttle-elevons.toml",
             &["elevon_lo", "elevon_li", "elevon_ri", "elevon_ro"],
             &format!(
-                "{shm}\n[ros2]\nnamespace = \"/hil\"\nnode_name = \"emu\"\nstates_qos = {{ reliability = \"reliable\", depth = 64 }}\n"
+                "{shm}\n[ros2]\nnamespace = \"/hil\"\nnode_name = \"emu\"\nstates_qos = {{ reliability = \"reliable\", depth = 64 }}\nstamps = \"tick\"\n"
             ),
         )
     }

@@ -956,6 +956,7 @@ mod tests {
             wake_latency_ns: k as i64,
             tet_ns: 10 * k,
             overruns: k / 2,
+            stamp_ns: 0,
         }
     }
 

@@ -133,6 +133,7 @@ mod description;
 mod io;
 mod lockstep;
 mod names;
+pub mod notify;
 mod plant;
 mod port;
 mod request;
@@ -140,6 +141,7 @@ mod rig;
 mod rng;
 mod runner;
 mod sched;
+pub mod stamp;
 mod stats;
 mod status;
 #[cfg(any(test, feature = "testing"))]

@@ -244,6 +244,7 @@ pub struct PortContext<'a> {
     stop: Arc<AtomicBool>,
     reports: ReportsProbe,
     sinks: Vec<OutputSink>,
+    notifiers: Vec<crate::notify::TickNotifier>,
     failures: Vec<FailureReceiver>,
     hooks: Vec<HookFactory>,
     banner: Vec<String>,
@@ -274,6 +275,7 @@ impl<'a> PortContext<'a> {
             stop,
             reports,
             sinks: Vec::new(),
+            notifiers: Vec::new(),
             failures: Vec::new(),
             hooks: Vec::new(),
             banner: Vec::new(),
@@ -295,6 +297,15 @@ impl<'a> PortContext<'a> {
         let (sink, rx) = output_ring(capacity_ticks, self.rig.n_channels(), every);
         self.sinks.push(sink);
         rx
+    }
+
+    /// A waiter woken after every `every`-th tick has been pushed to the
+    /// output rings ([`crate::notify`]), so a port's thread waits for ticks
+    /// instead of polling its ring.
+    pub fn tick_waiter(&mut self, every: u32) -> std::io::Result<crate::notify::TickWaiter> {
+        let (tx, rx) = crate::notify::tick_notifier(every)?;
+        self.notifiers.push(tx);
+        Ok(rx)
     }
 
     /// A failure queue of `capacity` commands into the tick.
@@ -333,6 +344,9 @@ impl<'a> PortContext<'a> {
     pub fn attach(self, mut exec: Executive) -> (Executive, Vec<String>) {
         for s in self.sinks {
             exec = exec.output(s);
+        }
+        for n in self.notifiers {
+            exec = exec.notifier(n);
         }
         for f in self.failures {
             exec = exec.failures(f);

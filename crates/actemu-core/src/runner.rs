@@ -8,6 +8,7 @@ use crate::io::{
     AppliedFailure, ChannelInput, FailureLogSink, FailureReceiver, InputFrame, InputSampler,
     OutputSink, TickFrame, TickHook,
 };
+use crate::notify::TickNotifier;
 use crate::rig::Rig;
 use crate::sched::{OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup};
 use crate::stats::{Histogram, Summary};
@@ -71,18 +72,21 @@ struct Engine {
     failures: Vec<FailureReceiver>,
     failure_log: Option<FailureLogSink>,
     sinks: Vec<OutputSink>,
+    notifiers: Vec<TickNotifier>,
     hooks: Vec<Box<dyn TickHook>>,
     frame: InputFrame,
     stats: TimingStats,
 }
 
 impl Engine {
-    /// One tick. `wake_ns` is when the tick started (CLOCK_MONOTONIC).
+    /// One tick. `wake_ns` is when the tick started (CLOCK_MONOTONIC),
+    /// `stamp_ns` its deadline on CLOCK_REALTIME (0 in lockstep).
     /// `replay` replaces sampling: the frame is set to exactly these inputs.
     fn tick(
         &mut self,
         wake_ns: u64,
         wake_latency_ns: i64,
+        stamp_ns: u64,
         replay: Option<&[ChannelInput]>,
     ) -> TickTiming {
         // Failure commands first: one queued before tick k's sample acts at tick k.
@@ -133,9 +137,14 @@ impl Engine {
             wake_latency_ns,
             tet_ns,
             overruns: self.stats.overruns,
+            stamp_ns,
         };
         for s in &mut self.sinks {
             s.push_tick(&frame, timing);
+        }
+        // After the push: a woken port finds the tick in its ring.
+        for n in &self.notifiers {
+            n.notify(tick);
         }
         self.stats
             .wake_latency
@@ -170,6 +179,7 @@ pub struct Executive {
     failures: Vec<FailureReceiver>,
     failure_log: Option<FailureLogSink>,
     sinks: Vec<OutputSink>,
+    notifiers: Vec<TickNotifier>,
     factories: Vec<HookFactory>,
     sched: SchedConfig,
     max_ticks: Option<u64>,
@@ -195,6 +205,7 @@ impl Executive {
             failures: Vec::new(),
             failure_log: None,
             sinks: Vec::new(),
+            notifiers: Vec::new(),
             factories: Vec::new(),
             sched,
             max_ticks: None,
@@ -223,6 +234,12 @@ impl Executive {
         self.sinks.push(sink);
         self
     }
+    /// Signals this notifier after every tick has been pushed to the rings
+    /// ([`crate::notify`]).
+    pub fn notifier(mut self, n: TickNotifier) -> Executive {
+        self.notifiers.push(n);
+        self
+    }
     /// Adds a hook, built by `factory` on the thread that runs the loop.
     pub fn hook<F>(mut self, factory: F) -> Executive
     where
@@ -247,6 +264,7 @@ impl Executive {
                 failures: self.failures,
                 failure_log: self.failure_log,
                 sinks: self.sinks,
+                notifiers: self.notifiers,
                 hooks,
                 frame: InputFrame::new(n),
                 stats: TimingStats::default(),
@@ -283,6 +301,8 @@ impl Executive {
         }
         let (mut e, sched, max_ticks) = self.into_engine();
         let period = sched.period_ns;
+        // One offset for the whole run: stamps are deadlines, never drift.
+        let wall = crate::stamp::RealtimeMap::measure();
         let mut deadline = clock::now_ns() + period;
         let mut outcome = RunOutcome::TickLimit;
         let mut ticks = 0u64;
@@ -296,7 +316,12 @@ impl Executive {
             }
             clock::sleep_until_ns(deadline);
             let wake = clock::now_ns();
-            e.tick(wake, wake as i64 - deadline as i64, None);
+            e.tick(
+                wake,
+                wake as i64 - deadline as i64,
+                wall.realtime_ns(deadline),
+                None,
+            );
             ticks += 1;
             deadline += period;
             let end = clock::now_ns();
@@ -362,20 +387,20 @@ impl core::fmt::Debug for LockstepRunner {
 impl LockstepRunner {
     /// One tick: sample the bus and hooks, step, publish.
     pub fn step(&mut self) -> &[ChannelStatus] {
-        self.engine.tick(clock::now_ns(), 0, None);
+        self.engine.tick(clock::now_ns(), 0, 0, None);
         self.engine.rig.status()
     }
     /// One tick with exactly these sampled inputs (replay): the bus and the
     /// hooks' `sample` are bypassed; failure queue, hooks' `publish` and
     /// rings run as usual.
     pub fn step_with(&mut self, inputs: &[ChannelInput]) -> &[ChannelStatus] {
-        self.engine.tick(clock::now_ns(), 0, Some(inputs));
+        self.engine.tick(clock::now_ns(), 0, 0, Some(inputs));
         self.engine.rig.status()
     }
     /// `n` ticks as fast as possible.
     pub fn run(&mut self, n: u64) {
         for _ in 0..n {
-            self.engine.tick(clock::now_ns(), 0, None);
+            self.engine.tick(clock::now_ns(), 0, 0, None);
         }
     }
     /// The rig.

@@ -94,4 +94,8 @@ pub struct TickTiming {
     pub tet_ns: u64,
     /// Overruns counted so far in the run.
     pub overruns: u64,
+    /// The CLOCK_REALTIME time of this tick's deadline, ns since the Unix
+    /// epoch ([`crate::stamp::RealtimeMap`], one offset per run); 0 in
+    /// lockstep, which has no deadline.
+    pub stamp_ns: u64,
 }

@@ -543,7 +543,13 @@ impl LogWriter {
         }
         self.flush_failures(Some(tick))?;
         self.edge_events(tick, timing, status)?;
-        let stamp = Time::from_nanos(self.log_time(tick) as i64);
+        // The tick's deadline on the wall clock, as on ROS 2; lockstep ticks
+        // (no deadline) keep origin + k·dt.
+        let stamp_ns = match timing.stamp_ns {
+            0 => self.log_time(tick),
+            s => s,
+        };
+        let stamp = Time::from_nanos(stamp_ns as i64);
         let dropped = self.summary.dropped_ticks;
 
         let mut c = Cdr::new(&mut self.buf);
@@ -840,6 +846,7 @@ mod tests {
             wake_latency_ns: 1234,
             tet_ns: 5678,
             overruns: 2,
+            stamp_ns: 0,
         };
         w.write_tick(7, 0.007, timing, &inputs, &status).unwrap();
         w.finish().unwrap();

@@ -4,6 +4,24 @@ use ros2_client::QosProfile;
 use ros2_client::qos::{Durability, History, WhenFull};
 use serde::Deserialize;
 
+use crate::discovery::{DiscoveryRange, NetworkChoice};
+
+/// What `header.stamp` of the state messages is in real time.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StampMode {
+    /// The CLOCK_REALTIME time of the tick's deadline (default): the sample
+    /// of tick k is the output at the end of its hold interval, stamped
+    /// with the wall-clock time that interval started.
+    #[default]
+    Deadline,
+    /// The wall clock when the port started plus k·dt
+    /// ([`crate::PortHandle::stamp_epoch_ns`]): the tick index can be read
+    /// back from the stamp, but stamps lag the wall clock by every skipped
+    /// period. For tools that index samples by tick.
+    Tick,
+}
+
 /// DDS reliability of one group of topics.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -90,9 +108,26 @@ pub struct Ros2Config {
     /// are `<namespace>/<node_name>/x`.
     #[serde(default = "default_node_name")]
     pub node_name: String,
-    /// DDS domain id, 0..=232 (default 0; `ROS_DOMAIN_ID` is not read).
+    /// DDS domain id, 0..=232; overrides `ROS_DOMAIN_ID` (unset: that
+    /// variable, else 0).
     #[serde(default)]
-    pub domain_id: u16,
+    pub domain_id: Option<u16>,
+    /// How far the node is discoverable: `localhost`, `subnet`, `off` or
+    /// `system_default`; overrides `ROS_AUTOMATIC_DISCOVERY_RANGE` and
+    /// `ROS_LOCALHOST_ONLY` (unset: those, else SUBNET). See
+    /// [`crate::discovery`].
+    #[serde(default)]
+    pub discovery_range: Option<DiscoveryRange>,
+    /// Under SUBNET, pin DDS to these interfaces (their IPv4 addresses are
+    /// the only ones joined, sent from and advertised; RustDDS still binds
+    /// its unicast sockets to 0.0.0.0). Empty (default): every
+    /// multicast-capable interface.
+    #[serde(default)]
+    pub interfaces: Vec<String>,
+    /// What `header.stamp` is in real time (default `deadline`; in
+    /// lockstep it is always model time).
+    #[serde(default)]
+    pub stamps: StampMode,
     /// Publish `~/joint_states` and `~/dynamic_joint_states` every n-th tick
     /// (default 1: every tick).
     #[serde(default = "default_one")]
@@ -115,7 +150,10 @@ impl Default for Ros2Config {
         Ros2Config {
             namespace: default_namespace(),
             node_name: default_node_name(),
-            domain_id: 0,
+            domain_id: None,
+            discovery_range: None,
+            interfaces: Vec::new(),
+            stamps: StampMode::Deadline,
             state_decimation: 1,
             commands_qos: default_commands_qos(),
             states_qos: default_states_qos(),
@@ -171,8 +209,19 @@ impl Ros2Config {
             );
         }
         // RTPS port mapping: 7400 + 250·domain must fit in u16 (ROS 2 docs: 0..=232).
-        if self.domain_id > 232 {
-            return bad("domain_id", "0..=232", self.domain_id.to_string());
+        if let Some(d) = self.domain_id.filter(|d| *d > 232) {
+            return bad("domain_id", "0..=232", d.to_string());
+        }
+        if let Some(i) = self
+            .interfaces
+            .iter()
+            .find(|i| i.is_empty() || i.len() > 15)
+        {
+            return bad(
+                "interfaces",
+                "interface names (1 to 15 characters)",
+                format!("{i:?}"),
+            );
         }
         if self.state_decimation == 0 {
             return bad("state_decimation", "≥ 1", "0".into());
@@ -195,6 +244,19 @@ impl Ros2Config {
             );
         }
         Ok(())
+    }
+
+    /// The domain and networks with the process environment applied.
+    pub fn network(&self) -> Result<NetworkChoice, String> {
+        self.network_with(|k| std::env::var(k).ok())
+    }
+
+    /// [`network`](Self::network) against the environment `env`.
+    pub fn network_with(
+        &self,
+        env: impl Fn(&str) -> Option<String>,
+    ) -> Result<NetworkChoice, String> {
+        NetworkChoice::resolve(self.domain_id, self.discovery_range, &self.interfaces, env)
     }
 
     /// The namespace of the node's private topics, `<namespace>/<node_name>`

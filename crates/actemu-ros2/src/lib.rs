@@ -12,8 +12,12 @@
 //! - [`spawn`] → [`PortHandle`] ([`PortHandle::stats`] → [`PortStats`],
 //!   [`PortHandle::shutdown`]); [`SpawnOptions`] for the failure queue and
 //!   `/clock`.
-//! - [`netns`]: the network-safety guard (DDS only in a private loopback-only
-//!   namespace) and the test harness that re-runs a test inside one.
+//! - [`discovery`]: the DDS domain and networks from the rig and the ROS 2
+//!   environment (`ROS_DOMAIN_ID`, `ROS_AUTOMATIC_DISCOVERY_RANGE`,
+//!   `ROS_LOCALHOST_ONLY`), and what RustDDS can do with them.
+//! - [`netns`]: the test interlock (`ACTEMU_DDS_REQUIRE_PRIVATE_NETNS=1`
+//!   refuses the host's namespace) and the test harness that re-runs a test
+//!   inside a private namespace.
 //! - `~/set_failure` takes actemu-core's failure request syntax, one
 //!   request per message ([`actemu_core::FailureRequest`]).
 //!
@@ -26,7 +30,7 @@
 //! | `~/set_failure` | std_msgs/String, one [`actemu_core::FailureRequest`] (e.g. `rudder stuck`, `* clear`) | in | `commands_qos` |
 //! | `~/joint_states` | sensor_msgs/JointState: position δ, velocity δ̇, effort TL | out | `states_qos` (best-effort, keep-last 5) |
 //! | `~/dynamic_joint_states` | control_msgs/DynamicJointState, interfaces [`DYNAMIC_INTERFACES`] | out | `states_qos` |
-//! | `/diagnostics` | diagnostic_msgs/DiagnosticArray, every `diagnostics_period_s` | out | reliable (never waits), keep-last 10 |
+//! | `/diagnostics` | diagnostic_msgs/DiagnosticArray, every `diagnostics_period_s`: `<node>: timing`, `<node>: ros2 port`, `<node>: <section> port`, `<node>/<actuator>`, `hardware_id` = the rig's name | out | reliable (never waits), keep-last 10 |
 //! | `/clock` | rosgraph_msgs/Clock, lockstep only | out | best-effort, keep-last 1 |
 //!
 //! A message of the wrong length, or a named command with an unknown or
@@ -38,9 +42,10 @@
 //! [`spawn`] creates the DDS participant, the node and every endpoint
 //! synchronously (so errors come back at start-up), then spawns two tasks on
 //! the runner's tokio runtime: ros2-client's spinner, and the port task that
-//! `select!`s over the four input streams, a poll interval that drains the
-//! output ring (every `max(dt · state_decimation, 1 ms)`) and the diagnostics
-//! interval. RustDDS adds its own two threads per participant (event loop,
+//! `select!`s over the four input streams, the tick waiter (an eventfd the
+//! real-time thread writes after each tick is in the ring,
+//! [`actemu_core::notify`]; without one, a poll every
+//! `max(dt · state_decimation, 1 ms)`) and the diagnostics interval. RustDDS adds its own two threads per participant (event loop,
 //! discovery). Upstream Atostek/ros2-client#58 reports tokio-spawned
 //! endpoints that never match; with this layout (entities created outside
 //! the runtime, streams polled by one task, a multi-thread runtime with one
@@ -57,20 +62,22 @@
 //! use actemu_ros2::{Ros2Config, netns};
 //! let cfg: Ros2Config = toml::from_str("node_name = \"bench\"")?;
 //! cfg.validate()?;
-//! // spawn(...) would refuse here unless this is a private loopback netns:
-//! if netns::check_private_netns().is_err() {
-//!     println!("not in a private network namespace: DDS is refused");
+//! // Under the test interlock, spawn(...) refuses the host's namespace:
+//! if netns::dds_interlock().is_err() {
+//!     println!("ACTEMU_DDS_REQUIRE_PRIVATE_NETNS=1 in the host namespace: DDS is refused");
 //! }
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 #![deny(missing_docs)]
 
 mod config;
+pub mod discovery;
 pub mod netns;
 mod port;
 mod section;
 
-pub use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError};
+pub use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError, StampMode};
+pub use crate::discovery::{DiscoveryRange, NetworkChoice};
 pub use crate::port::{PortHandle, PortOpenError, PortStats, SpawnOptions, spawn};
 /// The interface names of `~/dynamic_joint_states`, per actuator: the one
 /// list of [`actemu_msgs::DYNAMIC_INTERFACES`] (also what the MCAP log

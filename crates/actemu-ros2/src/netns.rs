@@ -1,13 +1,21 @@
-//! Network safety: DDS participants only in a private, loopback-only network
-//! namespace.
+//! Network safety for tests: DDS participants of this project's tests only
+//! in private network namespaces.
 //!
-//! [`check_private_netns`] is the guard [`spawn`](crate::spawn) (and every
-//! test client) runs before creating a `ros2_client::Context`: it refuses
-//! unless the only network interface of the calling process's namespace is
-//! `lo`. [`netns_command`] wraps a command so it runs in a fresh namespace
+//! The product runs in any network namespace (a rig on a robot network must
+//! reach the flight computer and `ros2 topic echo`). The test interlock
+//! [`dds_interlock`] is what [`spawn`](crate::spawn) runs before creating a
+//! `ros2_client::Context`: when [`REQUIRE_ENV`]`=1` (set by
+//! `tools/test-all.sh`, which CI runs) it refuses the host's own network
+//! namespace, the one PID 1 is in, so a test that forgot its namespace fails
+//! instead of sending DDS traffic off the machine; namespaces a test made
+//! (only `lo`, or joined to others by veth pairs) pass. The test peers
+//! ([`refuse_host_netns`]) refuse the host namespace always.
+//!
+//! [`check_private_netns`] is the stricter check of the test harness (only
+//! `lo`). [`netns_command`] wraps a command so it runs in a fresh namespace
 //! (`unshare -n`, then `lo` up with multicast and the 224.0.0.0/4 route, as
-//! these test machines require), and [`rerun_test_in_netns`] re-executes the current
-//! test in one.
+//! these test machines require), and [`rerun_test_in_netns`] re-executes the
+//! current test in one.
 
 use std::process::Command;
 
@@ -15,9 +23,21 @@ use std::process::Command;
 /// [`netns_command`].
 pub const NETNS_ENV: &str = "ACTEMU_IN_NETNS";
 
+/// The test interlock's switch: `1` makes [`dds_interlock`] refuse the
+/// host's network namespace.
+pub const REQUIRE_ENV: &str = "ACTEMU_DDS_REQUIRE_PRIVATE_NETNS";
+
 /// Why the process may not start a DDS participant here.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum NetnsError {
+    /// [`REQUIRE_ENV`]`=1` and this is the network namespace of PID 1.
+    #[error(
+        "refusing to start a DDS participant: this is the host's network namespace (the one PID 1 is in, {0}) and ACTEMU_DDS_REQUIRE_PRIVATE_NETNS=1 (the test interlock); run inside a private namespace (unshare -n, see actemu_ros2::netns)"
+    )]
+    HostNamespace(String),
+    /// The namespaces could not be compared (`/proc/<pid>/ns/net`).
+    #[error("refusing to start a DDS participant: cannot compare network namespaces: {0}")]
+    Unknown(String),
     /// Interfaces other than `lo` exist: this is (probably) the host's
     /// namespace.
     #[error(
@@ -27,6 +47,52 @@ pub enum NetnsError {
     /// `lo` is missing or down, or the interface list is unreadable.
     #[error("refusing to start a DDS participant: {0}")]
     NoLoopback(String),
+}
+
+/// The test interlock, run before any DDS entity exists: with
+/// [`REQUIRE_ENV`]`=1` it is [`refuse_host_netns`]; otherwise every
+/// namespace is allowed (the product's normal case).
+pub fn dds_interlock() -> Result<(), NetnsError> {
+    interlock(std::env::var_os(REQUIRE_ENV).is_some_and(|v| v == "1"))
+}
+
+fn interlock(required: bool) -> Result<(), NetnsError> {
+    if required {
+        refuse_host_netns()
+    } else {
+        Ok(())
+    }
+}
+
+/// Refuses the host's network namespace: the one PID 1 is in
+/// (`/proc/self/ns/net` and `/proc/1/ns/net` name the same namespace). Any
+/// other namespace passes, whatever its interfaces: one made by a test with
+/// only `lo`, or joined to another by a veth pair.
+///
+/// Where `/proc/1/ns/net` cannot be read (from inside a private namespace
+/// some kernels deny it even to root), the per-namespace procfs entries
+/// decide: `/proc/1/net/dev` and `/proc/self/net/dev` are one inode exactly
+/// when the two processes share a network namespace.
+pub fn refuse_host_netns() -> Result<(), NetnsError> {
+    let same = match (
+        std::fs::read_link("/proc/self/ns/net"),
+        std::fs::read_link("/proc/1/ns/net"),
+    ) {
+        (Ok(own), Ok(host)) => (own == host).then(|| host.display().to_string()),
+        _ => {
+            let ino = |p: &str| {
+                std::fs::metadata(p)
+                    .map(|m| std::os::unix::fs::MetadataExt::ino(&m))
+                    .map_err(|e| NetnsError::Unknown(format!("{p}: {e}")))
+            };
+            let (own, host) = (ino("/proc/self/net/dev")?, ino("/proc/1/net/dev")?);
+            (own == host).then(|| format!("/proc/1/net/dev inode {host}"))
+        }
+    };
+    match same {
+        Some(host) => Err(NetnsError::HostNamespace(host)),
+        None => Ok(()),
+    }
 }
 
 /// Checks that the only interface in this network namespace is `lo`, and that
@@ -196,6 +262,49 @@ mod tests {
                 Err(NetnsError::NotPrivate(_))
             ));
         }
+    }
+
+    #[test]
+    fn interlock_is_off_unless_required() {
+        assert_eq!(interlock(false), Ok(()));
+    }
+
+    #[test]
+    fn interlock_refuses_the_host_namespace() {
+        // The test process itself, where cargo runs it: in the host's
+        // namespace (PID 1's) it must refuse. The independent check: the
+        // two namespace links are readable there and equal.
+        let own = std::fs::read_link("/proc/self/ns/net").unwrap();
+        if std::fs::read_link("/proc/1/ns/net").is_ok_and(|host| host == own) {
+            assert!(
+                matches!(interlock(true), Err(NetnsError::HostNamespace(_))),
+                "{own:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn interlock_passes_in_a_private_namespace_joined_by_a_veth_pair() {
+        if !rerun_test_in_netns(
+            "netns::tests::interlock_passes_in_a_private_namespace_joined_by_a_veth_pair",
+        ) {
+            return;
+        }
+        // A veth pair in this private namespace: no longer loopback-only,
+        // still not the host's namespace.
+        let st = Command::new("ip")
+            .args([
+                "link", "add", "ilk0", "type", "veth", "peer", "name", "ilk1",
+            ])
+            .status()
+            .unwrap();
+        assert!(st.success());
+        assert!(matches!(
+            check_private_netns(),
+            Err(NetnsError::NotPrivate(_))
+        ));
+        assert_eq!(interlock(true), Ok(()));
+        assert_eq!(refuse_host_netns(), Ok(()));
     }
 
     #[test]

@@ -2,8 +2,9 @@
 //! `/clock` and `~/set_failure`, all in one task on the runner's tokio
 //! runtime (plus ros2-client's spinner task).
 
-use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError};
-use crate::netns::{NetnsError, check_private_netns};
+use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError, StampMode};
+use crate::discovery::NetworkChoice;
+use crate::netns::{NetnsError, dds_interlock};
 use actemu_core::{
     ChannelStatus, FailureAction, FailureCommand, FailureRequest, FailureSender, Flags,
     InputWriter, OutputReceiver, TickBuf,
@@ -14,7 +15,7 @@ use actemu_msgs::{
     message_type_name, rosgraph_msgs, sensor_msgs, std_msgs,
 };
 use futures::StreamExt;
-use ros2_client::{Context, ContextOptions, Message, Name, Node, NodeName, NodeOptions, Publisher};
+use ros2_client::{Context, Message, Name, Node, NodeName, NodeOptions, Publisher};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
@@ -32,8 +33,15 @@ pub struct SpawnOptions {
     /// clock at spawn plus the model time, see [`PortHandle::stamp_epoch_ns`].
     pub publish_clock: bool,
     /// The run's other ports: each one's [`actemu_core::PortReport`] is
-    /// published on `/diagnostics` too (`actemu: <section> port`).
+    /// published on `/diagnostics` too (`<node>: <section> port`).
     pub other_ports: Option<actemu_core::ReportsProbe>,
+    /// Woken after every `state_decimation`-th tick
+    /// ([`actemu_core::PortContext::tick_waiter`]): the port publishes each
+    /// tick as soon as it is in the ring. Without it the ring is polled
+    /// every `max(dt · state_decimation, 1 ms)`.
+    pub tick_waiter: Option<actemu_core::notify::TickWaiter>,
+    /// The rig's name: `hardware_id` of every `/diagnostics` status.
+    pub rig_name: String,
 }
 
 impl std::fmt::Debug for SpawnOptions {
@@ -42,6 +50,8 @@ impl std::fmt::Debug for SpawnOptions {
             .field("failures", &self.failures)
             .field("publish_clock", &self.publish_clock)
             .field("other_ports", &self.other_ports.is_some())
+            .field("tick_waiter", &self.tick_waiter.is_some())
+            .field("rig_name", &self.rig_name)
             .finish()
     }
 }
@@ -52,9 +62,14 @@ pub enum PortOpenError {
     /// The `[ros2]` section is invalid.
     #[error(transparent)]
     Config(#[from] Ros2ConfigError),
-    /// The network-safety guard refused (not a private loopback namespace).
+    /// The test interlock refused (the host's namespace under
+    /// `ACTEMU_DDS_REQUIRE_PRIVATE_NETNS=1`).
     #[error(transparent)]
     Netns(#[from] NetnsError),
+    /// The ROS 2 environment or `interfaces` cannot be used (the text names
+    /// the variable or key).
+    #[error("ros2 port: {0}")]
+    Network(String),
     /// The actuator names do not fit the input writer.
     #[error("ros2 port: {names} actuator names but the input writer has {channels} channels")]
     ChannelMismatch {
@@ -168,6 +183,7 @@ pub struct PortHandle {
     done: std::sync::mpsc::Receiver<()>,
     epoch_ns: i64,
     prefix: String,
+    network: NetworkChoice,
 }
 
 impl core::fmt::Debug for Counters {
@@ -181,12 +197,20 @@ impl PortHandle {
     pub fn stats(&self) -> PortStats {
         self.counters.snapshot()
     }
-    /// Header stamps are `stamp_epoch_ns + round(t_s · 1e9)` (ns since the
-    /// Unix epoch): the wall clock at spawn in real time, 0 with
-    /// [`SpawnOptions::publish_clock`] (model time, as on `/clock`). So tick
-    /// k of a message is `(stamp − epoch) / dt`.
+    /// The epoch of tick-indexed stamps: with [`StampMode::Tick`] (and
+    /// for ticks that carry no deadline) header stamps are
+    /// `stamp_epoch_ns + round(t_s · 1e9)` (ns since the Unix epoch), the
+    /// wall clock at spawn, so tick k of a message is `(stamp − epoch) / dt`;
+    /// 0 with [`SpawnOptions::publish_clock`] (model time, as on `/clock`).
+    /// With [`StampMode::Deadline`] (the default) a real-time tick is
+    /// stamped with its deadline on the wall clock instead
+    /// ([`actemu_core::TickTiming::stamp_ns`]).
     pub fn stamp_epoch_ns(&self) -> i64 {
         self.epoch_ns
+    }
+    /// The DDS domain and networks in use, and why.
+    pub fn network(&self) -> &NetworkChoice {
+        &self.network
     }
     /// The node's private topic namespace, e.g. `/hil/actemu`
     /// (`~/commands` is `<prefix>/commands`, DDS topic `rt<prefix>/commands`).
@@ -296,11 +320,16 @@ pub fn spawn(
             return Err(PortOpenError::Names(format!("{n:?} is empty or repeated")));
         }
     }
-    // The guard runs before anything touches the network.
-    check_private_netns()?;
+    let network = cfg.network().map_err(PortOpenError::Network)?;
+    let builder = network.builder().map_err(PortOpenError::Network)?;
+    // The test interlock runs before anything touches the network.
+    dds_interlock()?;
 
-    let ctx = Context::with_options(ContextOptions::new().domain_id(cfg.domain_id))
-        .map_err(dds_err("DDS participant"))?;
+    let dp = builder.build().map_err(|e| PortOpenError::Dds {
+        what: "DDS participant".into(),
+        detail: format!("{e:?}"),
+    })?;
+    let ctx = Context::from_domain_participant(dp).map_err(dds_err("DDS participant"))?;
     let node_name =
         NodeName::new(&cfg.namespace, &cfg.node_name).map_err(|e| PortOpenError::Dds {
             what: "node name".into(),
@@ -379,8 +408,17 @@ pub fn spawn(
         failures_set: vec![Vec::new(); n],
         last_tick: None,
         other_ports: options.other_ports,
+        stamps: if options.publish_clock {
+            None
+        } else {
+            Some(cfg.stamps)
+        },
+        node: cfg.node_name.clone(),
+        rig_name: options.rig_name,
+        diag_prev: PortStats::default(),
     };
     let poll = Duration::from_secs_f64((dt_s * cfg.state_decimation as f64).max(1e-3));
+    let waiter = options.tick_waiter;
     let diag_period = Duration::from_secs_f64(cfg.diagnostics_period_s);
     let (stop2, wake2) = (stop.clone(), wake.clone());
     handle.spawn(async move {
@@ -393,6 +431,7 @@ pub fn spawn(
             sub_load,
             sub_fail,
             poll,
+            waiter,
             diag_period,
             stop2,
             wake2,
@@ -401,10 +440,10 @@ pub fn spawn(
         let _ = done_tx.send(());
     });
     tracing::info!(
-        "ros2 port: node {}/{} on domain {}, topics under {prefix}",
+        "ros2 port: node {}/{}, topics under {prefix}; {}",
         cfg.namespace,
         cfg.node_name,
-        cfg.domain_id
+        network.describe()
     );
     Ok(PortHandle {
         counters,
@@ -413,6 +452,7 @@ pub fn spawn(
         done,
         epoch_ns,
         prefix,
+        network,
     })
 }
 
@@ -445,6 +485,14 @@ struct PortState {
     failures_set: Vec<Vec<&'static str>>,
     last_tick: Option<(u64, f64, Vec<ChannelStatus>)>,
     other_ports: Option<actemu_core::ReportsProbe>,
+    /// None in lockstep (model time).
+    stamps: Option<StampMode>,
+    /// The node name: the prefix of the `/diagnostics` status names.
+    node: String,
+    /// `hardware_id` of every `/diagnostics` status.
+    rig_name: String,
+    /// The counters at the previous `/diagnostics`: levels judge the period.
+    diag_prev: PortStats,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -457,10 +505,37 @@ async fn run(
     sub_load: ros2_client::Subscription<std_msgs::Float64MultiArray>,
     sub_fail: ros2_client::Subscription<std_msgs::String>,
     poll: Duration,
+    waiter: Option<actemu_core::notify::TickWaiter>,
     diag_period: Duration,
     stop: Arc<AtomicBool>,
     wake: Arc<tokio::sync::Notify>,
 ) {
+    // The tick waiter's eventfd on tokio's reactor; if it cannot be
+    // registered, the poll interval does the work.
+    let waiter = waiter.and_then(|w| {
+        // SAFETY: the waiter owns its eventfd (shared only with the
+        // notifier, which never closes it), so the descriptor stays open
+        // and unchanged while the AsyncFd holds the waiter.
+        let r = unsafe {
+            tokio::io::unix::AsyncFd::register_with_interest(w, tokio::io::Interest::READABLE)
+        };
+        match r {
+            Ok(a) => Some(a),
+            Err(e) => {
+                tracing::warn!("ros2 port: tick waiter unusable ({e}); polling the ring");
+                None
+            }
+        }
+    });
+    // With the waiter the poll is only a safety net.
+    let poll = if waiter.is_some() {
+        poll.max(Duration::from_millis(100))
+    } else {
+        poll
+    };
+    // A drain that stopped at its batch limit leaves ticks whose
+    // notifications were already taken: drain again after other work.
+    let mut more = false;
     let cmd = sub_cmd.async_stream();
     let named = sub_named.async_stream();
     let load = sub_load.async_stream();
@@ -490,7 +565,15 @@ async fn run(
                 Ok((m, _)) => st.on_failure(&m.data),
                 Err(e) => st.read_error("set_failure", &e),
             },
-            _ = poll_t.tick() => st.drain(),
+            r = async { waiter.as_ref().unwrap().readable().await }, if waiter.is_some() => {
+                if let Ok(mut g) = r {
+                    g.get_inner().drain();
+                    g.clear_ready();
+                }
+                more = st.drain();
+            }
+            _ = tokio::task::yield_now(), if more => more = st.drain(),
+            _ = poll_t.tick() => more = st.drain(),
             _ = diag_t.tick() => st.publish_diagnostics(),
         }
     }
@@ -636,12 +719,14 @@ impl PortState {
     /// here: `/clock` still goes out after each batch, and the next polls
     /// drain the rest (64 ticks per 1 ms poll: a 10 kHz rig catches up six
     /// times faster than it produces).
-    fn drain(&mut self) {
+    /// Returns true if it stopped at the batch limit (ticks may remain).
+    fn drain(&mut self) -> bool {
         let ticks_before = self.counters.ticks.load(Ordering::Relaxed);
-        while self.counters.ticks.load(Ordering::Relaxed) - ticks_before < MAX_TICKS_PER_DRAIN
-            && self.outputs.pop_tick(&mut self.tick)
-        {
+        let mut full = false;
+        while !full && self.outputs.pop_tick(&mut self.tick) {
             self.on_tick();
+            full =
+                self.counters.ticks.load(Ordering::Relaxed) - ticks_before >= MAX_TICKS_PER_DRAIN;
         }
         self.counters
             .ticks_dropped
@@ -659,6 +744,7 @@ impl PortState {
                 Err(_) => inc(&self.counters.publish_errors),
             }
         }
+        full
     }
 
     fn on_tick(&mut self) {
@@ -685,7 +771,10 @@ impl PortState {
             return;
         }
         let header = std_msgs::Header {
-            stamp: stamp(self.epoch_ns, t_s),
+            stamp: match (self.stamps, timing.stamp_ns) {
+                (Some(StampMode::Deadline), ns) if ns != 0 => Time::from_nanos(ns as i64),
+                _ => stamp(self.epoch_ns, t_s),
+            },
             frame_id: String::new(),
         };
         // Each publish takes its message, so both are built afresh.
@@ -717,6 +806,14 @@ impl PortState {
             .overruns
             .saturating_sub(d.overruns_at_start.unwrap_or(d.overruns));
         let stats = self.counters.snapshot();
+        // This period's counts: one old reject must not keep the level WARN.
+        let prev = std::mem::replace(&mut self.diag_prev, stats);
+        let rejected_now = (stats.rejected_length + stats.rejected_name + stats.read_errors)
+            - (prev.rejected_length + prev.rejected_name + prev.read_errors);
+        let refused_now = stats.failure_rejected - prev.failure_rejected;
+        let publish_errors_now = stats.publish_errors - prev.publish_errors;
+        let node = self.node.as_str();
+        let hw = self.rig_name.as_str();
         let (level, message) = if self.outputs.is_abandoned() {
             (S::STALE, "run ended".to_string())
         } else if d.ticks == 0 {
@@ -738,9 +835,9 @@ impl PortState {
         };
         let mut status = vec![S {
             level,
-            name: "actemu: timing".into(),
+            name: format!("{node}: timing"),
             message,
-            hardware_id: String::new(),
+            hardware_id: hw.into(),
             values: vec![
                 kv("ticks_in_period", d.ticks.to_string()),
                 kv("rate_hz", format!("{:.1}", 1.0 / self.dt_s)),
@@ -762,15 +859,21 @@ impl PortState {
                 kv("ticks_dropped_total", dropped.to_string()),
             ],
         }];
+        let (level, message) = if rejected_now + refused_now + publish_errors_now > 0 {
+            (
+                S::WARN,
+                format!(
+                    "{rejected_now} messages rejected, {refused_now} failure requests refused, {publish_errors_now} publish errors this period"
+                ),
+            )
+        } else {
+            (S::OK, "inputs ok".to_string())
+        };
         status.push(S {
-            level: if stats.rejected_length + stats.rejected_name + stats.failure_rejected > 0 {
-                S::WARN
-            } else {
-                S::OK
-            },
-            name: "actemu: ros2 port".into(),
-            message: "inputs".into(),
-            hardware_id: String::new(),
+            level,
+            name: format!("{node}: ros2 port"),
+            message,
+            hardware_id: hw.into(),
             values: vec![
                 kv("commands", stats.commands.to_string()),
                 kv("commands_named", stats.commands_named.to_string()),
@@ -782,6 +885,8 @@ impl PortState {
                 kv("failure_rejected", stats.failure_rejected.to_string()),
                 kv("states_published", stats.states_published.to_string()),
                 kv("publish_errors", stats.publish_errors.to_string()),
+                kv("rejected_in_period", rejected_now.to_string()),
+                kv("failure_rejected_in_period", refused_now.to_string()),
             ],
         });
         // The run's other ports, from their one report shape.
@@ -793,13 +898,13 @@ impl PortState {
                         actemu_core::Health::Warn => S::WARN,
                         actemu_core::Health::Error => S::ERROR,
                     },
-                    name: format!("actemu: {} port", r.port),
+                    name: format!("{node}: {} port", r.port),
                     message: if r.status.is_empty() {
                         r.summary.clone()
                     } else {
                         r.status.clone()
                     },
-                    hardware_id: String::new(),
+                    hardware_id: hw.into(),
                     values: r
                         .counters
                         .iter()
@@ -821,9 +926,9 @@ impl PortState {
                 };
                 status.push(S {
                     level,
-                    name: format!("actemu: {}", self.names[i]),
+                    name: format!("{node}/{}", self.names[i]),
                     message: message.into(),
-                    hardware_id: self.names[i].clone(),
+                    hardware_id: hw.into(),
                     values: vec![
                         kv("tick", tick.to_string()),
                         kv("position_rad", format!("{:e}", s.delta)),
@@ -840,7 +945,14 @@ impl PortState {
         let t_s = self.last_tick.as_ref().map_or(0.0, |l| l.1);
         let msg = diagnostic_msgs::DiagnosticArray {
             header: std_msgs::Header {
-                stamp: stamp(self.epoch_ns, t_s),
+                stamp: match self.stamps {
+                    // Lockstep: model time, as on /clock.
+                    None => stamp(0, t_s),
+                    Some(StampMode::Tick) => stamp(self.epoch_ns, t_s),
+                    Some(StampMode::Deadline) => {
+                        Time::from_nanos(actemu_core::clock::realtime_ns() as i64)
+                    }
+                },
                 frame_id: String::new(),
             },
             status,

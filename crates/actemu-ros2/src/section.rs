@@ -33,15 +33,19 @@ impl PortSpec for Ros2Config {
         Self::SECTION
     }
 
-    fn check(&self, _rig: &RigInfo) -> CheckReport {
-        CheckReport {
-            lines: vec![format!(
-                "ros2: node {} on DDS domain {} (starts only in a private loopback-only network namespace)",
+    fn check(&self, rig: &RigInfo) -> CheckReport {
+        let mut r = CheckReport::default();
+        match self.network() {
+            Ok(n) => r.lines.push(format!(
+                "ros2: node {}: {}",
                 self.topic_prefix(),
-                self.domain_id
-            )],
-            ..Default::default()
+                n.describe()
+            )),
+            Err(e) => r.errors.push(format!("ros2: {e}")),
         }
+        r.lines
+            .push(format!("ros2: {}", stamp_convention(self, rig.lockstep)));
+        r
     }
 
     fn open(&self, ctx: &mut PortContext<'_>) -> Result<Box<dyn Port>, PortOpenError> {
@@ -50,6 +54,14 @@ impl PortSpec for Ros2Config {
         let rx = ctx.output_ring(default_ring_ticks(rig.rate_hz), 1);
         let failures = ctx.failure_queue(FAILURE_QUEUE);
         let other_ports = Some(ctx.reports_probe());
+        // Woken by each published tick; without an eventfd, the port polls.
+        let tick_waiter = match ctx.tick_waiter(self.state_decimation) {
+            Ok(w) => Some(w),
+            Err(e) => {
+                tracing::warn!("ros2 port: no tick notifier ({e}); polling the ring");
+                None
+            }
+        };
         // The network-safety guard inside `spawn` refuses before any DDS
         // entity exists unless this is a private loopback-only namespace.
         let port = spawn(
@@ -63,31 +75,45 @@ impl PortSpec for Ros2Config {
                 failures: Some(failures),
                 publish_clock: rig.lockstep,
                 other_ports,
+                tick_waiter,
+                rig_name: rig.name.clone(),
             },
         )
         .map_err(|e| format!("ros2 port: {e}"))?;
         let p = port.topic_prefix().to_string();
+        ctx.banner(format!("ros2: {}", port.network().describe()));
         ctx.banner(format!(
-            "ros2: node {p} on DDS domain {}: subscribes {p}/commands, {p}/commands_named, {p}/load_torque, {p}/set_failure; publishes {p}/joint_states, {p}/dynamic_joint_states (every {} tick{}), /diagnostics{}",
-            self.domain_id,
+            "ros2: node {p}: subscribes {p}/commands, {p}/commands_named, {p}/load_torque, {p}/set_failure; publishes {p}/joint_states, {p}/dynamic_joint_states (every {} tick{}), /diagnostics{}",
             self.state_decimation,
             if self.state_decimation == 1 { "" } else { "s" },
             if rig.lockstep { ", /clock (model time)" } else { "" },
         ));
+        // Kept first on its line: tools read the epoch from it.
         ctx.banner(format!(
-            "ros2: header stamps are {} ns + model time ({})",
+            "ros2: header stamps are {} ns + model time (epoch of tick-indexed stamps); {}",
             port.stamp_epoch_ns(),
-            if rig.lockstep {
-                "model time, as on /clock"
-            } else {
-                "the wall clock at start"
-            }
+            stamp_convention(self, rig.lockstep)
         ));
         Ok(Box::new(Ros2Running {
             port: Some(port),
             last: None,
+            prev: std::sync::Mutex::new(PortStats::default()),
             rt: Some(rt),
         }))
+    }
+}
+
+/// What `header.stamp` means for this rig, in words.
+fn stamp_convention(cfg: &Ros2Config, lockstep: bool) -> &'static str {
+    use crate::config::StampMode;
+    match (lockstep, cfg.stamps) {
+        (true, _) => "states are stamped with model time k·dt, as on /clock",
+        (false, StampMode::Deadline) => {
+            "states are stamped with the wall-clock time of their tick's deadline (ros2.stamps = \"deadline\")"
+        }
+        (false, StampMode::Tick) => {
+            "states are stamped with the wall clock at start + k·dt (ros2.stamps = \"tick\")"
+        }
     }
 }
 
@@ -95,6 +121,9 @@ impl PortSpec for Ros2Config {
 struct Ros2Running {
     port: Option<PortHandle>,
     last: Option<PortStats>,
+    /// The counters at the previous report: health judges what changed
+    /// since, not the whole run.
+    prev: std::sync::Mutex<PortStats>,
     rt: Option<tokio::runtime::Runtime>,
 }
 
@@ -105,14 +134,26 @@ impl Port for Ros2Running {
             .or_else(|| self.port.as_ref().map(PortHandle::stats))
             .unwrap_or_default();
         let rejected = s.rejected_length + s.rejected_name + s.read_errors;
+        let bad = |s: &PortStats| {
+            s.rejected_length
+                + s.rejected_name
+                + s.read_errors
+                + s.failure_rejected
+                + s.ticks_dropped
+                + s.publish_errors
+        };
+        // While running: since the previous report (the live status, so
+        // one old reject does not keep it WARN; a report taken elsewhere at
+        // the same moment judges the whole run rather than wait). After
+        // shutdown: the whole run, the verdict of the summary.
+        let since = match (self.last.is_some(), self.prev.try_lock()) {
+            (false, Ok(mut p)) => bad(&s) - bad(&std::mem::replace(&mut *p, s)),
+            _ => bad(&s),
+        };
         let c = |name, value| Counter { name, value };
         PortReport {
             port: Ros2Config::SECTION,
-            health: if rejected + s.failure_rejected + s.ticks_dropped + s.publish_errors > 0 {
-                Health::Warn
-            } else {
-                Health::Ok
-            },
+            health: if since > 0 { Health::Warn } else { Health::Ok },
             status: format!(
                 "ros2 cmds {} rejected {rejected}",
                 s.commands + s.commands_named

@@ -3,7 +3,9 @@
 Uses the ROS 2 DDS names directly: topics ``rt/<ns>/<node>/...`` and types
 ``<pkg>::msg::dds_::<Type>_``; types are ``final`` (XCDR1, as RustDDS speaks).
 Reads joint states and dynamic joint states, sends a constant command on
-``~/commands`` and prints ``key=value`` lines for the test.
+``~/commands`` until the states carry it (and at least MIN_STATES of each
+kind arrived; DEADLINE_S at most) and prints ``key=value`` lines for the
+test (``done=True`` when the events happened).
 
 usage: cyclone_peer.py <ns/node without leading slash> <names,comma,separated>
 Needs CYCLONEDDS_URI set to use lo with multicast; runs only in a netns.
@@ -85,6 +87,10 @@ class DynamicJointState(IdlStruct, typename="control_msgs::msg::dds_::DynamicJoi
     interface_values: sequence[InterfaceValue]
 
 
+MIN_STATES = 150
+DEADLINE_S = 60.0
+
+
 def main():
     prefix, names = sys.argv[1], sys.argv[2].split(",")
     n = len(names)
@@ -97,22 +103,43 @@ def main():
     sent = [0.02 * (1 if ch % 2 == 0 else -1) * (ch + 1) for ch in range(n)]
     counts = {"joint_states": 0, "dynamic_joint_states": 0}
     last_js = last_djs = None
+    first_state = None
+
+    def done():
+        # The events the test needs, not a count in a time window: enough
+        # states of both kinds, and the latest ones carry the command (the
+        # command applied, the position within 5 % of it).
+        if last_js is None or last_djs is None:
+            return False
+        if min(counts.values()) < MIN_STATES:
+            return False
+        ifs = last_djs.interface_values
+        ci = list(ifs[0].interface_names).index("command")
+        applied = all(iv.values[ci] == sent[c] for c, iv in enumerate(ifs))
+        near = all(abs(p - sent[c]) < 0.05 * abs(sent[c]) for c, p in enumerate(last_js.position))
+        return applied and near
+
     t0 = time.monotonic()
-    while time.monotonic() - t0 < 3.0:
-        el = time.monotonic() - t0
-        if 0.5 < el < 2.2:
+    # A generous deadline (a loaded 2-core machine); the loop ends on the
+    # event long before it.
+    while time.monotonic() - t0 < DEADLINE_S and not done():
+        if first_state is not None:
+            # Reliable, keep-last: resent until the states carry it.
             cmd_w.write(Float64MultiArray(MultiArrayLayout([], 0), sent))
         for s in js_r.take(N=200):
             if isinstance(s, InvalidSample):
                 continue
             counts["joint_states"] += 1
             last_js = s
+            first_state = first_state or time.monotonic()
         for s in djs_r.take(N=200):
             if isinstance(s, InvalidSample):
                 continue
             counts["dynamic_joint_states"] += 1
             last_djs = s
         time.sleep(0.01)
+    print(f"done={done()}")
+    print(f"seconds={time.monotonic() - t0:.2f}")
     for k, v in counts.items():
         print(f"{k}={v}")
     print("names=" + ",".join(last_js.name))

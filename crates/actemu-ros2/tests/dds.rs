@@ -69,6 +69,8 @@ impl Emulator {
         // machine, must not lose one (the test checks ticks_dropped == 0).
         let (port_sink, port_rx) = output_ring(4096, n, 1);
         let (rec_sink, mut rec_rx) = output_ring(1 << 15, n, 1);
+        // The port is woken by each tick, as `actemu run` does it.
+        let (ntx, nrx) = actemu_core::notify::tick_notifier(cfg.state_decimation).unwrap();
         let port = spawn(
             rt.handle(),
             cfg,
@@ -80,6 +82,8 @@ impl Emulator {
                 failures: Some(ftx),
                 publish_clock: false,
                 other_ports: None,
+                tick_waiter: Some(nrx),
+                rig_name: "dds-test".into(),
             },
         )
         .unwrap();
@@ -88,6 +92,7 @@ impl Emulator {
             .inputs(bus.into_sampler())
             .failures(frx)
             .output(port_sink)
+            .notifier(ntx)
             .output(rec_sink)
             .spawn(stop.clone())
             .unwrap();
@@ -207,11 +212,15 @@ fn parse_peer(stdout: &str, n: usize) -> PeerOutput {
     }
 }
 
+/// Tick-indexed stamps (`stamps = "tick"`): these tests find each
+/// sample's tick from its stamp; the default deadline stamps have their own
+/// test.
 fn test_cfg() -> Ros2Config {
     Ros2Config {
         namespace: "/hil".into(),
         node_name: "emu".into(),
         diagnostics_period_s: 0.25,
+        stamps: actemu_ros2::StampMode::Tick,
         ..Ros2Config::default()
     }
 }
@@ -230,13 +239,23 @@ fn ros2_client_peer_commands_in_states_out_equal_lockstep() {
     let epoch = emu.port().stamp_epoch_ns();
     assert_eq!(emu.port().topic_prefix(), "/hil/emu");
     let out = Command::new(PEER)
-        .args(["scenario", "/hil/emu", &names().join(","), "40", "200"])
+        // Until 2500 joint states arrived (besides the scenario's events):
+        // well over a second of /diagnostics periods after the last reject.
+        .args([
+            "scenario",
+            "/hil/emu",
+            &names().join(","),
+            "40",
+            "200",
+            "2500",
+        ])
         .stderr(Stdio::inherit())
         .output()
         .unwrap();
     assert!(out.status.success(), "peer failed: {out:?}");
     let (stats, report, rec) = emu.stop();
-    let peer = parse_peer(&String::from_utf8(out.stdout).unwrap(), n);
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let peer = parse_peer(&stdout, n);
     eprintln!("port stats: {stats:?}");
     eprintln!("run: {} ticks, {} overruns", report.ticks, report.overruns);
 
@@ -253,12 +272,40 @@ fn ros2_client_peer_commands_in_states_out_equal_lockstep() {
     assert_eq!(stats.read_errors, 0);
     assert_eq!(stats.ticks_dropped, 0);
     assert!(stats.diagnostics >= 2, "{stats:?}");
+    // diagnostic_updater's names (`<node>: <task>`, `<node>/<actuator>`,
+    // spaces printed as `_`) and the rig's name as hardware_id.
+    for want in [
+        "emu:_timing",
+        "emu:_ros2_port",
+        "emu/rudder",
+        "emu/elevon_r",
+    ] {
+        assert!(
+            peer.diag.iter().any(|d| d == want),
+            "{want}: {:?}",
+            peer.diag
+        );
+    }
     assert!(
-        peer.diag.iter().any(|d| d == "actemu:_timing"),
-        "{:?}",
-        peer.diag
+        stdout
+            .lines()
+            .filter(|l| l.starts_with("DIAG "))
+            .all(|l| l.split_whitespace().nth(3) == Some("dds-test")),
+        "hardware_id"
     );
-    assert!(peer.diag.iter().any(|d| d == "actemu:_rudder"));
+    // The port's level judges each period: WARN in the period of the
+    // rejects, OK again once a period passed without any.
+    let port_levels: Vec<&str> = stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("DIAG "))
+        .filter(|l| l.split_whitespace().nth(1) == Some("emu:_ros2_port"))
+        .map(|l| l.split_whitespace().next().unwrap())
+        .collect();
+    assert!(
+        port_levels.contains(&"1"),
+        "no WARN for the rejects: {port_levels:?}"
+    );
+    assert_eq!(port_levels.last(), Some(&"0"), "{port_levels:?}");
 
     // Every command that was sampled was applied (cmd_applied, no limits
     // configured) with the value sent under its port sequence number. Sample
@@ -398,8 +445,17 @@ fn peer_restart_is_served_while_the_rate_holds() {
             .as_nanos() as i64,
         epoch,
     );
+    // Until 150 joint states arrived (60 s deadline), not a count in a
+    // wall-clock window.
     let out = Command::new(PEER)
-        .args(["listen", "/hil/emu", &names().join(","), "700"])
+        .args([
+            "listen",
+            "/hil/emu",
+            &names().join(","),
+            "60000",
+            "0",
+            "150",
+        ])
         .output()
         .unwrap();
     assert!(out.status.success());
@@ -417,8 +473,8 @@ fn peer_restart_is_served_while_the_rate_holds() {
         .filter(|&k| k > t_kill)
         .collect();
     assert!(
-        after.len() > 100,
-        "the restarted peer got {} states",
+        after.len() >= 150,
+        "the restarted peer got {} states after the kill",
         after.len()
     );
     eprintln!(
@@ -427,6 +483,84 @@ fn peer_restart_is_served_while_the_rate_holds() {
         report.overruns,
         after.len()
     );
+}
+
+/// The default stamps: each state's `header.stamp` is the wall-clock time
+/// of its tick's deadline. On the period grid, never after the sample
+/// arrived, and within a tick plus transport of the arrival (median), with
+/// no drift from the first samples to the last.
+#[test]
+fn states_are_stamped_with_their_tick_deadline_on_the_wall_clock() {
+    if !netns::rerun_test_in_netns("states_are_stamped_with_their_tick_deadline_on_the_wall_clock")
+    {
+        return;
+    }
+    let cfg = Ros2Config {
+        stamps: actemu_ros2::StampMode::Deadline,
+        ..test_cfg()
+    };
+    let wall = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as i64
+    };
+    let t0 = wall();
+    let emu = Emulator::start(&cfg);
+    // Until 2000 joint states arrived (60 s deadline).
+    let out = Command::new(PEER)
+        .args([
+            "listen",
+            "/hil/emu",
+            &names().join(","),
+            "60000",
+            "0",
+            "2000",
+        ])
+        .output()
+        .unwrap();
+    let (_stats, report, _rec) = emu.stop();
+    let t1 = wall();
+    assert!(out.status.success(), "{out:?}");
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    // RECV <stamp_ns> <wall-clock receive time, ns>
+    let recv: Vec<(i64, i64)> = stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("RECV "))
+        .map(|l| {
+            let (a, b) = l.split_once(' ').unwrap();
+            (a.parse().unwrap(), b.parse().unwrap())
+        })
+        .collect();
+    assert!(recv.len() >= 2000, "{} states", recv.len());
+    let first = recv[0].0;
+    for &(stamp, at) in &recv {
+        assert!(
+            t0 < stamp && stamp < t1,
+            "stamp {stamp} outside the run {t0}..{t1}"
+        );
+        assert_eq!(
+            (stamp - first) % 1_000_000,
+            0,
+            "stamp {stamp} off the 1 ms grid"
+        );
+        assert!(stamp < at, "stamp {stamp} after its arrival {at}");
+    }
+    let median = |v: &[(i64, i64)]| {
+        let mut d: Vec<i64> = v.iter().map(|(s, a)| a - s).collect();
+        d.sort();
+        d[d.len() / 2]
+    };
+    let (head, tail) = (median(&recv[..500]), median(&recv[recv.len() - 500..]));
+    eprintln!(
+        "arrival − stamp: median {head} ns (first 500), {tail} ns (last 500); {} ticks, {} skipped periods",
+        report.ticks, report.skipped_periods
+    );
+    // A tick (the sample is computed after its deadline) plus transport;
+    // 3 ms is generous for a loaded 2-core machine, where the old stamps
+    // (start time + k·dt) were 32 ms behind at start and growing.
+    assert!(head < 3_000_000 && tail < 3_000_000, "{head} {tail}");
+    assert!((tail - head).abs() < 2_000_000, "drift: {head} → {tail}");
 }
 
 fn python() -> Option<std::path::PathBuf> {
@@ -457,8 +591,12 @@ fn cyclone_dds_python_peer_reads_states_and_moves_the_actuators() {
     eprintln!("{stdout}\nport stats: {stats:?}");
     assert!(out.status.success());
     let kv: HashMap<&str, &str> = stdout.lines().filter_map(|l| l.split_once('=')).collect();
-    assert!(kv["joint_states"].parse::<u32>().unwrap() > 100);
-    assert!(kv["dynamic_joint_states"].parse::<u32>().unwrap() > 100);
+    assert_eq!(
+        kv["done"], "True",
+        "the states never carried the command: {stdout}"
+    );
+    assert!(kv["joint_states"].parse::<u32>().unwrap() >= 150);
+    assert!(kv["dynamic_joint_states"].parse::<u32>().unwrap() >= 150);
     assert_eq!(kv["names"], names().join(","));
     assert_eq!(kv["interfaces"], actemu_ros2::DYNAMIC_INTERFACES.join(","));
     // What Cyclone sent was applied, and Cyclone saw the actuators move to it.
@@ -491,9 +629,19 @@ fn cyclone_dds_python_peer_reads_states_and_moves_the_actuators() {
 #[test]
 fn spawn_refuses_the_host_network_namespace() {
     // Runs in the host namespace on purpose, but only where the independent
-    // check agrees this is not a private namespace: spawn must refuse before
-    // any DDS entity exists.
-    if netns::check_private_netns().is_ok() {
+    // check agrees this is the host's (PID 1's) namespace: with the test
+    // interlock on, spawn must refuse before any DDS entity exists.
+    if netns::refuse_host_netns().is_ok() {
+        return;
+    }
+    if std::env::var_os(netns::REQUIRE_ENV).is_none_or(|v| v != "1") {
+        // This very test again, with the interlock switched on.
+        let st = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(["spawn_refuses_the_host_network_namespace", "--exact"])
+            .env(netns::REQUIRE_ENV, "1")
+            .status()
+            .unwrap();
+        assert!(st.success(), "{st}");
         return;
     }
     let rt = tokio::runtime::Builder::new_current_thread()
@@ -514,7 +662,7 @@ fn spawn_refuses_the_host_network_namespace() {
     assert!(matches!(e, actemu_ros2::PortOpenError::Netns(_)), "{e}");
     assert!(
         e.to_string()
-            .contains("refusing to start a DDS participant"),
+            .contains("refusing to start a DDS participant: this is the host's network namespace"),
         "{e}"
     );
 }
@@ -543,6 +691,8 @@ fn lockstep_publishes_clock_and_stamps_with_model_time() {
             failures: None,
             publish_clock: true,
             other_ports: None,
+            tick_waiter: None,
+            rig_name: "dds-test".into(),
         },
     )
     .unwrap();
@@ -551,15 +701,16 @@ fn lockstep_publishes_clock_and_stamps_with_model_time() {
         .inputs(bus.into_sampler())
         .output(sink)
         .into_lockstep();
+    // Until 100 /clock messages arrived (60 s deadline).
     let mut peer = Command::new(PEER)
-        .args(["listen", "/hil/emu", &names().join(","), "800"])
+        .args(["listen", "/hil/emu", &names().join(","), "60000", "100"])
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
     // An external clock stepping the lockstep rig: one tick per 2 ms of wall
     // time, i.e. model time runs at half speed.
     let mut ticks = 0u64;
-    while peer.try_wait().unwrap().is_none() && ticks < 5000 {
+    while peer.try_wait().unwrap().is_none() && ticks < 60_000 {
         ls.step();
         ticks += 1;
         std::thread::sleep(std::time::Duration::from_millis(2));
@@ -581,4 +732,219 @@ fn lockstep_publishes_clock_and_stamps_with_model_time() {
             .iter()
             .all(|j| j.0 % 1_000_000 == 0 && j.0 < ticks as i64 * 1_000_000)
     );
+}
+
+/// Two network namespaces joined by a veth pair, made inside this test's
+/// own private namespace: this one (`dv0`, 198.18.0.1/24) and a child
+/// (`dv1`, 198.18.0.2/24) held open by a `sleep` in it. 198.18.0.0/15 is
+/// the benchmarking range; these addresses exist only in the two
+/// namespaces, and nothing is routed anywhere else.
+struct VethPair {
+    holder: std::process::Child,
+}
+
+impl VethPair {
+    fn new() -> VethPair {
+        let sh = |script: &str| {
+            let st = Command::new("sh").args(["-c", script]).status().unwrap();
+            assert!(st.success(), "{script}: {st}");
+        };
+        let holder = Command::new("unshare")
+            .args(["-n", "sleep", "600"])
+            .spawn()
+            .unwrap();
+        let pid = holder.id();
+        // Until the holder is in its own namespace (generous deadline).
+        let own = std::fs::read_link("/proc/self/ns/net").unwrap();
+        let t0 = std::time::Instant::now();
+        while std::fs::read_link(format!("/proc/{pid}/ns/net")).is_ok_and(|n| n == own) {
+            assert!(t0.elapsed().as_secs() < 60, "unshare never moved");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        sh(&format!(
+            "ip link add dv0 type veth peer name dv1 && ip link set dv1 netns {pid} \
+             && ip addr add 198.18.0.1/24 dev dv0 && ip link set dv0 up"
+        ));
+        // Multicast routed to the veth there (the peer's only interface).
+        sh(&format!(
+            "nsenter -t {pid} -n sh -c 'ip link set lo up && ip addr add 198.18.0.2/24 dev dv1 && ip link set dv1 up && ip route add 224.0.0.0/4 dev dv1'"
+        ));
+        VethPair { holder }
+    }
+
+    /// `program` run in the child namespace.
+    fn command(&self, program: impl AsRef<std::ffi::OsStr>) -> Command {
+        let mut c = Command::new("nsenter");
+        c.args(["-t", &self.holder.id().to_string(), "-n", "--"])
+            .arg(program);
+        c
+    }
+}
+
+impl Drop for VethPair {
+    fn drop(&mut self) {
+        let _ = self.holder.kill();
+        let _ = self.holder.wait();
+    }
+}
+
+fn cyclone_uri(interface: &str) -> String {
+    format!(
+        "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"{interface}\" multicast=\"true\"/></Interfaces></General></Domain></CycloneDDS>"
+    )
+}
+
+/// A Cyclone DDS peer counting `~/joint_states` of `/hil/<node>` on
+/// `domain` (until `min` arrived, `stop_file` exists, or 60 s), through
+/// `interface`; `veth`: in the child namespace.
+fn discover(
+    py: &std::path::Path,
+    veth: Option<&VethPair>,
+    interface: &str,
+    node: &str,
+    domain: u16,
+    min: u32,
+    stop_file: &std::path::Path,
+) -> std::process::Child {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/cyclone_discover.py");
+    let mut c = match veth {
+        Some(v) => v.command(py),
+        None => Command::new(py),
+    };
+    c.arg(script)
+        .args([
+            &format!("hil/{node}"),
+            &domain.to_string(),
+            &min.to_string(),
+            "60",
+        ])
+        .arg(stop_file)
+        .env("CYCLONEDDS_URI", cyclone_uri(interface))
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn seen(child: std::process::Child) -> (u32, String) {
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    assert!(out.status.success(), "{stdout}");
+    let n = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("seen="))
+        .unwrap_or_else(|| panic!("{stdout}"))
+        .parse()
+        .unwrap();
+    (n, stdout)
+}
+
+/// The discovery range and the domain on a network of two namespaces: a
+/// Cyclone DDS peer across the veth pair discovers the node under SUBNET
+/// (on its domain only), and not under LOCALHOST, OFF or SUBNET pinned to
+/// `lo`. Each negative is judged while a positive control (a peer that does
+/// see the node, or the node's own publish count for OFF) shows the node
+/// was up and discoverable, plus 3 s.
+#[test]
+fn discovery_range_and_domain_across_a_veth_pair() {
+    use actemu_ros2::DiscoveryRange as R;
+    if !netns::rerun_test_in_netns("discovery_range_and_domain_across_a_veth_pair") {
+        return;
+    }
+    let Some(py) = python() else { return };
+    let veth = VethPair::new();
+    let dir = std::env::temp_dir().join(format!("actemu-discovery-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = |node: &str, domain: u16, range: R, interfaces: &[&str]| Ros2Config {
+        node_name: node.into(),
+        domain_id: Some(domain),
+        discovery_range: Some(range),
+        interfaces: interfaces.iter().map(|s| s.to_string()).collect(),
+        ..test_cfg()
+    };
+    let window = std::time::Duration::from_secs(3);
+
+    // SUBNET, domain 7: the remote peer on domain 7 sees the node; one on
+    // domain 8 does not.
+    let emu = Emulator::start(&cfg("subnet", 7, R::Subnet, &[]));
+    let stop = dir.join("subnet.stop");
+    let other = discover(&py, Some(&veth), "dv1", "subnet", 8, 1, &stop);
+    let (n, out) = seen(discover(&py, Some(&veth), "dv1", "subnet", 7, 20, &stop));
+    assert!(
+        n >= 20,
+        "SUBNET: the peer across the veth saw {n} states\n{out}"
+    );
+    std::thread::sleep(window);
+    std::fs::write(&stop, "").unwrap();
+    let (n, out) = seen(other);
+    assert_eq!(n, 0, "another domain saw the node\n{out}");
+    eprintln!("SUBNET: seen across the veth on domain 7, not on domain 8");
+    emu.stop();
+
+    // SUBNET pinned to dv0 (the key `interfaces`): still seen across it.
+    let emu = Emulator::start(&cfg("pinned", 7, R::Subnet, &["dv0"]));
+    let (n, out) = seen(discover(
+        &py,
+        Some(&veth),
+        "dv1",
+        "pinned",
+        7,
+        20,
+        &dir.join("never"),
+    ));
+    assert!(n >= 20, "interfaces = [dv0]: {n}\n{out}");
+    emu.stop();
+
+    // LOCALHOST, and SUBNET pinned to lo: a peer on this host (lo) sees the
+    // node, the one across the veth does not.
+    for (node, range, ifs) in [
+        ("local", R::Localhost, &[][..]),
+        ("lo_only", R::Subnet, &["lo"][..]),
+    ] {
+        let emu = Emulator::start(&cfg(node, 7, range, ifs));
+        let stop = dir.join(format!("{node}.stop"));
+        let remote = discover(&py, Some(&veth), "dv1", node, 7, 1, &stop);
+        let (n, out) = seen(discover(
+            &py,
+            None,
+            "lo",
+            node,
+            7,
+            20,
+            &stop.with_extension("never"),
+        ));
+        assert!(
+            n >= 20,
+            "{range:?} {ifs:?}: the peer on this host saw {n}\n{out}"
+        );
+        std::thread::sleep(window);
+        std::fs::write(&stop, "").unwrap();
+        let (n, out) = seen(remote);
+        assert_eq!(n, 0, "{range:?} {ifs:?}: seen across the veth\n{out}");
+        eprintln!("{range:?} {ifs:?}: seen on this host, not across the veth");
+        emu.stop();
+    }
+
+    // OFF: nothing discovers the node, here or across the veth, while it
+    // publishes (its own count shows it).
+    let emu = Emulator::start(&cfg("off", 7, R::Off, &[]));
+    let stop = dir.join("off.stop");
+    let remote = discover(&py, Some(&veth), "dv1", "off", 7, 1, &stop);
+    let local = discover(&py, None, "lo", "off", 7, 1, &stop);
+    let t0 = std::time::Instant::now();
+    while emu.port().stats().states_published < 1000 {
+        assert!(t0.elapsed().as_secs() < 60, "the node never published");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    std::thread::sleep(window);
+    std::fs::write(&stop, "").unwrap();
+    for (what, p) in [("across the veth", remote), ("on this host", local)] {
+        let (n, out) = seen(p);
+        assert_eq!(n, 0, "OFF: seen {what}\n{out}");
+    }
+    let (stats, _, _) = emu.stop();
+    eprintln!(
+        "OFF: unseen while it published {} states",
+        stats.states_published
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -3,8 +3,9 @@
 //! loopback-only network namespace.
 //!
 //! ```text
-//! actemu-ros2-peer scenario <prefix> <names,comma,separated> <n_commands> <rate_hz>
-//! actemu-ros2-peer listen   <prefix> <names,...> <ms> [min_clocks]   (until min_clocks /clock messages, or ms)
+//! actemu-ros2-peer scenario <prefix> <names,comma,separated> <n_commands> <rate_hz> [min_states]
+//! actemu-ros2-peer listen   <prefix> <names,...> <ms> [min_clocks [min_states]]
+//!     (until min_clocks /clock and min_states joint states arrived, `ms` at most)
 //! actemu-ros2-peer bench    <prefix> <names,...> <n> <rate_hz>
 //! actemu-ros2-peer pong     <prefix>              (raw ping-pong echo, see bench)
 //! actemu-ros2-peer ping     <prefix> <n_values> <n> <rate_hz>
@@ -15,7 +16,7 @@
 //!
 //! Output, one record per line (f64 as `to_bits` in hex so values compare
 //! bit for bit): `JS <stamp_ns> <pos…> <vel…> <eff…>`, `DJS <stamp_ns>
-//! <names_ok|names_bad> <recv_ns since start> <7 values per joint…>`, `DIAG <level> <name>`, `CLOCK <ns>`, `SENT …`, `LAT <ns>`,
+//! <names_ok|names_bad> <recv_ns since start> <7 values per joint…>`, `DIAG <level> <name> <hardware_id>`, `RECV <stamp_ns> <wall-clock receive ns>` (before each JS), `CLOCK <ns>`, `SENT …`, `LAT <ns>`,
 //! `DONE`.
 
 use actemu_msgs::{
@@ -94,7 +95,8 @@ impl Out {
 }
 
 fn main() {
-    if let Err(e) = actemu_ros2::netns::check_private_netns() {
+    // A test tool: never in the host namespace, whatever the environment.
+    if let Err(e) = actemu_ros2::netns::refuse_host_netns() {
         eprintln!("actemu-ros2-peer: {e}");
         std::process::exit(2);
     }
@@ -174,6 +176,7 @@ async fn client(
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<String>();
     let start = Instant::now();
     let clocks_seen = std::sync::atomic::AtomicUsize::new(0);
+    let states_seen = std::sync::atomic::AtomicUsize::new(0);
     // The load torques the scenario sent, and whether a state carried them
     // (the scenario ends on that event, not after a fixed wait).
     let load_sent: std::sync::Mutex<Vec<f64>> = std::sync::Mutex::new(Vec::new());
@@ -188,7 +191,12 @@ async fn client(
         loop {
             tokio::select! {
                 Some(Ok((m, _))) = s1.next() => {
+                    states_seen.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     let st = m.header.stamp.to_nanos();
+                    let at = std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .map_or(0, |d| d.as_nanos() as i64);
+                    let _ = tx.send(format!("RECV {st} {at}"));
                     let _ = tx.send(format!("JS {st} {} {} {}", hex(&m.position), hex(&m.velocity), hex(&m.effort)));
                 }
                 Some(Ok((m, _))) = s2.next() => {
@@ -205,7 +213,7 @@ async fn client(
                     let _ = tx.send(format!("DJS {st} {} {t} {}", if ok { "names_ok" } else { "names_bad" }, hex(&v)));
                 }
                 Some(Ok((m, _))) = s3.next() => {
-                    for s in m.status { let _ = tx.send(format!("DIAG {} {}", s.level, s.name.replace(' ', "_"))); }
+                    for s in m.status { let _ = tx.send(format!("DIAG {} {} {}", s.level, s.name.replace(' ', "_"), if s.hardware_id.is_empty() { "-".into() } else { s.hardware_id.replace(' ', "_") })); }
                 }
                 Some(Ok((m, _))) = s4.next() => {
                     clocks_seen.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -218,16 +226,21 @@ async fn client(
     let script = async {
         match mode {
             "listen" => {
-                // Until the event the test needs (min_clocks /clock
-                // messages), with `ms` as a generous deadline; without
-                // min_clocks, for `ms`.
+                // Until the events the test needs (min_clocks /clock
+                // messages and min_states joint states), with `ms` as a
+                // generous deadline; with neither, for `ms`.
                 let ms: u64 = args[0].parse().unwrap();
                 let min_clocks: Option<usize> = args.get(1).map(|a| a.parse().unwrap());
+                let min_states: Option<usize> = args.get(2).map(|a| a.parse().unwrap());
                 let deadline = Instant::now() + Duration::from_millis(ms);
+                let load = |c: &std::sync::atomic::AtomicUsize| {
+                    c.load(std::sync::atomic::Ordering::Relaxed)
+                };
                 while Instant::now() < deadline {
-                    if min_clocks.is_some_and(|m| {
-                        clocks_seen.load(std::sync::atomic::Ordering::Relaxed) >= m
-                    }) {
+                    if (min_clocks.is_some() || min_states.is_some())
+                        && min_clocks.is_none_or(|m| load(&clocks_seen) >= m)
+                        && min_states.is_none_or(|m| load(&states_seen) >= m)
+                    {
                         break;
                     }
                     tokio::time::sleep(Duration::from_millis(10)).await;
@@ -300,8 +313,11 @@ async fn client(
                 // Until a state carries the load torques (30 s deadline): on
                 // a loaded machine a reliable sample can take longer than
                 // the waits above.
-                let deadline = Instant::now() + Duration::from_secs(30);
-                while !load_seen.load(std::sync::atomic::Ordering::Relaxed)
+                // Then until min_states joint states arrived in all.
+                let min_states: usize = args.get(2).map_or(0, |a| a.parse().unwrap());
+                let deadline = Instant::now() + Duration::from_secs(60);
+                while !(load_seen.load(std::sync::atomic::Ordering::Relaxed)
+                    && states_seen.load(std::sync::atomic::Ordering::Relaxed) >= min_states)
                     && Instant::now() < deadline
                 {
                     tokio::time::sleep(Duration::from_millis(10)).await;
