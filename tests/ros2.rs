@@ -152,6 +152,89 @@ fn actemu_run_refuses_ros2_in_the_host_network_namespace_under_the_test_interloc
     );
 }
 
+/// The shipped rig's commented `[ros2]` example, uncommented, is a valid
+/// section; `check` says which domain and discovery range apply and why:
+/// the rig's keys over the ROS 2 environment. (No DDS: check opens
+/// nothing.)
+#[test]
+fn check_says_which_domain_and_discovery_range_apply_and_why() {
+    let dir = temp_dir("ros2-check");
+    let shipped = shipped_with_name("shuttle-elevons.toml", "t-ros2-check");
+    let mut in_ros2 = false;
+    let uncommented: String = shipped
+        .lines()
+        .map(|l| {
+            if l == "# [ros2]" {
+                in_ros2 = true;
+            } else if in_ros2 && !l.starts_with("# ") {
+                in_ros2 = false;
+            }
+            let l = if in_ros2 {
+                l.strip_prefix("# ").unwrap_or(l)
+            } else {
+                l
+            };
+            format!("{l}\n")
+        })
+        .collect();
+    assert!(
+        uncommented.contains("\n[ros2]\n"),
+        "the shipped rig has a commented [ros2] example"
+    );
+    write(&dir, "rig.toml", &uncommented);
+    let check = |env: &[(&str, &str)]| {
+        let mut c = cmd();
+        c.current_dir(&dir).args(["check", "rig.toml"]);
+        c.env_remove("ROS_DOMAIN_ID")
+            .env_remove("ROS_AUTOMATIC_DISCOVERY_RANGE")
+            .env_remove("ROS_LOCALHOST_ONLY");
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        c.output().unwrap()
+    };
+    let out = check(&[
+        ("ROS_DOMAIN_ID", "9"),
+        ("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF"),
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let all = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        all.contains("DDS domain 0 (from the rig's ros2.domain_id (overrides ROS_DOMAIN_ID)); discovery SUBNET (from the rig's ros2.discovery_range): interfaces eth1"),
+        "{all}"
+    );
+    // Without the rig's keys, the environment decides.
+    let bare = uncommented
+        .replace("\ndomain_id = 0", "\n")
+        .replace("\ndiscovery_range = \"subnet\"", "\n");
+    write(&dir, "rig.toml", &bare);
+    let out = check(&[("ROS_DOMAIN_ID", "9"), ("ROS_LOCALHOST_ONLY", "1")]);
+    let all = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{all}");
+    assert!(
+        all.contains(
+            "DDS domain 9 (from ROS_DOMAIN_ID=9); discovery LOCALHOST (from ROS_LOCALHOST_ONLY=1)"
+        ),
+        "{all}"
+    );
+    // A bad value names the variable, and check fails.
+    let out = check(&[("ROS_DOMAIN_ID", "lots")]);
+    assert!(!out.status.success(), "{}", describe(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("ROS_DOMAIN_ID=\"lots\": must be 0..=232"),
+        "{}",
+        describe(&out)
+    );
+}
+
 #[test]
 fn invalid_ros2_keys_are_refused_with_their_place() {
     let dir = temp_dir("ros2-keys");
@@ -347,6 +430,58 @@ fn lockstep_run_publishes_clock() {
     let ticks = number_after(&stderr, "signal after ");
     Ros2PeerLog::parse(&stdout, NAMES.len()).assert_clock_in_model_time(ticks, 1_000_000, &stderr);
     assert!(number_after(&stderr, "diagnostics, ") > 0, "{stderr}");
+}
+
+/// Rejected messages and a refused `~/set_failure` request are logged
+/// (the tracing subscriber) and so recorded as `log_warn` events in the
+/// run's MCAP log, with what was wrong.
+#[test]
+fn rejects_and_refused_failure_requests_are_mcap_events() {
+    if !netns::rerun_test_in_netns("ros2::rejects_and_refused_failure_requests_are_mcap_events") {
+        return;
+    }
+    let (dir, rig) = rig_copy("events", "emu");
+    let log = dir.join("run.mcap");
+    let (child, rx) = start(&dir, &rig, &["--log", log.to_str().unwrap()]);
+    wait_epoch(&rx);
+    // The scenario sends 4 malformed messages and 1 failure request for an
+    // unknown actuator (besides good ones).
+    let out = Command::new(peer())
+        .args(["scenario", "/hil/emu", &NAMES.join(","), "5", "50"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let stderr = stop(child, &rx);
+    let mut warns: Vec<String> = Vec::new();
+    let scratch = dir.join("scratch.mcap");
+    actemu_mcap::rewrite(
+        &log,
+        &scratch,
+        &actemu_mcap::LogConfig::default(),
+        |topic, _, data| {
+            if topic.ends_with("/events")
+                && let Ok(e) = actemu_msgs::decode_cdr::<actemu_mcap::EventMsg>(data)
+                && e.kind == "log_warn"
+            {
+                warns.push(e.detail);
+            }
+        },
+    )
+    .unwrap();
+    let has = |what: &str| warns.iter().filter(|d| d.contains(what)).count();
+    assert!(
+        has("~/commands with 5 values rejected") >= 1,
+        "{warns:#?}\n{stderr}"
+    );
+    assert!(
+        has("~/load_torque with 3 values rejected") >= 1,
+        "{warns:#?}"
+    );
+    assert!(has("~/commands_named rejected") >= 2, "{warns:#?}");
+    assert!(
+        has("~/set_failure") >= 1 && has("no_such_actuator") >= 1,
+        "{warns:#?}"
+    );
 }
 
 fn python() -> Option<PathBuf> {

@@ -4,10 +4,13 @@
 //!  target/release/examples/ros2_latency [n_messages]`
 //!
 //! `cargo build --release -p actemu -p actemu-ros2 --bins --examples &&
-//!  target/release/examples/ros2_latency [n_messages] --actemu target/release/actemu`
+//!  target/release/examples/ros2_latency [n_messages] --actemu target/release/actemu [--rates 1000,10000]`
 //! measures a real `actemu run` process instead of the in-process rig: the
-//! shipped 4-actuator `shuttle-elevons.toml` (1 kHz) with `[shm]` off and
-//! `[ros2]` at `/bench/emu`, CPU per thread group from /proc/<pid>/task.
+//! shipped 4-actuator `shuttle-elevons.toml` at each of the rates (default
+//! 1 kHz), one `actemu run` after the other in the same invocation, with
+//! `[shm]` off and `[ros2]` at `/bench/emu`, CPU per thread group from
+//! /proc/<pid>/task. The goal column compares with the raw one-way latency
+//! (half the raw round trip): p50 ≤ ½ tick + 1.1 × raw, p99 ≤ 1 tick + 1.1 × raw.
 //!
 //! Re-runs itself inside a private loopback-only network namespace, then, in
 //! that one namespace:
@@ -93,34 +96,50 @@ fn main() {
         .iter()
         .position(|a| a == "--actemu")
         .map(|i| args[i + 1].clone());
-    let (names, out, wall, cpu0, cpu1, run_line) = match &actemu {
-        None => in_process(n),
-        Some(exe) => actemu_run(exe, n),
-    };
-    let nch = names.len();
-    assert!(out.status.success());
-    let stdout = String::from_utf8(out.stdout).unwrap();
-    let mut sent: Vec<(u128, u64)> = Vec::new(); // (t_ns, value bits)
-    let mut recv: Vec<(u128, f64)> = Vec::new(); // (t_ns, joint-0 command)
-    for l in stdout.lines() {
-        let w: Vec<&str> = l.split_whitespace().collect();
-        match w.first() {
-            Some(&"SENT") if w[1] == "bench" => {
-                let i: u64 = w[2].parse().unwrap();
-                sent.push((w[3].parse().unwrap(), (1e-6 * (i as f64 + 1.0)).to_bits()));
+    let rates: Vec<f64> = args
+        .iter()
+        .position(|a| a == "--rates")
+        .map_or(vec![1000.0], |i| {
+            args[i + 1].split(',').map(|r| r.parse().unwrap()).collect()
+        });
+    let mut rows = Vec::new();
+    let mut cpu_tables = Vec::new();
+    let mut nch = 0;
+    for &rate in &rates {
+        let (names, out, wall, cpu0, cpu1, run_line) = match &actemu {
+            None => in_process(n),
+            Some(exe) => actemu_run(exe, n, rate),
+        };
+        nch = names.len();
+        assert!(out.status.success());
+        let stdout = String::from_utf8(out.stdout).unwrap();
+        let mut sent: Vec<(u128, u64)> = Vec::new(); // (t_ns, value bits)
+        let mut recv: Vec<(u128, f64)> = Vec::new(); // (t_ns, joint-0 command)
+        for l in stdout.lines() {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            match w.first() {
+                Some(&"SENT") if w[1] == "bench" => {
+                    let i: u64 = w[2].parse().unwrap();
+                    sent.push((w[3].parse().unwrap(), (1e-6 * (i as f64 + 1.0)).to_bits()));
+                }
+                Some(&"DJS") => {
+                    let cmd = f64::from_bits(u64::from_str_radix(w[4 + 3], 16).unwrap());
+                    recv.push((w[3].parse().unwrap(), cmd));
+                }
+                _ => {}
             }
-            Some(&"DJS") => {
-                let cmd = f64::from_bits(u64::from_str_radix(w[4 + 3], 16).unwrap());
-                recv.push((w[3].parse().unwrap(), cmd));
-            }
-            _ => {}
+        }
+        let first: HashMap<u64, u128> = recv.iter().rev().map(|(t, c)| (c.to_bits(), *t)).collect();
+        let mut emu_lat: Vec<u64> = sent
+            .iter()
+            .filter_map(|(t, v)| first.get(v).filter(|r| *r >= t).map(|r| (r - t) as u64))
+            .collect();
+        rows.push((rate, pct(&mut emu_lat)));
+        cpu_tables.push((rate, wall, cpu0, cpu1, run_line));
+        if actemu.is_none() {
+            break;
         }
     }
-    let first: HashMap<u64, u128> = recv.iter().rev().map(|(t, c)| (c.to_bits(), *t)).collect();
-    let mut emu_lat: Vec<u64> = sent
-        .iter()
-        .filter_map(|(t, v)| first.get(v).filter(|r| *r >= t).map(|r| (r - t) as u64))
-        .collect();
 
     // Phase 2: raw ros2-client ping-pong, same messages, same namespace.
     let mut pong = Command::new(peer_exe())
@@ -140,11 +159,10 @@ fn main() {
         .filter_map(|l| l.strip_prefix("LAT ").map(|v| v.parse().unwrap()))
         .collect();
 
-    let (e50, e99, emax, en) = pct(&mut emu_lat);
     let (r50, r99, rmax, rn) = pct(&mut raw_lat);
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!(
-        "\n## ROS 2 port latency, 1 kHz, {n} messages, {nch} actuators, {} (loadavg {})",
+        "\n## ROS 2 port latency, {n} messages at 1 kHz, {nch} actuators, {} (loadavg {})",
         if actemu.is_some() {
             "`actemu run` process"
         } else {
@@ -152,25 +170,43 @@ fn main() {
         },
         load.trim()
     );
-    println!("| path | p50 µs | p99 µs | max µs | matched |");
-    println!("|---|---|---|---|---|");
+    println!("| path | p50 µs | p99 µs | max µs | matched | goal p50 / p99 µs |");
+    println!("|---|---|---|---|---|---|");
+    for (rate, (e50, e99, emax, en)) in &rows {
+        let tick_us = 1e6 / rate;
+        let (g50, g99) = (0.5 * tick_us + 1.1 * r50 / 2.0, tick_us + 1.1 * r99 / 2.0);
+        let ok = |v: f64, g: f64| if v <= g { "met" } else { "missed" };
+        println!(
+            "| {:.0} kHz rig: publish ~/commands → first ~/dynamic_joint_states carrying it | {e50:.0} | {e99:.0} | {emax:.0} | {en}/{n} | {g50:.0} ({}) / {g99:.0} ({}) |",
+            rate / 1e3,
+            ok(*e50, g50),
+            ok(*e99, g99)
+        );
+    }
     println!(
-        "| emulator: publish ~/commands → first ~/dynamic_joint_states carrying it | {e50:.0} | {e99:.0} | {emax:.0} | {en}/{n} |"
+        "| raw ros2-client ping-pong (Float64MultiArray → JointState), round trip | {r50:.0} | {r99:.0} | {rmax:.0} | {rn}/{n} | |"
     );
     println!(
-        "| raw ros2-client ping-pong (Float64MultiArray → JointState), round trip | {r50:.0} | {r99:.0} | {rmax:.0} | {rn}/{n} |"
+        "| raw one-way (half the round trip) | {:.0} | {:.0} | | | |",
+        r50 / 2.0,
+        r99 / 2.0
     );
     let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
-    println!("\n## emulator process CPU during phase 1 ({wall:.2} s wall)");
-    println!("| thread group | CPU % of one core |");
-    println!("|---|---|");
-    let mut keys: Vec<&String> = cpu1.keys().collect();
-    keys.sort();
-    for k in keys {
-        let d = cpu1[k] - cpu0.get(k).copied().unwrap_or(0);
-        println!("| {k} | {:.1} |", d as f64 / hz / wall * 100.0);
+    for (rate, wall, cpu0, cpu1, run_line) in cpu_tables {
+        println!(
+            "\n## emulator process CPU, {:.0} kHz rig ({wall:.2} s wall)",
+            rate / 1e3
+        );
+        println!("| thread group | CPU % of one core |");
+        println!("|---|---|");
+        let mut keys: Vec<&String> = cpu1.keys().collect();
+        keys.sort();
+        for k in keys {
+            let d = cpu1[k] - cpu0.get(k).copied().unwrap_or(0);
+            println!("| {k} | {:.1} |", d as f64 / hz / wall * 100.0);
+        }
+        println!("\n{run_line}");
     }
-    println!("\n{run_line}");
 }
 
 type Phase1 = (
@@ -214,6 +250,7 @@ fn in_process(n: usize) -> Phase1 {
     let rig = b.build().unwrap();
     let mut bus = InputBus::new(nch);
     let (sink, rx) = output_ring(256, nch, 1);
+    let (notifier, waiter) = actemu_core::notify::tick_notifier(1).unwrap();
     let cfg = Ros2Config {
         namespace: "/bench".into(),
         node_name: "emu".into(),
@@ -226,13 +263,17 @@ fn in_process(n: usize) -> Phase1 {
         DT,
         bus.writer(),
         rx,
-        SpawnOptions::default(),
+        SpawnOptions {
+            tick_waiter: Some(waiter),
+            ..SpawnOptions::default()
+        },
     )
     .unwrap();
     let stop = Arc::new(AtomicBool::new(false));
     let exec = Executive::new(rig, SchedConfig::new(1_000_000))
         .inputs(bus.into_sampler())
         .output(sink)
+        .notifier(notifier)
         .spawn(stop.clone())
         .unwrap();
     std::thread::sleep(Duration::from_millis(300));
@@ -255,7 +296,7 @@ fn in_process(n: usize) -> Phase1 {
 }
 
 /// Phase 1 against a real `actemu run` process (`exe`).
-fn actemu_run(exe: &str, n: usize) -> Phase1 {
+fn actemu_run(exe: &str, n: usize, rate_hz: f64) -> Phase1 {
     use std::io::BufRead;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let dir = std::env::temp_dir().join(format!("actemu-ros2-bench-{}", std::process::id()));
@@ -263,7 +304,13 @@ fn actemu_run(exe: &str, n: usize) -> Phase1 {
     std::fs::create_dir_all(&dir).unwrap();
     std::os::unix::fs::symlink(root.join("launch-configs/models"), dir.join("models")).unwrap();
     let text = std::fs::read_to_string(root.join("launch-configs/shuttle-elevons.toml")).unwrap();
-    let text = text.replacen("name = \"shuttle-elevons\"", "name = \"bench-ros2\"", 1)
+    assert!(
+        text.contains("rate_hz = 1000\n"),
+        "the shipped rig's rate line"
+    );
+    let text = text
+        .replacen("name = \"shuttle-elevons\"", "name = \"bench-ros2\"", 1)
+        .replacen("rate_hz = 1000\n", &format!("rate_hz = {rate_hz}\n"), 1)
         + "\n[shm]\nenabled = false\n\n[ros2]\nnamespace = \"/bench\"\nnode_name = \"emu\"\n";
     std::fs::write(dir.join("rig.toml"), text).unwrap();
     let names: Vec<String> = ["elevon_lo", "elevon_li", "elevon_ri", "elevon_ro"]

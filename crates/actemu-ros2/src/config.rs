@@ -22,6 +22,44 @@ pub enum StampMode {
     Tick,
 }
 
+/// The message type of `~/commands`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+pub enum CommandsType {
+    /// std_msgs/Float64MultiArray, one value per actuator in config order
+    /// (forward_command_controller).
+    #[default]
+    #[serde(rename = "std_msgs/Float64MultiArray")]
+    Float64MultiArray,
+    /// sensor_msgs/JointState, `position` by joint `name` (any subset, any
+    /// order; velocity and effort ignored), as topic_based_ros2_control's
+    /// hardware interface publishes its commands.
+    #[serde(rename = "sensor_msgs/JointState")]
+    JointState,
+}
+
+/// Per-topic names (`[ros2.topics]`): absolute (`"/joint_states"`) or
+/// relative to the node (`"cmd"` = `~/cmd`); unset keeps the default.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TopicNames {
+    /// `~/commands`.
+    pub commands: Option<String>,
+    /// `~/commands_named`.
+    pub commands_named: Option<String>,
+    /// `~/load_torque`.
+    pub load_torque: Option<String>,
+    /// `~/set_failure`.
+    pub set_failure: Option<String>,
+    /// `~/joint_states`.
+    pub joint_states: Option<String>,
+    /// `~/dynamic_joint_states`.
+    pub dynamic_joint_states: Option<String>,
+    /// `/diagnostics`.
+    pub diagnostics: Option<String>,
+    /// `/clock`.
+    pub clock: Option<String>,
+}
+
 /// DDS reliability of one group of topics.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -128,6 +166,12 @@ pub struct Ros2Config {
     /// lockstep it is always model time).
     #[serde(default)]
     pub stamps: StampMode,
+    /// The type of `~/commands` (default std_msgs/Float64MultiArray).
+    #[serde(default)]
+    pub commands_type: CommandsType,
+    /// Topic names, per topic.
+    #[serde(default)]
+    pub topics: TopicNames,
     /// Publish `~/joint_states` and `~/dynamic_joint_states` every n-th tick
     /// (default 1: every tick).
     #[serde(default = "default_one")]
@@ -154,6 +198,8 @@ impl Default for Ros2Config {
             discovery_range: None,
             interfaces: Vec::new(),
             stamps: StampMode::Deadline,
+            commands_type: CommandsType::Float64MultiArray,
+            topics: TopicNames::default(),
             state_decimation: 1,
             commands_qos: default_commands_qos(),
             states_qos: default_states_qos(),
@@ -223,6 +269,28 @@ impl Ros2Config {
                 format!("{i:?}"),
             );
         }
+        let t = &self.topics;
+        for (key, v) in [
+            ("topics.commands", &t.commands),
+            ("topics.commands_named", &t.commands_named),
+            ("topics.load_torque", &t.load_torque),
+            ("topics.set_failure", &t.set_failure),
+            ("topics.joint_states", &t.joint_states),
+            ("topics.dynamic_joint_states", &t.dynamic_joint_states),
+            ("topics.diagnostics", &t.diagnostics),
+            ("topics.clock", &t.clock),
+        ] {
+            if let Some(name) = v {
+                let rel = name.strip_prefix('/').unwrap_or(name);
+                if !rel.split('/').all(valid_token) {
+                    return bad(
+                        key,
+                        "a ROS 2 topic name, absolute (\"/joint_states\") or relative to the node (\"cmd\")",
+                        format!("{name:?}"),
+                    );
+                }
+            }
+        }
         if self.state_decimation == 0 {
             return bad("state_decimation", "≥ 1", "0".into());
         }
@@ -257,6 +325,27 @@ impl Ros2Config {
         env: impl Fn(&str) -> Option<String>,
     ) -> Result<NetworkChoice, String> {
         NetworkChoice::resolve(self.domain_id, self.discovery_range, &self.interfaces, env)
+    }
+
+    /// The (namespace, base name) of a topic: `remap` if set (absolute, or
+    /// relative to the node's private namespace), else `default_ns` /
+    /// `base`.
+    pub fn topic_name(
+        &self,
+        remap: &Option<String>,
+        default_ns: &str,
+        base: &str,
+    ) -> (String, String) {
+        let full = match remap {
+            None => return (default_ns.to_string(), base.to_string()),
+            Some(r) if r.starts_with('/') => r.clone(),
+            Some(r) => format!("{}/{r}", self.topic_prefix()),
+        };
+        match full.rsplit_once('/') {
+            Some(("", b)) => ("/".into(), b.into()),
+            Some((ns, b)) => (ns.into(), b.into()),
+            None => ("/".into(), full),
+        }
     }
 
     /// The namespace of the node's private topics, `<namespace>/<node_name>`
@@ -313,6 +402,38 @@ mod tests {
             let e = c.validate().unwrap_err().to_string();
             assert!(e.starts_with(key), "{toml_src}: {e}");
         }
+    }
+
+    #[test]
+    fn topics_are_remapped_per_topic() {
+        let c: Ros2Config = toml::from_str(
+            "namespace = \"/hil\"\nnode_name = \"emu\"\ncommands_type = \"sensor_msgs/JointState\"\n[topics]\njoint_states = \"/joint_states\"\ncommands = \"hw/joint_commands\"\n",
+        )
+        .unwrap();
+        c.validate().unwrap();
+        assert_eq!(c.commands_type, CommandsType::JointState);
+        let t = &c.topics;
+        assert_eq!(
+            c.topic_name(&t.joint_states, "/x", "joint_states"),
+            ("/".into(), "joint_states".into())
+        );
+        assert_eq!(
+            c.topic_name(&t.commands, "/hil/emu", "commands"),
+            ("/hil/emu/hw".into(), "joint_commands".into())
+        );
+        assert_eq!(
+            c.topic_name(&t.clock, "/", "clock"),
+            ("/".into(), "clock".into())
+        );
+        let bad: Ros2Config = toml::from_str("[topics]\nclock = \"/a//b\"").unwrap();
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .starts_with("ros2.topics.clock")
+        );
+        assert!(toml::from_str::<Ros2Config>("[topics]\nstates = \"x\"").is_err());
+        assert!(toml::from_str::<Ros2Config>("commands_type = \"JointState\"").is_err());
     }
 
     #[test]

@@ -76,7 +76,9 @@ pub mod netns;
 mod port;
 mod section;
 
-pub use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError, StampMode};
+pub use crate::config::{
+    CommandsType, QosConfig, Reliability, Ros2Config, Ros2ConfigError, StampMode, TopicNames,
+};
 pub use crate::discovery::{DiscoveryRange, NetworkChoice};
 pub use crate::port::{PortHandle, PortOpenError, PortStats, SpawnOptions, spawn};
 /// The interface names of `~/dynamic_joint_states`, per actuator: the one

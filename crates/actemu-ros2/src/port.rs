@@ -2,7 +2,7 @@
 //! `/clock` and `~/set_failure`, all in one task on the runner's tokio
 //! runtime (plus ros2-client's spinner task).
 
-use crate::config::{QosConfig, Reliability, Ros2Config, Ros2ConfigError, StampMode};
+use crate::config::{CommandsType, QosConfig, Reliability, Ros2Config, Ros2ConfigError, StampMode};
 use crate::discovery::NetworkChoice;
 use crate::netns::{NetnsError, dds_interlock};
 use actemu_core::{
@@ -231,6 +231,17 @@ impl PortHandle {
 /// Ticks one drain of the output ring handles at most (see `PortState::drain`).
 const MAX_TICKS_PER_DRAIN: u64 = 64;
 
+/// `~/commands` as configured (`commands_type`).
+enum CmdSub {
+    Array(ros2_client::Subscription<std_msgs::Float64MultiArray>),
+    Joint(ros2_client::Subscription<sensor_msgs::JointState>),
+}
+
+enum Cmd {
+    Array(Vec<f64>),
+    Joint(sensor_msgs::JointState),
+}
+
 struct Pubs {
     joint_states: Publisher<sensor_msgs::JointState>,
     dynamic: Publisher<control_msgs::DynamicJointState>,
@@ -349,11 +360,23 @@ pub fn spawn(
     let prefix = cfg.topic_prefix();
     let p = prefix.as_str();
     let cmd_q = &cfg.commands_qos;
-    let sub_cmd = subscription::<std_msgs::Float64MultiArray>(&mut node, p, "commands", cmd_q)?;
-    let sub_named =
-        subscription::<control_msgs::MultiDOFCommand>(&mut node, p, "commands_named", cmd_q)?;
-    let sub_load = subscription::<std_msgs::Float64MultiArray>(&mut node, p, "load_torque", cmd_q)?;
-    let sub_fail = subscription::<std_msgs::String>(&mut node, p, "set_failure", cmd_q)?;
+    let t = &cfg.topics;
+    let topic = |remap: &Option<String>, ns: &str, base: &str| cfg.topic_name(remap, ns, base);
+    let (cns, cb) = topic(&t.commands, p, "commands");
+    let sub_cmd = match cfg.commands_type {
+        CommandsType::Float64MultiArray => CmdSub::Array(subscription::<
+            std_msgs::Float64MultiArray,
+        >(&mut node, &cns, &cb, cmd_q)?),
+        CommandsType::JointState => CmdSub::Joint(subscription::<sensor_msgs::JointState>(
+            &mut node, &cns, &cb, cmd_q,
+        )?),
+    };
+    let (ns, b) = topic(&t.commands_named, p, "commands_named");
+    let sub_named = subscription::<control_msgs::MultiDOFCommand>(&mut node, &ns, &b, cmd_q)?;
+    let (ns, b) = topic(&t.load_torque, p, "load_torque");
+    let sub_load = subscription::<std_msgs::Float64MultiArray>(&mut node, &ns, &b, cmd_q)?;
+    let (ns, b) = topic(&t.set_failure, p, "set_failure");
+    let sub_fail = subscription::<std_msgs::String>(&mut node, &ns, &b, cmd_q)?;
     let st_q = &cfg.states_qos;
     // /diagnostics: reliable keep-last 10 like rclcpp's diagnostic_updater;
     // /clock: best-effort keep-last 1 like rclcpp::ClockQoS.
@@ -365,12 +388,16 @@ pub fn spawn(
         reliability: Reliability::BestEffort,
         depth: 1,
     };
+    let (js_ns, js_b) = topic(&t.joint_states, p, "joint_states");
+    let (djs_ns, djs_b) = topic(&t.dynamic_joint_states, p, "dynamic_joint_states");
+    let (d_ns, d_b) = topic(&t.diagnostics, "/", "diagnostics");
+    let (c_ns, c_b) = topic(&t.clock, "/", "clock");
     let pubs = Pubs {
-        joint_states: publisher(&mut node, p, "joint_states", st_q)?,
-        dynamic: publisher(&mut node, p, "dynamic_joint_states", st_q)?,
-        diagnostics: publisher(&mut node, "/", "diagnostics", &diag_q)?,
+        joint_states: publisher(&mut node, &js_ns, &js_b, st_q)?,
+        dynamic: publisher(&mut node, &djs_ns, &djs_b, st_q)?,
+        diagnostics: publisher(&mut node, &d_ns, &d_b, &diag_q)?,
         clock: if options.publish_clock {
-            Some(publisher(&mut node, "/", "clock", &clock_q)?)
+            Some(publisher(&mut node, &c_ns, &c_b, &clock_q)?)
         } else {
             None
         },
@@ -500,7 +527,7 @@ async fn run(
     mut st: PortState,
     node: Node,
     ctx: Context,
-    sub_cmd: ros2_client::Subscription<std_msgs::Float64MultiArray>,
+    sub_cmd: CmdSub,
     sub_named: ros2_client::Subscription<control_msgs::MultiDOFCommand>,
     sub_load: ros2_client::Subscription<std_msgs::Float64MultiArray>,
     sub_fail: ros2_client::Subscription<std_msgs::String>,
@@ -536,7 +563,17 @@ async fn run(
     // A drain that stopped at its batch limit leaves ticks whose
     // notifications were already taken: drain again after other work.
     let mut more = false;
-    let cmd = sub_cmd.async_stream();
+    // One stream of commands, whichever type `~/commands` has.
+    let cmd: futures::stream::BoxStream<'_, Result<Cmd, ros2_client::ReadError>> = match &sub_cmd {
+        CmdSub::Array(s) => s
+            .async_stream()
+            .map(|r| r.map(|(m, _)| Cmd::Array(m.data)))
+            .boxed(),
+        CmdSub::Joint(s) => s
+            .async_stream()
+            .map(|r| r.map(|(m, _)| Cmd::Joint(m)))
+            .boxed(),
+    };
     let named = sub_named.async_stream();
     let load = sub_load.async_stream();
     let fail = sub_fail.async_stream();
@@ -550,7 +587,8 @@ async fn run(
         tokio::select! {
             _ = wake.notified() => {}
             Some(r) = cmd.next() => match r {
-                Ok((m, _)) => st.on_commands(&m.data),
+                Ok(Cmd::Array(data)) => st.on_commands(&data),
+                Ok(Cmd::Joint(m)) => st.on_joint_commands(&m),
                 Err(e) => st.read_error("commands", &e),
             },
             Some(r) = named.next() => match r {
@@ -612,6 +650,40 @@ impl PortState {
             // NaN/Inf pass through: the core rejects them per channel, holds
             // the last valid command and raises Flags::REJECTED.
             let _ = self.inputs.stage_cmd_with(ch, *v, seq, now);
+        }
+        self.inputs.publish();
+        inc(&self.counters.commands);
+    }
+
+    /// `~/commands` as sensor_msgs/JointState: `position[i]` for the joint
+    /// `name[i]`, any subset in any order; rejected whole (and counted) on a
+    /// length mismatch, no position, or an unknown or repeated name.
+    fn on_joint_commands(&mut self, m: &sensor_msgs::JointState) {
+        if m.name.len() != m.position.len() || m.position.is_empty() {
+            inc(&self.counters.rejected_length);
+            tracing::warn!(
+                "ros2 port: ~/commands (JointState) rejected: {} names, {} positions",
+                m.name.len(),
+                m.position.len()
+            );
+            return;
+        }
+        let mut channels = Vec::with_capacity(m.name.len());
+        for n in &m.name {
+            match self.names.iter().position(|x| x == n) {
+                Some(ch) if !channels.contains(&ch) => channels.push(ch),
+                _ => {
+                    inc(&self.counters.rejected_name);
+                    tracing::warn!(
+                        "ros2 port: ~/commands (JointState) rejected: unknown or repeated joint {n:?}"
+                    );
+                    return;
+                }
+            }
+        }
+        let (seq, now) = (self.next_seq(), actemu_core::clock::now_ns());
+        for (ch, v) in channels.iter().zip(&m.position) {
+            let _ = self.inputs.stage_cmd_with(*ch, *v, seq, now);
         }
         self.inputs.publish();
         inc(&self.counters.commands);

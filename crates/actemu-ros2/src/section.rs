@@ -81,12 +81,35 @@ impl PortSpec for Ros2Config {
         )
         .map_err(|e| format!("ros2 port: {e}"))?;
         let p = port.topic_prefix().to_string();
+        let full = |remap: &Option<String>, ns: &str, base: &str| {
+            let (ns, b) = self.topic_name(remap, if ns.is_empty() { "/" } else { ns }, base);
+            if ns == "/" {
+                format!("/{b}")
+            } else {
+                format!("{ns}/{b}")
+            }
+        };
         ctx.banner(format!("ros2: {}", port.network().describe()));
         ctx.banner(format!(
-            "ros2: node {p}: subscribes {p}/commands, {p}/commands_named, {p}/load_torque, {p}/set_failure; publishes {p}/joint_states, {p}/dynamic_joint_states (every {} tick{}), /diagnostics{}",
+            "ros2: node {p}: subscribes {} ({}), {}, {}, {}; publishes {}, {} (every {} tick{}), {}{}",
+            full(&self.topics.commands, &p, "commands"),
+            match self.commands_type {
+                crate::config::CommandsType::Float64MultiArray => "std_msgs/Float64MultiArray",
+                crate::config::CommandsType::JointState => "sensor_msgs/JointState",
+            },
+            full(&self.topics.commands_named, &p, "commands_named"),
+            full(&self.topics.load_torque, &p, "load_torque"),
+            full(&self.topics.set_failure, &p, "set_failure"),
+            full(&self.topics.joint_states, &p, "joint_states"),
+            full(&self.topics.dynamic_joint_states, &p, "dynamic_joint_states"),
             self.state_decimation,
             if self.state_decimation == 1 { "" } else { "s" },
-            if rig.lockstep { ", /clock (model time)" } else { "" },
+            full(&self.topics.diagnostics, "", "diagnostics"),
+            if rig.lockstep {
+                format!(", {} (model time)", full(&self.topics.clock, "", "clock"))
+            } else {
+                String::new()
+            },
         ));
         // Kept first on its line: tools read the epoch from it.
         ctx.banner(format!(

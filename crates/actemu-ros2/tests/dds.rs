@@ -485,6 +485,43 @@ fn peer_restart_is_served_while_the_rate_holds() {
     );
 }
 
+/// topic_based_ros2_control-style wiring: `~/commands` as
+/// sensor_msgs/JointState (position by joint name) on a remapped topic, the
+/// states on a remapped absolute `/joint_states`. A command naming an
+/// unknown joint is rejected whole and counted; the good ones move every
+/// actuator to the commanded position.
+#[test]
+fn joint_state_commands_on_remapped_topics() {
+    if !netns::rerun_test_in_netns("joint_state_commands_on_remapped_topics") {
+        return;
+    }
+    let mut cfg = Ros2Config {
+        commands_type: actemu_ros2::CommandsType::JointState,
+        ..test_cfg()
+    };
+    cfg.topics.commands = Some("hw/joint_commands".into());
+    cfg.topics.joint_states = Some("/joint_states".into());
+    let emu = Emulator::start(&cfg);
+    let out = Command::new(PEER)
+        .args([
+            "jscmd",
+            "/hil/emu/hw/joint_commands",
+            "/joint_states",
+            &names().join(","),
+            "0.05",
+        ])
+        .output()
+        .unwrap();
+    let (stats, _, rec) = emu.stop();
+    assert!(out.status.success(), "{out:?}");
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    assert!(stdout.contains("REACHED"), "{stdout}\n{stats:?}");
+    assert_eq!(stats.rejected_name, 1, "{stats:?}");
+    assert!(stats.commands >= 1, "{stats:?}");
+    let last = &rec.last().unwrap().2;
+    assert!(last.iter().all(|s| s.cmd_applied == 0.05), "{last:?}");
+}
+
 /// The default stamps: each state's `header.stamp` is the wall-clock time
 /// of its tick's deadline. On the period grid, never after the sample
 /// arrived, and within a tick plus transport of the arrival (median), with

@@ -8,6 +8,11 @@
 //!     (until min_clocks /clock and min_states joint states arrived, `ms` at most)
 //! actemu-ros2-peer bench    <prefix> <names,...> <n> <rate_hz>
 //! actemu-ros2-peer pong     <prefix>              (raw ping-pong echo, see bench)
+//! actemu-ros2-peer jscmd    <command topic> <state topic> <names,...> <position>
+//!     (sensor_msgs/JointState commands, topic_based_ros2_control style: one
+//!     with an unknown joint, then `position` for every joint in reverse order
+//!     until a JointState on <state topic> is within 5 % of it; `REACHED` or
+//!     `TIMEOUT` after 60 s)
 //! actemu-ros2-peer ping     <prefix> <n_values> <n> <rate_hz>
 //! ```
 //!
@@ -132,6 +137,7 @@ fn main() {
             ));
         }
         "pong" => rt.block_on(pong(&mut node, &prefix)),
+        "jscmd" => rt.block_on(jscmd(&mut node, &mut out, &args[1..])),
         "ping" => rt.block_on(ping(&mut node, &mut out, &prefix, &args[2..])),
         m => panic!("unknown mode {m}"),
     }
@@ -352,6 +358,51 @@ async fn client(
     while let Ok(l) = rx.try_recv() {
         out.line(l);
     }
+}
+
+fn split_topic(t: &str) -> (&str, &str) {
+    match t.rsplit_once('/') {
+        Some(("", b)) => ("/", b),
+        Some((ns, b)) => (ns, b),
+        None => ("/", t),
+    }
+}
+
+async fn jscmd(node: &mut Node, out: &mut Out, args: &[String]) {
+    let (cns, cb) = split_topic(&args[0]);
+    let (sns, sb) = split_topic(&args[1]);
+    let names: Vec<String> = args[2].split(',').map(String::from).collect();
+    let target: f64 = args[3].parse().unwrap();
+    let cmd = pub_::<sensor_msgs::JointState>(node, cns, cb, qos_rel(10));
+    let st = sub_::<sensor_msgs::JointState>(node, sns, sb, qos_be(64));
+    cmd.wait_for_subscription(node).await;
+    st.wait_for_publisher(node).await;
+    let js = |name: Vec<String>, position: Vec<f64>| sensor_msgs::JointState {
+        name,
+        position,
+        ..Default::default()
+    };
+    cmd.publish(js(vec!["no_such_joint".into()], vec![target]))
+        .unwrap();
+    let rev: Vec<String> = names.iter().rev().cloned().collect();
+    let s = st.async_stream();
+    futures::pin_mut!(s);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut resend = tokio::time::interval(Duration::from_millis(20));
+    while Instant::now() < deadline {
+        tokio::select! {
+            _ = resend.tick() => {
+                cmd.publish(js(rev.clone(), vec![target; rev.len()])).unwrap();
+            }
+            Some(Ok((m, _))) = s.next() => {
+                if m.name == names && m.position.iter().all(|p| (p - target).abs() < 0.05 * target.abs()) {
+                    out.line(format!("REACHED {}", hex(&m.position)));
+                    return;
+                }
+            }
+        }
+    }
+    out.line("TIMEOUT".into());
 }
 
 /// Raw ros2-client echo for the baseline: Float64MultiArray in on
