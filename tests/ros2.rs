@@ -43,7 +43,8 @@ fn peer() -> PathBuf {
 }
 
 /// The shuttle elevon rig (4 actuators, 1 kHz) with the iceoryx2 port off
-/// and `[ros2]` at `/hil/<node>`.
+/// and `[ros2]` at `/hil/<node>`, with tick-indexed stamps (the tests read
+/// each state's tick from its stamp).
 fn rig_copy(test: &str, node: &str) -> (PathBuf, PathBuf) {
     rig_copy_with(test, node, "")
 }
@@ -53,7 +54,7 @@ fn rig_copy_with(test: &str, node: &str, ros2_keys: &str) -> (PathBuf, PathBuf) 
     let dir = temp_dir(&format!("ros2-{test}"));
     let name = format!("t-ros2-{test}-{}", std::process::id());
     let text = format!(
-        "{}\n[shm]\nenabled = false\n\n[ros2]\nnamespace = \"/hil\"\nnode_name = \"{node}\"\ndiagnostics_period_s = 0.25\n{ros2_keys}",
+        "{}\n[shm]\nenabled = false\n\n[ros2]\nnamespace = \"/hil\"\nnode_name = \"{node}\"\ndiagnostics_period_s = 0.25\nstamps = \"tick\"\n{ros2_keys}",
         shipped_with_name("shuttle-elevons.toml", &name)
     );
     let path = write(&dir, "rig.toml", &text);
@@ -119,16 +120,19 @@ fn parse_peer(stdout: &str, epoch: i64) -> Vec<Djs> {
 }
 
 #[test]
-fn actemu_run_refuses_ros2_in_the_host_network_namespace() {
+fn actemu_run_refuses_ros2_in_the_host_network_namespace_under_the_test_interlock() {
     // In the host namespace on purpose, only where the independent check
-    // agrees this is not a private namespace: the port's guard must refuse
-    // before any DDS entity exists, and the run must not start.
-    if netns::check_private_netns().is_ok() {
+    // agrees this is PID 1's namespace: with ACTEMU_DDS_REQUIRE_PRIVATE_NETNS=1
+    // the port's guard must refuse before any DDS entity exists, and the run
+    // must not start. (Without it the product runs in any namespace; that is
+    // shown inside a private namespace with a veth pair, never here.)
+    if netns::refuse_host_netns().is_ok() {
         return;
     }
     let (dir, rig) = rig_copy("host", "emu_host");
     let out = cmd()
         .current_dir(&dir)
+        .env(netns::REQUIRE_ENV, "1")
         .arg("run")
         .arg(&rig)
         .arg("--duration=1")
@@ -137,12 +141,95 @@ fn actemu_run_refuses_ros2_in_the_host_network_namespace() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
     assert!(
-        err.contains("error: ros2 port: refusing to start a DDS participant: network interfaces"),
+        err.contains("error: ros2 port: refusing to start a DDS participant: this is the host's network namespace"),
         "{}",
         describe(&out)
     );
     assert!(
         !err.contains("actemu run: duration reached"),
+        "{}",
+        describe(&out)
+    );
+}
+
+/// The shipped rig's commented `[ros2]` example, uncommented, is a valid
+/// section; `check` says which domain and discovery range apply and why:
+/// the rig's keys over the ROS 2 environment. (No DDS: check opens
+/// nothing.)
+#[test]
+fn check_says_which_domain_and_discovery_range_apply_and_why() {
+    let dir = temp_dir("ros2-check");
+    let shipped = shipped_with_name("shuttle-elevons.toml", "t-ros2-check");
+    let mut in_ros2 = false;
+    let uncommented: String = shipped
+        .lines()
+        .map(|l| {
+            if l == "# [ros2]" {
+                in_ros2 = true;
+            } else if in_ros2 && !l.starts_with("# ") {
+                in_ros2 = false;
+            }
+            let l = if in_ros2 {
+                l.strip_prefix("# ").unwrap_or(l)
+            } else {
+                l
+            };
+            format!("{l}\n")
+        })
+        .collect();
+    assert!(
+        uncommented.contains("\n[ros2]\n"),
+        "the shipped rig has a commented [ros2] example"
+    );
+    write(&dir, "rig.toml", &uncommented);
+    let check = |env: &[(&str, &str)]| {
+        let mut c = cmd();
+        c.current_dir(&dir).args(["check", "rig.toml"]);
+        c.env_remove("ROS_DOMAIN_ID")
+            .env_remove("ROS_AUTOMATIC_DISCOVERY_RANGE")
+            .env_remove("ROS_LOCALHOST_ONLY");
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        c.output().unwrap()
+    };
+    let out = check(&[
+        ("ROS_DOMAIN_ID", "9"),
+        ("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF"),
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let all = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        all.contains("DDS domain 0 (from the rig's ros2.domain_id (overrides ROS_DOMAIN_ID)); discovery SUBNET (from the rig's ros2.discovery_range): interfaces eth1"),
+        "{all}"
+    );
+    // Without the rig's keys, the environment decides.
+    let bare = uncommented
+        .replace("\ndomain_id = 0", "\n")
+        .replace("\ndiscovery_range = \"subnet\"", "\n");
+    write(&dir, "rig.toml", &bare);
+    let out = check(&[("ROS_DOMAIN_ID", "9"), ("ROS_LOCALHOST_ONLY", "1")]);
+    let all = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{all}");
+    assert!(
+        all.contains(
+            "DDS domain 9 (from ROS_DOMAIN_ID=9); discovery LOCALHOST (from ROS_LOCALHOST_ONLY=1)"
+        ),
+        "{all}"
+    );
+    // A bad value names the variable, and check fails.
+    let out = check(&[("ROS_DOMAIN_ID", "lots")]);
+    assert!(!out.status.success(), "{}", describe(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("ROS_DOMAIN_ID=\"lots\": must be 0..=232"),
         "{}",
         describe(&out)
     );
@@ -253,8 +340,9 @@ fn named_commands_and_failure_requests_apply_and_diagnostics_are_published() {
     );
     let diag = peer.wait_diagnostics();
     assert!(
-        diag.iter().any(|d| d == "actemu: ros2 port")
-            && diag.iter().any(|d| d == "actemu: shm port"),
+        diag.iter().any(|d| d == "emu: ros2 port")
+            && diag.iter().any(|d| d == "emu: shm port")
+            && diag.iter().any(|d| d == &format!("emu/{}", NAMES[0])),
         "the ports' reports on /diagnostics: {diag:?}"
     );
     run.wait_line("with the port's status", |l| l.contains("ros2 cmds "));
@@ -293,7 +381,8 @@ fn a_killed_peer_is_replaced_while_the_run_keeps_its_rate() {
         .as_nanos() as i64;
     let t_kill = ((now - epoch) as f64 / (DT * 1e9)) as u64;
     let out = Command::new(peer())
-        .args(["scenario", "/hil/emu", &names, "5", "50"])
+        // Until 400 joint states arrived (besides the scenario's events).
+        .args(["scenario", "/hil/emu", &names, "5", "50", "400"])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", describe(&out));
@@ -343,6 +432,58 @@ fn lockstep_run_publishes_clock() {
     assert!(number_after(&stderr, "diagnostics, ") > 0, "{stderr}");
 }
 
+/// Rejected messages and a refused `~/set_failure` request are logged
+/// (the tracing subscriber) and so recorded as `log_warn` events in the
+/// run's MCAP log, with what was wrong.
+#[test]
+fn rejects_and_refused_failure_requests_are_mcap_events() {
+    if !netns::rerun_test_in_netns("ros2::rejects_and_refused_failure_requests_are_mcap_events") {
+        return;
+    }
+    let (dir, rig) = rig_copy("events", "emu");
+    let log = dir.join("run.mcap");
+    let (child, rx) = start(&dir, &rig, &["--log", log.to_str().unwrap()]);
+    wait_epoch(&rx);
+    // The scenario sends 4 malformed messages and 1 failure request for an
+    // unknown actuator (besides good ones).
+    let out = Command::new(peer())
+        .args(["scenario", "/hil/emu", &NAMES.join(","), "5", "50"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let stderr = stop(child, &rx);
+    let mut warns: Vec<String> = Vec::new();
+    let scratch = dir.join("scratch.mcap");
+    actemu_mcap::rewrite(
+        &log,
+        &scratch,
+        &actemu_mcap::LogConfig::default(),
+        |topic, _, data| {
+            if topic.ends_with("/events")
+                && let Ok(e) = actemu_msgs::decode_cdr::<actemu_mcap::EventMsg>(data)
+                && e.kind == "log_warn"
+            {
+                warns.push(e.detail);
+            }
+        },
+    )
+    .unwrap();
+    let has = |what: &str| warns.iter().filter(|d| d.contains(what)).count();
+    assert!(
+        has("~/commands with 5 values rejected") >= 1,
+        "{warns:#?}\n{stderr}"
+    );
+    assert!(
+        has("~/load_torque with 3 values rejected") >= 1,
+        "{warns:#?}"
+    );
+    assert!(has("~/commands_named rejected") >= 2, "{warns:#?}");
+    assert!(
+        has("~/set_failure") >= 1 && has("no_such_actuator") >= 1,
+        "{warns:#?}"
+    );
+}
+
 fn python() -> Option<PathBuf> {
     actemu_testkit::python(&["cyclonedds"], "crates/actemu-ros2/tests/requirements.txt")
 }
@@ -382,9 +523,16 @@ fn cyclone_dds_python_peer_against_actemu_run() {
     let stdout = String::from_utf8(out.stdout.clone()).unwrap();
     assert!(out.status.success(), "{}\n{stderr}", describe(&out));
     let kv: HashMap<&str, &str> = stdout.lines().filter_map(|l| l.split_once('=')).collect();
-    assert!(kv["joint_states"].parse::<u32>().unwrap() > 100, "{stdout}");
+    assert_eq!(
+        kv["done"], "True",
+        "the states never carried the command: {stdout}"
+    );
     assert!(
-        kv["dynamic_joint_states"].parse::<u32>().unwrap() > 100,
+        kv["joint_states"].parse::<u32>().unwrap() >= 150,
+        "{stdout}"
+    );
+    assert!(
+        kv["dynamic_joint_states"].parse::<u32>().unwrap() >= 150,
         "{stdout}"
     );
     assert_eq!(kv["names"], NAMES.join(","));

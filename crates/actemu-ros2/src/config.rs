@@ -4,6 +4,62 @@ use ros2_client::QosProfile;
 use ros2_client::qos::{Durability, History, WhenFull};
 use serde::Deserialize;
 
+use crate::discovery::{DiscoveryRange, NetworkChoice};
+
+/// What `header.stamp` of the state messages is in real time.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StampMode {
+    /// The CLOCK_REALTIME time of the tick's deadline (default): the sample
+    /// of tick k is the output at the end of its hold interval, stamped
+    /// with the wall-clock time that interval started.
+    #[default]
+    Deadline,
+    /// The wall clock when the port started plus k·dt
+    /// ([`crate::PortHandle::stamp_epoch_ns`]): the tick index can be read
+    /// back from the stamp, but stamps lag the wall clock by every skipped
+    /// period. For tools that index samples by tick.
+    Tick,
+}
+
+/// The message type of `~/commands`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+pub enum CommandsType {
+    /// std_msgs/Float64MultiArray, one value per actuator in config order
+    /// (forward_command_controller).
+    #[default]
+    #[serde(rename = "std_msgs/Float64MultiArray")]
+    Float64MultiArray,
+    /// sensor_msgs/JointState, `position` by joint `name` (any subset, any
+    /// order; velocity and effort ignored), as topic_based_ros2_control's
+    /// hardware interface publishes its commands.
+    #[serde(rename = "sensor_msgs/JointState")]
+    JointState,
+}
+
+/// Per-topic names (`[ros2.topics]`): absolute (`"/joint_states"`) or
+/// relative to the node (`"cmd"` = `~/cmd`); unset keeps the default.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TopicNames {
+    /// `~/commands`.
+    pub commands: Option<String>,
+    /// `~/commands_named`.
+    pub commands_named: Option<String>,
+    /// `~/load_torque`.
+    pub load_torque: Option<String>,
+    /// `~/set_failure`.
+    pub set_failure: Option<String>,
+    /// `~/joint_states`.
+    pub joint_states: Option<String>,
+    /// `~/dynamic_joint_states`.
+    pub dynamic_joint_states: Option<String>,
+    /// `/diagnostics`.
+    pub diagnostics: Option<String>,
+    /// `/clock`.
+    pub clock: Option<String>,
+}
+
 /// DDS reliability of one group of topics.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -90,9 +146,32 @@ pub struct Ros2Config {
     /// are `<namespace>/<node_name>/x`.
     #[serde(default = "default_node_name")]
     pub node_name: String,
-    /// DDS domain id, 0..=232 (default 0; `ROS_DOMAIN_ID` is not read).
+    /// DDS domain id, 0..=232; overrides `ROS_DOMAIN_ID` (unset: that
+    /// variable, else 0).
     #[serde(default)]
-    pub domain_id: u16,
+    pub domain_id: Option<u16>,
+    /// How far the node is discoverable: `localhost`, `subnet`, `off` or
+    /// `system_default`; overrides `ROS_AUTOMATIC_DISCOVERY_RANGE` and
+    /// `ROS_LOCALHOST_ONLY` (unset: those, else SUBNET). See
+    /// [`crate::discovery`].
+    #[serde(default)]
+    pub discovery_range: Option<DiscoveryRange>,
+    /// Under SUBNET, pin DDS to these interfaces (their IPv4 addresses are
+    /// the only ones joined, sent from and advertised; RustDDS still binds
+    /// its unicast sockets to 0.0.0.0). Empty (default): every
+    /// multicast-capable interface.
+    #[serde(default)]
+    pub interfaces: Vec<String>,
+    /// What `header.stamp` is in real time (default `deadline`; in
+    /// lockstep it is always model time).
+    #[serde(default)]
+    pub stamps: StampMode,
+    /// The type of `~/commands` (default std_msgs/Float64MultiArray).
+    #[serde(default)]
+    pub commands_type: CommandsType,
+    /// Topic names, per topic.
+    #[serde(default)]
+    pub topics: TopicNames,
     /// Publish `~/joint_states` and `~/dynamic_joint_states` every n-th tick
     /// (default 1: every tick).
     #[serde(default = "default_one")]
@@ -115,7 +194,12 @@ impl Default for Ros2Config {
         Ros2Config {
             namespace: default_namespace(),
             node_name: default_node_name(),
-            domain_id: 0,
+            domain_id: None,
+            discovery_range: None,
+            interfaces: Vec::new(),
+            stamps: StampMode::Deadline,
+            commands_type: CommandsType::Float64MultiArray,
+            topics: TopicNames::default(),
             state_decimation: 1,
             commands_qos: default_commands_qos(),
             states_qos: default_states_qos(),
@@ -171,8 +255,41 @@ impl Ros2Config {
             );
         }
         // RTPS port mapping: 7400 + 250·domain must fit in u16 (ROS 2 docs: 0..=232).
-        if self.domain_id > 232 {
-            return bad("domain_id", "0..=232", self.domain_id.to_string());
+        if let Some(d) = self.domain_id.filter(|d| *d > 232) {
+            return bad("domain_id", "0..=232", d.to_string());
+        }
+        if let Some(i) = self
+            .interfaces
+            .iter()
+            .find(|i| i.is_empty() || i.len() > 15)
+        {
+            return bad(
+                "interfaces",
+                "interface names (1 to 15 characters)",
+                format!("{i:?}"),
+            );
+        }
+        let t = &self.topics;
+        for (key, v) in [
+            ("topics.commands", &t.commands),
+            ("topics.commands_named", &t.commands_named),
+            ("topics.load_torque", &t.load_torque),
+            ("topics.set_failure", &t.set_failure),
+            ("topics.joint_states", &t.joint_states),
+            ("topics.dynamic_joint_states", &t.dynamic_joint_states),
+            ("topics.diagnostics", &t.diagnostics),
+            ("topics.clock", &t.clock),
+        ] {
+            if let Some(name) = v {
+                let rel = name.strip_prefix('/').unwrap_or(name);
+                if !rel.split('/').all(valid_token) {
+                    return bad(
+                        key,
+                        "a ROS 2 topic name, absolute (\"/joint_states\") or relative to the node (\"cmd\")",
+                        format!("{name:?}"),
+                    );
+                }
+            }
         }
         if self.state_decimation == 0 {
             return bad("state_decimation", "≥ 1", "0".into());
@@ -195,6 +312,40 @@ impl Ros2Config {
             );
         }
         Ok(())
+    }
+
+    /// The domain and networks with the process environment applied.
+    pub fn network(&self) -> Result<NetworkChoice, String> {
+        self.network_with(|k| std::env::var(k).ok())
+    }
+
+    /// [`network`](Self::network) against the environment `env`.
+    pub fn network_with(
+        &self,
+        env: impl Fn(&str) -> Option<String>,
+    ) -> Result<NetworkChoice, String> {
+        NetworkChoice::resolve(self.domain_id, self.discovery_range, &self.interfaces, env)
+    }
+
+    /// The (namespace, base name) of a topic: `remap` if set (absolute, or
+    /// relative to the node's private namespace), else `default_ns` /
+    /// `base`.
+    pub fn topic_name(
+        &self,
+        remap: &Option<String>,
+        default_ns: &str,
+        base: &str,
+    ) -> (String, String) {
+        let full = match remap {
+            None => return (default_ns.to_string(), base.to_string()),
+            Some(r) if r.starts_with('/') => r.clone(),
+            Some(r) => format!("{}/{r}", self.topic_prefix()),
+        };
+        match full.rsplit_once('/') {
+            Some(("", b)) => ("/".into(), b.into()),
+            Some((ns, b)) => (ns.into(), b.into()),
+            None => ("/".into(), full),
+        }
     }
 
     /// The namespace of the node's private topics, `<namespace>/<node_name>`
@@ -251,6 +402,38 @@ mod tests {
             let e = c.validate().unwrap_err().to_string();
             assert!(e.starts_with(key), "{toml_src}: {e}");
         }
+    }
+
+    #[test]
+    fn topics_are_remapped_per_topic() {
+        let c: Ros2Config = toml::from_str(
+            "namespace = \"/hil\"\nnode_name = \"emu\"\ncommands_type = \"sensor_msgs/JointState\"\n[topics]\njoint_states = \"/joint_states\"\ncommands = \"hw/joint_commands\"\n",
+        )
+        .unwrap();
+        c.validate().unwrap();
+        assert_eq!(c.commands_type, CommandsType::JointState);
+        let t = &c.topics;
+        assert_eq!(
+            c.topic_name(&t.joint_states, "/x", "joint_states"),
+            ("/".into(), "joint_states".into())
+        );
+        assert_eq!(
+            c.topic_name(&t.commands, "/hil/emu", "commands"),
+            ("/hil/emu/hw".into(), "joint_commands".into())
+        );
+        assert_eq!(
+            c.topic_name(&t.clock, "/", "clock"),
+            ("/".into(), "clock".into())
+        );
+        let bad: Ros2Config = toml::from_str("[topics]\nclock = \"/a//b\"").unwrap();
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .starts_with("ros2.topics.clock")
+        );
+        assert!(toml::from_str::<Ros2Config>("[topics]\nstates = \"x\"").is_err());
+        assert!(toml::from_str::<Ros2Config>("commands_type = \"JointState\"").is_err());
     }
 
     #[test]
