@@ -493,11 +493,11 @@ fn delayed_adds_latency_within_the_reserved_capacity() {
     r.set_failure(0, Failure::Delayed { extra_ticks: 3 })
         .unwrap();
     let applied: Vec<f64> = (0..8)
-        .map(|k| d.tick(&mut r, (k + 1) as f64, 0.0).cmd_applied)
+        .map(|k| d.tick(&mut r, 0.5 * (k + 1) as f64, 0.0).cmd_applied)
         .collect();
-    assert_eq!(applied, [0.0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0]);
+    assert_eq!(applied, [0.0, 0.0, 0.0, 0.0, 0.5, 1.0, 1.5, 2.0]);
     r.clear_failure(0, FailureKind::Delayed).unwrap();
-    assert_eq!(d.tick(&mut r, 9.0, 0.0).cmd_applied, 8.0);
+    assert_eq!(d.tick(&mut r, 4.5, 0.0).cmd_applied, 4.0);
     assert_eq!(
         r.set_failure(0, Failure::Delayed { extra_ticks: 5 }),
         Err(FailureError::DelayCapacity {
@@ -527,7 +527,10 @@ fn intermittent_dropouts_hold_the_last_applied_command_and_are_seeded() {
         )
         .unwrap();
         let mut d = Driver::new();
-        let s: Vec<ChannelStatus> = (0..1000).map(|k| d.tick(&mut r, k as f64, 0.0)).collect();
+        // A ramp within the reach: every tick's command is its own.
+        let s: Vec<ChannelStatus> = (0..1000)
+            .map(|k| d.tick(&mut r, k as f64 * 1e-3, 0.0))
+            .collect();
         (s, r)
     };
     let (s, r) = run(1);
@@ -539,7 +542,7 @@ fn intermittent_dropouts_hold_the_last_applied_command_and_are_seeded() {
         if s[k].flags.contains(Flags::DROPOUT) {
             assert_eq!(s[k].cmd_applied, s[k - 1].cmd_applied);
         } else {
-            assert_eq!(s[k].cmd_applied, k as f64);
+            assert_eq!(s[k].cmd_applied, k as f64 * 1e-3);
         }
     }
     let n = r.counters(0).unwrap().dropouts;
@@ -770,4 +773,327 @@ fn clearing_any_failure_leaves_the_state_alone_and_resumes_without_a_jump() {
             after.delta - last.delta
         );
     }
+}
+
+// Issue 11 (robustness): sizes and values read from a file are bounded
+// before anything is allocated, and nothing from inside the chain can
+// poison the plant.
+
+fn build_err(cfg: ChannelConfig) -> ConfigError {
+    match RigBuilder::new(DT)
+        .channel(cfg, servo_with_float(DT, 60.0))
+        .build()
+    {
+        Err(RigBuildError::Config { source, .. }) => *source,
+        other => panic!("expected a config error, got {other:?}"),
+    }
+}
+
+#[test]
+fn issue11_a_delay_of_u32_max_ticks_is_refused_before_allocating() {
+    // Before: `DelayLine::new` allocated 4294967296 × 8 bytes and aborted.
+    for delay in [
+        TransportDelay {
+            ticks: u32::MAX,
+            max_extra_ticks: 0,
+        },
+        TransportDelay {
+            ticks: 0,
+            max_extra_ticks: u32::MAX,
+        },
+        TransportDelay {
+            ticks: u32::MAX,
+            max_extra_ticks: u32::MAX,
+        },
+        TransportDelay {
+            ticks: MAX_DELAY_TICKS,
+            max_extra_ticks: 1,
+        },
+    ] {
+        let e = build_err(ChannelConfig {
+            delay,
+            ..Default::default()
+        });
+        assert_eq!(e.field, "delay.ticks");
+        assert_eq!(e.limit, Some(f64::from(MAX_DELAY_TICKS)));
+        assert!(
+            e.to_string()
+                .starts_with("delay.ticks plus delay.max_extra_ticks must be <= 65536 (got "),
+            "{e}"
+        );
+    }
+    // The bound itself is fine.
+    rig(ChannelConfig {
+        delay: TransportDelay {
+            ticks: MAX_DELAY_TICKS - 5,
+            max_extra_ticks: 5,
+        },
+        ..Default::default()
+    });
+}
+
+fn with_failure(failure: Failure) -> ChannelConfig {
+    ChannelConfig {
+        failures: vec![ScheduledFailure {
+            failure,
+            start: Trigger::Tick(1),
+            end: None,
+        }],
+        ..Default::default()
+    }
+}
+
+#[test]
+fn issue11_values_that_would_poison_the_plant_are_refused_at_load_with_their_bound() {
+    let q = |quantum| Sensor {
+        delta: SensorStage {
+            quantum,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let cases: Vec<(ChannelConfig, &str, f64)> = vec![
+        (
+            with_failure(Failure::Oscillatory {
+                amplitude_rad: 0.01,
+                frequency_hz: 1e308,
+            }),
+            "frequency_hz",
+            500.0,
+        ),
+        (
+            // Exactly Nyquist aliases to a constant: refused too.
+            with_failure(Failure::Oscillatory {
+                amplitude_rad: 0.01,
+                frequency_hz: 500.0,
+            }),
+            "frequency_hz",
+            500.0,
+        ),
+        (
+            with_failure(Failure::Oscillatory {
+                amplitude_rad: 1e308,
+                frequency_hz: 5.0,
+            }),
+            "amplitude_rad",
+            FULL_TURN_RAD,
+        ),
+        (
+            with_failure(Failure::Drift { rate_rad_s: 1e308 }),
+            "rate_rad_s",
+            FULL_TURN_RAD,
+        ),
+        (
+            ChannelConfig {
+                bias_rad: 1e308f64.to_radians(),
+                ..Default::default()
+            },
+            "bias_rad",
+            FULL_TURN_RAD,
+        ),
+        (
+            ChannelConfig {
+                sensor: Sensor {
+                    delta: SensorStage {
+                        noise_std: 1e308,
+                        ..Default::default()
+                    },
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+            "sensor.delta.noise_std",
+            FULL_TURN_RAD,
+        ),
+        (
+            ChannelConfig {
+                sensor: q(5e-324),
+                ..Default::default()
+            },
+            "sensor.delta.quantum",
+            MIN_QUANTUM,
+        ),
+        (
+            ChannelConfig {
+                sensor: q(1e308),
+                ..Default::default()
+            },
+            "sensor.delta.quantum",
+            FULL_TURN_RAD,
+        ),
+        (
+            ChannelConfig {
+                stops: Some(Stops {
+                    min_rad: -1e308,
+                    max_rad: 1e308,
+                }),
+                ..Default::default()
+            },
+            "stops.min_rad",
+            FULL_TURN_RAD,
+        ),
+        (
+            ChannelConfig {
+                initial_cmd_rad: 7.0,
+                ..Default::default()
+            },
+            "initial_cmd_rad",
+            FULL_TURN_RAD,
+        ),
+    ];
+    for (cfg, field, limit) in cases {
+        let e = build_err(cfg);
+        assert_eq!((e.field, e.limit), (field, Some(limit)), "{e}");
+        assert!(e.to_string().contains(&limit.to_string()), "{e}");
+    }
+    // The reach grows with the travel: 10 × the stops' span.
+    let travel = ChannelConfig {
+        stops: Some(Stops {
+            min_rad: -1.0,
+            max_rad: 1.0,
+        }),
+        bias_rad: 19.0,
+        ..Default::default()
+    };
+    assert_eq!(ChannelBounds::of(&travel, DT).reach_rad, 20.0);
+    rig(travel);
+    // Rates scale the reach by the tick: δ̈ noise of 1e6 rad/s² is fine at 1 kHz.
+    rig(ChannelConfig {
+        sensor: Sensor {
+            delta_ddot: SensorStage {
+                noise_std: 1e6,
+                quantum: 1e-3,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        ..Default::default()
+    });
+}
+
+#[test]
+fn issue11_a_finite_command_beyond_the_reach_is_rejected_like_nan() {
+    // No limits: before, 1e308 went into the plant and δ became inf, then NaN.
+    let mut r = rig(ChannelConfig::default());
+    let mut d = Driver::new();
+    d.run(&mut r, 0.1, 5);
+    for bad in [1e308, -1e308, 7.0, f64::MAX] {
+        let s = d.tick(&mut r, bad, 0.0);
+        assert!(s.flags.contains(Flags::REJECTED), "{bad}: {s:?}");
+        assert_eq!(s.cmd_applied, 0.1);
+        assert!(s.delta.is_finite());
+    }
+    let s = d.tick(&mut r, 6.0, 0.0);
+    assert!(!s.flags.contains(Flags::REJECTED));
+    assert_eq!(s.cmd_applied, 6.0);
+    assert_eq!(r.counters(0).unwrap().rejected_cmds, 4);
+}
+
+#[test]
+fn issue11_run_time_failures_beyond_the_bounds_are_refused_and_counted() {
+    let mut r = rig(ChannelConfig::default());
+    let mut d = Driver::new();
+    for f in [
+        Failure::Oscillatory {
+            amplitude_rad: 0.01,
+            frequency_hz: 1e308,
+        },
+        Failure::Drift { rate_rad_s: 1e308 },
+        Failure::Oscillatory {
+            amplitude_rad: 1e308,
+            frequency_hz: 1.0,
+        },
+    ] {
+        let e = r
+            .apply(FailureCommand {
+                channel: 0,
+                action: FailureAction::Set(f),
+            })
+            .unwrap_err();
+        assert!(
+            matches!(e, FailureError::Parameter { channel: 0, error } if error.limit.is_some()),
+            "{e}"
+        );
+    }
+    assert_eq!(r.failure_command_errors().0, 3);
+    assert_eq!(r.failures(0).unwrap(), ActiveFailures::default());
+    for s in d.run(&mut r, 0.1, 50) {
+        assert!(s.delta.is_finite() && !s.flags.contains(Flags::FAILURE));
+    }
+    // A drift within bounds keeps the command within the reach however long it runs.
+    r.set_failure(0, Failure::Drift { rate_rad_s: 6.0 })
+        .unwrap();
+    let last = d.run(&mut r, 0.1, 3000).pop().unwrap();
+    assert_eq!(last.cmd_applied, FULL_TURN_RAD);
+}
+
+#[test]
+fn issue11_plant_guard_holds_the_last_finite_output_and_recovers() {
+    // A finite load torque no hinge sees drives the plant to inf, then NaN.
+    let mut r = rig(ChannelConfig::default());
+    let mut d = Driver::new();
+    let before = d.run(&mut r, 0.1, 200).pop().unwrap();
+    let mut faulted = 0;
+    for _ in 0..20 {
+        let s = d.tick(&mut r, 0.1, 1e308);
+        assert!(
+            s.delta.is_finite() && s.delta_dot.is_finite() && s.delta_ddot.is_finite(),
+            "{s:?}"
+        );
+        if s.flags.contains(Flags::PLANT_FAULT) {
+            faulted += 1;
+            assert_eq!(s.delta, before.delta, "held at the last published delta");
+            assert_eq!((s.delta_dot, s.delta_ddot), (0.0, 0.0));
+        }
+    }
+    assert!(faulted > 0);
+    assert!(r.state(0).unwrap().iter().all(|x| x.is_finite()));
+    assert_eq!(r.counters(0).unwrap().plant_fault_ticks, faulted);
+    // The load goes away: the plant runs on from where it was held.
+    let after = d.run(&mut r, 0.1, 500);
+    assert!(after.iter().all(|s| !s.flags.contains(Flags::PLANT_FAULT)));
+    assert!((after.last().unwrap().delta - 0.1).abs() < 1e-3);
+}
+
+#[test]
+fn issue11_a_held_non_finite_load_torque_is_counted_once_per_sample() {
+    let mut r = rig(ChannelConfig::default());
+    let mut d = Driver::new();
+    d.tick(&mut r, 0.0, 3.0);
+    let mut frame = InputFrame::new(1);
+    frame.set_cmd(0, 0.0, 1, 1);
+    frame.set_load(0, f64::NAN, 7, 7);
+    // The frame holds the bad sample for ten ticks (sample & hold).
+    let flagged = (0..10)
+        .filter(|_| r.step(&frame)[0].flags.contains(Flags::REJECTED))
+        .count();
+    assert_eq!(flagged, 1);
+    assert_eq!(r.counters(0).unwrap().rejected_loads, 1);
+    assert_eq!(r.status()[0].load_torque, 3.0);
+    // A new bad sample counts again.
+    frame.set_load(0, f64::INFINITY, 8, 8);
+    r.step(&frame);
+    assert_eq!(r.counters(0).unwrap().rejected_loads, 2);
+}
+
+#[test]
+fn issue11_a_rig_of_more_than_max_channels_is_refused() {
+    let mut b = RigBuilder::new(DT);
+    for _ in 0..=MAX_CHANNELS {
+        b = b.channel(ChannelConfig::default(), servo_with_float(DT, 60.0));
+    }
+    assert_eq!(
+        b.build().unwrap_err(),
+        RigBuildError::TooManyChannels(MAX_CHANNELS + 1)
+    );
+}
+
+#[test]
+fn issue11_a_matrix_shape_whose_product_wraps_is_refused() {
+    let m = RowMajorMatrix {
+        rows: 1 << 32,
+        cols: 1 << 32,
+        data: Vec::new(),
+    };
+    assert!(m.to_dmatrix().is_none());
 }

@@ -9,11 +9,19 @@ use crate::chain::{
     FailureOverrides, FailureSchedule, MechanicalStops, PlantStage, PositionClip, RateLimiter,
     SensorPath, TimeoutWatch,
 };
-use crate::config::{ChannelConfig, ConfigError, Failure, FailureKind, HardoverDir, TimeoutAction};
+use crate::config::{
+    ChannelBounds, ChannelConfig, ConfigError, Failure, FailureKind, HardoverDir, TimeoutAction,
+};
 use crate::io::ChannelInput;
 use crate::plant::Plant;
 use crate::rng::Rng;
 use crate::status::{ChannelStatus, Flags};
+
+/// The plant guard's bound on |δ| as a multiple of the channel's reach
+/// ([`ChannelBounds`]): commands stay within the reach, so a δ a hundred
+/// times beyond it is a plant that has run away (an unstable model, or a
+/// load torque beyond anything physical).
+pub const PLANT_GUARD_PER_REACH: f64 = 100.0;
 
 /// Why a failure could not be set or cleared.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -53,17 +61,14 @@ pub enum FailureError {
         /// The configured capacity.
         max: u32,
     },
-    /// A parameter is out of range.
-    #[error("failure on channel {channel}: {field} {expected} (got {value})")]
+    /// A parameter is out of range, or beyond the channel's bounds
+    /// ([`Failure::validate_within`]).
+    #[error("failure on channel {channel}: {error}")]
     Parameter {
         /// Channel index.
         channel: usize,
-        /// The parameter.
-        field: &'static str,
-        /// What was expected.
-        expected: &'static str,
-        /// The value given.
-        value: f64,
+        /// The parameter, what was expected and the value given.
+        error: ConfigError,
     },
 }
 
@@ -86,6 +91,9 @@ pub struct ChannelCounters {
     pub dropouts: u64,
     /// Ticks with any failure active.
     pub failure_ticks: u64,
+    /// Ticks the plant guard held the output ([`Flags::PLANT_FAULT`]): the
+    /// plant's output was not finite or beyond the guard bound.
+    pub plant_fault_ticks: u64,
 }
 
 /// The set of active failures of a channel, one slot per kind.
@@ -143,6 +151,11 @@ pub(crate) struct Channel {
     /// tick tests one bool.
     failure_active: bool,
     failure_ticks: u64,
+    bounds: ChannelBounds,
+    /// The plant guard: a published |δ| beyond this (or a non-finite
+    /// output) is never published.
+    guard_delta_rad: f64,
+    plant_fault_ticks: u64,
 }
 
 impl Channel {
@@ -152,7 +165,8 @@ impl Channel {
         dt_s: f64,
         seed: u64,
     ) -> Result<Channel, ConfigError> {
-        cfg.validate()?;
+        cfg.validate(dt_s)?;
+        let bounds = ChannelBounds::of(&cfg, dt_s);
         let needs_float = matches!(cfg.timeout.map(|t| t.action), Some(TimeoutAction::Float))
             || cfg
                 .failures
@@ -163,6 +177,7 @@ impl Channel {
                 field: "plant.float",
                 index: None,
                 expected: "must be given for a float timeout action or failure",
+                limit: None,
                 value: f64::NAN,
             });
         }
@@ -178,9 +193,14 @@ impl Channel {
         let dropout_rng = Rng::seed_from(sm.next_u64());
         Ok(Channel {
             schedule: FailureSchedule::new(&cfg.failures, dt_s),
-            guard: CommandGuard::new(cfg.initial_cmd_rad),
+            guard: CommandGuard::new(cfg.initial_cmd_rad, bounds.command_bound_rad()),
             timeout: TimeoutWatch::new(cfg.timeout, dt_s),
-            overrides: FailureOverrides::new(cfg.stops, cfg.position_limits, dt_s),
+            overrides: FailureOverrides::new(
+                cfg.stops,
+                cfg.position_limits,
+                dt_s,
+                bounds.command_bound_rad(),
+            ),
             deadband: cfg.deadband.map(Deadband::new),
             backlash: cfg.hysteresis.map(|h| Backlash::new(h, init)),
             bias: Bias::new(cfg.bias_rad),
@@ -193,6 +213,9 @@ impl Channel {
             sensor: SensorPath::new(cfg.sensor, noise_rng),
             failure_active: false,
             failure_ticks: 0,
+            bounds,
+            guard_delta_rad: PLANT_GUARD_PER_REACH * bounds.reach_rad,
+            plant_fault_ticks: 0,
             cfg,
         })
     }
@@ -218,6 +241,7 @@ impl Channel {
             saturated_ticks: self.stops.as_ref().map_or(0, |s| s.saturated_ticks),
             dropouts: self.dropout.dropouts,
             failure_ticks: self.failure_ticks,
+            plant_fault_ticks: self.plant_fault_ticks,
         }
     }
 
@@ -240,12 +264,11 @@ impl Channel {
         f: Failure,
         tick: u64,
     ) -> Result<(), FailureError> {
-        f.validate().map_err(|e| FailureError::Parameter {
-            channel: index,
-            field: e.field,
-            expected: e.expected,
-            value: e.value,
-        })?;
+        f.validate_within(&self.bounds)
+            .map_err(|error| FailureError::Parameter {
+                channel: index,
+                error,
+            })?;
         match f {
             Failure::Stuck => self.plant.latch(),
             Failure::Hardover(dir) => {
@@ -324,6 +347,23 @@ impl Channel {
         self.schedule.advance(k);
     }
 
+    /// The plant guard acted: the output was not finite, or |δ| beyond
+    /// the guard bound. Holds δ at `held` (the last published δ, still in
+    /// the status slot), with δ̇ = δ̈ = 0 like `stuck`, and restarts the
+    /// plant from rest there, so a poisoned state never carries on.
+    #[cold]
+    fn plant_fault(&mut self, held: f64) -> [f64; 3] {
+        self.plant_fault_ticks += 1;
+        let plant = &mut self.plant.plant;
+        plant.state_mut().fill(0.0);
+        // The state holds δ before the sensor's bias.
+        plant.set_delta(held - self.cfg.sensor.delta.bias, 0.0);
+        if self.plant.stuck.is_some() {
+            self.plant.stuck = Some(plant.delta());
+        }
+        [held, 0.0, 0.0]
+    }
+
     /// One tick of the effects chain and the plant; the status goes to `out`.
     ///
     /// # Real-time
@@ -360,7 +400,16 @@ impl Channel {
             self.failure_ticks += 1;
         }
         // 13. Sensor path.
-        let [delta, delta_dot, delta_ddot] = self.sensor.apply(y);
+        let [mut delta, mut delta_dot, mut delta_ddot] = self.sensor.apply(y);
+        // The plant guard: NaN compares false, so one test per output
+        // catches NaN, ±inf and a runaway δ alike.
+        if !(delta.abs() <= self.guard_delta_rad
+            && delta_dot.abs() < f64::INFINITY
+            && delta_ddot.abs() < f64::INFINITY)
+        {
+            [delta, delta_dot, delta_ddot] = self.plant_fault(out.delta);
+            flags.insert(Flags::PLANT_FAULT);
+        }
         // Written field by field into the rig's status slot: returning the
         // 64-byte struct by value made the caller copy it back with wider
         // loads than the callee's stores, a store-forwarding stall that

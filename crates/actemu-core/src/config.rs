@@ -355,8 +355,11 @@ impl Failure {
         }
     }
 
-    /// Checks the parameters; the error names the parameter (e.g.
-    /// `frequency_hz`).
+    /// Checks the parameters that need no channel: finite, in their own
+    /// range (`frequency_hz > 0`, a probability in [0, 1], …); the error
+    /// names the parameter (e.g. `frequency_hz`). A failure request is
+    /// parsed with this; [`Failure::validate_within`] adds the channel's
+    /// bounds when it is applied.
     pub fn validate(&self) -> Result<(), ConfigError> {
         match *self {
             Failure::Drift { rate_rad_s } => finite("rate_rad_s", rate_rad_s),
@@ -388,6 +391,120 @@ impl Failure {
             }
             _ => Ok(()),
         }
+    }
+
+    /// [`Failure::validate`], then the bounds of the channel it is for
+    /// (see [`ChannelBounds`]): an oscillation below the Nyquist frequency
+    /// `1/(2·dt)` with an amplitude within the reach, a drift of at most
+    /// the reach per second. Every rig-file failure and every failure
+    /// applied at run time passes here, so nothing a failure adds can
+    /// overflow the command path.
+    pub fn validate_within(&self, b: &ChannelBounds) -> Result<(), ConfigError> {
+        self.validate()?;
+        match *self {
+            Failure::Drift { rate_rad_s } => within(
+                "rate_rad_s",
+                "must be within ± the reach per second (rad/s) =",
+                rate_rad_s,
+                b.reach_rad,
+            ),
+            Failure::Oscillatory {
+                amplitude_rad,
+                frequency_hz,
+            } => {
+                within("amplitude_rad", REACH_EXPECTED, amplitude_rad, b.reach_rad)?;
+                let nyquist = b.nyquist_hz();
+                if frequency_hz < nyquist {
+                    Ok(())
+                } else {
+                    Err(err_limit(
+                        "frequency_hz",
+                        "must be below the Nyquist frequency 1/(2·dt) =",
+                        frequency_hz,
+                        nyquist,
+                    ))
+                }
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// Most ticks a channel's delay line holds: `delay.ticks +
+/// delay.max_extra_ticks` must not exceed it (65 536 ticks, 512 KiB per
+/// channel; 65 s at 1 kHz, 0.65 s at 100 kHz). The line is allocated, and
+/// under `mlockall` locked, at start-up, so a size read from a file is
+/// bounded before anything is allocated.
+pub const MAX_DELAY_TICKS: u32 = 1 << 16;
+
+/// The reach of a channel without travel: a full turn, 2π rad. No
+/// deflection actuator moves further; stops and position limits must lie
+/// within ± this.
+pub const FULL_TURN_RAD: f64 = core::f64::consts::TAU;
+
+/// The reach of a channel with travel is this many times its travel (if
+/// that is more than [`FULL_TURN_RAD`]).
+pub const REACH_PER_TRAVEL: f64 = 10.0;
+
+/// The smallest sensor quantum, in the output's unit: 1e-9 (and at least
+/// [`MIN_QUANTUM_PER_REACH`] of the output's reach), far above the float
+/// spacing of anything published, so `round(v/q)·q` stays exact and finite.
+pub const MIN_QUANTUM: f64 = 1e-9;
+
+/// The smallest sensor quantum as a fraction of the output's reach.
+pub const MIN_QUANTUM_PER_REACH: f64 = 1e-12;
+
+const REACH_EXPECTED: &str = "must be within ± the reach max(2π rad, 10 × travel) =";
+
+/// The bounds every value of one channel is checked against, from its
+/// configuration and the rig's tick period.
+///
+/// The **reach** `R` of a channel is `max(2π rad, 10 × travel)`, the travel
+/// being the span of its mechanical stops, else of its position limits
+/// (none: `R = 2π`). Every angle a channel is given or commanded stays
+/// within ±R: the initial command, the command bias, the neutral position,
+/// sensor bias and noise on δ, a failure's amplitude, and every command
+/// that arrives (a command beyond ±R is rejected like a NaN,
+/// [`Flags::REJECTED`](crate::Flags::REJECTED)). Rates and accelerations
+/// scale it by the tick: δ̇ values within `R/dt`, δ̈ within `R/dt²`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChannelBounds {
+    /// The rig's tick period, s.
+    pub dt_s: f64,
+    /// The reach `R`, rad.
+    pub reach_rad: f64,
+}
+
+impl ChannelBounds {
+    /// The bounds of `cfg` at tick period `dt_s` (stops and limits as
+    /// given; [`ChannelConfig::validate`] checks them first).
+    pub fn of(cfg: &ChannelConfig, dt_s: f64) -> ChannelBounds {
+        let travel = match (cfg.stops, cfg.position_limits) {
+            (Some(s), _) => s.max_rad - s.min_rad,
+            (None, Some(l)) => l.max_rad - l.min_rad,
+            (None, None) => 0.0,
+        };
+        ChannelBounds {
+            dt_s,
+            reach_rad: FULL_TURN_RAD.max(REACH_PER_TRAVEL * travel),
+        }
+    }
+
+    /// The Nyquist frequency `1/(2·dt)`, Hz.
+    pub fn nyquist_hz(&self) -> f64 {
+        0.5 / self.dt_s
+    }
+
+    /// The reach of sensor output `order` (0 = δ in rad, 1 = δ̇ in rad/s,
+    /// 2 = δ̈ in rad/s²): `R / dt^order`.
+    pub fn output_reach(&self, order: i32) -> f64 {
+        self.reach_rad / self.dt_s.powi(order)
+    }
+
+    /// The largest command (and held δ) magnitude a channel accepts, rad:
+    /// the reach.
+    pub fn command_bound_rad(&self) -> f64 {
+        self.reach_rad
     }
 }
 
@@ -436,29 +553,45 @@ pub struct ScheduledFailure {
 }
 
 /// A configuration field that is out of range. Display reads like
-/// `rate_limit.up_rad_s must be finite and > 0 (got -3)`.
+/// `rate_limit.up_rad_s must be finite and > 0 (got -3)`, or with a bound
+/// `delay.ticks plus delay.max_extra_ticks must be <= 65536 (got 4294967295)`.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub struct ConfigError {
     /// The field's path inside [`ChannelConfig`], e.g. `"rate_limit.up_rad_s"`.
     pub field: &'static str,
     /// The index for list fields (`failures[i]`).
     pub index: Option<usize>,
-    /// What was expected, e.g. `"must be finite and > 0"`.
+    /// What was expected, e.g. `"must be finite and > 0"`; with a `limit`,
+    /// the text the limit completes (`"must be <="`).
     pub expected: &'static str,
+    /// The bound that was exceeded, for a rule whose bound depends on the
+    /// configuration (the Nyquist frequency, the channel's reach, …).
+    pub limit: Option<f64>,
     /// The value found (NaN where there is no numeric value).
     pub value: f64,
 }
 
+impl ConfigError {
+    /// What was expected, with the limit if there is one:
+    /// `must be <= 65536`.
+    pub fn expectation(&self) -> String {
+        match self.limit {
+            Some(l) => format!("{} {l}", self.expected),
+            None => self.expected.to_string(),
+        }
+    }
+}
+
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self.index {
-            Some(i) => write!(
-                f,
-                "failures[{i}].{} {} (got {})",
-                self.field, self.expected, self.value
-            ),
-            None => write!(f, "{} {} (got {})", self.field, self.expected, self.value),
+        if let Some(i) = self.index {
+            write!(f, "failures[{i}].")?;
         }
+        write!(f, "{} {}", self.field, self.expected)?;
+        if let Some(l) = self.limit {
+            write!(f, " {l}")?;
+        }
+        write!(f, " (got {})", self.value)
     }
 }
 
@@ -467,7 +600,29 @@ fn err(field: &'static str, expected: &'static str, value: f64) -> ConfigError {
         field,
         index: None,
         expected,
+        limit: None,
         value,
+    }
+}
+
+fn err_limit(field: &'static str, expected: &'static str, value: f64, limit: f64) -> ConfigError {
+    ConfigError {
+        limit: Some(limit),
+        ..err(field, expected, value)
+    }
+}
+
+/// `|v| <= bound` (so also finite).
+fn within(
+    field: &'static str,
+    expected: &'static str,
+    v: f64,
+    bound: f64,
+) -> Result<(), ConfigError> {
+    if v.abs() <= bound {
+        Ok(())
+    } else {
+        Err(err_limit(field, expected, v, bound))
     }
 }
 
@@ -496,70 +651,129 @@ fn positive(field: &'static str, v: f64) -> Result<(), ConfigError> {
 }
 
 impl ChannelConfig {
-    /// Checks every field on its own and the cross-field rules that need no
-    /// plant: limits ordered, a rate limit for the `neutral` timeout action,
-    /// a stop or position limit for a scheduled hardover, failure parameters
-    /// in range. (Rules that need the plant — a float variant for `float` —
-    /// are checked by [`RigBuilder::build`](crate::RigBuilder::build).)
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        finite("initial_cmd_rad", self.initial_cmd_rad)?;
-        if let Some(d) = self.deadband {
-            non_negative("deadband.width_rad", d.width_rad)?;
+    /// Checks every field for a rig ticking every `dt_s` seconds, before
+    /// anything is allocated for it: each field on its own, the sizes
+    /// ([`MAX_DELAY_TICKS`]), the bounds of [`ChannelBounds`] (stops and
+    /// limits within ±2π rad, every angle within the reach, sensor
+    /// quanta of at least [`MIN_QUANTUM`], oscillations below the Nyquist
+    /// frequency), and the cross-field rules that need no plant: limits
+    /// ordered, a rate limit for the `neutral` timeout action, a stop or
+    /// position limit for a scheduled hardover. (Rules that need the
+    /// plant — a float variant for `float` — are checked by
+    /// [`RigBuilder::build`](crate::RigBuilder::build), which calls this
+    /// first.)
+    ///
+    /// The one check of a channel's configuration: a rig file's and a
+    /// log's recorded one (replay) both pass here.
+    pub fn validate(&self, dt_s: f64) -> Result<(), ConfigError> {
+        positive("dt_s", dt_s)?;
+        let delay = u64::from(self.delay.ticks) + u64::from(self.delay.max_extra_ticks);
+        if delay > u64::from(MAX_DELAY_TICKS) {
+            return Err(err_limit(
+                "delay.ticks",
+                "plus delay.max_extra_ticks must be <=",
+                delay as f64,
+                f64::from(MAX_DELAY_TICKS),
+            ));
         }
-        if let Some(h) = self.hysteresis {
-            non_negative("hysteresis.width_rad", h.width_rad)?;
-        }
-        finite("bias_rad", self.bias_rad)?;
-        if let Some(l) = self.position_limits {
-            finite("position_limits.min_rad", l.min_rad)?;
-            finite("position_limits.max_rad", l.max_rad)?;
-            if l.max_rad <= l.min_rad {
+        for (name_min, name_max, r) in [
+            (
+                "stops.min_rad",
+                "stops.max_rad",
+                self.stops.map(|s| (s.min_rad, s.max_rad)),
+            ),
+            (
+                "position_limits.min_rad",
+                "position_limits.max_rad",
+                self.position_limits.map(|l| (l.min_rad, l.max_rad)),
+            ),
+        ] {
+            let Some((lo, hi)) = r else { continue };
+            const TURN: &str = "must be within ± a full turn (rad) =";
+            within(name_min, TURN, lo, FULL_TURN_RAD)?;
+            within(name_max, TURN, hi, FULL_TURN_RAD)?;
+            if hi <= lo {
                 return Err(err(
-                    "position_limits.max_rad",
-                    "must be > position_limits.min_rad",
-                    l.max_rad,
+                    name_max,
+                    if name_max == "stops.max_rad" {
+                        "must be > stops.min_rad"
+                    } else {
+                        "must be > position_limits.min_rad"
+                    },
+                    hi,
                 ));
             }
         }
+        let b = ChannelBounds::of(self, dt_s);
+        let reach = b.reach_rad;
+        within(
+            "initial_cmd_rad",
+            REACH_EXPECTED,
+            self.initial_cmd_rad,
+            reach,
+        )?;
+        if let Some(d) = self.deadband {
+            non_negative("deadband.width_rad", d.width_rad)?;
+            within("deadband.width_rad", REACH_EXPECTED, d.width_rad, reach)?;
+        }
+        if let Some(h) = self.hysteresis {
+            non_negative("hysteresis.width_rad", h.width_rad)?;
+            within("hysteresis.width_rad", REACH_EXPECTED, h.width_rad, reach)?;
+        }
+        within("bias_rad", REACH_EXPECTED, self.bias_rad, reach)?;
         if let Some(r) = self.rate_limit {
             positive("rate_limit.up_rad_s", r.up_rad_s)?;
             positive("rate_limit.down_rad_s", r.down_rad_s)?;
         }
-        if let Some(s) = self.stops {
-            finite("stops.min_rad", s.min_rad)?;
-            finite("stops.max_rad", s.max_rad)?;
-            if s.max_rad <= s.min_rad {
-                return Err(err("stops.max_rad", "must be > stops.min_rad", s.max_rad));
-            }
-        }
-        for (st, bias, noise, quantum) in [
+        for (order, st, bias, noise, quantum) in [
             (
+                0,
                 &self.sensor.delta,
                 "sensor.delta.bias",
                 "sensor.delta.noise_std",
                 "sensor.delta.quantum",
             ),
             (
+                1,
                 &self.sensor.delta_dot,
                 "sensor.delta_dot.bias",
                 "sensor.delta_dot.noise_std",
                 "sensor.delta_dot.quantum",
             ),
             (
+                2,
                 &self.sensor.delta_ddot,
                 "sensor.delta_ddot.bias",
                 "sensor.delta_ddot.noise_std",
                 "sensor.delta_ddot.quantum",
             ),
         ] {
-            finite(bias, st.bias)?;
+            let reach = b.output_reach(order);
+            const OUT: &str = "must be within ± the output's reach R/dt^k =";
+            within(bias, OUT, st.bias, reach)?;
             non_negative(noise, st.noise_std)?;
+            within(noise, OUT, st.noise_std, reach)?;
             non_negative(quantum, st.quantum)?;
+            within(quantum, OUT, st.quantum, reach)?;
+            let min_q = MIN_QUANTUM.max(MIN_QUANTUM_PER_REACH * reach);
+            if st.quantum != 0.0 && st.quantum < min_q {
+                return Err(err_limit(
+                    quantum,
+                    "must be 0 (off) or >= max(1e-9, 1e-12 × the output's reach) =",
+                    st.quantum,
+                    min_q,
+                ));
+            }
         }
         if let Some(t) = self.timeout {
             positive("timeout.after_s", t.after_s)?;
             if let TimeoutAction::Neutral { position_rad } = t.action {
-                finite("timeout.action.position_rad", position_rad)?;
+                within(
+                    "timeout.action.position_rad",
+                    REACH_EXPECTED,
+                    position_rad,
+                    reach,
+                )?;
                 if self.rate_limit.is_none() {
                     return Err(err(
                         "timeout.action",
@@ -574,7 +788,7 @@ impl ChannelConfig {
                 e.index = Some(i);
                 e
             };
-            s.failure.validate().map_err(with_index)?;
+            s.failure.validate_within(&b).map_err(with_index)?;
             if matches!(s.failure, Failure::Hardover(_))
                 && self.stops.is_none()
                 && self.position_limits.is_none()
@@ -617,7 +831,7 @@ mod tests {
             }),
             ..Default::default()
         };
-        let e = cfg.validate().unwrap_err();
+        let e = cfg.validate(1e-3).unwrap_err();
         assert_eq!(e.field, "rate_limit.up_rad_s");
         assert_eq!(
             e.to_string(),
@@ -634,7 +848,7 @@ mod tests {
             }),
             ..Default::default()
         };
-        assert_eq!(cfg.validate().unwrap_err().field, "timeout.action");
+        assert_eq!(cfg.validate(1e-3).unwrap_err().field, "timeout.action");
     }
 
     #[test]
@@ -657,7 +871,7 @@ mod tests {
             ],
             ..Default::default()
         };
-        let e = cfg.validate().unwrap_err();
+        let e = cfg.validate(1e-3).unwrap_err();
         assert_eq!(e.index, Some(1));
         assert_eq!(
             e.to_string(),
@@ -674,7 +888,7 @@ mod tests {
             }),
             ..Default::default()
         };
-        assert_eq!(cfg.validate().unwrap_err().field, "stops.max_rad");
+        assert_eq!(cfg.validate(1e-3).unwrap_err().field, "stops.max_rad");
     }
 
     #[test]

@@ -44,7 +44,9 @@ impl RowMajorMatrix {
     /// Back to a nalgebra matrix; `None` if `data` does not hold
     /// `rows × cols` values.
     pub fn to_dmatrix(&self) -> Option<DMatrix<f64>> {
-        (self.data.len() == self.rows * self.cols)
+        // Checked: a log's shape fields are only numbers, and a product
+        // that wraps must not pass for the length of the data.
+        (self.rows.checked_mul(self.cols) == Some(self.data.len()))
             .then(|| DMatrix::from_row_slice(self.rows, self.cols, &self.data))
     }
 
@@ -331,7 +333,8 @@ impl RigDescription {
         }
         let mut rig = b.build().map_err(DescriptionError::Rig)?;
         for (i, a) in self.actuators.iter().enumerate() {
-            if !a.initial_state.is_empty() && !rig.set_state(i, &a.initial_state) {
+            let finite = a.initial_state.iter().all(|x| x.is_finite());
+            if !a.initial_state.is_empty() && (!finite || !rig.set_state(i, &a.initial_state)) {
                 return Err(DescriptionError::InitialState {
                     actuator: a.name.clone(),
                     len: a.initial_state.len(),
@@ -364,8 +367,10 @@ pub enum DescriptionError {
     /// The core refuses the rig.
     #[error(transparent)]
     Rig(RigBuildError),
-    /// An initial state has the wrong length.
-    #[error("actuator {actuator:?}: initial state of length {len} does not fit the model")]
+    /// An initial state has the wrong length or a non-finite entry.
+    #[error(
+        "actuator {actuator:?}: initial state of length {len} does not fit the model or is not finite"
+    )]
     InitialState {
         /// Actuator name.
         actuator: String,

@@ -145,10 +145,11 @@ mod status;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
 
-pub use crate::channel::{ActiveFailures, ChannelCounters, FailureError};
+pub use crate::channel::{ActiveFailures, ChannelCounters, FailureError, PLANT_GUARD_PER_REACH};
 pub use crate::config::{
-    ChannelConfig, CommandTimeout, ConfigError, Deadband, Failure, FailureKind, HardoverDir,
-    Hysteresis, PositionLimits, RateLimit, ScheduledFailure, Sensor, SensorStage, Stops,
+    ChannelBounds, ChannelConfig, CommandTimeout, ConfigError, Deadband, FULL_TURN_RAD, Failure,
+    FailureKind, HardoverDir, Hysteresis, MAX_DELAY_TICKS, MIN_QUANTUM, MIN_QUANTUM_PER_REACH,
+    PositionLimits, REACH_PER_TRAVEL, RateLimit, ScheduledFailure, Sensor, SensorStage, Stops,
     TimeoutAction, TransportDelay, Trigger, UnknownFailureKind, UnknownHardoverDir,
 };
 pub use crate::csv::{csv_header, csv_row};

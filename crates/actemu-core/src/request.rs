@@ -186,7 +186,7 @@ impl<'a> FailureRequest<'a> {
         };
         failure
             .validate()
-            .map_err(|e| bad(format!("{} {} (got {})", e.field, e.expected, e.value)))?;
+            .map_err(|e| bad(format!("{} {} (got {})", e.field, e.expectation(), e.value)))?;
         Ok(FailureRequest {
             target,
             action: FailureAction::Set(failure),

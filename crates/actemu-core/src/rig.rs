@@ -17,6 +17,9 @@ pub enum RigBuildError {
     /// The rig has no channel.
     #[error("rig has no channel")]
     NoChannels,
+    /// The rig has more than [`MAX_CHANNELS`](crate::MAX_CHANNELS) channels.
+    #[error("rig has {0} channels, at most {max} are allowed", max = crate::MAX_CHANNELS)]
+    TooManyChannels(usize),
     /// A channel's configuration is invalid.
     #[error("channel {index} ({name:?}): {source}")]
     Config {
@@ -24,8 +27,9 @@ pub enum RigBuildError {
         index: usize,
         /// Channel name.
         name: String,
-        /// What is wrong.
-        source: ConfigError,
+        /// What is wrong (boxed: it keeps every error that carries a
+        /// `RigBuildError` small).
+        source: Box<ConfigError>,
     },
     /// A channel's plant cannot be stepped.
     #[error("channel {index} ({name:?}): {source}")]
@@ -89,6 +93,9 @@ impl RigBuilder {
         if self.channels.is_empty() {
             return Err(RigBuildError::NoChannels);
         }
+        if self.channels.len() > crate::MAX_CHANNELS {
+            return Err(RigBuildError::TooManyChannels(self.channels.len()));
+        }
         let mut sm = SplitMix64(self.seed);
         let mut channels = Vec::with_capacity(self.channels.len());
         for (index, (cfg, spec)) in self.channels.into_iter().enumerate() {
@@ -111,7 +118,7 @@ impl RigBuilder {
                 RigBuildError::Config {
                     index,
                     name,
-                    source,
+                    source: Box::new(source),
                 }
             })?;
             channels.push(ch);

@@ -29,6 +29,12 @@ impl Flags {
     /// An intermittent failure's drop-out is in progress: the servo keeps
     /// the last applied command.
     pub const DROPOUT: Flags = Flags(1 << 6);
+    /// The plant guard acted this tick: the plant's output was not finite
+    /// (or |δ| ran beyond 100 × the channel's reach), so the last finite δ
+    /// is held (δ̇ = δ̈ = 0) and the plant restarts from rest there. A
+    /// poisoned state is never published; counted in
+    /// [`ChannelCounters::plant_fault_ticks`](crate::ChannelCounters::plant_fault_ticks).
+    pub const PLANT_FAULT: Flags = Flags(1 << 7);
 
     /// True if every bit of `other` is set in `self`.
     pub const fn contains(self, other: Flags) -> bool {

@@ -15,6 +15,12 @@ use actemu_core::{
 #[derive(Debug)]
 pub struct Tally {
     last_cmd_seq: Vec<u64>,
+    names: Vec<String>,
+    /// Per channel: was [`Flags::PLANT_FAULT`] raised at the last tick.
+    plant_fault: Vec<bool>,
+    /// Times a channel's plant guard started holding its output (rising
+    /// edges of [`Flags::PLANT_FAULT`], each logged as a warning).
+    pub plant_faults: u64,
     /// Fresh commands seen (one per channel per new sequence number).
     pub commands: u64,
     /// Channels flagged stale at the last tick.
@@ -28,10 +34,19 @@ pub struct Tally {
 }
 
 impl Tally {
-    /// A tally for `n` channels.
+    /// A tally for `n` channels (named by index in warnings).
     pub fn new(n: usize) -> Tally {
+        Tally::named((0..n).map(|i| format!("channel {i}")).collect())
+    }
+
+    /// A tally for the channels `names`, in channel order.
+    pub fn named(names: Vec<String>) -> Tally {
+        let n = names.len();
         Tally {
             last_cmd_seq: vec![0; n],
+            names,
+            plant_fault: vec![false; n],
+            plant_faults: 0,
             commands: 0,
             stale: 0,
             ticks: 0,
@@ -58,6 +73,22 @@ impl Tally {
             .iter()
             .filter(|s| s.flags.contains(Flags::STALE))
             .count();
+        for (i, (was, s)) in self.plant_fault.iter_mut().zip(status).enumerate() {
+            let is = s.flags.contains(Flags::PLANT_FAULT);
+            if is && !*was {
+                self.plant_faults += 1;
+                // Off the real-time thread: the tick only raises the flag.
+                // The run's event layer records this in the MCAP log too.
+                tracing::warn!(
+                    target: "actemu_runtime",
+                    "{}: plant output not finite or out of bound at tick {}: holding delta {} rad (flag PLANT_FAULT)",
+                    self.names.get(i).map_or("?", String::as_str),
+                    self.ticks,
+                    s.delta
+                );
+            }
+            *was = is;
+        }
         self.ticks += 1;
         self.overruns = timing.overruns;
         self.wake.record(timing.wake_latency_ns.max(0) as u64);
@@ -156,7 +187,7 @@ pub type StatusExtra = Box<dyn Fn() -> String + Send>;
 /// counters), if anything.
 pub fn spawn(
     mut rx: OutputReceiver,
-    n: usize,
+    names: Vec<String>,
     dt_s: f64,
     mut log: Option<CsvLog>,
     quiet: bool,
@@ -167,7 +198,8 @@ pub fn spawn(
         .spawn(move || {
             let start = Instant::now();
             let mut next_status = Duration::from_secs(1);
-            let mut tally = Tally::new(n);
+            let n = names.len();
+            let mut tally = Tally::named(names);
             let mut buf = TickBuf::new(n);
             loop {
                 // Read "abandoned" before draining, so nothing pushed before

@@ -192,7 +192,7 @@ fn real_time(
         parts.retain(|p| !p.is_empty());
         parts.join("  ")
     });
-    let mon = monitor::spawn(rx, n, rig.dt_s, log, quiet, extra);
+    let mon = monitor::spawn(rx, rig.names(), rig.dt_s, log, quiet, extra);
     let started = Instant::now();
     let handle = exec.output(sink).spawn(stop.clone())?;
     let report = handle.join().map_err(|_| RunError::Panicked("real-time"));
@@ -274,7 +274,6 @@ fn lockstep(
     t: &mut Ports,
     say: &mut dyn FnMut(&str),
 ) -> Result<Exit, RunError> {
-    let n = rig.actuators.len();
     let mut driver = exec.into_lockstep();
     if let Some(e) = t.open_error() {
         t.shutdown();
@@ -298,7 +297,7 @@ fn lockstep(
     #[cfg(not(feature = "mcap"))]
     let _ = mcap;
     let mut csv = log.map(|l| CsvTick(l, rig.dt_s));
-    let mut tally = Tally::new(n);
+    let mut tally = Tally::named(rig.names());
     let started = Instant::now();
     let mut next_status = Duration::from_secs(1);
     let end = {
@@ -428,17 +427,23 @@ fn summary_tail(
     for (i, a) in rig.actuators.iter().enumerate() {
         if let Some(c) = r.counters(i) {
             say(&format!(
-                "  {:<16} delta {:+.6} rad  rejected cmds {}  stale ticks {}  position-limited {}  rate-limited {}  saturated {}  failure ticks {}",
+                "  {:<16} delta {:+.6} rad  rejected cmds {}  rejected loads {}  stale ticks {}  position-limited {}  rate-limited {}  saturated {}  failure ticks {}  plant-fault ticks {}",
                 a.name,
                 r.status()[i].delta,
                 c.rejected_cmds,
+                c.rejected_loads,
                 c.stale_ticks,
                 c.position_limited_ticks,
                 c.rate_limited_ticks,
                 c.saturated_ticks,
-                c.failure_ticks
+                c.failure_ticks,
+                c.plant_fault_ticks
             ));
         }
+    }
+    if let (n @ 1.., last) = r.failure_command_errors() {
+        let last = last.map(|e| format!(" (last: {e})")).unwrap_or_default();
+        say(&format!("  failure commands refused by the rig {n}{last}"));
     }
     if let Some(line) = mcap_line {
         say(&format!("  {line}"));

@@ -4,13 +4,20 @@ use crate::config::{CommandTimeout, TimeoutAction};
 use crate::io::ChannelInput;
 use crate::status::Flags;
 
-/// Stage 1: NaN/Inf rejection, sample & hold of δc and TL, and freshness.
+/// Stage 1: rejection of non-finite and out-of-reach commands and of
+/// non-finite load torques, sample & hold of δc and TL, and freshness.
+/// Each sample (a new sequence number or stamp) is judged once: a bad one
+/// held in the frame for many ticks is rejected and counted once.
 #[derive(Debug, Clone)]
 pub(crate) struct CommandGuard {
     last_cmd: f64,
     last_load: f64,
+    /// Largest |δc| accepted, rad (the channel's reach).
+    bound: f64,
     pub(crate) last_seq: u64,
     last_stamp: u64,
+    last_load_seq: u64,
+    last_load_stamp: u64,
     /// The tick of the last fresh, finite command (0 before the first).
     pub(crate) fresh_tick: u64,
     pub(crate) rejected_cmds: u64,
@@ -18,13 +25,17 @@ pub(crate) struct CommandGuard {
 }
 
 impl CommandGuard {
-    /// Holds `initial_cmd` until the first valid command arrives.
-    pub(crate) fn new(initial_cmd: f64) -> CommandGuard {
+    /// Holds `initial_cmd` until the first valid command arrives; accepts
+    /// commands of |δc| <= `bound` rad.
+    pub(crate) fn new(initial_cmd: f64, bound: f64) -> CommandGuard {
         CommandGuard {
             last_cmd: initial_cmd,
             last_load: 0.0,
+            bound,
             last_seq: 0,
             last_stamp: 0,
+            last_load_seq: 0,
+            last_load_stamp: 0,
             fresh_tick: 0,
             rejected_cmds: 0,
             rejected_loads: 0,
@@ -38,7 +49,9 @@ impl CommandGuard {
         if c.seq != 0 && (c.seq != self.last_seq || c.stamp_ns != self.last_stamp) {
             self.last_seq = c.seq;
             self.last_stamp = c.stamp_ns;
-            if c.value.is_finite() {
+            // One compare rejects NaN, ±inf and a finite command beyond
+            // the reach alike (NaN compares false).
+            if c.value.abs() <= self.bound {
                 self.last_cmd = c.value;
                 self.fresh_tick = k;
             } else {
@@ -48,7 +61,9 @@ impl CommandGuard {
             }
         }
         let l = input.load;
-        if l.seq != 0 {
+        if l.seq != 0 && (l.seq != self.last_load_seq || l.stamp_ns != self.last_load_stamp) {
+            self.last_load_seq = l.seq;
+            self.last_load_stamp = l.stamp_ns;
             if l.value.is_finite() {
                 self.last_load = l.value;
             } else {

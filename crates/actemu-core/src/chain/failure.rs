@@ -14,6 +14,9 @@ pub(crate) struct FailureOverrides {
     /// configured, else the position limits.
     range: Option<(f64, f64)>,
     dt_s: f64,
+    /// The command after the overrides stays within ±this (the reach): a
+    /// drift keeps growing, the command does not.
+    bound: f64,
     /// Any of the three is active (checked once per tick).
     active: bool,
     hardover: Option<(HardoverDir, f64)>,
@@ -26,6 +29,7 @@ impl FailureOverrides {
         stops: Option<Stops>,
         limits: Option<PositionLimits>,
         dt_s: f64,
+        bound: f64,
     ) -> FailureOverrides {
         let range = match (stops, limits) {
             (Some(s), _) => Some((s.min_rad, s.max_rad)),
@@ -35,6 +39,7 @@ impl FailureOverrides {
         FailureOverrides {
             range,
             dt_s,
+            bound,
             active: false,
             hardover: None,
             drift: None,
@@ -100,7 +105,7 @@ impl FailureOverrides {
         if let Some((amp, freq, onset)) = self.oscillatory {
             cmd += amp * (core::f64::consts::TAU * freq * (k - onset) as f64 * dt).sin();
         }
-        cmd
+        cmd.clamp(-self.bound, self.bound)
     }
 }
 
@@ -297,6 +302,7 @@ mod tests {
                 max_rad: 0.2,
             }),
             1e-3,
+            1.0,
         );
         assert_eq!(o.apply(0.1, 9), 0.1);
         assert!(o.set_hardover(HardoverDir::Min));
@@ -304,6 +310,6 @@ mod tests {
         o.clear_hardover();
         o.set_drift(Some((1.0, 4)));
         assert_eq!(o.apply(0.0, 4), 0.0);
-        assert!(!FailureOverrides::new(None, None, 1e-3).set_hardover(HardoverDir::Max));
+        assert!(!FailureOverrides::new(None, None, 1e-3, 1.0).set_hardover(HardoverDir::Max));
     }
 }

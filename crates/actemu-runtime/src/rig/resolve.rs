@@ -8,10 +8,10 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use actemu_core::{
-    ChannelConfig, CommandTimeout, Deadband, DescriptionError, Failure, FailureKind, HardoverDir,
-    Hysteresis, OverrunPolicy, PlantSpec, PortSpec, PositionLimits, RateLimit, RigBuildError,
-    RigInfo, SchedConfig, ScheduledFailure, Sensor, SensorStage, Stops, TimeoutAction,
-    TransportDelay, Trigger, is_valid_actuator_name, is_valid_rig_name,
+    ChannelBounds, ChannelConfig, CommandTimeout, Deadband, DescriptionError, Failure, FailureKind,
+    HardoverDir, Hysteresis, OverrunPolicy, PlantSpec, PortSpec, PositionLimits, RateLimit,
+    RigBuildError, RigInfo, SchedConfig, ScheduledFailure, Sensor, SensorStage, Stops,
+    TimeoutAction, TransportDelay, Trigger, is_valid_actuator_name, is_valid_rig_name,
 };
 use actemu_models::{
     ActuatorData, ActuatorKind, ActuatorModel, ActuatorParams, Compensator, InpFile, read_inp,
@@ -1078,17 +1078,50 @@ fn channel_config(
     if cx.errors.len() > n_err {
         return None;
     }
-    // The core's rules, in case one was missed above: pointed at the actuator.
-    if let Err(e) = c.validate() {
-        cx.err(
-            a.name.span(),
-            prefix.trim_end_matches('.'),
-            EValue,
-            e.to_string(),
-        );
+    // The core's rules and bounds (`ChannelConfig::validate`, the one check
+    // a log's recorded config passes too), pointed at the key that broke one.
+    if let Err(e) = c.validate(dt_s) {
+        config_error(cx, prefix, a, &e);
         return None;
     }
     Some(c)
+}
+
+/// Reports a core [`actemu_core::ConfigError`] at the rig-file key it came
+/// from (the `_deg` spelling if that is the one written), else at the
+/// actuator's name.
+fn config_error(cx: &mut Ctx<'_>, prefix: &str, a: &ActuatorSection, e: &actemu_core::ConfigError) {
+    let field = match e.index {
+        Some(i) => format!("failure[{i}].{}", e.field.trim_start_matches("failure.")),
+        None => e.field.replacen("position_limits.", "limits.", 1).replacen(
+            "timeout.action.position_rad",
+            "timeout.neutral_rad",
+            1,
+        ),
+    };
+    let mut candidates = vec![field.clone(), field.replace("_rad", "_deg")];
+    if field == "delay.ticks" {
+        candidates.push("delay.max_extra_ticks".into());
+    }
+    if field.starts_with("rate_limit.") {
+        candidates.extend(["rate_limit.rad_s".into(), "rate_limit.deg_s".into()]);
+    }
+    let found = candidates.iter().find_map(|k| {
+        let key = format!("{prefix}{k}");
+        super::error::value_span_of(cx.loc.text, &key).map(|span| (key, span))
+    });
+    let (key, span) = found.unwrap_or_else(|| (format!("{prefix}{field}"), a.name.span()));
+    let message = if key.contains("_deg") && !e.value.is_nan() {
+        format!(
+            "{} rad (got {} deg = {} rad)",
+            e.expectation(),
+            e.value.to_degrees(),
+            e.value
+        )
+    } else {
+        format!("{} (got {})", e.expectation(), e.value)
+    };
+    cx.err(span, key, EValue, message);
 }
 
 fn failure(
@@ -1260,23 +1293,19 @@ fn failure(
             max_ticks: int(&s.max_ticks),
         },
     };
-    if let Err(actemu_core::ConfigError {
-        field,
-        expected,
-        value,
-        ..
-    }) = failure.validate()
-    {
+    // The channel's bounds (Nyquist, reach) need its stops and limits,
+    // which are resolved before its failures.
+    if let Err(e) = failure.validate_within(&ChannelBounds::of(c, dt_s)) {
         let span = params
             .iter()
-            .find(|(n, _)| *n == field)
+            .find(|(n, _)| *n == e.field)
             .and_then(|(_, s)| s.clone())
             .unwrap_or(f.span());
         cx.err(
             span,
-            format!("{key}.{field}"),
+            format!("{key}.{}", e.field),
             EValue,
-            format!("{expected} (got {value})"),
+            format!("{} (got {})", e.expectation(), e.value),
         );
         return None;
     }
