@@ -3,6 +3,7 @@
 
 #[cfg(feature = "can")]
 mod can;
+mod chain;
 mod cli;
 mod conformance;
 #[cfg(feature = "mcap")]

@@ -571,14 +571,33 @@ pub struct ConfigError {
     pub value: f64,
 }
 
+/// A number as errors print it: plain (`0.001`, `-3`), or with an exponent
+/// when plain would be a wall of digits (`1e308`, `5e-324`).
+pub fn display_number(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-5..1e16).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 impl ConfigError {
     /// What was expected, with the limit if there is one:
     /// `must be <= 65536`.
     pub fn expectation(&self) -> String {
         match self.limit {
-            Some(l) => format!("{} {l}", self.expected),
+            Some(l) => format!("{} {}", self.expected, display_number(l)),
             None => self.expected.to_string(),
         }
+    }
+
+    /// The message without the field: `must be <= 65536 (got 4294967295)`.
+    pub fn detail(&self) -> String {
+        format!(
+            "{} (got {})",
+            self.expectation(),
+            display_number(self.value)
+        )
     }
 }
 
@@ -587,11 +606,7 @@ impl fmt::Display for ConfigError {
         if let Some(i) = self.index {
             write!(f, "failures[{i}].")?;
         }
-        write!(f, "{} {}", self.field, self.expected)?;
-        if let Some(l) = self.limit {
-            write!(f, " {l}")?;
-        }
-        write!(f, " (got {})", self.value)
+        write!(f, "{} {}", self.field, self.detail())
     }
 }
 

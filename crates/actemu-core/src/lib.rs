@@ -150,7 +150,7 @@ pub use crate::config::{
     ChannelBounds, ChannelConfig, CommandTimeout, ConfigError, Deadband, FULL_TURN_RAD, Failure,
     FailureKind, HardoverDir, Hysteresis, MAX_DELAY_TICKS, MIN_QUANTUM, MIN_QUANTUM_PER_REACH,
     PositionLimits, REACH_PER_TRAVEL, RateLimit, ScheduledFailure, Sensor, SensorStage, Stops,
-    TimeoutAction, TransportDelay, Trigger, UnknownFailureKind, UnknownHardoverDir,
+    TimeoutAction, TransportDelay, Trigger, UnknownFailureKind, UnknownHardoverDir, display_number,
 };
 pub use crate::csv::{csv_header, csv_row};
 pub use crate::description::{

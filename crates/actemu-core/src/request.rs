@@ -186,7 +186,7 @@ impl<'a> FailureRequest<'a> {
         };
         failure
             .validate()
-            .map_err(|e| bad(format!("{} {} (got {})", e.field, e.expectation(), e.value)))?;
+            .map_err(|e| bad(format!("{} {}", e.field, e.detail())))?;
         Ok(FailureRequest {
             target,
             action: FailureAction::Set(failure),

@@ -108,10 +108,67 @@ impl PortConfig for ShmSection {
                 SectionError::new(field, format!("must be >= 1 (got {value})"))
             });
         }
+        check_upper_bounds(&limits)?;
         Ok(self
             .enabled
             .then(|| Box::new(ShmSpec { limits }) as Box<dyn PortSpec>))
     }
+}
+
+/// Most publishers, subscribers and nodes per service, and the deepest
+/// queue, a rig file may ask for. iceoryx2 sizes its shared memory by
+/// them when the service is created at `run`: beyond these it filled
+/// `/dev/shm` or never started, after `check` had said ok.
+pub const MAX_PORTS: usize = 64;
+/// Most nodes per service.
+pub const MAX_NODES: usize = 256;
+/// Deepest queue or history.
+pub const MAX_BUFFER: usize = 4096;
+/// Most shared memory the `state` service's samples may take, bytes
+/// (subscribers × (buffer + history) × one state sample): 512 MiB.
+pub const MAX_STATE_BYTES: usize = 512 << 20;
+
+/// The upper bounds of the limits, checked where the section is read so
+/// that `actemu check` refuses what `run` could not open.
+fn check_upper_bounds(l: &ShmLimits) -> Result<(), SectionError> {
+    for (field, value, max) in [
+        (
+            "max_command_publishers",
+            l.max_command_publishers,
+            MAX_PORTS,
+        ),
+        (
+            "max_load_torque_publishers",
+            l.max_load_torque_publishers,
+            MAX_PORTS,
+        ),
+        ("max_state_subscribers", l.max_state_subscribers, MAX_PORTS),
+        ("max_nodes", l.max_nodes, MAX_NODES),
+        ("input_buffer_size", l.input_buffer_size, MAX_BUFFER),
+        ("state_buffer_size", l.state_buffer_size, MAX_BUFFER),
+        ("state_history_size", l.state_history_size, MAX_BUFFER),
+    ] {
+        if value > max {
+            return Err(SectionError::new(
+                field,
+                format!("must be <= {max} (got {value})"),
+            ));
+        }
+    }
+    let state_bytes = l.max_state_subscribers
+        * (l.state_buffer_size + l.state_history_size)
+        * core::mem::size_of::<crate::State>();
+    if state_bytes > MAX_STATE_BYTES {
+        return Err(SectionError::new(
+            "state_buffer_size",
+            format!(
+                "max_state_subscribers × (state_buffer_size + state_history_size) state samples take {} MiB of shared memory, at most {} MiB are allowed",
+                state_bytes >> 20,
+                MAX_STATE_BYTES >> 20
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The iceoryx2 port of a rig, validated.

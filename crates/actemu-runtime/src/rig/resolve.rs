@@ -11,7 +11,8 @@ use actemu_core::{
     ChannelBounds, ChannelConfig, CommandTimeout, Deadband, DescriptionError, Failure, FailureKind,
     HardoverDir, Hysteresis, OverrunPolicy, PlantSpec, PortSpec, PositionLimits, RateLimit,
     RigBuildError, RigInfo, SchedConfig, ScheduledFailure, Sensor, SensorStage, Stops,
-    TimeoutAction, TransportDelay, Trigger, is_valid_actuator_name, is_valid_rig_name,
+    TimeoutAction, TransportDelay, Trigger, display_number, is_valid_actuator_name,
+    is_valid_rig_name,
 };
 use actemu_models::{
     ActuatorData, ActuatorKind, ActuatorModel, ActuatorParams, Compensator, InpFile, read_inp,
@@ -1101,7 +1102,12 @@ fn config_error(cx: &mut Ctx<'_>, prefix: &str, a: &ActuatorSection, e: &actemu_
     };
     let mut candidates = vec![field.clone(), field.replace("_rad", "_deg")];
     if field == "delay.ticks" {
-        candidates.push("delay.max_extra_ticks".into());
+        let extra = "delay.max_extra_ticks".to_string();
+        if a.delay.max_extra_ticks > a.delay.ticks {
+            candidates.insert(0, extra);
+        } else {
+            candidates.push(extra);
+        }
     }
     if field.starts_with("rate_limit.") {
         candidates.extend(["rate_limit.rad_s".into(), "rate_limit.deg_s".into()]);
@@ -1115,11 +1121,11 @@ fn config_error(cx: &mut Ctx<'_>, prefix: &str, a: &ActuatorSection, e: &actemu_
         format!(
             "{} rad (got {} deg = {} rad)",
             e.expectation(),
-            e.value.to_degrees(),
-            e.value
+            display_number(e.value.to_degrees()),
+            display_number(e.value)
         )
     } else {
-        format!("{} (got {})", e.expectation(), e.value)
+        e.detail()
     };
     cx.err(span, key, EValue, message);
 }
@@ -1301,12 +1307,7 @@ fn failure(
             .find(|(n, _)| *n == e.field)
             .and_then(|(_, s)| s.clone())
             .unwrap_or(f.span());
-        cx.err(
-            span,
-            format!("{key}.{}", e.field),
-            EValue,
-            format!("{} (got {})", e.expectation(), e.value),
-        );
+        cx.err(span, format!("{key}.{}", e.field), EValue, e.detail());
         return None;
     }
     Some(ScheduledFailure {
