@@ -944,7 +944,7 @@ fn issue11_values_that_would_poison_the_plant_are_refused_at_load_with_their_bou
     for (cfg, field, limit) in cases {
         let e = build_err(cfg);
         assert_eq!((e.field, e.limit), (field, Some(limit)), "{e}");
-        assert!(e.to_string().contains(&limit.to_string()), "{e}");
+        assert!(e.to_string().contains(&display_number(limit)), "{e}");
     }
     // The reach grows with the travel: 10 × the stops' span.
     let travel = ChannelConfig {
