@@ -34,10 +34,11 @@
 //! tick k each channel runs:
 //!
 //! *Command path (on δc)*
-//! 1. **NaN/Inf rejection** (`CommandGuard`) — a non-finite command (or TL)
-//!    is rejected, the last valid value is held, [`Flags::REJECTED`] is
-//!    raised and counted. A rejected command does not count as fresh for
-//!    the timeout.
+//! 1. **Input rejection** (`CommandGuard`) — a command that is not finite
+//!    or beyond the channel's reach ([`ChannelBounds`]), or a non-finite
+//!    TL, is rejected, the last valid value is held, [`Flags::REJECTED`] is
+//!    raised and counted, once per sample. A rejected command does not
+//!    count as fresh for the timeout.
 //! 2. **Command timeout** (`TimeoutWatch`) — if no fresh (new sequence
 //!    number or stamp, finite) command arrived for `after_s` (rounded up to
 //!    ticks), the action runs and [`Flags::STALE`] is raised: `Hold` keeps
@@ -81,6 +82,13 @@
 //! *Sensor path (on what is published)*
 //! 13. **Sensor** (`SensorPath`) — per output δ, δ̇, δ̈: bias, then seeded
 //!     Gaussian noise, then quantization.
+//! 14. **Plant guard** — an output that is not finite, or a |δ| beyond
+//!     [`PLANT_GUARD_PER_REACH`] × the reach, is never published: the last
+//!     δ is held, the plant restarts from rest there, and
+//!     [`Flags::PLANT_FAULT`] is raised and counted.
+//!
+//! Every size and value is bounded by [`ChannelConfig::validate`] before
+//! anything is allocated (see [`ChannelBounds`], [`MAX_DELAY_TICKS`]).
 //!
 //! The published sample of tick k is `y = Cx[k+1] + Du[k]`: the plant's
 //! output at the end of the tick's hold interval, so a command applied at
