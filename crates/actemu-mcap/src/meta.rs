@@ -156,6 +156,8 @@ pub(crate) fn from_metadata(
             max: MAX_CHANNELS,
         });
     }
+    // The channel configs are judged against the recorded rate.
+    let dt_s: f64 = from_json(&get(head, "actemu", "dt_s")?, "actemu", "dt_s")?;
     let mut actuators = Vec::with_capacity(n);
     for i in 0..n {
         let rec = format!("actemu.actuator.{i}");
@@ -179,7 +181,7 @@ pub(crate) fn from_metadata(
             )?,
             initial_state: from_json(&get(m, &rec, "initial_state")?, &rec, "initial_state")?,
         };
-        check_actuator(&rec, &a)?;
+        check_actuator(&rec, &a, dt_s)?;
         actuators.push(a);
     }
     let (config_path, config_text) = match find("actemu.rig_config")? {
@@ -194,7 +196,7 @@ pub(crate) fn from_metadata(
         config_path,
         config_text,
         actemu_version: get(head, "actemu", "actemu_version")?,
-        dt_s: from_json(&get(head, "actemu", "dt_s")?, "actemu", "dt_s")?,
+        dt_s,
         seed: parse(&get(head, "actemu", "seed")?, "actemu", "seed")?,
         time_origin_ns: parse(
             &get(head, "actemu", "time_origin_ns")?,
@@ -212,8 +214,8 @@ pub const MAX_MODEL_STATES: usize = 64;
 /// The checks a recorded actuator passes before the rig is rebuilt from it:
 /// the channel config through the core's own validation, every matrix's
 /// shape bounded and consistent with its data.
-fn check_actuator(rec: &str, a: &ActuatorDescription) -> Result<(), MetaError> {
-    a.channel.validate().map_err(|e| MetaError::Config {
+fn check_actuator(rec: &str, a: &ActuatorDescription, dt_s: f64) -> Result<(), MetaError> {
+    a.channel.validate(dt_s).map_err(|e| MetaError::Config {
         record: rec.into(),
         message: e.to_string(),
     })?;

@@ -77,7 +77,8 @@ pub struct TimingMsg {
 /// command applied (`failure_set`, `failure_cleared`, `failure_clear_all`,
 /// `failure_refused`), a failure flag raised or lowered (`failure_active`,
 /// `failure_inactive`, which covers scheduled failures), a command timeout
-/// (`timeout`, `timeout_cleared`), rejected input (`rejected_input`), an
+/// (`timeout`, `timeout_cleared`), rejected input (`rejected_input`), the
+/// plant guard holding a channel (`plant_fault`, `plant_fault_cleared`), an
 /// overrun (`overrun`), ticks dropped by the recorder (`dropped_ticks`), or a
 /// note from a port (`note`, or the port's own kind).
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]

@@ -858,6 +858,7 @@ impl LogWriter {
                 (Flags::FAILURE, "failure_active", "failure_inactive"),
                 (Flags::STALE, "timeout", "timeout_cleared"),
                 (Flags::REJECTED, "rejected_input", ""),
+                (Flags::PLANT_FAULT, "plant_fault", "plant_fault_cleared"),
             ] {
                 let (was, is) = (prev.contains(flag), now.contains(flag));
                 if is && !was {
