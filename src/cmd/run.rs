@@ -23,9 +23,12 @@ pub fn run(a: &RunArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     if let Some(p) = &a.log {
         rig.log.set_cli_path(p);
     }
-    #[cfg(feature = "mcap")]
     if a.overwrite {
-        rig.log.mcap.overwrite = true;
+        rig.log.overwrite = true;
+        #[cfg(feature = "mcap")]
+        {
+            rig.log.mcap.overwrite = true;
+        }
     }
     let opts = RunOptions {
         max_ticks: a.duration.map(|d| ticks_for(d, rig.dt_s)).transpose()?,

@@ -142,6 +142,7 @@ mod io;
 mod lockstep;
 mod names;
 pub mod notify;
+mod outfile;
 mod plant;
 mod port;
 mod request;
@@ -177,6 +178,7 @@ pub use crate::io::{
 pub use crate::lockstep::{FromPorts, InputSource, LockstepEnd, SinkError, TickSink};
 pub use crate::names::{MAX_CHANNELS, is_valid_actuator_name, is_valid_rig_name};
 pub use crate::names::{RIG_NAME_RULE, ros_namespace, ros_token};
+pub use crate::outfile::create_output_file;
 pub use crate::plant::{Plant, PlantError, PlantSpec};
 #[cfg(feature = "tokio")]
 pub use crate::port::port_runtime;

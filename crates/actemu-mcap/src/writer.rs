@@ -76,29 +76,10 @@ impl std::io::Seek for LogFile {
     }
 }
 
-/// Creates a log file: never through a symlink (`O_NOFOLLOW`), a new file
-/// unless `overwrite` (`create_new`: an existing path is `AlreadyExists`),
-/// and with `overwrite` only ever truncating a regular file.
+/// Creates a log file ([`actemu_core::create_output_file`]: never through a
+/// symlink, a new file unless `overwrite`, then only a regular file).
 pub(crate) fn create_log_file(path: &Path, overwrite: bool) -> std::io::Result<File> {
-    use std::os::unix::fs::OpenOptionsExt;
-    let mut o = std::fs::OpenOptions::new();
-    o.write(true)
-        .mode(0o644)
-        .custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC);
-    if !overwrite {
-        return o.create_new(true).open(path);
-    }
-    // Opened without truncation first, so a FIFO or device at the path is
-    // refused before anything is cut (non-blocking: a FIFO without a
-    // reader fails at once instead of waiting).
-    o.custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC | libc::O_NONBLOCK);
-    let f = o.create(true).open(path)?;
-    let m = f.metadata()?;
-    if !m.is_file() {
-        return Err(std::io::Error::other("not a regular file"));
-    }
-    f.set_len(0)?;
-    Ok(f)
+    actemu_core::create_output_file(path, overwrite)
 }
 
 /// The topics of a log, for rig prefix `p` = `/<rig>`.

@@ -132,9 +132,14 @@ pub struct CsvLog {
 }
 
 impl CsvLog {
-    /// Creates the file and writes the header.
-    pub fn create(path: &std::path::Path, names: &[String]) -> std::io::Result<CsvLog> {
-        let mut w = BufWriter::new(File::create(path)?);
+    /// Creates the file ([`actemu_core::create_output_file`]: a new file
+    /// unless `overwrite`, never through a symlink) and writes the header.
+    pub fn create(
+        path: &std::path::Path,
+        names: &[String],
+        overwrite: bool,
+    ) -> std::io::Result<CsvLog> {
+        let mut w = BufWriter::new(actemu_core::create_output_file(path, overwrite)?);
         writeln!(w, "{}", actemu_core::csv_header(names))?;
         Ok(CsvLog {
             w,

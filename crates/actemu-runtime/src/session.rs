@@ -72,14 +72,15 @@ pub fn run(
     let lock = RigLock::acquire(&rig.name)?;
     let names = rig.names();
     let log_path = rig.log.resolve_path(&rig.name);
-    let log =
-        if rig.log.enabled && rig.log.format == LogFormat::Csv {
-            Some(CsvLog::create(&log_path, &names).map_err(|e| {
+    let log = if rig.log.enabled && rig.log.format == LogFormat::Csv {
+        Some(
+            CsvLog::create(&log_path, &names, rig.log.overwrite).map_err(|e| {
                 RunError::Log(format!("creating the log {}: {e}", log_path.display()))
-            })?)
-        } else {
-            None
-        };
+            })?,
+        )
+    } else {
+        None
+    };
     // The MCAP log, and the rig built from its record.
     #[cfg(feature = "mcap")]
     let mcap = (rig.log.enabled && rig.log.format == LogFormat::Mcap)

@@ -93,6 +93,9 @@ pub struct LogConfig {
     pub path: Option<PathBuf>,
     /// The format.
     pub format: LogFormat,
+    /// Replace an existing regular file at the path (`[log] overwrite`,
+    /// `--overwrite`); never through a symlink either way.
+    pub overwrite: bool,
     /// the MCAP recorder's settings (its `path` and `enabled`
     /// are those above).
     #[cfg(feature = "mcap")]

@@ -400,6 +400,7 @@ fn log_section(cx: &mut Ctx<'_>, file: &RigFile, _rig_name: Option<&str>) -> Log
             enabled: false,
             path: None,
             format: DEFAULT_FORMAT,
+            overwrite: false,
             #[cfg(feature = "mcap")]
             mcap: actemu_mcap::LogConfig::default(),
         };
@@ -438,14 +439,20 @@ fn log_section(cx: &mut Ctx<'_>, file: &RigFile, _rig_name: Option<&str>) -> Log
         Some(p) => Some(PathBuf::from(p.get_ref())),
         None => None,
     };
+    let overwrite = l.overwrite.as_ref().is_some_and(|o| *o.get_ref());
     #[cfg(feature = "mcap")]
-    let mcap = mcap_log(cx, s, path.clone());
+    let mut mcap = mcap_log(cx, s, path.clone());
+    #[cfg(feature = "mcap")]
+    {
+        mcap.overwrite = overwrite;
+    }
     // Without the `mcap` feature the MCAP-only keys are read and ignored,
     // so the shipped rigs (MCAP by default) still load and log CSV.
     LogConfig {
         enabled: l.enabled,
         path,
         format,
+        overwrite,
         #[cfg(feature = "mcap")]
         mcap,
     }

@@ -328,6 +328,8 @@ pub struct LogSection {
     pub path: Option<Spanned<String>>,
     /// `"mcap"` (the default in a build with the `mcap` feature) or `"csv"`.
     pub format: Option<Spanned<String>>,
+    /// Replace an existing log file (default false: refused).
+    pub overwrite: Option<Spanned<bool>>,
     /// MCAP chunk compression: `"zstd"`, `"lz4"` or `"none"`.
     pub compression: Option<Spanned<String>>,
     /// MCAP compression level (0 = the library default).
