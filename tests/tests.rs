@@ -5,6 +5,7 @@
 mod can;
 mod cli;
 mod conformance;
+mod fuzz_props;
 #[cfg(feature = "mcap")]
 mod mcap;
 mod model_cli;

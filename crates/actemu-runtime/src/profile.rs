@@ -7,7 +7,8 @@
 //!   unit), in any order, each at most once. Spaces around cells are ignored.
 //!   An unknown column is an error naming it.
 //! - Every other non-blank, non-`#` line is a row: `t` in seconds (finite,
-//!   ≥ 0, strictly increasing), then one cell per column. An empty cell
+//!   ≥ 0, at most [`MAX_T_S`], strictly increasing), then one cell per
+//!   column. An empty cell
 //!   means "no new value" (the channel keeps its last one).
 //! - A row is a message: its values are staged at the **first tick k with
 //!   k·dt ≥ t** (the rule of the core's `Trigger::TimeS`: a t within 1e-9
@@ -25,6 +26,12 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use actemu_core::{ChannelInput, InputFrame, Trigger};
+
+/// The largest row time a profile may give, s (about 31.7 years). It keeps
+/// every row's tick far inside `u64` (and exact in `f64`) at any rate a rig
+/// can have, so a typo such as `4e28` is an error on its line, not a tick
+/// count that overflows or a run that never ends.
+pub const MAX_T_S: f64 = 1e9;
 
 /// Why a profile was refused; names the file, line and (where one applies)
 /// the column.
@@ -165,11 +172,11 @@ pub fn parse(path: &Path, text: &str, names: &[String]) -> Result<Profile, Profi
                 format!("expected a time in seconds, got {:?}", cells[0]),
             )
         })?;
-        if !(t.is_finite() && t >= 0.0) {
+        if !(t.is_finite() && (0.0..=MAX_T_S).contains(&t)) {
             return Err(err(
                 line,
                 Some("t"),
-                format!("must be finite and >= 0 (got {t})"),
+                format!("must be finite, >= 0 and <= {MAX_T_S:e} s (got {t})"),
             ));
         }
         if let Some(prev) = rows.last()
@@ -216,7 +223,7 @@ impl Profile {
         if self.rows.is_empty() {
             0
         } else {
-            self.row_tick(self.rows.len() - 1, dt_s) + 1
+            self.row_tick(self.rows.len() - 1, dt_s).saturating_add(1)
         }
     }
 }
@@ -305,5 +312,22 @@ mod tests {
         );
         let e = parse(Path::new("p.csv"), "t,a.cmd\n0,1\n0,2\n", &names()).unwrap_err();
         assert_eq!(e.line, 3);
+    }
+
+    // Found by `cargo fuzz run profile` (issue 11): a row time of 4.4e28 s
+    // made `ticks_through_last_row` overflow (a panic in debug builds, 0
+    // ticks run by `sim` in release).
+    #[test]
+    fn fuzz_profile_1_huge_row_time_is_refused_on_its_line() {
+        let e = parse(
+            Path::new("p.csv"),
+            "t\n44444444444444444444444444446\n",
+            &names(),
+        )
+        .unwrap_err();
+        assert_eq!((e.line, e.column.as_deref()), (2, Some("t")));
+        assert!(e.to_string().contains("<= 1e9 s"), "{e}");
+        let p = parse(Path::new("p.csv"), "t,a.cmd\n0,0\n1e9,1\n", &names()).unwrap();
+        assert_eq!(p.ticks_through_last_row(1e-3), 1_000_000_000_001);
     }
 }

@@ -129,7 +129,10 @@ pub use crate::{
         COMMAND_TYPE_NAME, Command, LOAD_TORQUE_TYPE_NAME, LoadTorque, MAX_CHANNELS,
         STATE_TYPE_NAME, State, StateChannel, channel_mask,
     },
-    port::{ConnectedClients, Input, PollStats, PortOpenError, PublishError, ShmCounters, ShmPort},
+    port::{
+        ConnectedClients, Input, InputReject, PollStats, PortOpenError, PublishError, ShmCounters,
+        ShmPort, decode_command, decode_load_torque,
+    },
     section::{ShmSection, ShmSpec},
 };
 

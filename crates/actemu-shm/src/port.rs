@@ -666,6 +666,57 @@ impl InputPayload for LoadTorque {
     }
 }
 
+/// Why [`ShmPort::poll`] drops a command or load-torque message whole.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputReject {
+    /// Its `n_channels` is not the rig's channel count.
+    ChannelCount,
+    /// Its `valid_mask` has a bit at or above the rig's channel count.
+    Mask,
+}
+
+/// Applies to one received [`Command`] the rule [`ShmPort::poll`] applies
+/// to every one: for a rig of `n_channels` channels, the message is
+/// rejected whole if its channel count differs or its mask names a channel
+/// beyond the rig's, else `on_input` is called once per set bit, lowest
+/// first. Any bit pattern of the payload is a valid input (a client's bytes
+/// are not trusted).
+///
+/// # Real-time
+/// Allocation-free, O(set bits).
+pub fn decode_command(
+    m: &Command,
+    n_channels: usize,
+    mut on_input: impl FnMut(Input),
+) -> Result<(), InputReject> {
+    decode(m, n_channels, &mut on_input)
+}
+
+/// [`decode_command`] for a [`LoadTorque`] message.
+pub fn decode_load_torque(
+    m: &LoadTorque,
+    n_channels: usize,
+    mut on_input: impl FnMut(Input),
+) -> Result<(), InputReject> {
+    decode(m, n_channels, &mut on_input)
+}
+
+fn decode<T: InputPayload>(
+    m: &T,
+    n: usize,
+    on_input: &mut impl FnMut(Input),
+) -> Result<(), InputReject> {
+    let (count, mask) = m.header();
+    if count as usize != n {
+        Err(InputReject::ChannelCount)
+    } else if mask & !channel_mask(n) != 0 {
+        Err(InputReject::Mask)
+    } else {
+        for_each_bit(mask, |channel| on_input(m.input(channel)));
+        Ok(())
+    }
+}
+
 /// Receives at most `limit` samples from `sub` without blocking: a message
 /// whose channel count is not `n` or whose mask names a channel ≥ `n` is
 /// dropped whole and counted in `stats`; every valid channel of the others
@@ -677,22 +728,14 @@ fn drain<T: InputPayload>(
     stats: &mut PollStats,
     on_input: &mut impl FnMut(Input),
 ) -> u32 {
-    let allowed = channel_mask(n);
     let mut accepted = 0;
     for _ in 0..limit {
         match sub.receive() {
-            Ok(Some(sample)) => {
-                let m: &T = sample.payload();
-                let (count, mask) = m.header();
-                if count as usize != n {
-                    stats.rejected_channel_count += 1;
-                } else if mask & !allowed != 0 {
-                    stats.rejected_mask += 1;
-                } else {
-                    accepted += 1;
-                    for_each_bit(mask, |channel| on_input(m.input(channel)));
-                }
-            }
+            Ok(Some(sample)) => match decode(sample.payload(), n, &mut *on_input) {
+                Ok(()) => accepted += 1,
+                Err(InputReject::ChannelCount) => stats.rejected_channel_count += 1,
+                Err(InputReject::Mask) => stats.rejected_mask += 1,
+            },
             Ok(None) => break,
             Err(_) => {
                 stats.receive_errors += 1;

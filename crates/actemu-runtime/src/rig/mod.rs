@@ -145,6 +145,13 @@ pub fn load(path: &Path) -> Result<LoadedRig, RigErrors> {
     resolve::resolve(path, &text)
 }
 
+/// Resolves rig-file `text` as [`load`] does after reading it: `path` names
+/// the file in errors, and model files are found relative to its directory.
+/// For callers that hold the text already (a fuzzer, an editor).
+pub fn parse(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
+    resolve::resolve(path, text)
+}
+
 impl LoadedRig {
     /// The actuator names, in channel order.
     pub fn names(&self) -> Vec<String> {

@@ -1,0 +1,3 @@
+#![no_main]
+//! `cargo +nightly fuzz run profile`: see fuzz/README.md.
+libfuzzer_sys::fuzz_target!(|data: &[u8]| actemu_fuzz::targets::profile(data));
