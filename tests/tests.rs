@@ -6,6 +6,7 @@ mod can;
 mod chain;
 mod cli;
 mod conformance;
+mod fuzz_props;
 #[cfg(feature = "mcap")]
 mod mcap;
 mod model_cli;
