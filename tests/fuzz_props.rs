@@ -26,9 +26,10 @@ fn root() -> &'static Path {
 }
 
 /// The committed inputs of `target`: its minimized corpus and the seeds it
-/// grew from (a target whose fuzzing is pending has only seeds).
+/// grew from (a target whose fuzzing is pending has only seeds), and the
+/// reproducers of crashes fixed since (`fuzz/artifacts-known/`).
 fn corpus(target: &str) -> Vec<Vec<u8>> {
-    let mut files: Vec<PathBuf> = ["fuzz/corpus", "fuzz/seeds"]
+    let mut files: Vec<PathBuf> = ["fuzz/corpus", "fuzz/seeds", "fuzz/artifacts-known"]
         .iter()
         .filter_map(|d| std::fs::read_dir(root().join(d).join(target)).ok())
         .flatten()
@@ -185,12 +186,9 @@ fn fuzz_target_profile_holds_on_corpus_and_mutations() {
     check("profile", targets::profile);
 }
 
-// Until the MCAP reader bounds its lengths (issue 11, the reader hardening
-// on branch `mcap`): mutations of a real log make it allocate terabytes,
-// which aborts the whole test binary. Reproducer:
-// fuzz/artifacts-known/mcap/. Un-ignore when that branch is merged.
+// The reproducer of the MCAP reader's old unbounded allocation is in
+// fuzz/artifacts-known/mcap/ (part of the corpus this test replays).
 #[test]
-#[ignore = "issue 11: the MCAP reader allocates what a length field says (fuzz/artifacts-known/mcap)"]
 fn fuzz_target_mcap_holds_on_corpus_and_mutations() {
     check("mcap", targets::mcap);
 }

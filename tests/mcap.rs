@@ -351,6 +351,34 @@ fn sim_records_the_rigs_log_refuses_to_overwrite_and_never_follows_a_symlink() {
     }
 }
 
+/// The offset of a byte in the middle of the records of the middle chunk
+/// (MCAP: 8-byte magic, then records of opcode u8, length u64 LE, body;
+/// a chunk, opcode 0x06, ends with its u64 records length and the records).
+fn middle_of_middle_chunk(b: &[u8]) -> usize {
+    let mut chunks = Vec::new();
+    let mut at = 8;
+    while at + 9 <= b.len() {
+        let op = b[at];
+        let len = u64::from_le_bytes(b[at + 1..at + 9].try_into().unwrap()) as usize;
+        let body = at + 9;
+        if op == 0x06 {
+            chunks.push((body, len));
+        }
+        if op == 0x02 || body + len > b.len() {
+            break; // the footer, or the end
+        }
+        at = body + len;
+    }
+    assert!(
+        chunks.len() >= 3,
+        "want several chunks, found {}",
+        chunks.len()
+    );
+    let (body, len) = chunks[chunks.len() / 2];
+    // The records are the body's tail; their middle is well inside them.
+    body + len - len / 4
+}
+
 /// A log with one damaged chunk: `log csv` refuses it (exit 2) and writes
 /// no CSV; `--partial` writes the rest and says on stderr what it left
 /// out; `log info` names the damage; `replay` refuses (exit 2); `log
@@ -372,14 +400,18 @@ fn a_damaged_log_is_refused_by_csv_and_replay_and_reported_by_info() {
             .args(["--duration", "0.5", "--log", "a.mcap"]),
     );
     let mut b = std::fs::read(dir.join("a.mcap")).unwrap();
-    // The middle of the file is inside a chunk's compressed records.
-    let mid = b.len() / 2;
+    // A byte in the middle of the middle chunk's compressed records.
+    let mid = middle_of_middle_chunk(&b);
     b[mid] ^= 0x04;
     std::fs::write(dir.join("bad.mcap"), &b).unwrap();
     let c = |args: &[&str]| cmd().current_dir(&dir).args(args).output().unwrap();
     let out = c(&["log", "csv", "bad.mcap", "bad.csv"]);
     assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("damaged at chunk"));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("damaged at chunk"),
+        "{}",
+        describe(&out)
+    );
     assert!(!dir.join("bad.csv").exists(), "no CSV from a refused log");
     let out = c(&["log", "csv", "--partial", "bad.mcap", "bad.csv"]);
     assert!(out.status.success(), "{}", describe(&out));

@@ -170,3 +170,89 @@ fn the_python_client_steps_a_running_rig_and_reads_the_echo() {
         "{deltas:?}"
     );
 }
+
+/// Non-finite and out-of-reach inputs arriving over shared memory at run
+/// time (the robustness issue: "a finite command of 1e308 on a rig without
+/// limits, also over shared memory"): each is rejected and counted per
+/// channel in the summary, and no state ever carries a non-finite value.
+/// Each poison sample is followed by a good command only once a state shows
+/// it judged (REJECTED), so every one is seen by a tick.
+#[test]
+fn poison_inputs_over_shm_are_rejected_counted_and_never_published() {
+    let (dir, rig, name) = rig_copy("poison");
+    let (child, rx) = start(&dir, &rig);
+    let mut c =
+        ShmClient::open_with_timeout(&name, 4, Duration::from_secs(120)).expect("the rig runs");
+    let mut seen = 0u64;
+    // Reads states until `done` says so; every state must be finite.
+    let mut wait = |c: &mut ShmClient, what: &str, done: &dyn Fn(&actemu_shm::State) -> bool| {
+        let t0 = Instant::now();
+        loop {
+            assert!(
+                t0.elapsed() < Duration::from_secs(120),
+                "{what}: not seen in 120 s ({seen} states read)"
+            );
+            match c.receive_state().unwrap() {
+                Some(s) => {
+                    seen += 1;
+                    for ch in &s.channels[..4] {
+                        assert!(
+                            ch.delta.is_finite()
+                                && ch.delta_dot.is_finite()
+                                && ch.delta_ddot.is_finite(),
+                            "tick {}: a non-finite output was published: {ch:?}",
+                            s.tick
+                        );
+                    }
+                    if done(&s) {
+                        return;
+                    }
+                }
+                None => std::thread::sleep(Duration::from_micros(200)),
+            }
+        }
+    };
+    let rejected = |s: &actemu_shm::State| {
+        s.channels[..4]
+            .iter()
+            .all(|ch| actemu_shm::Flags(ch.flags).contains(actemu_shm::Flags::REJECTED))
+    };
+    let good_seq = |c: &mut ShmClient, v: f64| c.send_command(&[v; 4]).unwrap().seq;
+    let seq = good_seq(&mut c, 0.01);
+    wait(&mut c, "the first command", &|s| {
+        s.channels[..4].iter().all(|ch| ch.last_seq == seq)
+    });
+    for v in [1e308, -1e308, f64::NAN, f64::INFINITY] {
+        c.send_command(&[v; 4]).unwrap();
+        wait(&mut c, &format!("command {v} rejected"), &rejected);
+        let seq = good_seq(&mut c, 0.01);
+        wait(&mut c, "the good command after it", &|s| {
+            s.channels[..4].iter().all(|ch| ch.last_seq == seq) && !rejected(s)
+        });
+    }
+    c.send_load_torque(&[f64::NAN; 4]).unwrap();
+    wait(&mut c, "the NaN load torque rejected", &rejected);
+    c.send_load_torque(&[0.0; 4]).unwrap();
+    let seq = good_seq(&mut c, -0.01);
+    wait(&mut c, "the last command", &|s| {
+        s.channels[..4].iter().all(|ch| ch.last_seq == seq) && !rejected(s)
+    });
+    let out = stop(child, &rx);
+    let lines: Vec<&str> = out
+        .lines()
+        .filter(|l| l.contains("rejected cmds"))
+        .collect();
+    assert_eq!(lines.len(), 4, "{out}");
+    for l in lines {
+        assert!(
+            l.contains("rejected cmds 4 "),
+            "4 poison commands per channel: {l}\n{out}"
+        );
+        assert!(
+            l.contains("rejected loads 1 "),
+            "1 NaN load torque per channel: {l}\n{out}"
+        );
+        assert!(l.contains("plant-fault ticks 0"), "{l}\n{out}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -146,7 +146,8 @@ pub fn mcap(data: &[u8]) {
     let output = scratch("out.mcap");
     std::fs::write(&input, data).expect("writing the scratch log");
     let _ = actemu_mcap::log_info(&input);
-    let _ = actemu_mcap::log_csv(&input, &mut std::io::sink());
+    let _ = actemu_mcap::log_csv(&input, &mut std::io::sink(), false);
+    let _ = actemu_mcap::log_csv(&input, &mut std::io::sink(), true);
     let _ = actemu_mcap::recorded_rig(&input);
     let _ = actemu_mcap::verify(&input);
     let _ = std::fs::remove_file(&output);
@@ -215,7 +216,7 @@ pub fn can_wire(mut data: &[u8]) {
                         frame,
                         "a command must encode back to its bytes"
                     );
-                    if let Ok(seq) = cmd_counters.accept(cmd.counter) {
+                    if let Ok(actemu_can::Accepted { seq, .. }) = cmd_counters.accept(cmd.counter) {
                         assert!(seq > last_seq, "sequence numbers must increase");
                         assert_eq!(
                             CounterTracker::echo_of(cfg.counter_bits, seq),
