@@ -223,11 +223,7 @@ fn real_time(
     // A write error (a full disk) stopped the recording, not the run: the
     // summary is printed and the exit code says so.
     #[cfg(feature = "mcap")]
-    let log_failed = mcap_summary
-        .as_ref()
-        .is_some_and(|s| s.write_error.is_some());
-    #[cfg(feature = "mcap")]
-    let mcap_line = mcap_summary.map(|s| s.to_string());
+    let (mcap_line, log_failed) = mcap_outcome(mcap_summary);
     #[cfg(not(feature = "mcap"))]
     let (mcap_line, log_failed): (Option<String>, bool) = (None, false);
     if let Some(e) = t.open_error() {
@@ -362,11 +358,7 @@ fn lockstep(
         None => None,
     };
     #[cfg(feature = "mcap")]
-    let log_failed = mcap_summary
-        .as_ref()
-        .is_some_and(|s| s.write_error.is_some());
-    #[cfg(feature = "mcap")]
-    let mcap_line = mcap_summary.map(|s| s.to_string());
+    let (mcap_line, log_failed) = mcap_outcome(mcap_summary);
     #[cfg(not(feature = "mcap"))]
     let (mcap_line, log_failed): (Option<String>, bool) = (None, false);
     let ticks = driver.rig().tick();
@@ -513,4 +505,12 @@ fn summary_tail(
         }
         None => say("  log: none (no [log] section, or enabled = false)"),
     }
+}
+
+/// The MCAP recorder's summary line, and whether a write error (a full
+/// disk) stopped the recording (the run went on; the exit code says so).
+#[cfg(feature = "mcap")]
+fn mcap_outcome(summary: Option<actemu_mcap::RecordSummary>) -> (Option<String>, bool) {
+    let failed = summary.as_ref().is_some_and(|s| s.write_error.is_some());
+    (summary.map(|s| s.to_string()), failed)
 }
