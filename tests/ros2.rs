@@ -207,6 +207,26 @@ fn check_says_which_domain_and_discovery_range_apply_and_why() {
         all.contains("DDS domain 0 (from the rig's ros2.domain_id (overrides ROS_DOMAIN_ID)); discovery SUBNET (from the rig's ros2.discovery_range): interfaces eth1"),
         "{all}"
     );
+    // What a lockstep run of it would do.
+    assert!(
+        all.contains("ros2: with `run --lockstep`: actemu keeps the time and publishes /clock (ros2.clock = \"publish\"); tick 0 waits for 1 state subscriber(s) (up to 30 s)"),
+        "{all}"
+    );
+    let follow = uncommented.replace("\nclock = \"publish\"", "\nclock = \"follow\" #");
+    assert_ne!(follow, uncommented);
+    write(&dir, "rig.toml", &follow);
+    let out = check(&[]);
+    let all = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{all}");
+    assert!(
+        all.contains("tick k runs once the external /clock reaches k·dt (ros2.clock = \"follow\")")
+            && all.contains("this rig runs only with `actemu run --lockstep`"),
+        "{all}"
+    );
     // Without the rig's keys, the environment decides.
     let bare = uncommented
         .replace("\ndomain_id = 0", "\n")
@@ -559,4 +579,180 @@ fn cyclone_dds_python_peer_against_actemu_run() {
         });
         assert!(reached, "channel {c} never reached the command {}", sent[c]);
     }
+}
+
+/// `CYCLONEDDS_URI` for the Python peers: loopback with multicast.
+const CYCLONE_LO: &str = "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\" multicast=\"true\"/></Interfaces></General></Domain></CycloneDDS>";
+
+/// Waits (60 s deadline) for a run that ends by itself; its exit status and
+/// the rest of its stderr.
+fn wait_exit(mut child: Child, rx: &mpsc::Receiver<String>) -> (std::process::ExitStatus, String) {
+    let t0 = Instant::now();
+    loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            return (st, crate::util::rest(rx));
+        }
+        if t0.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            panic!("the run did not end:\n{}", crate::util::rest(rx));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// `[ros2] clock = "follow"`: a Cyclone DDS simulator publishes `/clock`
+/// step by step, sends commands and load torques at given steps, and reads
+/// the state of each step before the next. Every tick is released by the
+/// clock, none runs ahead of it, none is dropped, and the δ stream is
+/// `actemu sim` of those inputs, bit for bit.
+#[test]
+fn a_cyclone_simulator_steps_the_rig_on_its_clock_and_the_states_equal_sim() {
+    if !netns::rerun_test_in_netns(
+        "ros2::a_cyclone_simulator_steps_the_rig_on_its_clock_and_the_states_equal_sim",
+    ) {
+        return;
+    }
+    let Some(py) = python() else { return };
+    const STEPS: u64 = 300;
+    let (dir, rig) = rig_copy_with("follow", "emu", "clock = \"follow\"\n");
+    let duration = format!("{}", STEPS as f64 * DT);
+    let (child, rx) = start(&dir, &rig, &["--lockstep", "--duration", &duration]);
+    let (epoch, banner) = wait_epoch(&rx);
+    assert_eq!(epoch, 0, "lockstep stamps are model time");
+    let schedule: [(u64, [f64; 4], [f64; 4]); 3] = [
+        (0, [0.05, -0.03, 0.02, 0.0], [100.0, -50.0, 0.0, 20.0]),
+        (120, [-0.04, 0.01, 0.03, 0.05], [0.0, 0.0, 300.0, -100.0]),
+        (201, [0.0, 0.02, -0.01, 0.04], [-200.0, 10.0, 0.0, 0.0]),
+    ];
+    let arg: Vec<String> = schedule
+        .iter()
+        .map(|(k, c, l)| {
+            let j = |v: &[f64; 4]| v.map(|x| format!("{x:?}")).join("/");
+            format!("{k}:{}:{}", j(c), j(l))
+        })
+        .collect();
+    let out = Command::new(py)
+        .arg(root().join("crates/actemu-ros2/tests/cyclone_sim.py"))
+        .args([
+            "hil/emu",
+            &NAMES.join(","),
+            &format!("{}", (DT * 1e9) as u64),
+            &STEPS.to_string(),
+            &arg.join(";"),
+        ])
+        .env("CYCLONEDDS_URI", CYCLONE_LO)
+        .output()
+        .unwrap();
+    let (status, stderr) = wait_exit(child, &rx);
+    assert!(out.status.success(), "{}\n{banner}{stderr}", describe(&out));
+    assert!(status.success(), "{status:?}\n{stderr}");
+    assert!(
+        stderr.contains(&format!("duration reached after {STEPS} ticks")),
+        "{stderr}"
+    );
+    assert!(stderr.contains("0 dropped by a full ring"), "{stderr}");
+    // What the simulator read back, step by step.
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let got: Vec<Vec<f64>> = stdout
+        .lines()
+        .filter_map(|l| l.strip_prefix("state="))
+        .map(|l| {
+            let (k, v) = l.split_once(':').unwrap();
+            let _: u64 = k.parse().unwrap();
+            v.split(',').map(|x| x.parse().unwrap()).collect()
+        })
+        .collect();
+    assert_eq!(got.len() as u64, STEPS, "{stdout}");
+    // The same inputs offline.
+    let mut p = actemu_testkit::Profile::new(&NAMES);
+    for (k, c, l) in &schedule {
+        p.row(*k as f64 * DT, &c.map(Some), &l.map(Some));
+    }
+    let rows = crate::util::sim_rows(&dir, &rig, &p, STEPS, DT);
+    for (k, (row, g)) in rows.iter().zip(&got).enumerate() {
+        for c in 0..NAMES.len() {
+            let want: f64 = row[2 + 4 * c].parse().unwrap();
+            assert_eq!(
+                g[c].to_bits(),
+                want.to_bits(),
+                "tick {k}, {}: ROS 2 {} vs sim {want}",
+                NAMES[c],
+                g[c]
+            );
+        }
+    }
+    // The inputs moved the actuators (the comparison is not of zeros).
+    assert!(got[STEPS as usize - 1].iter().any(|d| d.abs() > 1e-3));
+}
+
+/// The free-running lockstep (`clock = "publish"`, the default) waits for
+/// its state subscriber before tick 0 and then paces itself by the
+/// subscriber's acknowledgments: a Cyclone reader with room for only 16
+/// unread samples, started a second after the emulator and reading slowly,
+/// gets every tick from 0 on, once each, and `/clock`.
+#[test]
+fn a_free_running_lockstep_waits_for_its_subscriber_and_paces_by_back_pressure() {
+    if !netns::rerun_test_in_netns(
+        "ros2::a_free_running_lockstep_waits_for_its_subscriber_and_paces_by_back_pressure",
+    ) {
+        return;
+    }
+    let Some(py) = python() else { return };
+    const TICKS: u64 = 1500;
+    let (dir, rig) = rig_copy("paced", "emu");
+    let duration = format!("{}", TICKS as f64 * DT);
+    let (child, rx) = start(&dir, &rig, &["--lockstep", "--duration", &duration]);
+    let (_, banner) = wait_epoch(&rx);
+    // The emulator waits for its subscriber: nothing may run meanwhile.
+    std::thread::sleep(Duration::from_secs(1));
+    let out = Command::new(py)
+        .arg(root().join("crates/actemu-ros2/tests/cyclone_collect.py"))
+        .args([
+            "hil/emu",
+            &format!("{}", (DT * 1e9) as u64),
+            &TICKS.to_string(),
+        ])
+        .env("CYCLONEDDS_URI", CYCLONE_LO)
+        .output()
+        .unwrap();
+    let (status, stderr) = wait_exit(child, &rx);
+    assert!(out.status.success(), "{}\n{banner}{stderr}", describe(&out));
+    assert!(status.success(), "{status:?}\n{stderr}");
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let kv: HashMap<&str, &str> = stdout.lines().filter_map(|l| l.split_once('=')).collect();
+    assert_eq!(
+        kv["first"], "0",
+        "tick 0 ran before the subscriber: {stdout}"
+    );
+    assert_eq!(kv["last"], (TICKS - 1).to_string(), "{stdout}\n{stderr}");
+    assert_eq!(kv["distinct"], TICKS.to_string(), "{stdout}");
+    assert_eq!(kv["missing"], "0", "{stdout}");
+    assert_eq!(kv["duplicates"], "0", "{stdout}");
+    assert!(kv["clocks"].parse::<u64>().unwrap() > 0, "{stdout}");
+    assert!(stderr.contains("0 dropped by a full ring"), "{stderr}");
+    assert!(stderr.contains("0 publish errors"), "{stderr}");
+}
+
+/// A lockstep run whose state subscribers never come stops after
+/// `subscriber_timeout_s` with an error that says what it waited for.
+#[test]
+fn a_lockstep_run_without_its_subscribers_stops_after_the_timeout() {
+    if !netns::rerun_test_in_netns(
+        "ros2::a_lockstep_run_without_its_subscribers_stops_after_the_timeout",
+    ) {
+        return;
+    }
+    let (dir, rig) = rig_copy_with(
+        "nosub",
+        "emu",
+        "min_subscribers = 2\nsubscriber_timeout_s = 1.5\n",
+    );
+    let (child, rx) = start(&dir, &rig, &["--lockstep", "--duration", "1"]);
+    let (status, stderr) = wait_exit(child, &rx);
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("0 of 2 state subscribers matched within 1.5 s"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("after 0 ticks"), "{stderr}");
 }

@@ -143,6 +143,7 @@ mod lockstep;
 mod names;
 pub mod notify;
 mod outfile;
+pub mod permit;
 mod plant;
 mod port;
 mod request;
@@ -179,6 +180,7 @@ pub use crate::lockstep::{FromPorts, InputSource, LockstepEnd, SinkError, TickSi
 pub use crate::names::{MAX_CHANNELS, is_valid_actuator_name, is_valid_rig_name};
 pub use crate::names::{RIG_NAME_RULE, ros_namespace, ros_token};
 pub use crate::outfile::create_output_file;
+pub use crate::permit::{GateError, TickGate, TickPermit};
 pub use crate::plant::{Plant, PlantError, PlantSpec};
 #[cfg(feature = "tokio")]
 pub use crate::port::port_runtime;

@@ -8,6 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::channel::FailureError;
 use crate::io::{ChannelInput, FailureCommand};
+use crate::permit::GateWait;
 use crate::runner::LockstepRunner;
 use crate::status::ChannelStatus;
 
@@ -75,6 +76,10 @@ impl LockstepRunner {
     /// Steps from `source` until tick `end` (exclusive) or until `stop` is
     /// raised; `progress` is called after every tick with its index (for a
     /// status line or a progress bar: keep it cheap).
+    ///
+    /// Before each tick it waits until every port's gate grants it
+    /// ([`crate::permit`]: the pacing of a port that must see every tick);
+    /// a port that gives up ends the run with a [`crate::GateError`].
     pub fn run_from(
         &mut self,
         source: &mut dyn InputSource,
@@ -90,6 +95,11 @@ impl LockstepRunner {
             let k = self.rig().tick();
             if end.is_some_and(|e| k >= e) {
                 return Ok(LockstepEnd::TickLimit);
+            }
+            for g in self.gates() {
+                if g.wait(k, stop)? == GateWait::Stopped {
+                    return Ok(LockstepEnd::Stopped);
+                }
             }
             self.step_from(source, sinks)?;
             progress(k);

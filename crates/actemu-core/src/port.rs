@@ -245,6 +245,7 @@ pub struct PortContext<'a> {
     reports: ReportsProbe,
     sinks: Vec<OutputSink>,
     notifiers: Vec<crate::notify::TickNotifier>,
+    gates: Vec<crate::permit::TickGate>,
     failures: Vec<FailureReceiver>,
     hooks: Vec<HookFactory>,
     banner: Vec<String>,
@@ -276,6 +277,7 @@ impl<'a> PortContext<'a> {
             reports,
             sinks: Vec::new(),
             notifiers: Vec::new(),
+            gates: Vec::new(),
             failures: Vec::new(),
             hooks: Vec::new(),
             banner: Vec::new(),
@@ -306,6 +308,17 @@ impl<'a> PortContext<'a> {
         let (tx, rx) = crate::notify::tick_notifier(every)?;
         self.notifiers.push(tx);
         Ok(rx)
+    }
+
+    /// A permit the lockstep driver waits on before each tick
+    /// ([`crate::permit`]): for a port that must see every tick of a
+    /// lockstep run (`section` names it in the driver's errors). Only
+    /// [`RigInfo::lockstep`] runs wait on it; until the port grants, no tick
+    /// runs.
+    pub fn tick_permit(&mut self, section: &'static str) -> crate::permit::TickPermit {
+        let (permit, gate) = crate::permit::tick_permit(section);
+        self.gates.push(gate);
+        permit
     }
 
     /// A failure queue of `capacity` commands into the tick.
@@ -347,6 +360,9 @@ impl<'a> PortContext<'a> {
         }
         for n in self.notifiers {
             exec = exec.notifier(n);
+        }
+        for g in self.gates {
+            exec = exec.gate(g);
         }
         for f in self.failures {
             exec = exec.failures(f);

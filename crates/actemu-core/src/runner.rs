@@ -9,6 +9,7 @@ use crate::io::{
     OutputSink, TickFrame, TickHook,
 };
 use crate::notify::TickNotifier;
+use crate::permit::TickGate;
 use crate::rig::Rig;
 use crate::sched::{OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup};
 use crate::stats::{Histogram, Summary};
@@ -180,6 +181,7 @@ pub struct Executive {
     failure_log: Option<FailureLogSink>,
     sinks: Vec<OutputSink>,
     notifiers: Vec<TickNotifier>,
+    gates: Vec<TickGate>,
     factories: Vec<HookFactory>,
     sched: SchedConfig,
     max_ticks: Option<u64>,
@@ -206,6 +208,7 @@ impl Executive {
             failure_log: None,
             sinks: Vec::new(),
             notifiers: Vec::new(),
+            gates: Vec::new(),
             factories: Vec::new(),
             sched,
             max_ticks: None,
@@ -238,6 +241,13 @@ impl Executive {
     /// ([`crate::notify`]).
     pub fn notifier(mut self, n: TickNotifier) -> Executive {
         self.notifiers.push(n);
+        self
+    }
+    /// In lockstep, waits on this gate before each tick of
+    /// [`LockstepRunner::run_from`] ([`crate::permit`]); a real-time run
+    /// ignores it.
+    pub fn gate(mut self, g: TickGate) -> Executive {
+        self.gates.push(g);
         self
     }
     /// Adds a hook, built by `factory` on the thread that runs the loop.
@@ -275,9 +285,10 @@ impl Executive {
     }
 
     /// The same rig without a wall clock (hooks are built on this thread).
-    pub fn into_lockstep(self) -> LockstepRunner {
+    pub fn into_lockstep(mut self) -> LockstepRunner {
+        let gates = std::mem::take(&mut self.gates);
         let (engine, _, _) = self.into_engine();
-        LockstepRunner { engine }
+        LockstepRunner { engine, gates }
     }
 
     /// Runs the loop on the calling thread until `stop` is raised, the tick
@@ -374,6 +385,7 @@ impl Executive {
 /// real time; wake latency is 0.
 pub struct LockstepRunner {
     engine: Engine,
+    gates: Vec<TickGate>,
 }
 
 impl core::fmt::Debug for LockstepRunner {
@@ -418,5 +430,10 @@ impl LockstepRunner {
     /// Timing statistics (TET only is meaningful in lockstep).
     pub fn stats(&self) -> &TimingStats {
         &self.engine.stats
+    }
+    /// The ports' gates ([`crate::permit`]): [`LockstepRunner::run_from`]
+    /// waits on each before every tick; [`LockstepRunner::step`] does not.
+    pub fn gates(&self) -> &[TickGate] {
+        &self.gates
     }
 }

@@ -22,6 +22,22 @@ pub enum StampMode {
     Tick,
 }
 
+/// Who keeps the time of a lockstep run (`actemu run --lockstep`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockSource {
+    /// actemu is the clock (default): it steps as fast as its subscribers
+    /// take the states (back-pressure) and publishes `/clock` with the model
+    /// time of each tick, for nodes running with `use_sim_time`.
+    #[default]
+    Publish,
+    /// A simulator is the clock: the rig steps as an external `/clock`
+    /// (rosgraph_msgs/Clock) advances, every tick k with k·dt ≤ the clock's
+    /// time, and publishes no `/clock` of its own. Inputs that arrived
+    /// before a `/clock` message are applied at the ticks it releases.
+    Follow,
+}
+
 /// The message type of `~/commands`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
 pub enum CommandsType {
@@ -95,6 +111,15 @@ impl QosConfig {
             Reliability::BestEffort => p.reliability_best_effort(),
         }
     }
+
+    /// The profile of paced lockstep states: reliable, keep-last `depth`
+    /// (the send window), and a publish waits up to `wait` for room.
+    pub fn paced_profile(&self, wait: std::time::Duration) -> QosProfile {
+        QosProfile::subscription_default()
+            .durability(Durability::Volatile)
+            .history(History::KeepLast { depth: self.depth })
+            .reliability_reliable(WhenFull::Wait(wait))
+    }
 }
 
 fn default_namespace() -> String {
@@ -120,6 +145,9 @@ fn default_states_qos() -> QosConfig {
 }
 fn default_diag_period() -> f64 {
     1.0
+}
+fn default_subscriber_timeout() -> f64 {
+    30.0
 }
 
 /// The `[ros2]` section of a rig config.
@@ -187,6 +215,19 @@ pub struct Ros2Config {
     /// Period of `/diagnostics`, s (default 1.0).
     #[serde(default = "default_diag_period")]
     pub diagnostics_period_s: f64,
+    /// In lockstep: who keeps the time (default `publish`: actemu does).
+    /// `follow` needs `actemu run --lockstep`.
+    #[serde(default)]
+    pub clock: ClockSource,
+    /// In lockstep: tick 0 waits until a state topic (`~/joint_states` or
+    /// `~/dynamic_joint_states`) has this many matched subscribers (default
+    /// 1; 0 starts at once).
+    #[serde(default = "default_one")]
+    pub min_subscribers: u32,
+    /// In lockstep: how long tick 0 waits for them, s (default 30); then
+    /// the run stops with an error.
+    #[serde(default = "default_subscriber_timeout")]
+    pub subscriber_timeout_s: f64,
 }
 
 impl Default for Ros2Config {
@@ -204,6 +245,9 @@ impl Default for Ros2Config {
             commands_qos: default_commands_qos(),
             states_qos: default_states_qos(),
             diagnostics_period_s: default_diag_period(),
+            clock: ClockSource::Publish,
+            min_subscribers: 1,
+            subscriber_timeout_s: default_subscriber_timeout(),
         }
     }
 }
@@ -309,6 +353,13 @@ impl Ros2Config {
                 "diagnostics_period_s",
                 "a finite period ≥ 0.01 s",
                 self.diagnostics_period_s.to_string(),
+            );
+        }
+        if !(self.subscriber_timeout_s.is_finite() && self.subscriber_timeout_s > 0.0) {
+            return bad(
+                "subscriber_timeout_s",
+                "a finite time > 0 s",
+                self.subscriber_timeout_s.to_string(),
             );
         }
         Ok(())

@@ -31,7 +31,8 @@
 //! | `~/joint_states` | sensor_msgs/JointState: position δ, velocity δ̇, effort TL | out | `states_qos` (best-effort, keep-last 5) |
 //! | `~/dynamic_joint_states` | control_msgs/DynamicJointState, interfaces [`DYNAMIC_INTERFACES`] | out | `states_qos` |
 //! | `/diagnostics` | diagnostic_msgs/DiagnosticArray, every `diagnostics_period_s`: `<node>: timing`, `<node>: ros2 port`, `<node>: <section> port`, `<node>/<actuator>`, `hardware_id` = the rig's name | out | reliable (never waits), keep-last 10 |
-//! | `/clock` | rosgraph_msgs/Clock, lockstep only | out | best-effort, keep-last 1 |
+//! | `/clock` | rosgraph_msgs/Clock, lockstep with `clock = "publish"` | out | best-effort, keep-last 1 |
+//! | `/clock` | rosgraph_msgs/Clock, lockstep with `clock = "follow"`: releases the ticks | in | best-effort, keep-last 10 |
 //!
 //! A message of the wrong length, or a named command with an unknown or
 //! repeated name, is rejected whole, logged and counted; nothing of it is
@@ -53,9 +54,12 @@
 //! ros2-client and Cyclone DDS peers (tests/dds.rs), so no separate executor
 //! thread is needed.
 //!
-//! Publishing never blocks: states are best-effort by default and every
-//! reliable writer uses `WhenFull::Fail` (a full window is counted in
-//! [`PortStats::publish_errors`]).
+//! Publishing never blocks in real time: states are best-effort by default
+//! and every reliable writer uses `WhenFull::Fail` (a full window is counted
+//! in [`PortStats::publish_errors`]). In a paced lockstep run
+//! ([`SpawnOptions::permit`]) the states are reliable with a send window of
+//! `states_qos.depth` samples and a publish waits for room: the run goes at
+//! its subscribers' pace and drops nothing.
 //!
 //! # Example
 //! ```
@@ -77,7 +81,8 @@ mod port;
 mod section;
 
 pub use crate::config::{
-    CommandsType, QosConfig, Reliability, Ros2Config, Ros2ConfigError, StampMode, TopicNames,
+    ClockSource, CommandsType, QosConfig, Reliability, Ros2Config, Ros2ConfigError, StampMode,
+    TopicNames,
 };
 pub use crate::discovery::{DiscoveryRange, NetworkChoice};
 pub use crate::port::{PortHandle, PortOpenError, PortStats, SpawnOptions, spawn};

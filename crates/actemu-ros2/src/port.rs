@@ -2,7 +2,9 @@
 //! `/clock` and `~/set_failure`, all in one task on the runner's tokio
 //! runtime (plus ros2-client's spinner task).
 
-use crate::config::{CommandsType, QosConfig, Reliability, Ros2Config, Ros2ConfigError, StampMode};
+use crate::config::{
+    ClockSource, CommandsType, QosConfig, Reliability, Ros2Config, Ros2ConfigError, StampMode,
+};
 use crate::discovery::NetworkChoice;
 use crate::netns::{NetnsError, dds_interlock};
 use actemu_core::{
@@ -27,11 +29,22 @@ pub struct SpawnOptions {
     /// Where `~/set_failure` requests go; without it every request is
     /// refused and counted.
     pub failures: Option<FailureSender>,
-    /// Lockstep mode: publish `/clock` (rosgraph_msgs/Clock, the model time
-    /// of the newest tick) and stamp states with model time, so subscribers
-    /// can run with `use_sim_time`. In real time (false) stamps are the wall
-    /// clock at spawn plus the model time, see [`PortHandle::stamp_epoch_ns`].
-    pub publish_clock: bool,
+    /// Lockstep mode: states are stamped with model time, so subscribers
+    /// can run with `use_sim_time`, and `/clock` (rosgraph_msgs/Clock, the
+    /// model time of each tick) is published unless `[ros2] clock =
+    /// "follow"` (then an external `/clock` releases the ticks, which only a
+    /// [`SpawnOptions::permit`] can enforce). In real time (false) stamps
+    /// are the tick's deadline on the wall clock, see
+    /// [`PortHandle::stamp_epoch_ns`].
+    pub lockstep: bool,
+    /// Lockstep pacing ([`actemu_core::permit`]): the port grants the ticks
+    /// it can take, so none is dropped. Tick 0 waits for `min_subscribers`
+    /// matched state subscribers; then the driver may run as far ahead as
+    /// the output ring holds and, with `clock = "follow"`, no further than
+    /// the external `/clock`; states are published reliable and wait for
+    /// the subscribers' acknowledgments (back-pressure). Without it (a
+    /// driver that steps on its own) the port publishes what it receives.
+    pub permit: Option<actemu_core::TickPermit>,
     /// The run's other ports: each one's [`actemu_core::PortReport`] is
     /// published on `/diagnostics` too (`<node>: <section> port`).
     pub other_ports: Option<actemu_core::ReportsProbe>,
@@ -48,7 +61,8 @@ impl std::fmt::Debug for SpawnOptions {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SpawnOptions")
             .field("failures", &self.failures)
-            .field("publish_clock", &self.publish_clock)
+            .field("lockstep", &self.lockstep)
+            .field("permit", &self.permit.is_some())
             .field("other_ports", &self.other_ports.is_some())
             .field("tick_waiter", &self.tick_waiter.is_some())
             .field("rig_name", &self.rig_name)
@@ -201,7 +215,7 @@ impl PortHandle {
     /// for ticks that carry no deadline) header stamps are
     /// `stamp_epoch_ns + round(t_s · 1e9)` (ns since the Unix epoch), the
     /// wall clock at spawn, so tick k of a message is `(stamp − epoch) / dt`;
-    /// 0 with [`SpawnOptions::publish_clock`] (model time, as on `/clock`).
+    /// 0 with [`SpawnOptions::lockstep`] (model time, as on `/clock`).
     /// With [`StampMode::Deadline`] (the default) a real-time tick is
     /// stamped with its deadline on the wall clock instead
     /// ([`actemu_core::TickTiming::stamp_ns`]).
@@ -218,18 +232,50 @@ impl PortHandle {
         &self.prefix
     }
     /// Stops the port: the node, its DDS participant and threads go away.
-    /// Blocks up to 2 s for the task to finish; call it from outside the
+    /// A paced lockstep port first publishes every tick still in its ring.
+    /// Blocks up to 5 s for the task to finish; call it from outside the
     /// runtime's worker threads. Returns the final counters.
     pub fn shutdown(self) -> PortStats {
         self.stop.store(true, Ordering::Relaxed);
         self.wake.notify_one();
-        let _ = self.done.recv_timeout(Duration::from_secs(2));
+        let _ = self.done.recv_timeout(Duration::from_secs(5));
         self.counters.snapshot()
     }
 }
 
 /// Ticks one drain of the output ring handles at most (see `PortState::drain`).
 const MAX_TICKS_PER_DRAIN: u64 = 64;
+
+/// How long a paced lockstep publish waits for a matched reliable
+/// subscriber to acknowledge (room in the send window) before the sample
+/// is given up and counted as a publish error: a subscriber that stalls
+/// this long (or vanished without a goodbye) must not hang the run.
+const PACED_PUBLISH_WAIT: Duration = Duration::from_secs(2);
+
+/// After the state subscribers matched, tick 0 waits this much longer: DDS
+/// discovery is not symmetric, and a volatile reader that has not yet
+/// matched our writer (its side of the exchange, which we cannot see)
+/// would never receive the samples written before it did.
+const DISCOVERY_SETTLE: Duration = Duration::from_millis(250);
+
+/// A paced lockstep run ([`SpawnOptions::permit`]).
+struct Pacing {
+    permit: actemu_core::TickPermit,
+    /// `clock = "follow"`: ticks wait for the external `/clock`.
+    follow: bool,
+    /// Follow: the external clock released ticks k < clock_end.
+    clock_end: u64,
+    /// The subscribers matched: ticks may be granted.
+    started: bool,
+    min_subscribers: usize,
+    /// Subscribers matched on `~/joint_states`, `~/dynamic_joint_states`.
+    matched: [usize; 2],
+    /// When enough had matched (tick 0 follows [`DISCOVERY_SETTLE`] later).
+    matched_at: Option<std::time::Instant>,
+    /// When tick 0 stops waiting for them.
+    deadline: std::time::Instant,
+    timeout_s: f64,
+}
 
 /// `~/commands` as configured (`commands_type`).
 enum CmdSub {
@@ -243,10 +289,104 @@ enum Cmd {
 }
 
 struct Pubs {
-    joint_states: Publisher<sensor_msgs::JointState>,
-    dynamic: Publisher<control_msgs::DynamicJointState>,
+    joint_states: StateWriter<sensor_msgs::JointState>,
+    dynamic: StateWriter<control_msgs::DynamicJointState>,
     diagnostics: Publisher<diagnostic_msgs::DiagnosticArray>,
     clock: Option<Publisher<rosgraph_msgs::Clock>>,
+}
+
+/// A state topic's writer: ros2-client's publisher, or (paced lockstep) a
+/// RustDDS writer whose reliable send window is `states_qos.depth` samples
+/// (a `ResourceLimits` QoS that ros2-client's profile cannot express): a
+/// write waits while a matched reliable subscriber has that many samples
+/// unacknowledged, and the end of the run waits for its acknowledgments.
+/// The paced writers are not listed in the node's `ros_discovery_info`
+/// (`ros2 node info` does not show them; `ros2 topic` tools do).
+enum StateWriter<M: serde::Serialize> {
+    Ros(Publisher<M>),
+    Paced(ros2_client::dds::rustdds::no_key::DataWriterCdr<M>),
+}
+
+impl<M: serde::Serialize> StateWriter<M> {
+    /// Publishes `m`; paced, waits for room in the send window (at most
+    /// [`PACED_PUBLISH_WAIT`]). False if it was not sent.
+    async fn publish(&self, m: M) -> bool {
+        match self {
+            StateWriter::Ros(p) => p.publish(m).is_ok(),
+            StateWriter::Paced(w) => w
+                .async_write(m, Some(ros2_client::ros2::Timestamp::now()))
+                .await
+                .is_ok(),
+        }
+    }
+
+    /// Matched subscribers (paced writers only), from the writer's
+    /// publication-matched events; `last` is the count seen before.
+    fn matched(&self, last: usize) -> usize {
+        use ros2_client::dds::rustdds::{StatusEvented, dds::statusevents::DataWriterStatus};
+        let StateWriter::Paced(w) = self else {
+            return last;
+        };
+        let mut n = last;
+        while let Some(st) = w.try_recv_status() {
+            if let DataWriterStatus::PublicationMatched { current, .. } = st {
+                n = current.count().max(0) as usize;
+            }
+        }
+        n
+    }
+
+    /// Paced: waits (at most `wait`) until every matched reliable
+    /// subscriber acknowledged every sample.
+    async fn flush(&self, wait: Duration) {
+        if let StateWriter::Paced(w) = self {
+            let _ = tokio::time::timeout(wait, w.async_wait_for_acknowledgments()).await;
+        }
+    }
+}
+
+/// A paced state writer on `ns/base` (see [`StateWriter`]).
+fn paced_writer<M: RosMessage + Message>(
+    node: &mut Node,
+    ctx: &Context,
+    ns: &str,
+    base: &str,
+    window: usize,
+) -> Result<StateWriter<M>, PortOpenError> {
+    use ros2_client::ros2::{QosPolicyBuilder, policy};
+    let window = i32::try_from(window).unwrap_or(i32::MAX);
+    let qos = QosPolicyBuilder::new()
+        .reliability(policy::Reliability::Reliable {
+            max_blocking_time: PACED_PUBLISH_WAIT.into(),
+        })
+        .durability(policy::Durability::Volatile)
+        .history(policy::History::KeepLast { depth: window })
+        .resource_limits(policy::ResourceLimits {
+            max_samples: window,
+            max_instances: 1,
+            max_samples_per_instance: window,
+        })
+        .build();
+    let p = QosConfig {
+        reliability: Reliability::Reliable,
+        depth: window as usize,
+    }
+    .paced_profile(PACED_PUBLISH_WAIT);
+    let t = node
+        .create_topic(&name(ns, base)?, message_type_name::<M>(), &p)
+        .map_err(dds_err(format!("topic {ns}/{base}")))?;
+    let dp = ctx.domain_participant();
+    let publisher = dp.create_publisher(&qos).map_err(|e| PortOpenError::Dds {
+        what: format!("publisher {ns}/{base}"),
+        detail: format!("{e:?}"),
+    })?;
+    let w = publisher
+        .create_datawriter_no_key_cdr::<M>(&t, Some(qos))
+        .map_err(|e| PortOpenError::Dds {
+            what: format!("writer {ns}/{base}"),
+            detail: format!("{e:?}"),
+        })?;
+    Ok(StateWriter::Paced(w))
 }
 
 fn dds_err(what: impl Into<String>) -> impl FnOnce(ros2_client::CreateError) -> PortOpenError {
@@ -270,7 +410,15 @@ fn publisher<M: RosMessage + Message>(
     base: &str,
     qos: &QosConfig,
 ) -> Result<Publisher<M>, PortOpenError> {
-    let p = qos.profile();
+    publisher_with(node, ns, base, qos.profile())
+}
+
+fn publisher_with<M: RosMessage + Message>(
+    node: &mut Node,
+    ns: &str,
+    base: &str,
+    p: ros2_client::QosProfile,
+) -> Result<Publisher<M>, PortOpenError> {
     let t = node
         .create_topic(&name(ns, base)?, message_type_name::<M>(), &p)
         .map_err(dds_err(format!("topic {ns}/{base}")))?;
@@ -388,19 +536,48 @@ pub fn spawn(
         reliability: Reliability::BestEffort,
         depth: 1,
     };
+    let paced = options.permit.is_some();
+    let follow = options.lockstep && cfg.clock == ClockSource::Follow;
+    let publish_clock = options.lockstep && !follow;
+    // Paced: reliable states whose send window (the keep-last depth) is the
+    // back-pressure; a publish waits for room, at most PACED_PUBLISH_WAIT.
     let (js_ns, js_b) = topic(&t.joint_states, p, "joint_states");
     let (djs_ns, djs_b) = topic(&t.dynamic_joint_states, p, "dynamic_joint_states");
     let (d_ns, d_b) = topic(&t.diagnostics, "/", "diagnostics");
     let (c_ns, c_b) = topic(&t.clock, "/", "clock");
+    let (joint_states, dynamic) = if paced {
+        (
+            paced_writer(&mut node, &ctx, &js_ns, &js_b, st_q.depth)?,
+            paced_writer(&mut node, &ctx, &djs_ns, &djs_b, st_q.depth)?,
+        )
+    } else {
+        (
+            StateWriter::Ros(publisher(&mut node, &js_ns, &js_b, st_q)?),
+            StateWriter::Ros(publisher(&mut node, &djs_ns, &djs_b, st_q)?),
+        )
+    };
     let pubs = Pubs {
-        joint_states: publisher(&mut node, &js_ns, &js_b, st_q)?,
-        dynamic: publisher(&mut node, &djs_ns, &djs_b, st_q)?,
+        joint_states,
+        dynamic,
         diagnostics: publisher(&mut node, &d_ns, &d_b, &diag_q)?,
-        clock: if options.publish_clock {
+        clock: if publish_clock {
             Some(publisher(&mut node, &c_ns, &c_b, &clock_q)?)
         } else {
             None
         },
+    };
+    // The simulator's clock: best-effort (matches any publisher, like
+    // rclcpp's ClockQoS); only its newest value matters.
+    let sub_clock = if follow {
+        let q = QosConfig {
+            reliability: Reliability::BestEffort,
+            depth: 10,
+        };
+        Some(subscription::<rosgraph_msgs::Clock>(
+            &mut node, &c_ns, &c_b, &q,
+        )?)
+    } else {
+        None
     };
     let spinner = node.spinner().map_err(dds_err("spinner"))?;
     handle.spawn(async move {
@@ -409,7 +586,7 @@ pub fn spawn(
         }
     });
 
-    let epoch_ns = if options.publish_clock {
+    let epoch_ns = if options.lockstep {
         0
     } else {
         actemu_core::clock::realtime_ns() as i64
@@ -435,11 +612,22 @@ pub fn spawn(
         failures_set: vec![Vec::new(); n],
         last_tick: None,
         other_ports: options.other_ports,
-        stamps: if options.publish_clock {
+        stamps: if options.lockstep {
             None
         } else {
             Some(cfg.stamps)
         },
+        pacing: options.permit.map(|permit| Pacing {
+            permit,
+            follow,
+            clock_end: 0,
+            started: false,
+            min_subscribers: cfg.min_subscribers as usize,
+            matched: [0; 2],
+            matched_at: None,
+            deadline: std::time::Instant::now() + Duration::from_secs_f64(cfg.subscriber_timeout_s),
+            timeout_s: cfg.subscriber_timeout_s,
+        }),
         node: cfg.node_name.clone(),
         rig_name: options.rig_name,
         diag_prev: PortStats::default(),
@@ -457,6 +645,7 @@ pub fn spawn(
             sub_named,
             sub_load,
             sub_fail,
+            sub_clock,
             poll,
             waiter,
             diag_period,
@@ -520,6 +709,8 @@ struct PortState {
     rig_name: String,
     /// The counters at the previous `/diagnostics`: levels judge the period.
     diag_prev: PortStats,
+    /// Lockstep pacing, if the driver waits on this port.
+    pacing: Option<Pacing>,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -531,6 +722,7 @@ async fn run(
     sub_named: ros2_client::Subscription<control_msgs::MultiDOFCommand>,
     sub_load: ros2_client::Subscription<std_msgs::Float64MultiArray>,
     sub_fail: ros2_client::Subscription<std_msgs::String>,
+    sub_clock: Option<ros2_client::Subscription<rosgraph_msgs::Clock>>,
     poll: Duration,
     waiter: Option<actemu_core::notify::TickWaiter>,
     diag_period: Duration,
@@ -577,7 +769,17 @@ async fn run(
     let named = sub_named.async_stream();
     let load = sub_load.async_stream();
     let fail = sub_fail.async_stream();
-    futures::pin_mut!(cmd, named, load, fail);
+    // Follow: the simulator's /clock (a stream that never yields otherwise).
+    let clock: futures::stream::BoxStream<'_, _> = match &sub_clock {
+        Some(s) => s.async_stream().boxed(),
+        None => futures::stream::pending().boxed(),
+    };
+    futures::pin_mut!(cmd, named, load, fail, clock);
+    // Paced lockstep: tick 0 waits for the state subscribers, checked on
+    // this interval (the match is made by ros2-client's spinner).
+    let mut match_t = tokio::time::interval(Duration::from_millis(10));
+    match_t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let waiting = |st: &PortState| st.pacing.as_ref().is_some_and(|p| !p.started);
     let mut poll_t = tokio::time::interval(poll);
     poll_t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut diag_t = tokio::time::interval(diag_period);
@@ -603,21 +805,84 @@ async fn run(
                 Ok((m, _)) => st.on_failure(&m.data),
                 Err(e) => st.read_error("set_failure", &e),
             },
+            Some(r) = clock.next() => match r {
+                Ok((m, _)) => {
+                    // Inputs the simulator sent before this /clock are in
+                    // their readers already (one DDS receive thread, in
+                    // arrival order): stage them before releasing ticks.
+                    take_pending_inputs(&mut st, &sub_cmd, &sub_named, &sub_load, &sub_fail);
+                    st.on_clock(m.clock);
+                }
+                Err(e) => st.read_error("clock", &e),
+            },
+            _ = match_t.tick(), if waiting(&st) => st.check_subscribers(),
             r = async { waiter.as_ref().unwrap().readable().await }, if waiter.is_some() => {
                 if let Ok(mut g) = r {
                     g.get_inner().drain();
                     g.clear_ready();
                 }
-                more = st.drain();
+                more = st.drain().await;
             }
-            _ = tokio::task::yield_now(), if more => more = st.drain(),
-            _ = poll_t.tick() => more = st.drain(),
+            _ = tokio::task::yield_now(), if more => more = st.drain().await,
+            _ = poll_t.tick() => more = st.drain().await,
             _ = diag_t.tick() => st.publish_diagnostics(),
         }
+    }
+    // Paced lockstep: every tick the driver ran is published before the
+    // node goes (the driver stopped, so the ring only empties).
+    if st.pacing.is_some() {
+        while st.drain().await {}
+        st.pubs.joint_states.flush(PACED_PUBLISH_WAIT).await;
+        st.pubs.dynamic.flush(PACED_PUBLISH_WAIT).await;
     }
     node.stop_spinner();
     drop(node);
     drop(ctx);
+}
+
+/// Takes every input sample already in the readers (non-blocking), as the
+/// streams would one by one.
+fn take_pending_inputs(
+    st: &mut PortState,
+    sub_cmd: &CmdSub,
+    sub_named: &ros2_client::Subscription<control_msgs::MultiDOFCommand>,
+    sub_load: &ros2_client::Subscription<std_msgs::Float64MultiArray>,
+    sub_fail: &ros2_client::Subscription<std_msgs::String>,
+) {
+    // Bounded: a flood cannot keep the task here.
+    for _ in 0..1024 {
+        let mut any = false;
+        match sub_cmd {
+            CmdSub::Array(s) => match s.take() {
+                Ok(Some((m, _))) => (any, _) = (true, st.on_commands(&m.data)),
+                Ok(None) => {}
+                Err(e) => (any, _) = (true, st.read_error("commands", &e)),
+            },
+            CmdSub::Joint(s) => match s.take() {
+                Ok(Some((m, _))) => (any, _) = (true, st.on_joint_commands(&m)),
+                Ok(None) => {}
+                Err(e) => (any, _) = (true, st.read_error("commands", &e)),
+            },
+        }
+        match sub_named.take() {
+            Ok(Some((m, _))) => (any, _) = (true, st.on_named(&m)),
+            Ok(None) => {}
+            Err(e) => (any, _) = (true, st.read_error("commands_named", &e)),
+        }
+        match sub_load.take() {
+            Ok(Some((m, _))) => (any, _) = (true, st.on_load(&m.data)),
+            Ok(None) => {}
+            Err(e) => (any, _) = (true, st.read_error("load_torque", &e)),
+        }
+        match sub_fail.take() {
+            Ok(Some((m, _))) => (any, _) = (true, st.on_failure(&m.data)),
+            Ok(None) => {}
+            Err(e) => (any, _) = (true, st.read_error("set_failure", &e)),
+        }
+        if !any {
+            return;
+        }
+    }
 }
 
 fn stamp(epoch_ns: i64, t_s: f64) -> Time {
@@ -792,34 +1057,111 @@ impl PortState {
     /// drain the rest (64 ticks per 1 ms poll: a 10 kHz rig catches up six
     /// times faster than it produces).
     /// Returns true if it stopped at the batch limit (ticks may remain).
-    fn drain(&mut self) -> bool {
+    async fn drain(&mut self) -> bool {
         let ticks_before = self.counters.ticks.load(Ordering::Relaxed);
         let mut full = false;
         while !full && self.outputs.pop_tick(&mut self.tick) {
-            self.on_tick();
+            self.on_tick().await;
             full =
                 self.counters.ticks.load(Ordering::Relaxed) - ticks_before >= MAX_TICKS_PER_DRAIN;
+            // Paced: the ring has room again as soon as a tick is out.
+            self.grant();
         }
         self.counters
             .ticks_dropped
             .store(self.outputs.dropped_ticks(), Ordering::Relaxed);
         let new_ticks = self.counters.ticks.load(Ordering::Relaxed) > ticks_before;
-        // /clock: the newest tick's model time, once per drain that saw one.
-        if let (true, Some(clock), Some((_, t_s, _))) =
-            (new_ticks, &self.pubs.clock, &self.last_tick)
+        // /clock: the newest tick's model time, once per drain that saw one
+        // (a paced run publishes it with every tick instead).
+        if let (true, false, Some((_, t_s, _))) =
+            (new_ticks, self.pacing.is_some(), &self.last_tick)
         {
+            self.publish_clock(*t_s);
+        }
+        full
+    }
+
+    fn publish_clock(&self, t_s: f64) {
+        if let Some(clock) = &self.pubs.clock {
             let msg = rosgraph_msgs::Clock {
-                clock: stamp(0, *t_s),
+                clock: stamp(0, t_s),
             };
             match clock.publish(msg) {
                 Ok(()) => inc(&self.counters.clocks),
                 Err(_) => inc(&self.counters.publish_errors),
             }
         }
-        full
     }
 
-    fn on_tick(&mut self) {
+    /// Paced lockstep: lets the driver run every tick the ring can hold
+    /// and (follow) the external clock has released.
+    fn grant(&self) {
+        let Some(p) = self.pacing.as_ref().filter(|p| p.started) else {
+            return;
+        };
+        let room =
+            self.counters.ticks.load(Ordering::Relaxed) + self.outputs.capacity_ticks() as u64;
+        p.permit.grant_until(if p.follow {
+            room.min(p.clock_end)
+        } else {
+            room
+        });
+    }
+
+    /// Follow: an external `/clock` at `t` releases every tick k with
+    /// k·dt ≤ t (a clock that goes back changes nothing).
+    fn on_clock(&mut self, t: Time) {
+        let Some(p) = self.pacing.as_mut() else {
+            return;
+        };
+        let t_s = t.to_nanos() as f64 * 1e-9;
+        // A clock exactly on a tick (k·dt in whole ns) is that tick, not
+        // one short of it by rounding.
+        let k = (t_s / self.dt_s + 1e-6).floor();
+        if k >= 0.0 {
+            p.clock_end = p.clock_end.max(k as u64 + 1);
+        }
+        self.grant();
+    }
+
+    /// Paced lockstep, before tick 0: have enough state subscribers
+    /// matched, or has the wait timed out?
+    fn check_subscribers(&mut self) {
+        let Some(p) = self.pacing.as_mut() else {
+            return;
+        };
+        p.matched = [
+            self.pubs.joint_states.matched(p.matched[0]),
+            self.pubs.dynamic.matched(p.matched[1]),
+        ];
+        let matched = p.matched[0].max(p.matched[1]);
+        let now = std::time::Instant::now();
+        if matched >= p.min_subscribers {
+            let at = *p.matched_at.get_or_insert(now);
+            if now < at + DISCOVERY_SETTLE && p.min_subscribers > 0 {
+                return;
+            }
+            p.started = true;
+            tracing::info!(
+                "ros2 port: lockstep starts: {matched} state subscriber(s) matched{}",
+                if p.follow {
+                    "; ticks follow /clock"
+                } else {
+                    ""
+                }
+            );
+            self.grant();
+        } else if now >= p.deadline {
+            p.permit.fail(format!(
+                "lockstep: {matched} of {} state subscribers matched within {} s (ros2.min_subscribers, ros2.subscriber_timeout_s)",
+                p.min_subscribers, p.timeout_s
+            ));
+            // Stop checking: the run ends.
+            p.started = true;
+        }
+    }
+
+    async fn on_tick(&mut self) {
         let (tick, t_s, timing) = (self.tick.tick(), self.tick.t_s(), self.tick.timing());
         let status = self.tick.status();
         inc(&self.counters.ticks);
@@ -854,12 +1196,16 @@ impl PortState {
         fill_joint_state(&mut js, &header, &self.names, status);
         let mut djs = control_msgs::DynamicJointState::default();
         fill_dynamic_joint_state(&mut djs, &header, &self.names, status);
-        let a = self.pubs.joint_states.publish(js);
-        let b = self.pubs.dynamic.publish(djs);
-        if a.is_ok() && b.is_ok() {
+        // Paced: waits for room in the reliable send window (back-pressure).
+        let a = self.pubs.joint_states.publish(js).await;
+        let b = self.pubs.dynamic.publish(djs).await;
+        if a && b {
             inc(&self.counters.states_published);
         } else {
             inc(&self.counters.publish_errors);
+        }
+        if self.pacing.is_some() {
+            self.publish_clock(t_s);
         }
     }
 

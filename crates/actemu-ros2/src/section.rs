@@ -8,7 +8,7 @@ use actemu_core::{
     PortSpec, RigInfo, SectionError, default_ring_ticks, port_runtime,
 };
 
-use crate::config::{Ros2Config, Ros2ConfigError};
+use crate::config::{ClockSource, Ros2Config, Ros2ConfigError};
 use crate::port::{PortHandle, PortStats, SpawnOptions, spawn};
 
 /// Failure requests that may wait for the tick.
@@ -45,6 +45,15 @@ impl PortSpec for Ros2Config {
         }
         r.lines
             .push(format!("ros2: {}", stamp_convention(self, rig.lockstep)));
+        r.lines.push(format!(
+            "ros2: with `run --lockstep`: {}",
+            lockstep_convention(self)
+        ));
+        if self.clock == ClockSource::Follow {
+            r.warnings.push(
+                "ros2.clock = \"follow\": this rig runs only with `actemu run --lockstep` (it steps on an external /clock)".into(),
+            );
+        }
         r
     }
 
@@ -54,6 +63,14 @@ impl PortSpec for Ros2Config {
         let rx = ctx.output_ring(default_ring_ticks(rig.rate_hz), 1);
         let failures = ctx.failure_queue(FAILURE_QUEUE);
         let other_ports = Some(ctx.reports_probe());
+        if self.clock == ClockSource::Follow && !rig.lockstep {
+            return Err(
+                "ros2 port: ros2.clock = \"follow\" steps the rig on an external /clock: run it with `actemu run --lockstep`"
+                    .into(),
+            );
+        }
+        // Lockstep: the driver runs no tick this port cannot publish.
+        let permit = rig.lockstep.then(|| ctx.tick_permit(Self::SECTION));
         // Woken by each published tick; without an eventfd, the port polls.
         let tick_waiter = match ctx.tick_waiter(self.state_decimation) {
             Ok(w) => Some(w),
@@ -73,7 +90,8 @@ impl PortSpec for Ros2Config {
             rx,
             SpawnOptions {
                 failures: Some(failures),
-                publish_clock: rig.lockstep,
+                lockstep: rig.lockstep,
+                permit,
                 other_ports,
                 tick_waiter,
                 rig_name: rig.name.clone(),
@@ -105,12 +123,17 @@ impl PortSpec for Ros2Config {
             self.state_decimation,
             if self.state_decimation == 1 { "" } else { "s" },
             full(&self.topics.diagnostics, "", "diagnostics"),
-            if rig.lockstep {
-                format!(", {} (model time)", full(&self.topics.clock, "", "clock"))
-            } else {
-                String::new()
+            match (rig.lockstep, self.clock) {
+                (true, ClockSource::Publish) =>
+                    format!(", {} (model time)", full(&self.topics.clock, "", "clock")),
+                (true, ClockSource::Follow) =>
+                    format!("; steps on {}", full(&self.topics.clock, "", "clock")),
+                (false, _) => String::new(),
             },
         ));
+        if rig.lockstep {
+            ctx.banner(format!("ros2: lockstep: {}", lockstep_convention(self)));
+        }
         // Kept first on its line: tools read the epoch from it.
         ctx.banner(format!(
             "ros2: header stamps are {} ns + model time (epoch of tick-indexed stamps); {}",
@@ -124,6 +147,23 @@ impl PortSpec for Ros2Config {
             rt: Some(rt),
         }))
     }
+}
+
+/// How a lockstep run is timed and paced, in words.
+fn lockstep_convention(cfg: &Ros2Config) -> String {
+    let clock = match cfg.clock {
+        ClockSource::Publish => {
+            "actemu keeps the time and publishes /clock (ros2.clock = \"publish\")".to_string()
+        }
+        ClockSource::Follow => {
+            "tick k runs once the external /clock reaches k·dt (ros2.clock = \"follow\")"
+                .to_string()
+        }
+    };
+    format!(
+        "{clock}; tick 0 waits for {} state subscriber(s) (up to {} s); then no tick runs ahead of what the port has published, and states go out reliable with a window of {} unacknowledged samples per subscriber (back-pressure: a subscriber that matched sees every tick)",
+        cfg.min_subscribers, cfg.subscriber_timeout_s, cfg.states_qos.depth
+    )
 }
 
 /// What `header.stamp` means for this rig, in words.

@@ -80,7 +80,8 @@ impl Emulator {
             port_rx,
             SpawnOptions {
                 failures: Some(ftx),
-                publish_clock: false,
+                lockstep: false,
+                permit: None,
                 other_ports: None,
                 tick_waiter: Some(nrx),
                 rig_name: "dds-test".into(),
@@ -726,7 +727,8 @@ fn lockstep_publishes_clock_and_stamps_with_model_time() {
         rx,
         SpawnOptions {
             failures: None,
-            publish_clock: true,
+            lockstep: true,
+            permit: None,
             other_ports: None,
             tick_waiter: None,
             rig_name: "dds-test".into(),

@@ -308,6 +308,7 @@ fn lockstep(
     let mut tally = Tally::named(rig.names());
     let started = Instant::now();
     let mut next_status = Duration::from_secs(1);
+    let mut gave_up = None;
     let end = {
         let mut sinks: Vec<&mut dyn TickSink> = vec![&mut tally];
         if let Some(c) = &mut csv {
@@ -327,15 +328,24 @@ fn lockstep(
                 }
             }
         };
-        driver
-            .run_from(
-                &mut FromPorts,
-                &mut sinks,
-                max_ticks,
-                Some(stop),
-                &mut progress,
-            )
-            .map_err(|e| RunError::Log(e.to_string()))?
+        match driver.run_from(
+            &mut FromPorts,
+            &mut sinks,
+            max_ticks,
+            Some(stop),
+            &mut progress,
+        ) {
+            Ok(end) => end,
+            // A port that gave up pacing (no subscriber in time, closed):
+            // the run ends here, and what was recorded is still finished.
+            Err(e) => match e.downcast::<actemu_core::GateError>() {
+                Ok(g) => {
+                    gave_up = Some(g.to_string());
+                    LockstepEnd::Stopped
+                }
+                Err(e) => return Err(RunError::Log(e.to_string())),
+            },
+        }
     };
     let mut log = csv.map(|c| c.0);
     if let Some(l) = &mut log {
@@ -365,10 +375,10 @@ fn lockstep(
     let wall = started.elapsed().as_secs_f64();
     say(&format!(
         "actemu run (lockstep): {} after {ticks} ticks ({} s of model time, {wall:.3} s wall)",
-        if end == LockstepEnd::Stopped {
-            "stopped by signal"
-        } else {
-            "duration reached"
+        match (&gave_up, end) {
+            (Some(why), _) => why.as_str(),
+            (None, LockstepEnd::Stopped) => "stopped by signal",
+            (None, LockstepEnd::TickLimit) => "duration reached",
         },
         ticks as f64 * rig.dt_s,
     ));
@@ -386,6 +396,9 @@ fn lockstep(
         t,
         say,
     );
+    if let Some(why) = gave_up {
+        return Err(RunError::PortFailed(why));
+    }
     Ok(if log_failed {
         Exit::LogFailed
     } else {
