@@ -23,6 +23,13 @@
 //!
 //! It also reports this process's CPU per thread group during phase 1 (from
 //! /proc/self/task/*/stat), i.e. the emulator's cost of the DDS threads.
+//!
+//! `--stamps SECS` (with `--actemu`) adds a stamp run: the 1 kHz rig for
+//! SECS s with its default stamps (each state's tick deadline on the wall
+//! clock), a listener recording each `~/joint_states`' stamp and its
+//! wall-clock arrival; the table gives arrival − stamp per 10 s window
+//! (one tick, the sample's hold interval, plus the transport), to show it
+//! within a tick + transport and flat over the run.
 
 use actemu_core::testing::servo_with_float;
 use actemu_core::{ChannelConfig, Executive, InputBus, RigBuilder, SchedConfig, output_ring};
@@ -108,7 +115,7 @@ fn main() {
     for &rate in &rates {
         let (names, out, wall, cpu0, cpu1, run_line) = match &actemu {
             None => in_process(n),
-            Some(exe) => actemu_run(exe, n, rate),
+            Some(exe) => actemu_run(exe, rate, |names| bench_peer(names, n)),
         };
         nch = names.len();
         assert!(out.status.success());
@@ -207,6 +214,72 @@ fn main() {
         }
         println!("\n{run_line}");
     }
+    let stamps_secs: Option<u64> = args
+        .iter()
+        .position(|a| a == "--stamps")
+        .map(|i| args[i + 1].parse().unwrap());
+    if let (Some(secs), Some(exe)) = (stamps_secs, &actemu) {
+        stamp_run(exe, secs);
+    }
+}
+
+/// The stamp run of `--stamps SECS` (see the module docs).
+fn stamp_run(exe: &str, secs: u64) {
+    let (_, out, wall, _, _, run_line) = actemu_run(exe, 1000.0, |names| {
+        Command::new(peer_exe())
+            .args([
+                "listen",
+                "/bench/emu",
+                &names.join(","),
+                &((secs + 60) * 1000).to_string(),
+                "0",
+                &(secs * 1000).to_string(),
+            ])
+            .output()
+            .unwrap()
+    });
+    assert!(out.status.success());
+    // RECV <stamp_ns> <wall-clock arrival ns>
+    let recv: Vec<(i64, i64)> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.strip_prefix("RECV "))
+        .map(|l| {
+            let (a, b) = l.split_once(' ').unwrap();
+            (a.parse().unwrap(), b.parse().unwrap())
+        })
+        .collect();
+    let Some(&(first, _)) = recv.first() else {
+        println!("\n(no state arrived in the stamp run)");
+        return;
+    };
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    println!(
+        "\n## Stamps: arrival − header.stamp of ~/joint_states, 1 kHz rig, {} states over {wall:.1} s (loadavg {})",
+        recv.len(),
+        load.trim()
+    );
+    println!("| window (s of stamps) | states | p50 µs | p99 µs | max µs |");
+    println!("|---|---:|---:|---:|---:|");
+    let window_ns = 10_000_000_000i64;
+    let n_windows = (recv.last().unwrap().0 - first) / window_ns + 1;
+    for w in 0..n_windows {
+        let mut d: Vec<u64> = recv
+            .iter()
+            .filter(|(st, _)| (st - first) / window_ns == w)
+            .map(|(st, at)| (at - st).max(0) as u64)
+            .collect();
+        if d.is_empty() {
+            continue;
+        }
+        let (p50, p99, max, k) = pct(&mut d);
+        println!(
+            "| {}–{} | {k} | {p50:.0} | {p99:.0} | {max:.0} |",
+            w * 10,
+            (w + 1) * 10
+        );
+    }
+    println!("\n{run_line}");
 }
 
 type Phase1 = (
@@ -296,7 +369,11 @@ fn in_process(n: usize) -> Phase1 {
 }
 
 /// Phase 1 against a real `actemu run` process (`exe`).
-fn actemu_run(exe: &str, n: usize, rate_hz: f64) -> Phase1 {
+fn actemu_run(
+    exe: &str,
+    rate_hz: f64,
+    peer: impl FnOnce(&[String]) -> std::process::Output,
+) -> Phase1 {
     use std::io::BufRead;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let dir = std::env::temp_dir().join(format!("actemu-ros2-bench-{}", std::process::id()));
@@ -346,7 +423,7 @@ fn actemu_run(exe: &str, n: usize, rate_hz: f64) -> Phase1 {
     let task = format!("/proc/{}/task", child.id());
     let cpu0 = thread_cpu(&task);
     let t0 = Instant::now();
-    let out = bench_peer(&names, n);
+    let out = peer(&names);
     let wall = t0.elapsed().as_secs_f64();
     let cpu1 = thread_cpu(&task);
     // SAFETY: plain syscall on our own child's pid.
