@@ -53,6 +53,7 @@
 mod budget;
 mod config;
 mod dbc;
+pub mod dronecan;
 mod port;
 mod rx;
 mod section;
