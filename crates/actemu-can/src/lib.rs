@@ -68,6 +68,7 @@ pub use crate::config::{
     MAX_LOAD_FULL_SCALE, Scaling,
 };
 pub use crate::dbc::{dbc, dbc_name};
+pub use crate::dronecan::DroneCanConfig;
 pub use crate::port::{
     ActuatorStats, CanOpenError, CanPortHandle, CanStats, RejectCounts, spawn, state_values,
     wire_flags,

@@ -250,7 +250,7 @@ impl Drop for CanPortHandle {
     }
 }
 
-fn open_error(interface: &str, what: &'static str, e: &io::Error) -> CanOpenError {
+pub(crate) fn open_error(interface: &str, what: &'static str, e: &io::Error) -> CanOpenError {
     match e.raw_os_error() {
         Some(libc::ENODEV) | Some(libc::ENXIO) => CanOpenError::NoSuchInterface {
             interface: interface.into(),
@@ -304,7 +304,7 @@ const RX_BUFFER_BYTES: libc::c_int = 8 << 20;
 /// Best effort: `SO_RCVBUFFORCE` (root: past `rmem_max`), else `SO_RCVBUF`
 /// (capped by `rmem_max`); a refusal leaves the default, which only matters
 /// under floods.
-fn enlarge_receive_buffer(sock: &CanFdSocket) {
+pub(crate) fn enlarge_receive_buffer(sock: &CanFdSocket) {
     use std::os::fd::AsRawFd;
     let fd = sock.as_raw_fd();
     let size = RX_BUFFER_BYTES;
@@ -325,8 +325,8 @@ fn enlarge_receive_buffer(sock: &CanFdSocket) {
     }
 }
 
-fn open_tx(cfg: &CanConfig) -> Result<socketcan::CanFdSocket, CanOpenError> {
-    let iface = cfg.interface.as_str();
+/// A non-blocking send-only socket on `iface` (it receives nothing).
+pub(crate) fn open_tx(iface: &str) -> Result<socketcan::CanFdSocket, CanOpenError> {
     let sock = <socketcan::CanFdSocket as socketcan::Socket>::open(iface)
         .map_err(|e| open_error(iface, "open", &e))?;
     socketcan::Socket::set_nonblocking(&sock, true)
@@ -403,7 +403,7 @@ pub fn spawn(
     let n = names.len();
     let _guard = handle.enter();
     let rx_sock = open_rx(cfg, n)?;
-    let tx_sock = open_tx(cfg)?;
+    let tx_sock = open_tx(&cfg.interface)?;
     let shared = Arc::new(Shared {
         acts: (0..n).map(|_| ActCounters::default()).collect(),
         ..Default::default()
@@ -708,55 +708,27 @@ impl TxTask {
         self.frames = frames;
     }
 
-    /// Sends all frames with one `sendmmsg` (one syscall per tick, not
-    /// per frame: on the UML guest a syscall costs ~45 µs).
+    /// Sends all frames ([`send_frames`]: one syscall per tick).
     fn send_all(
         &mut self,
         sock: &socketcan::CanFdSocket,
         frames: &[libc::canfd_frame],
         mtu: usize,
     ) {
-        use std::os::fd::AsRawFd;
         let s = &self.shared;
         let mut done = 0usize;
         while done < frames.len() {
-            let rest = &frames[done..];
-            let mut iov: Vec<libc::iovec> = rest
-                .iter()
-                .map(|f| libc::iovec {
-                    iov_base: f as *const libc::canfd_frame as *mut libc::c_void,
-                    iov_len: mtu,
-                })
-                .collect();
-            let mut msgs: Vec<libc::mmsghdr> = iov
-                .iter_mut()
-                .map(|v| {
-                    // SAFETY: an all-zero mmsghdr is a valid empty header.
-                    let mut m: libc::mmsghdr = unsafe { std::mem::zeroed() };
-                    m.msg_hdr.msg_iov = v as *mut libc::iovec;
-                    m.msg_hdr.msg_iovlen = 1;
-                    m
-                })
-                .collect();
-            // SAFETY: msgs/iov point into `rest` and live across the call;
-            // the socket is bound (sendto without an address).
-            let r = unsafe {
-                libc::sendmmsg(
-                    sock.as_raw_fd(),
-                    msgs.as_mut_ptr(),
-                    msgs.len() as u32,
-                    libc::MSG_DONTWAIT,
-                )
-            };
-            if r > 0 {
-                done += r as usize;
-                s.frames_tx.fetch_add(r as u64, Ordering::Relaxed);
-                if s.tx_down.swap(false, Ordering::Relaxed) {
-                    tracing::info!(interface = %self.cfg.interface, "can interface sends again");
+            let e = match send_frames(sock, &frames[done..], mtu) {
+                Ok(r) => {
+                    done += r;
+                    s.frames_tx.fetch_add(r as u64, Ordering::Relaxed);
+                    if s.tx_down.swap(false, Ordering::Relaxed) {
+                        tracing::info!(interface = %self.cfg.interface, "can interface sends again");
+                    }
+                    continue;
                 }
-                continue;
-            }
-            let e = io::Error::last_os_error();
+                Err(e) => e,
+            };
             let left = (frames.len() - done) as u64;
             if e.raw_os_error() == Some(libc::ENOBUFS) || e.kind() == io::ErrorKind::WouldBlock {
                 // A full TX queue: drop this tick's remaining frames.
@@ -770,5 +742,48 @@ impl TxTask {
             }
             break;
         }
+    }
+}
+
+/// Frames per `sendmmsg` call of [`send_frames`].
+const SEND_BATCH: usize = 64;
+
+/// Sends the first frames of `frames` (`mtu`: `CAN_MTU` for classic frames
+/// laid out in a `canfd_frame`, `CANFD_MTU` for FD) with one non-blocking
+/// `sendmmsg` (one syscall per batch, not per frame: on the UML guest a
+/// syscall costs ~45 µs), without allocating. Returns how many went out
+/// (at least one), or the error of the first.
+pub(crate) fn send_frames(
+    sock: &impl std::os::fd::AsRawFd,
+    frames: &[libc::canfd_frame],
+    mtu: usize,
+) -> io::Result<usize> {
+    let n = frames.len().min(SEND_BATCH);
+    if n == 0 {
+        return Ok(0);
+    }
+    // SAFETY: iovec and mmsghdr are plain data; all-zero is valid.
+    let mut iov: [libc::iovec; SEND_BATCH] = unsafe { std::mem::zeroed() };
+    let mut msgs: [libc::mmsghdr; SEND_BATCH] = unsafe { std::mem::zeroed() };
+    for i in 0..n {
+        iov[i].iov_base = &frames[i] as *const libc::canfd_frame as *mut libc::c_void;
+        iov[i].iov_len = mtu;
+        msgs[i].msg_hdr.msg_iov = &mut iov[i];
+        msgs[i].msg_hdr.msg_iovlen = 1;
+    }
+    // SAFETY: msgs/iov point into `frames` and live across the call; the
+    // socket is bound (sendto without an address).
+    let r = unsafe {
+        libc::sendmmsg(
+            sock.as_raw_fd(),
+            msgs.as_mut_ptr(),
+            n as u32,
+            libc::MSG_DONTWAIT,
+        )
+    };
+    if r > 0 {
+        Ok(r as usize)
+    } else {
+        Err(io::Error::last_os_error())
     }
 }

@@ -196,7 +196,7 @@ fn actuator_counters(a: &ActuatorStats) -> [u64; ACTUATOR_COUNTERS.len()] {
 /// A `'static` copy of `s`, made once per distinct string in the process
 /// ([`Counter::name`] is `'static`; a port reopened with the same actuator
 /// names reuses them).
-fn intern(s: String) -> &'static str {
+pub(crate) fn intern(s: String) -> &'static str {
     static NAMES: std::sync::Mutex<std::collections::BTreeSet<&'static str>> =
         std::sync::Mutex::new(std::collections::BTreeSet::new());
     let mut names = NAMES.lock().unwrap_or_else(|e| e.into_inner());

@@ -59,6 +59,8 @@ pub const REGISTRY: &[PortKind] = &[
     PortKind::of::<actemu_ros2::Ros2Config>(),
     #[cfg(feature = "can")]
     PortKind::of::<actemu_can::CanConfig>(),
+    #[cfg(feature = "dronecan")]
+    PortKind::of::<actemu_can::DroneCanConfig>(),
 ];
 
 /// Every port section actemu knows, with the cargo feature that builds it
@@ -67,6 +69,7 @@ pub const KNOWN_SECTIONS: &[(&str, &str)] = &[
     ("shm", "the iceoryx2 shared-memory port"),
     ("ros2", "the ROS 2 port"),
     ("can", "the SocketCAN port"),
+    ("dronecan", "the DroneCAN servo node"),
 ];
 
 /// Why a port's section did not load.
