@@ -13,6 +13,8 @@
 //!   targets): [`decode_command`], [`decode_load`], [`decode_state`],
 //!   [`CounterTracker::accept`], and the whole receive decision
 //!   [`RxDecoder::on_frame`]; [`encode_state`] (layout below).
+//! - [`dronecan`]: the DroneCAN servo node ([`DroneCanConfig`], `[dronecan]`)
+//!   for PX4 and ArduPilot rigs, with its transport and data types.
 //!
 //! # Frame layout (defaults: 11-bit ids, little endian, 4-bit counters)
 //!
