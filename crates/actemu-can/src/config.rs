@@ -92,7 +92,8 @@ impl Default for Scaling {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CanConfig {
-    /// SocketCAN interface. Default `"vcan0"`.
+    /// SocketCAN interface, or `unix:<path>`: the `SOCK_SEQPACKET`
+    /// stand-in ([`crate::link`]). Default `"vcan0"`.
     pub interface: String,
     /// Classic or FD. Default `classic`.
     pub mode: CanMode,
@@ -164,8 +165,9 @@ impl Default for CanConfig {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum CanConfigError {
-    /// `can.interface` is empty or longer than IFNAMSIZ-1 (15) bytes.
-    #[error("can.interface must be 1..=15 bytes (got {0:?})")]
+    /// `can.interface` is empty or longer than IFNAMSIZ-1 (15) bytes (or
+    /// `unix:` with no path or one longer than 107 bytes).
+    #[error("can.interface must be 1..=15 bytes, or unix:<path of 1..=107 bytes> (got {0:?})")]
     Interface(String),
     /// A resolution is not finite and > 0.
     #[error("can.scaling.{key} must be finite and > 0 (got {value})")]
@@ -247,7 +249,7 @@ impl CanConfig {
     /// Checks every key for `n_actuators` actuators; the error names the
     /// first bad key.
     pub fn validate(&self, n_actuators: usize) -> Result<(), CanConfigError> {
-        if self.interface.is_empty() || self.interface.len() > 15 {
+        if !crate::link::valid_interface(&self.interface) {
             return Err(CanConfigError::Interface(self.interface.clone()));
         }
         let s = &self.scaling;

@@ -56,6 +56,7 @@ mod budget;
 mod config;
 mod dbc;
 pub mod dronecan;
+pub mod link;
 mod port;
 mod rx;
 mod section;

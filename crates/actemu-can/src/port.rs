@@ -3,15 +3,16 @@
 //! tokio runtime.
 
 use crate::config::{CanConfig, CanConfigError, CanMode};
+use crate::link::{self, FrameRx, Received, send_frames};
 use crate::rx::{FrameKind, RxAction, RxDecoder, RxFrame};
 use crate::wire::{
     self, CounterTracker, FD_ACTUATORS_PER_FRAME, RejectClass, STATE_RECORD_LEN, StateValues,
     WireFlags,
 };
 use actemu_core::{ChannelStatus, Flags, InputWriter, OutputReceiver, TickBuf};
-use socketcan::tokio::CanFdSocket;
-use socketcan::{CanAnyFrame, CanFilter, EmbeddedFrame, Id, SocketOptions};
+use socketcan::CanFilter;
 use std::io;
+use std::os::fd::OwnedFd;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::time::Duration;
@@ -281,60 +282,14 @@ fn id_filter(cfg: &CanConfig, id: u32) -> CanFilter {
     }
 }
 
-fn open_rx(cfg: &CanConfig, n: usize) -> Result<CanFdSocket, CanOpenError> {
-    let iface = cfg.interface.as_str();
-    let sock = CanFdSocket::open(iface).map_err(|e| open_error(iface, "open", &e))?;
+/// The kernel filter of the RX socket: the command and load ids.
+fn rx_filters(cfg: &CanConfig, n: usize) -> Vec<CanFilter> {
     let mut filters = Vec::with_capacity(2 * n);
     for i in 0..n as u32 {
         filters.push(id_filter(cfg, cfg.command_base_id + i));
         filters.push(id_filter(cfg, cfg.load_base_id + i));
     }
-    sock.set_filters(&filters)
-        .map_err(|e| open_error(iface, "set_filters", &e))?;
-    enlarge_receive_buffer(&sock);
-    Ok(sock)
-}
-
-/// Bytes of socket receive buffer the RX socket asks for: the default
-/// (~200 KiB, a few hundred CAN frames) overflows under a full-rate flood
-/// while the RX task waits for a CPU, and a frame the kernel drops there
-/// shows up as a rolling-counter jump and a rejected command.
-const RX_BUFFER_BYTES: libc::c_int = 8 << 20;
-
-/// Best effort: `SO_RCVBUFFORCE` (root: past `rmem_max`), else `SO_RCVBUF`
-/// (capped by `rmem_max`); a refusal leaves the default, which only matters
-/// under floods.
-pub(crate) fn enlarge_receive_buffer(sock: &CanFdSocket) {
-    use std::os::fd::AsRawFd;
-    let fd = sock.as_raw_fd();
-    let size = RX_BUFFER_BYTES;
-    for opt in [libc::SO_RCVBUFFORCE, libc::SO_RCVBUF] {
-        // SAFETY: setsockopt on our own open socket with a c_int option value.
-        let r = unsafe {
-            libc::setsockopt(
-                fd,
-                libc::SOL_SOCKET,
-                opt,
-                (&size as *const libc::c_int).cast(),
-                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
-            )
-        };
-        if r == 0 {
-            return;
-        }
-    }
-}
-
-/// A non-blocking send-only socket on `iface` (it receives nothing).
-pub(crate) fn open_tx(iface: &str) -> Result<socketcan::CanFdSocket, CanOpenError> {
-    let sock = <socketcan::CanFdSocket as socketcan::Socket>::open(iface)
-        .map_err(|e| open_error(iface, "open", &e))?;
-    socketcan::Socket::set_nonblocking(&sock, true)
-        .map_err(|e| open_error(iface, "set_nonblocking", &e))?;
-    // The TX socket never reads: let the kernel drop everything for it.
-    sock.set_filter_drop_all()
-        .map_err(|e| open_error(iface, "set_filter_drop_all", &e))?;
-    Ok(sock)
+    filters
 }
 
 /// Starts the port on `handle`'s runtime: opens the interface (two raw
@@ -402,8 +357,10 @@ pub fn spawn(
     }
     let n = names.len();
     let _guard = handle.enter();
-    let rx_sock = open_rx(cfg, n)?;
-    let tx_sock = open_tx(&cfg.interface)?;
+    let filters = rx_filters(cfg, n);
+    let mut link = link::open(&cfg.interface, &filters, 1)?;
+    let tx_sock = link.tx.pop().expect("one send socket");
+    let rx_sock = link.rx;
     let shared = Arc::new(Shared {
         acts: (0..n).map(|_| ActCounters::default()).collect(),
         ..Default::default()
@@ -415,6 +372,7 @@ pub fn spawn(
         inputs,
         decoder: RxDecoder::new(cfg, n),
         last_cmd: vec![None; n],
+        filters,
     };
     let tx = TxTask {
         cfg: cfg.clone(),
@@ -441,22 +399,25 @@ struct RxTask {
     decoder: RxDecoder,
     /// Per actuator, the last command staged (what a HOLD keeps).
     last_cmd: Vec<Option<f64>>,
+    /// The RX socket's kernel filter (for a reopen).
+    filters: Vec<CanFilter>,
 }
 
 impl RxTask {
-    async fn run(mut self, mut sock: CanFdSocket) {
+    async fn run(mut self, mut sock: FrameRx) {
         let s = self.shared.clone();
         let mut consecutive = 0u32;
+        let mut buf = zero_frame();
         while !s.stop.load(Ordering::Relaxed) {
             let r = tokio::select! {
-                r = sock.read_frame() => r,
+                r = sock.recv(&mut buf) => r,
                 _ = s.notify.notified() => continue,
             };
             match r {
-                Ok(frame) => {
+                Ok(n) => {
                     consecutive = 0;
                     s.frames_rx.fetch_add(1, Ordering::Relaxed);
-                    self.on_frame(&frame);
+                    self.on_frame(link::view(&buf, n));
                 }
                 Err(e) => {
                     s.rx_errors.fetch_add(1, Ordering::Relaxed);
@@ -478,7 +439,7 @@ impl RxTask {
                             return;
                         }
                         tokio::time::sleep(Duration::from_millis(100)).await;
-                        if let Ok(new) = open_rx(&self.cfg, self.names.len()) {
+                        if let Ok(new) = link::reopen_rx(&self.cfg.interface, &self.filters) {
                             sock = new;
                             break;
                         }
@@ -507,19 +468,17 @@ impl RxTask {
         }
     }
 
-    fn on_frame(&mut self, frame: &CanAnyFrame) {
-        let (id, fd, data) = match frame {
-            CanAnyFrame::Normal(f) => (f.id(), false, f.data()),
-            CanAnyFrame::Fd(f) => (f.id(), true, f.data()),
+    fn on_frame(&mut self, frame: Received<'_>) {
+        let Received::Data {
+            id,
+            extended,
+            fd,
+            data,
+        } = frame
+        else {
             // Remote and error frames (the kernel filter passes neither).
-            _ => {
-                self.shared.ignored.fetch_add(1, Ordering::Relaxed);
-                return;
-            }
-        };
-        let (id, extended) = match id {
-            Id::Standard(s) => (s.as_raw() as u32, false),
-            Id::Extended(e) => (e.as_raw(), true),
+            self.shared.ignored.fetch_add(1, Ordering::Relaxed);
+            return;
         };
         let f = RxFrame {
             id,
@@ -612,7 +571,7 @@ pub fn state_values(cfg: &CanConfig, tick: u64, status: &ChannelStatus) -> State
 }
 
 impl TxTask {
-    fn run(mut self, sock: socketcan::CanFdSocket) {
+    fn run(mut self, sock: OwnedFd) {
         let s = self.shared.clone();
         let mut next = actemu_core::clock::now_ns();
         while !s.stop.load(Ordering::Relaxed) {
@@ -666,7 +625,7 @@ impl TxTask {
         }
     }
 
-    fn publish(&mut self, sock: &socketcan::CanFdSocket, tick: u64) {
+    fn publish(&mut self, sock: &OwnedFd, tick: u64) {
         self.shared.ticks_published.fetch_add(1, Ordering::Relaxed);
         let n = self.names.len();
         let mut frames = std::mem::take(&mut self.frames);
@@ -709,12 +668,7 @@ impl TxTask {
     }
 
     /// Sends all frames ([`send_frames`]: one syscall per tick).
-    fn send_all(
-        &mut self,
-        sock: &socketcan::CanFdSocket,
-        frames: &[libc::canfd_frame],
-        mtu: usize,
-    ) {
+    fn send_all(&mut self, sock: &OwnedFd, frames: &[libc::canfd_frame], mtu: usize) {
         let s = &self.shared;
         let mut done = 0usize;
         while done < frames.len() {
@@ -742,48 +696,5 @@ impl TxTask {
             }
             break;
         }
-    }
-}
-
-/// Frames per `sendmmsg` call of [`send_frames`].
-const SEND_BATCH: usize = 64;
-
-/// Sends the first frames of `frames` (`mtu`: `CAN_MTU` for classic frames
-/// laid out in a `canfd_frame`, `CANFD_MTU` for FD) with one non-blocking
-/// `sendmmsg` (one syscall per batch, not per frame: on the UML guest a
-/// syscall costs ~45 µs), without allocating. Returns how many went out
-/// (at least one), or the error of the first.
-pub(crate) fn send_frames(
-    sock: &impl std::os::fd::AsRawFd,
-    frames: &[libc::canfd_frame],
-    mtu: usize,
-) -> io::Result<usize> {
-    let n = frames.len().min(SEND_BATCH);
-    if n == 0 {
-        return Ok(0);
-    }
-    // SAFETY: iovec and mmsghdr are plain data; all-zero is valid.
-    let mut iov: [libc::iovec; SEND_BATCH] = unsafe { std::mem::zeroed() };
-    let mut msgs: [libc::mmsghdr; SEND_BATCH] = unsafe { std::mem::zeroed() };
-    for i in 0..n {
-        iov[i].iov_base = &frames[i] as *const libc::canfd_frame as *mut libc::c_void;
-        iov[i].iov_len = mtu;
-        msgs[i].msg_hdr.msg_iov = &mut iov[i];
-        msgs[i].msg_hdr.msg_iovlen = 1;
-    }
-    // SAFETY: msgs/iov point into `frames` and live across the call; the
-    // socket is bound (sendto without an address).
-    let r = unsafe {
-        libc::sendmmsg(
-            sock.as_raw_fd(),
-            msgs.as_mut_ptr(),
-            n as u32,
-            libc::MSG_DONTWAIT,
-        )
-    };
-    if r > 0 {
-        Ok(r as usize)
-    } else {
-        Err(io::Error::last_os_error())
     }
 }

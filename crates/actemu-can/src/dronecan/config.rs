@@ -24,7 +24,8 @@ pub struct ActuatorMap {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DroneCanConfig {
-    /// SocketCAN interface. Default `"vcan0"`.
+    /// SocketCAN interface, or `unix:<path>` (the stand-in of
+    /// [`crate::link`]). Default `"vcan0"`.
     pub interface: String,
     /// This node's id, 1–127. Default `42`.
     pub node_id: u8,
@@ -105,10 +106,13 @@ impl DroneCanConfig {
         channels: &[String],
         rate_hz: f64,
     ) -> Result<Vec<MappedActuator>, DroneCanConfigError> {
-        if self.interface.is_empty() || self.interface.len() > 15 {
+        if !crate::link::valid_interface(&self.interface) {
             return Err(err(
                 "interface",
-                format!("must be 1..=15 bytes (got {:?})", self.interface),
+                format!(
+                    "must be 1..=15 bytes, or unix:<path of 1..=107 bytes> (got {:?})",
+                    self.interface
+                ),
             ));
         }
         if !(1..=127).contains(&self.node_id) {

@@ -6,10 +6,11 @@ use super::config::{DroneCanConfig, MappedActuator};
 use super::dsdl::{self, ActuatorStatus, NodeHealth, NodeInfo, NodeMode, NodeStatus};
 use super::node::{CommandReject, NodeDecoder, NodeEvent};
 use super::transport::{CanId, Frame8, Malformed, TransferKind, split_transfer};
-use crate::port::{CanOpenError, enlarge_receive_buffer, open_error, open_tx, send_frames};
+use crate::link::{self, FrameRx, Received, send_frames};
+use crate::port::CanOpenError;
 use actemu_core::{Flags, InputWriter, OutputReceiver, TickBuf};
-use socketcan::tokio::CanFdSocket;
-use socketcan::{CanAnyFrame, CanFilter, EmbeddedFrame, Id, SocketOptions};
+use socketcan::CanFilter;
+use std::os::fd::OwnedFd;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
 use std::time::Duration;
@@ -167,7 +168,7 @@ impl Shared {
     }
 
     /// Sends `frames` (classic, in `canfd_frame` layout), counting.
-    fn send(&self, sock: &socketcan::CanFdSocket, frames: &[libc::canfd_frame], iface: &str) {
+    fn send(&self, sock: &OwnedFd, frames: &[libc::canfd_frame], iface: &str) {
         let mut done = 0;
         while done < frames.len() {
             match send_frames(sock, &frames[done..], libc::CAN_MTU) {
@@ -266,17 +267,15 @@ impl Drop for DroneCanHandle {
     }
 }
 
-fn open_rx(cfg: &DroneCanConfig) -> Result<CanFdSocket, CanOpenError> {
-    let iface = cfg.interface.as_str();
-    let sock = CanFdSocket::open(iface).map_err(|e| open_error(iface, "open", &e))?;
+/// The RX socket's kernel filter: ArrayCommand messages from any node and
+/// GetNodeInfo requests to this node (29-bit data frames only).
+fn rx_filters(cfg: &DroneCanConfig) -> [CanFilter; 2] {
     let flags = libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG;
-    let filters = [
-        // ArrayCommand messages from any node.
+    [
         CanFilter::new(
             (dsdl::ARRAY_COMMAND.id as u32) << 8 | libc::CAN_EFF_FLAG,
             0xFFFF << 8 | 0x80 | flags,
         ),
-        // GetNodeInfo requests to this node.
         CanFilter::new(
             (dsdl::GET_NODE_INFO.id as u32) << 16
                 | 1 << 15
@@ -285,11 +284,7 @@ fn open_rx(cfg: &DroneCanConfig) -> Result<CanFdSocket, CanOpenError> {
                 | libc::CAN_EFF_FLAG,
             0xFF << 16 | 1 << 15 | 0x7F << 8 | 0x80 | flags,
         ),
-    ];
-    sock.set_filters(&filters)
-        .map_err(|e| open_error(iface, "set_filters", &e))?;
-    enlarge_receive_buffer(&sock);
-    Ok(sock)
+    ]
 }
 
 fn zero_frame() -> libc::canfd_frame {
@@ -358,9 +353,9 @@ pub fn spawn(
     }
     let cfg = &setup.cfg;
     let _guard = handle.enter();
-    let rx_sock = open_rx(cfg)?;
-    let reply_sock = open_tx(&cfg.interface)?;
-    let tx_sock = open_tx(&cfg.interface)?;
+    let mut link = link::open(&cfg.interface, &rx_filters(cfg), 2)?;
+    let (tx_sock, reply_sock) = (link.tx.pop().expect("2"), link.tx.pop().expect("2"));
+    let rx_sock = link.rx;
     let shared = Arc::new(Shared {
         acts: (0..n_channels).map(|_| ActCounters::default()).collect(),
         start_ns: actemu_core::clock::now_ns(),
@@ -425,12 +420,13 @@ struct RxTask {
 }
 
 impl RxTask {
-    async fn run(mut self, mut sock: CanFdSocket, reply: socketcan::CanFdSocket) {
+    async fn run(mut self, mut sock: FrameRx, reply: OwnedFd) {
         let s = self.shared.clone();
         let mut consecutive = 0u32;
+        let mut buf = zero_frame();
         while !s.stop.load(Ordering::Relaxed) {
             let r = tokio::select! {
-                r = sock.read_frame() => r,
+                r = sock.recv(&mut buf) => r,
                 _ = s.notify.notified() => continue,
                 _ = tokio::time::sleep(Duration::from_millis(100)) => {
                     self.decoder.expire(actemu_core::clock::now_ns());
@@ -439,10 +435,10 @@ impl RxTask {
                 }
             };
             match r {
-                Ok(frame) => {
+                Ok(n) => {
                     consecutive = 0;
                     s.frames_rx.fetch_add(1, Ordering::Relaxed);
-                    self.on_frame(&frame, &reply);
+                    self.on_frame(link::view(&buf, n), &reply);
                 }
                 Err(e) => {
                     s.rx_errors.fetch_add(1, Ordering::Relaxed);
@@ -453,7 +449,9 @@ impl RxTask {
                     if consecutive >= 3 {
                         // The interface went away: reopen every 100 ms.
                         tokio::time::sleep(Duration::from_millis(100)).await;
-                        if let Ok(new) = open_rx(&self.setup.cfg) {
+                        if let Ok(new) =
+                            link::reopen_rx(&self.setup.cfg.interface, &rx_filters(&self.setup.cfg))
+                        {
                             sock = new;
                             consecutive = 0;
                         }
@@ -471,18 +469,16 @@ impl RxTask {
             .store(d.interrupted, Ordering::Relaxed);
     }
 
-    fn on_frame(&mut self, frame: &CanAnyFrame, reply: &socketcan::CanFdSocket) {
-        let (id, fd, data) = match frame {
-            CanAnyFrame::Normal(f) => (f.id(), false, f.data()),
-            CanAnyFrame::Fd(f) => (f.id(), true, f.data()),
-            _ => {
-                self.shared.ignored.fetch_add(1, Ordering::Relaxed);
-                return;
-            }
-        };
-        let (raw, extended) = match id {
-            Id::Standard(s) => (s.as_raw() as u32, false),
-            Id::Extended(e) => (e.as_raw(), true),
+    fn on_frame(&mut self, frame: Received<'_>, reply: &OwnedFd) {
+        let Received::Data {
+            id: raw,
+            extended,
+            fd,
+            data,
+        } = frame
+        else {
+            self.shared.ignored.fetch_add(1, Ordering::Relaxed);
+            return;
         };
         let now = actemu_core::clock::now_ns();
         let mut request = None;
@@ -533,13 +529,7 @@ impl RxTask {
         }
     }
 
-    fn answer_node_info(
-        &mut self,
-        source: u8,
-        transfer_id: u8,
-        priority: u8,
-        reply: &socketcan::CanFdSocket,
-    ) {
+    fn answer_node_info(&mut self, source: u8, transfer_id: u8, priority: u8, reply: &OwnedFd) {
         let s = &self.shared;
         let mut payload = [0; dsdl::NODE_INFO_FIXED_LEN + dsdl::MAX_NAME_LEN];
         let len = self.info.encode(&s.node_status(), &mut payload);
@@ -584,7 +574,7 @@ struct Marks {
 }
 
 impl TxTask {
-    fn run(mut self, sock: socketcan::CanFdSocket) {
+    fn run(mut self, sock: OwnedFd) {
         let s = self.shared.clone();
         let mut next = actemu_core::clock::now_ns();
         let mut next_node_status = next;
@@ -650,7 +640,7 @@ impl TxTask {
         s.notify.notify_waiters();
     }
 
-    fn send_node_status(&mut self, sock: &socketcan::CanFdSocket) {
+    fn send_node_status(&mut self, sock: &OwnedFd) {
         let id = CanId {
             priority: NODE_STATUS_PRIORITY,
             kind: TransferKind::Message,
@@ -675,7 +665,7 @@ impl TxTask {
         self.shared.node_status_tx.fetch_add(1, Ordering::Relaxed);
     }
 
-    fn publish(&mut self, sock: &socketcan::CanFdSocket) {
+    fn publish(&mut self, sock: &OwnedFd) {
         let id = CanId {
             priority: STATUS_PRIORITY,
             kind: TransferKind::Message,

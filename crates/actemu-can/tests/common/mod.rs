@@ -47,8 +47,16 @@ pub struct Tick {
     pub status: Vec<ChannelStatus>,
 }
 
+/// The port under test.
+pub enum PortUnderTest {
+    /// The DBC protocol's port.
+    Can(CanPortHandle),
+    /// The DroneCAN node.
+    DroneCan(actemu_can::dronecan::DroneCanHandle),
+}
+
 pub struct Running {
-    pub port: Option<CanPortHandle>,
+    pub port: Option<PortUnderTest>,
     pub rt: tokio::runtime::Runtime,
     stop: Arc<AtomicBool>,
     exec: Option<std::thread::JoinHandle<Result<RunReport, actemu_core::SchedError>>>,
@@ -62,7 +70,10 @@ pub struct Running {
 
 pub struct Finished {
     pub report: RunReport,
+    /// The DBC port's counters (default for a DroneCAN run).
     pub stats: CanStats,
+    /// The DroneCAN node's counters, for a DroneCAN run.
+    pub dronecan_stats: Option<actemu_can::dronecan::DroneCanStats>,
     pub ticks: Vec<Tick>,
     pub times: Vec<u64>,
     pub wall_s: f64,
@@ -97,6 +108,60 @@ pub fn start(
     record_ticks: usize,
     priority: Option<i32>,
 ) -> Running {
+    let cfg = cfg.clone();
+    start_port(
+        n,
+        dt_s,
+        chan,
+        record_ticks,
+        priority,
+        cfg.state_every_n_ticks,
+        move |h, w, rx| {
+            PortUnderTest::Can(actemu_can::spawn(h, &cfg, &names(n), dt_s, w, rx).expect("spawn"))
+        },
+    )
+}
+
+/// Starts rig + the DroneCAN node of `setup`.
+pub fn start_dronecan(
+    setup: &actemu_can::dronecan::NodeSetup,
+    n: usize,
+    dt_s: f64,
+    chan: ChannelConfig,
+    record_ticks: usize,
+    priority: Option<i32>,
+) -> Running {
+    let setup = setup.clone();
+    start_port(
+        n,
+        dt_s,
+        chan,
+        record_ticks,
+        priority,
+        setup.status_every_n_ticks,
+        move |h, w, rx| {
+            PortUnderTest::DroneCan(
+                actemu_can::dronecan::spawn(h, &setup, n, dt_s, w, rx).expect("spawn"),
+            )
+        },
+    )
+}
+
+/// Starts rig + the port `open` makes from the runtime, an input writer and
+/// an output ring of every `every`-th tick.
+pub fn start_port(
+    n: usize,
+    dt_s: f64,
+    chan: ChannelConfig,
+    record_ticks: usize,
+    priority: Option<i32>,
+    every: u32,
+    open: impl FnOnce(
+        &tokio::runtime::Handle,
+        actemu_core::InputWriter,
+        actemu_core::OutputReceiver,
+    ) -> PortUnderTest,
+) -> Running {
     // The port's threads run SCHED_FIFO just below the real-time loop when
     // the loop does (root, as in the VM): on the one-CPU UML guest, with
     // HZ=100 time slices, a normal-priority RX thread can otherwise be kept
@@ -114,9 +179,9 @@ pub fn start(
         .unwrap();
     let mut bus = InputBus::new(n);
     let writer = bus.writer();
-    let (sink, rx) = output_ring(1024, n, cfg.state_every_n_ticks);
+    let (sink, rx) = output_ring(1024, n, every);
     let (rec_sink, recorder) = output_ring(record_ticks, n, 1);
-    let port = actemu_can::spawn(rt.handle(), cfg, &names(n), dt_s, writer, rx).expect("spawn");
+    let port = open(rt.handle(), writer, rx);
     let times = Arc::new(Mutex::new(Vec::with_capacity(record_ticks)));
     let t2 = times.clone();
     let mut sched = SchedConfig::new((dt_s * 1e9).round() as u64);
@@ -144,8 +209,12 @@ pub fn start(
 }
 
 impl Running {
+    /// The DBC port's counters now.
     pub fn stats(&self) -> CanStats {
-        self.port.as_ref().unwrap().stats()
+        match self.port.as_ref().unwrap() {
+            PortUnderTest::Can(p) => p.stats(),
+            PortUnderTest::DroneCan(_) => panic!("a DroneCAN run has no CanStats"),
+        }
     }
 
     pub fn finish(mut self, cpu0: f64) -> Finished {
@@ -155,7 +224,10 @@ impl Running {
         let cpu_s = process_cpu_s() - cpu0;
         // Let the TX task drain the last ticks.
         std::thread::sleep(std::time::Duration::from_millis(50));
-        let stats = self.port.take().unwrap().shutdown();
+        let (stats, dronecan_stats) = match self.port.take().unwrap() {
+            PortUnderTest::Can(p) => (p.shutdown(), None),
+            PortUnderTest::DroneCan(p) => (CanStats::default(), Some(p.shutdown())),
+        };
         let mut ticks: Vec<Tick> = Vec::new();
         while let Some(r) = self.recorder.pop() {
             match r {
@@ -182,6 +254,7 @@ impl Running {
         Finished {
             report,
             stats,
+            dronecan_stats,
             ticks,
             times,
             wall_s,
@@ -409,4 +482,96 @@ pub fn client_main(spec: &str) {
         }
     }
     out.flush().unwrap();
+}
+
+/// The frame link's `SOCK_SEQPACKET` stand-in from the peer's side: a
+/// listener the port connects to (`interface = "unix:<path>"`), and raw
+/// frame reads and writes.
+pub mod standin {
+    use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
+
+    pub fn zero() -> libc::canfd_frame {
+        // SAFETY: plain data.
+        unsafe { std::mem::zeroed() }
+    }
+
+    fn addr(path: &std::path::Path) -> libc::sockaddr_un {
+        // SAFETY: plain data.
+        let mut addr: libc::sockaddr_un = unsafe { std::mem::zeroed() };
+        addr.sun_family = libc::AF_UNIX as libc::sa_family_t;
+        for (d, s) in addr
+            .sun_path
+            .iter_mut()
+            .zip(path.as_os_str().as_encoded_bytes())
+        {
+            *d = *s as libc::c_char;
+        }
+        addr
+    }
+
+    fn socket() -> OwnedFd {
+        // SAFETY: a new socket we own (no CLOEXEC: a child peer inherits it).
+        unsafe { OwnedFd::from_raw_fd(libc::socket(libc::AF_UNIX, libc::SOCK_SEQPACKET, 0)) }
+    }
+
+    /// A listening socket at `path`, inherited by child processes.
+    pub fn listen(path: &std::path::Path) -> OwnedFd {
+        let _ = std::fs::remove_file(path);
+        let fd = socket();
+        let a = addr(path);
+        // SAFETY: a valid address and socket.
+        unsafe {
+            let len = std::mem::size_of::<libc::sockaddr_un>() as libc::socklen_t;
+            assert_eq!(
+                libc::bind(fd.as_raw_fd(), (&a as *const libc::sockaddr_un).cast(), len),
+                0
+            );
+            assert_eq!(libc::listen(fd.as_raw_fd(), 4), 0);
+        }
+        fd
+    }
+
+    /// A blocking connection to the listener at `path`.
+    pub fn link_connect(path: &std::path::Path) -> OwnedFd {
+        let fd = socket();
+        let a = addr(path);
+        // SAFETY: a valid address and socket.
+        let r = unsafe {
+            libc::connect(
+                fd.as_raw_fd(),
+                (&a as *const libc::sockaddr_un).cast(),
+                std::mem::size_of::<libc::sockaddr_un>() as libc::socklen_t,
+            )
+        };
+        assert_eq!(r, 0, "connect: {}", std::io::Error::last_os_error());
+        fd
+    }
+
+    pub fn accept(listener: RawFd) -> OwnedFd {
+        // SAFETY: accept on a listening socket; we own the result.
+        let fd = unsafe { libc::accept(listener, std::ptr::null_mut(), std::ptr::null_mut()) };
+        assert!(fd >= 0, "accept: {}", std::io::Error::last_os_error());
+        // SAFETY: a new descriptor.
+        unsafe { OwnedFd::from_raw_fd(fd) }
+    }
+
+    pub fn write_frame(fd: &OwnedFd, f: &libc::canfd_frame, mtu: usize) -> bool {
+        // SAFETY: writing `mtu` bytes of a frame we own.
+        unsafe {
+            libc::write(fd.as_raw_fd(), (f as *const libc::canfd_frame).cast(), mtu) == mtu as isize
+        }
+    }
+
+    /// One datagram into `f`: its length, 0 at EOF, < 0 on an error.
+    pub fn read_frame(fd: &OwnedFd, f: &mut libc::canfd_frame, flags: libc::c_int) -> isize {
+        // SAFETY: reading into a frame we own.
+        unsafe {
+            libc::recv(
+                fd.as_raw_fd(),
+                (f as *mut libc::canfd_frame).cast(),
+                72,
+                flags,
+            )
+        }
+    }
 }
