@@ -10,7 +10,10 @@
 //! CPU and skipped periods are measured), beside the raw stand-in round
 //! trip measured in the same run. The whole bench is pinned to CPUs 0–1.
 //!
-//! `cargo bench -p actemu-can --bench native_budget [-- SECONDS_PER_CASE]`
+//! `cargo bench -p actemu-can --bench native_budget [-- SECONDS_PER_CASE]`;
+//! with `ACTEMU_BENCH_LINK=vcan` the same bench runs on vcan0 (natively where
+//! the kernel has CAN, else in the vcan micro-VM), the peer on a raw CAN
+//! socket instead of the stand-in's connection.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -23,6 +26,46 @@ use common::standin::{accept, link_connect, listen, read_frame, write_frame, zer
 use std::os::fd::{AsRawFd, OwnedFd, RawFd};
 
 const PEER_ENV: &str = "ACTEMU_NATIVE_PEER";
+/// `unix` (default): the stand-in; `vcan`: vcan0, natively where the
+/// kernel has it, else in the vcan micro-VM.
+const LINK_ENV: &str = "ACTEMU_BENCH_LINK";
+
+fn set_receive_timeout(fd: &OwnedFd, us: i64) {
+    let tv = libc::timeval {
+        tv_sec: us / 1_000_000,
+        tv_usec: us % 1_000_000,
+    };
+    // SAFETY: SO_RCVTIMEO on our own socket with a timeval.
+    unsafe {
+        libc::setsockopt(
+            fd.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_RCVTIMEO,
+            (&tv as *const libc::timeval).cast(),
+            std::mem::size_of::<libc::timeval>() as libc::socklen_t,
+        );
+    }
+}
+
+fn on_vcan() -> bool {
+    std::env::var(LINK_ENV).is_ok_and(|v| v == "vcan")
+}
+
+/// A raw CAN socket on vcan0 (FD frames on) passing `ids` (all if empty),
+/// as the peer's end of the link.
+fn vcan_socket(ids: &[u32]) -> OwnedFd {
+    use socketcan::{Socket, SocketOptions};
+    let s = socketcan::CanFdSocket::open("vcan0").expect("vcan0");
+    if !ids.is_empty() {
+        let f: Vec<_> = ids
+            .iter()
+            .map(|&id| socketcan::CanFilter::new(id, 0x7FF))
+            .collect();
+        s.set_filters(&f).unwrap();
+    }
+    // SAFETY: into_raw_fd hands over the open descriptor.
+    unsafe { std::os::fd::FromRawFd::from_raw_fd(std::os::fd::IntoRawFd::into_raw_fd(s)) }
+}
 const DT_NS: u64 = 1_000_000;
 
 #[derive(Clone, Copy, PartialEq)]
@@ -89,17 +132,30 @@ fn peer_main(spec: &str) {
     let listener: RawFd = kv(spec, "fd").parse().unwrap();
     let n: usize = kv(spec, "n").parse().unwrap();
     let ticks: u64 = kv(spec, "ticks").parse().unwrap();
-    let conn = accept(listener);
-    if kv(spec, "mode") == "raw" {
+    let raw = kv(spec, "mode") == "raw";
+    let conn = match (on_vcan(), raw) {
+        (false, _) => accept(listener),
+        (true, true) => {
+            // No accept to wait for on a bus: a frame sent before the echo
+            // thread listens is lost, and costs one sample.
+            let fd = vcan_socket(&[0x7A1]);
+            set_receive_timeout(&fd, 100_000);
+            fd
+        }
+        (true, false) => vcan_socket(&[]),
+    };
+    if raw {
         // Round trips of one classic frame, echoed by the parent.
         let mut lat = Vec::with_capacity(ticks as usize);
         let mut f = zero();
+        f.can_id = 0x7A0;
         f.len = 3;
         let mut next = clock::now_ns();
         for k in 0..ticks + 50 {
             next += DT_NS;
             clock::sleep_until_ns(next);
             let t = clock::now_ns();
+            f.can_id = 0x7A0;
             assert!(write_frame(&conn, &f, libc::CAN_MTU));
             if read_frame(&conn, &mut f, 0) > 0 && k >= 50 {
                 lat.push(clock::now_ns() - t);
@@ -114,7 +170,8 @@ fn peer_main(spec: &str) {
     unsafe { libc::fcntl(conn.as_raw_fd(), libc::F_SETFL, libc::O_NONBLOCK) };
     let mut frames: Vec<libc::canfd_frame> = Vec::with_capacity(64);
     let mut sent_at = [0u64; 16];
-    let mut pending: Option<u8> = None;
+    // Per counter value: a command sent and not echoed yet.
+    let mut open = [false; 16];
     let (mut lat, mut frames_rx, mut send_fail, mut unanswered) = (Vec::new(), 0u64, 0u64, 0u64);
     let mut tid = 0u8;
     let mut next = clock::now_ns() + 20 * DT_NS;
@@ -169,7 +226,9 @@ fn peer_main(spec: &str) {
                 }
             }
         }
-        if pending.is_some() {
+        // A counter reused before its echo came: that command was
+        // superseded in its tick (or lost).
+        if open[c as usize] {
             unanswered += 1;
         }
         let t = clock::now_ns();
@@ -179,18 +238,18 @@ fn peer_main(spec: &str) {
             }
         }
         sent_at[c as usize] = t;
-        pending = (proto != Proto::DroneCan).then_some(c);
+        open[c as usize] = proto != Proto::DroneCan;
         // Read everything until the next period; the state of actuator 0
-        // (id 0x300, record 0) echoes the command counter in byte 7.
+        // (id 0x300, record 0) echoes the counter of the last command
+        // applied in byte 7: the first echo of each counter is its latency
+        // (up to 16 periods).
         loop {
             while read_frame(&conn, &mut buf, libc::MSG_DONTWAIT) > 0 {
                 frames_rx += 1;
-                if buf.can_id == 0x300
-                    && let Some(p) = pending
-                    && buf.data[7] == p
-                {
-                    lat.push(clock::now_ns() - sent_at[p as usize]);
-                    pending = None;
+                let echo = (buf.data[7] & 0x0F) as usize;
+                if buf.can_id == 0x300 && open[echo] {
+                    lat.push(clock::now_ns() - sent_at[echo]);
+                    open[echo] = false;
                 }
             }
             if !poll_until(&conn, next) {
@@ -235,7 +294,7 @@ fn dir() -> std::path::PathBuf {
     d
 }
 
-/// The raw stand-in round trip: the peer sends a classic frame every
+/// The raw round trip on the link: the peer sends a classic frame every
 /// period and waits for this process's echo thread to send it back.
 fn raw_round_trip(samples: u64) -> (f64, f64, f64) {
     let path = dir().join("raw");
@@ -244,9 +303,17 @@ fn raw_round_trip(samples: u64) -> (f64, f64, f64) {
     let path2 = path.clone();
     let echo = std::thread::spawn(move || {
         common::set_fifo(40);
-        let fd = link_connect(&path2);
+        let fd = if on_vcan() {
+            // A receive timeout: the thread ends when the peer has.
+            let fd = vcan_socket(&[0x7A0]);
+            set_receive_timeout(&fd, 1_000_000);
+            fd
+        } else {
+            link_connect(&path2)
+        };
         let mut f = zero();
         while read_frame(&fd, &mut f, 0) > 0 {
+            f.can_id = 0x7A1;
             write_frame(&fd, &f, libc::CAN_MTU);
         }
     });
@@ -263,6 +330,7 @@ struct Row {
     skipped: u64,
     lat: (f64, f64, f64),
     samples: f64,
+    unanswered: f64,
     frames_rx: f64,
     refused: u64,
 }
@@ -272,7 +340,11 @@ fn run_case(proto: Proto, n: usize, seconds: f64) -> Row {
     let listener = listen(&path);
     let ticks = (seconds * 1000.0) as u64;
     let child = spawn_peer(&listener, proto.name(), n, ticks);
-    let interface = format!("unix:{}", path.display());
+    let interface = if on_vcan() {
+        "vcan0".to_string()
+    } else {
+        format!("unix:{}", path.display())
+    };
     let record = ticks as usize + 4000;
     let chan = ChannelConfig::default();
     let run = match proto {
@@ -320,6 +392,7 @@ fn run_case(proto: Proto, n: usize, seconds: f64) -> Row {
         skipped: f.report.skipped_periods,
         lat: (num(&out, "p50"), num(&out, "p99"), num(&out, "max")),
         samples: num(&out, "samples"),
+        unanswered: num(&out, "unanswered"),
         frames_rx: num(&out, "frames_rx"),
         refused,
     }
@@ -348,18 +421,41 @@ fn main() {
         .skip(1)
         .find_map(|a| a.parse().ok())
         .unwrap_or(5.0);
+    let link = if on_vcan() {
+        match actemu_vcan::VcanEnv::current() {
+            actemu_vcan::VcanEnv::Native | actemu_vcan::VcanEnv::InVm => {}
+            actemu_vcan::VcanEnv::Vm { runner } => {
+                let st = std::process::Command::new(runner)
+                    .arg(std::env::current_exe().unwrap())
+                    .arg(seconds.to_string())
+                    .status()
+                    .unwrap();
+                std::process::exit(st.code().unwrap_or(1));
+            }
+            actemu_vcan::VcanEnv::Unavailable { reason } => {
+                eprintln!("SKIPPED (no vcan): native_budget bench on vcan: {reason}");
+                return;
+            }
+        }
+        actemu_vcan::ensure_vcan(&actemu_vcan::VCAN_IFACES).unwrap();
+        std::env::var("VCAN_VM_GUEST").map_or("vcan0 (native)".to_string(), |g| {
+            format!("vcan0 in the vcan VM ({g})")
+        })
+    } else {
+        "the SOCK_SEQPACKET stand-in".to_string()
+    };
     let cpus = pin_two_cores();
     println!(
-        "native_budget: SOCK_SEQPACKET stand-in, 1 kHz, {seconds} s per case, pinned to {cpus} CPUs, loop SCHED_FIFO 50, port 40, peer 45\n"
+        "native_budget: {link}, 1 kHz, {seconds} s per case, pinned to {cpus} CPUs, loop SCHED_FIFO 50, port 40, peer 45\n"
     );
     let raw = raw_round_trip((seconds * 1000.0) as u64);
     println!("| path | p50 us | p99 us | max us |\n|---|---|---|---|");
     println!(
-        "| raw stand-in round trip (peer → echo thread → peer) | {:.0} | {:.0} | {:.0} |\n",
+        "| raw round trip on the link (peer → echo thread → peer) | {:.0} | {:.0} | {:.0} |\n",
         raw.0, raw.1, raw.2
     );
     println!(
-        "| protocol | actuators | emulator CPU per tick us | % of one core | ticks | skipped periods | command → echo p50 / p99 / max us | echoes | frames to the peer | refused |\n|---|---|---|---|---|---|---|---|---|---|"
+        "| protocol | actuators | emulator CPU per tick us | % of one core | ticks | skipped periods | command → echo p50 / p99 / max us | echoed / never echoed | frames to the peer | refused |\n|---|---|---|---|---|---|---|---|---|---|"
     );
     let cases = [
         (Proto::Dbc, 8),
@@ -378,7 +474,7 @@ fn main() {
             format!("{:.0} / {:.0} / {:.0}", r.lat.0, r.lat.1, r.lat.2)
         };
         println!(
-            "| {} | {} | {:.1} | {:.1} | {} | {} ({:.2} %) | {lat} | {} | {} | {} |",
+            "| {} | {} | {:.1} | {:.1} | {} | {} ({:.2} %) | {lat} | {} / {} | {} | {} |",
             r.proto.name(),
             r.n,
             r.cpu_us,
@@ -387,6 +483,7 @@ fn main() {
             r.skipped,
             100.0 * r.skipped as f64 / r.ticks.max(1) as f64,
             r.samples,
+            r.unanswered,
             r.frames_rx,
             r.refused,
         );
