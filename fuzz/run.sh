@@ -17,7 +17,7 @@ set -uo pipefail
 cd "$(dirname "$0")"
 RUNS=${RUNS:-1000000}
 MAX_TIME=${MAX_TIME:-1500}
-ALL=(inp rig profile mcap can_wire shm_payload cdr)
+ALL=(inp rig profile mcap can_wire dronecan_rx shm_payload cdr)
 TARGETS=("$@")
 [ ${#TARGETS[@]} -eq 0 ] && TARGETS=("${ALL[@]}")
 mkdir -p logs corpus-work

@@ -125,6 +125,31 @@ def can_seeds():
     put("can_wire", "fd-state", bytes([0]) + frame(2, state * 8))
 
 
+def dronecan_seeds():
+    """Frames pydronecan produced (crates/actemu-can/tests/data/dronecan_vectors.txt),
+    each as id (u32 LE), flags (bit0 standard id, bit1 FD, bit7 expire
+    first, bits 2-6 time step in 100 us), length, bytes."""
+    vectors = ROOT / "crates/actemu-can/tests/data/dronecan_vectors.txt"
+    frames = {}
+    for line in vectors.read_text().splitlines():
+        f = line.split(" ")
+        if f[0] == "frame":
+            frames.setdefault(f[1], []).append((int(f[2], 16), bytes.fromhex(f[3])))
+
+    def rec(can_id, data, flags=0b100):
+        return struct.pack("<I", can_id) + bytes([flags, len(data)]) + data
+
+    allf = b"".join(rec(i, d) for fs in frames.values() for i, d in fs)
+    put("dronecan_rx", "pydronecan-vectors", allf)
+    (i0, a0), (i1, a1) = frames["array_3"]
+    bad_crc = bytes([a0[0] ^ 0xFF]) + a0[1:]
+    bad_toggle = a1[:-1] + bytes([a1[-1] ^ 0x20])
+    put("dronecan_rx", "malformed", rec(i0, bad_crc) + rec(i1, a1) + rec(i0, a0) + rec(i1, bad_toggle)
+        + rec(i1, a1) + rec(i0, b"") + rec(i0, a0, 0x02) + rec(0x123, a0, 0x01))
+    put("dronecan_rx", "timeout", rec(i0, a0) + rec(i1, a1, 0x80 | (60 << 2)) + rec(i0, a0) + rec(i1, a1)
+        + b"payload-to-split-and-reassemble-over-several-frames")
+
+
 def shm_seeds():
     def payload(n, seq, mask, count, values):
         v = list(values) + [0.0] * (64 - len(values))
@@ -178,6 +203,7 @@ if __name__ == "__main__":
     profile_seeds()
     cdr_seeds()
     can_seeds()
+    dronecan_seeds()
     shm_seeds()
     mcap_seeds(a.log)
     messages_of_log(a.log)

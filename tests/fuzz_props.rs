@@ -199,6 +199,11 @@ fn fuzz_target_can_wire_holds_on_corpus_and_mutations() {
 }
 
 #[test]
+fn fuzz_target_dronecan_rx_holds_on_corpus_and_mutations() {
+    check("dronecan_rx", targets::dronecan_rx);
+}
+
+#[test]
 fn fuzz_target_shm_payload_holds_on_corpus_and_mutations() {
     check("shm_payload", targets::shm_payload);
 }

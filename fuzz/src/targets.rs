@@ -159,6 +159,101 @@ pub fn mcap(data: &[u8]) {
 }
 
 /// Takes the next byte, or 0 at the end.
+/// The DroneCAN node's receive decision: frames (29-bit id, classic or
+/// FD, any bytes, at increasing times) through `NodeDecoder::on_frame` for
+/// node 42 with 3 actuators (ids 0, 1, 2; travel on the first two), with
+/// `expire` between some of them. Then the transport's split and
+/// reassembly of the remaining bytes as one payload.
+pub fn dronecan_rx(mut data: &[u8]) {
+    use actemu_can::dronecan::transport::{Frame8, Reassembled, Reassembler, split_transfer};
+    use actemu_can::dronecan::{MappedActuator, NodeDecoder, NodeEvent, dsdl};
+    let map = [
+        MappedActuator {
+            ch: 0,
+            actuator_id: 0,
+            travel_rad: Some(0.2),
+            moment_arm_m: None,
+        },
+        MappedActuator {
+            ch: 1,
+            actuator_id: 1,
+            travel_rad: Some(1.0),
+            moment_arm_m: None,
+        },
+        MappedActuator {
+            ch: 2,
+            actuator_id: 2,
+            travel_rad: None,
+            moment_arm_m: None,
+        },
+    ];
+    let mut d = NodeDecoder::new(42, &map, 1_000_000);
+    let mut now = 0u64;
+    let mut frames = 0;
+    while data.len() >= 6 && frames < 4096 {
+        frames += 1;
+        let id = u32::from_le_bytes([data[0], data[1], data[2], data[3]]);
+        let flags = data[4];
+        let len = (data[5] as usize % 65).min(data.len() - 6);
+        let frame = &data[6..6 + len];
+        data = &data[6 + len..];
+        now += (flags as u64 >> 2) * 100_000;
+        if flags & 0x80 != 0 {
+            d.expire(now);
+        }
+        d.on_frame(
+            id,
+            flags & 1 == 0,
+            flags & 2 != 0,
+            frame,
+            now,
+            |e| match e {
+                NodeEvent::Command { ch, cmd_rad } => {
+                    assert!(
+                        ch < 3 && cmd_rad.is_finite() && cmd_rad.abs() <= 65504.0,
+                        "{e:?}"
+                    );
+                    if ch < 2 {
+                        // UNITLESS is within the travel; POSITION any finite float16.
+                        assert!(cmd_rad.abs() <= 65504.0);
+                    }
+                }
+                NodeEvent::Rejected { ch, .. } => assert!(ch < 3),
+                NodeEvent::NodeInfoRequest {
+                    source,
+                    transfer_id,
+                    ..
+                } => {
+                    assert!((1..=127).contains(&source) && source != 42 && transfer_id < 32)
+                }
+                _ => {}
+            },
+        );
+    }
+    // What splits reassembles, byte for byte.
+    let payload = &data[..data.len().min(128)];
+    let mut split = [Frame8::default(); 20];
+    let n = split_transfer(payload, 5, dsdl::ARRAY_COMMAND.crc_seed, &mut split)
+        .expect("20 frames hold 128 bytes");
+    let mut r = Reassembler::new(dsdl::ARRAY_COMMAND.crc_seed, 128, 1_000_000);
+    for (i, f) in split[..n].iter().enumerate() {
+        match r.on_frame(7, f.bytes(), 0) {
+            Reassembled::Transfer {
+                transfer_id,
+                payload: got,
+            } => {
+                assert_eq!(
+                    (i + 1, transfer_id, got),
+                    (n, 5, payload),
+                    "reassembled early or wrong"
+                );
+            }
+            Reassembled::Pending => assert!(i + 1 < n, "the last frame must complete the transfer"),
+            other => panic!("frame {i} of a good transfer: {other:?}"),
+        }
+    }
+}
+
 fn take(data: &mut &[u8]) -> u8 {
     match data.split_first() {
         Some((b, rest)) => {
