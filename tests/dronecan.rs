@@ -119,6 +119,47 @@ fn a_pydronecan_autopilot_drives_actemu_run_and_the_states_equal_sim() {
                 .collect();
             assert_eq!(json_str(info[0], "unique_id"), uid);
 
+            // param.GetSet: the read-only table, by index then by name; a
+            // set is answered with the value unchanged.
+            let params: Vec<(String, String)> = kind("param")
+                .iter()
+                .map(|r| {
+                    let v = r
+                        .split("\"value\": ")
+                        .nth(1)
+                        .unwrap()
+                        .split(',')
+                        .next()
+                        .unwrap();
+                    (json_str(r, "name").to_string(), v.trim().to_string())
+                })
+                .collect();
+            let f32s = |v: f64| format!("{}", v as f32 as f64);
+            let want = [
+                ("node_id", "42".to_string()),
+                ("status_rate_hz", "100.0".to_string()),
+                ("tvc_pitch.actuator_id", "0".to_string()),
+                ("tvc_pitch.travel_rad", f32s(TRAVEL)),
+                ("tvc_pitch.moment_arm_m", "null".to_string()),
+                ("tvc_yaw.actuator_id", "1".to_string()),
+                ("tvc_yaw.travel_rad", f32s(TRAVEL)),
+                ("tvc_yaw.moment_arm_m", f32s(0.254)),
+                ("", "null".to_string()),
+            ];
+            let want: Vec<(String, String)> = want
+                .iter()
+                .map(|(n, v)| (n.to_string(), v.clone()))
+                .collect();
+            assert_eq!(params, want, "{text}");
+            let by_name = kind("param_by_name")[0];
+            assert_eq!(
+                json_number(by_name, "value"),
+                TRAVEL as f32 as f64,
+                "{by_name}"
+            );
+            let set = kind("param_set")[0];
+            assert_eq!(json_number(set, "value"), 42.0, "{set}");
+
             // NodeStatus at 1 Hz, operational, uptime counting; the
             // refused input shows in the vendor code and as WARNING.
             let ns = kind("node_status");
@@ -162,7 +203,16 @@ fn a_pydronecan_autopilot_drives_actemu_run_and_the_states_equal_sim() {
                 ("commands for unmapped ids", 1),
                 ("malformed frames", 3),
                 ("incomplete transfers timed out", 1),
-                ("GetNodeInfo answered", 1),
+                (
+                    "GetNodeInfo answered",
+                    json_number(summary, "node_info_requests") as u64,
+                ),
+                // 9 by index (the last one past the end), 1 by name, 1 set,
+                // and any retries of a loaded guest.
+                (
+                    "param.GetSet answered",
+                    json_number(summary, "param_requests") as u64,
+                ),
                 ("dropped on a full tx queue", 0),
             ] {
                 let v = line

@@ -170,18 +170,21 @@ pub fn dronecan_rx(mut data: &[u8]) {
     let map = [
         MappedActuator {
             ch: 0,
+            name: "a".into(),
             actuator_id: 0,
             travel_rad: Some(0.2),
             moment_arm_m: None,
         },
         MappedActuator {
             ch: 1,
+            name: "b".into(),
             actuator_id: 1,
             travel_rad: Some(1.0),
             moment_arm_m: None,
         },
         MappedActuator {
             ch: 2,
+            name: "c".into(),
             actuator_id: 2,
             travel_rad: None,
             moment_arm_m: None,

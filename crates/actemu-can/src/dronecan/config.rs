@@ -71,6 +71,8 @@ impl Default for DroneCanConfig {
 pub struct MappedActuator {
     /// The channel index (config order).
     pub ch: usize,
+    /// The channel's name.
+    pub name: String,
     /// The actuator id.
     pub actuator_id: u8,
     /// UNITLESS ±1 → ±this, rad.
@@ -169,6 +171,7 @@ impl DroneCanConfig {
             return Ok((0..channels.len())
                 .map(|ch| MappedActuator {
                     ch,
+                    name: channels[ch].clone(),
                     actuator_id: ch as u8,
                     travel_rad: None,
                     moment_arm_m: None,
@@ -211,6 +214,7 @@ impl DroneCanConfig {
             }
             out.push(MappedActuator {
                 ch,
+                name: name.clone(),
                 actuator_id: a.actuator_id,
                 travel_rad: a.travel_rad,
                 moment_arm_m: a.moment_arm_m,

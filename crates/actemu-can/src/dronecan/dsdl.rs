@@ -1,4 +1,4 @@
-//! The four DroneCAN data types the node speaks, encoded and decoded by
+//! The DroneCAN data types the node speaks, encoded and decoded by
 //! hand from their DSDL definitions (`dronecan/DSDL`, as pydronecan ships
 //! them). DSDL v0 packs fields in order, most significant bit first;
 //! multi-byte integers and float16 are little endian; a dynamic array as
@@ -275,4 +275,147 @@ pub fn unique_id_of(text: &str) -> [u8; 16] {
         h = h.wrapping_mul(PRIME);
     }
     h.to_be_bytes()
+}
+
+/// `uavcan.protocol.param.GetSet` (service 11).
+pub const PARAM_GETSET: DataType =
+    data_type("uavcan.protocol.param.GetSet", 11, 0xA7B6_22F9_39D1_A4D5);
+/// The longest parameter name (`uint8[<=92] name`).
+pub const MAX_PARAM_NAME: usize = 92;
+/// The longest GetSet request: index and tag, a string value, a name.
+pub const MAX_PARAM_REQUEST: usize = 2 + 1 + 128 + MAX_PARAM_NAME;
+/// The longest GetSet response this node sends (no string values).
+pub const MAX_PARAM_RESPONSE: usize = 4 * 9 + MAX_PARAM_NAME;
+
+/// A `uavcan.protocol.param.Value` (or, for min/max, a `NumericValue`:
+/// Empty, Integer or Real only). Strings are read (a set request may carry
+/// one) but this node has no string parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ParamValue {
+    /// No value (a get, or an undefined default/limit).
+    Empty,
+    /// `integer_value`.
+    Integer(i64),
+    /// `real_value`.
+    Real(f32),
+    /// `boolean_value`.
+    Bool(bool),
+    /// `string_value` (its bytes are not kept).
+    Str,
+}
+
+impl ParamValue {
+    fn tag(self) -> u8 {
+        match self {
+            ParamValue::Empty => 0,
+            ParamValue::Integer(_) => 1,
+            ParamValue::Real(_) => 2,
+            ParamValue::Bool(_) => 3,
+            ParamValue::Str => 4,
+        }
+    }
+
+    /// Appends the union's payload (after its tag) to `out` at `at`.
+    fn put(self, out: &mut [u8], at: &mut usize) {
+        let mut w = |b: &[u8]| {
+            out[*at..*at + b.len()].copy_from_slice(b);
+            *at += b.len();
+        };
+        match self {
+            ParamValue::Empty => {}
+            ParamValue::Integer(v) => w(&v.to_le_bytes()),
+            ParamValue::Real(v) => w(&v.to_le_bytes()),
+            ParamValue::Bool(v) => w(&[v as u8]),
+            // An empty string (this node never sends one).
+            ParamValue::Str => w(&[0]),
+        }
+    }
+}
+
+/// A decoded GetSet request.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParamRequest<'a> {
+    /// The parameter index (used when `name` is empty).
+    pub index: u16,
+    /// The value to set; [`ParamValue::Empty`] for a get.
+    pub value: ParamValue,
+    /// The parameter name (empty: by index).
+    pub name: &'a [u8],
+}
+
+/// Decodes a GetSet request payload; `None` when it is malformed (a tag
+/// beyond the union, a value cut short, a name longer than 92 bytes).
+pub fn decode_param_request(p: &[u8]) -> Option<ParamRequest<'_>> {
+    let (&b0, rest) = p.split_first()?;
+    let (&b1, mut rest) = rest.split_first()?;
+    // uint13 index: the low 8 bits, then the high 5 bits left-aligned,
+    // followed by the union's 3-bit tag (DSDL v0 bit order).
+    let index = b0 as u16 | ((b1 >> 3) as u16) << 8;
+    let mut take = |n: usize| -> Option<&[u8]> {
+        let (a, b) = (rest.get(..n)?, rest.get(n..)?);
+        rest = b;
+        Some(a)
+    };
+    let value = match b1 & 7 {
+        0 => ParamValue::Empty,
+        1 => ParamValue::Integer(i64::from_le_bytes(take(8)?.try_into().ok()?)),
+        2 => ParamValue::Real(f32::from_le_bytes(take(4)?.try_into().ok()?)),
+        3 => ParamValue::Bool(take(1)?[0] != 0),
+        4 => {
+            let n = take(1)?[0] as usize;
+            if n > 128 {
+                return None;
+            }
+            take(n)?;
+            ParamValue::Str
+        }
+        _ => return None,
+    };
+    (rest.len() <= MAX_PARAM_NAME).then_some(ParamRequest {
+        index,
+        value,
+        name: rest,
+    })
+}
+
+/// One parameter as a GetSet response describes it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamInfo {
+    /// The name (at most 92 bytes; longer is cut).
+    pub name: String,
+    /// The value (and its default: this node's parameters are read-only).
+    pub value: ParamValue,
+    /// The largest value ([`ParamValue::Empty`], `Integer` or `Real`).
+    pub max: ParamValue,
+    /// The smallest value.
+    pub min: ParamValue,
+}
+
+/// The response payload for `p` into `out` (`None`: the empty response
+/// that says "no such parameter"), returning its length.
+pub fn encode_param_response(p: Option<&ParamInfo>, out: &mut [u8; MAX_PARAM_RESPONSE]) -> usize {
+    let mut at = 0;
+    let (value, max, min, name) = match p {
+        Some(p) => (p.value, p.max, p.min, p.name.as_bytes()),
+        None => (
+            ParamValue::Empty,
+            ParamValue::Empty,
+            ParamValue::Empty,
+            &[][..],
+        ),
+    };
+    let numeric = |v: ParamValue| match v {
+        ParamValue::Integer(_) | ParamValue::Real(_) => v,
+        _ => ParamValue::Empty,
+    };
+    // void5 + 3-bit tag, value; void5 + tag, default; void6 + 2-bit tag,
+    // max; void6 + tag, min; the name (tail array, no length).
+    for v in [value, value, numeric(max), numeric(min)] {
+        out[at] = v.tag();
+        at += 1;
+        v.put(out, &mut at);
+    }
+    let name = &name[..name.len().min(MAX_PARAM_NAME)];
+    out[at..at + name.len()].copy_from_slice(name);
+    at + name.len()
 }

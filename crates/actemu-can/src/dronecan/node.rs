@@ -67,6 +67,23 @@ pub enum NodeEvent {
         /// The id.
         actuator_id: u8,
     },
+    /// A param.GetSet request to this node: answer it.
+    ParamRequest {
+        /// The requester.
+        source: u8,
+        /// Its transfer ID.
+        transfer_id: u8,
+        /// Its priority.
+        priority: u8,
+        /// The index (when `name_len` is 0).
+        index: u16,
+        /// The name, `name_len` bytes.
+        name: [u8; dsdl::MAX_PARAM_NAME],
+        /// Bytes of `name`.
+        name_len: u8,
+        /// A set (it carries a value): refused, the parameters are read-only.
+        set: bool,
+    },
     /// A GetNodeInfo request to this node: answer it.
     NodeInfoRequest {
         /// The requester.
@@ -101,6 +118,7 @@ pub struct NodeDecoder {
     by_id: [Option<Slot>; 256],
     commands: Reassembler,
     node_info: Reassembler,
+    params: Reassembler,
 }
 
 impl NodeDecoder {
@@ -124,15 +142,24 @@ impl NodeDecoder {
             // The request is empty; a little room so a padded one is a
             // payload error rather than a length one.
             node_info: Reassembler::new(dsdl::GET_NODE_INFO.crc_seed, 64, transfer_timeout_ns),
+            params: Reassembler::new(
+                dsdl::PARAM_GETSET.crc_seed,
+                dsdl::MAX_PARAM_REQUEST,
+                transfer_timeout_ns,
+            ),
         }
     }
 
     /// Incomplete transfers dropped so far (both data types).
     pub fn dropped(&self) -> super::transport::DroppedTransfers {
-        let (a, b) = (self.commands.dropped(), self.node_info.dropped());
+        let all = [
+            self.commands.dropped(),
+            self.node_info.dropped(),
+            self.params.dropped(),
+        ];
         super::transport::DroppedTransfers {
-            timed_out: a.timed_out + b.timed_out,
-            interrupted: a.interrupted + b.interrupted,
+            timed_out: all.iter().map(|d| d.timed_out).sum(),
+            interrupted: all.iter().map(|d| d.interrupted).sum(),
         }
     }
 
@@ -140,6 +167,7 @@ impl NodeDecoder {
     pub fn expire(&mut self, now_ns: u64) {
         self.commands.expire(now_ns);
         self.node_info.expire(now_ns);
+        self.params.expire(now_ns);
     }
 
     /// Feeds one frame (`raw_id` without flag bits); `emit` gets each
@@ -159,10 +187,11 @@ impl NodeDecoder {
         };
         let is_command =
             id.kind == TransferKind::Message && id.data_type_id == dsdl::ARRAY_COMMAND.id;
-        let is_info = id.kind == TransferKind::Request
-            && id.data_type_id == dsdl::GET_NODE_INFO.id
-            && id.dest == self.node_id;
-        if !is_command && !is_info {
+        let to_me = |t: &dsdl::DataType| {
+            id.kind == TransferKind::Request && id.data_type_id == t.id && id.dest == self.node_id
+        };
+        let (is_info, is_param) = (to_me(&dsdl::GET_NODE_INFO), to_me(&dsdl::PARAM_GETSET));
+        if !is_command && !is_info && !is_param {
             return emit(NodeEvent::Ignored);
         }
         if fd {
@@ -170,8 +199,10 @@ impl NodeDecoder {
         }
         let r = if is_command {
             &mut self.commands
-        } else {
+        } else if is_info {
             &mut self.node_info
+        } else {
+            &mut self.params
         };
         let (transfer_id, payload) = match r.on_frame(id.source, data, now_ns) {
             Reassembled::Transfer {
@@ -191,6 +222,22 @@ impl NodeDecoder {
                 }
             } else {
                 NodeEvent::Malformed(Malformed::Payload)
+            });
+        }
+        if is_param {
+            let Some(req) = dsdl::decode_param_request(payload) else {
+                return emit(NodeEvent::Malformed(Malformed::Payload));
+            };
+            let mut name = [0; dsdl::MAX_PARAM_NAME];
+            name[..req.name.len()].copy_from_slice(req.name);
+            return emit(NodeEvent::ParamRequest {
+                source: id.source,
+                transfer_id,
+                priority: id.priority,
+                index: req.index,
+                name,
+                name_len: req.name.len() as u8,
+                set: req.value != dsdl::ParamValue::Empty,
             });
         }
         let Some(cmds) = dsdl::decode_array_command(payload) else {
@@ -233,12 +280,14 @@ mod tests {
         let map = [
             MappedActuator {
                 ch: 0,
+                name: "a".into(),
                 actuator_id: 3,
                 travel_rad: Some(0.2),
                 moment_arm_m: None,
             },
             MappedActuator {
                 ch: 1,
+                name: "b".into(),
                 actuator_id: 5,
                 travel_rad: None,
                 moment_arm_m: None,
@@ -364,6 +413,33 @@ mod tests {
                 NodeEvent::Malformed(Malformed::Payload),
             ]
         );
+        // A GetSet request by name, pydronecan's frames (10 → 42, tid 4).
+        let mut ev = Vec::new();
+        for f in [
+            "c42e000074766384",
+            "5f70697463682e24",
+            "74726176656c5f04",
+            "72616464",
+        ] {
+            let b: Vec<u8> = (0..f.len() / 2)
+                .map(|i| u8::from_str_radix(&f[2 * i..2 * i + 2], 16).unwrap())
+                .collect();
+            d.on_frame(0x1e0baa8a, true, false, &b, 0, |e| ev.push(e));
+        }
+        match ev.last() {
+            Some(NodeEvent::ParamRequest {
+                source: 10,
+                transfer_id: 4,
+                priority: 30,
+                name,
+                name_len,
+                set: false,
+                ..
+            }) => {
+                assert_eq!(&name[..*name_len as usize], b"tvc_pitch.travel_rad")
+            }
+            other => panic!("{other:?}"),
+        }
         // A short ArrayCommand payload (not whole commands).
         let mut ev = Vec::new();
         d.on_frame(0x1003f20a, true, false, &[3, 1, 0, 0xc2], 0, |e| ev.push(e));

@@ -3,7 +3,9 @@
 //! actuator.Status; NodeStatus at 1 Hz).
 
 use super::config::{DroneCanConfig, MappedActuator};
-use super::dsdl::{self, ActuatorStatus, NodeHealth, NodeInfo, NodeMode, NodeStatus};
+use super::dsdl::{
+    self, ActuatorStatus, NodeHealth, NodeInfo, NodeMode, NodeStatus, ParamInfo, ParamValue,
+};
 use super::node::{CommandReject, NodeDecoder, NodeEvent};
 use super::transport::{CanId, Frame8, Malformed, TransferKind, split_transfer};
 use crate::link::{self, FrameRx, Received, send_frames};
@@ -64,6 +66,11 @@ pub struct DroneCanStats {
     pub unmapped: u64,
     /// GetNodeInfo requests answered.
     pub node_info_requests: u64,
+    /// param.GetSet requests answered.
+    pub param_requests: u64,
+    /// param.GetSet requests that tried to set a value (refused: the
+    /// parameters are read-only; answered with the current value).
+    pub param_sets_refused: u64,
     /// Frames sent.
     pub frames_tx: u64,
     /// actuator.Status transfers sent.
@@ -112,6 +119,8 @@ struct Shared {
     interrupted: AtomicU64,
     unmapped: AtomicU64,
     node_info_requests: AtomicU64,
+    param_requests: AtomicU64,
+    param_sets_refused: AtomicU64,
     frames_tx: AtomicU64,
     status_tx: AtomicU64,
     node_status_tx: AtomicU64,
@@ -221,6 +230,8 @@ impl DroneCanHandle {
             interrupted: l(&s.interrupted),
             unmapped: l(&s.unmapped),
             node_info_requests: l(&s.node_info_requests),
+            param_requests: l(&s.param_requests),
+            param_sets_refused: l(&s.param_sets_refused),
             frames_tx: l(&s.frames_tx),
             status_tx: l(&s.status_tx),
             node_status_tx: l(&s.node_status_tx),
@@ -267,24 +278,66 @@ impl Drop for DroneCanHandle {
     }
 }
 
-/// The RX socket's kernel filter: ArrayCommand messages from any node and
-/// GetNodeInfo requests to this node (29-bit data frames only).
-fn rx_filters(cfg: &DroneCanConfig) -> [CanFilter; 2] {
+/// The RX socket's kernel filter: ArrayCommand messages from any node, and
+/// GetNodeInfo and param.GetSet requests to this node (29-bit data frames
+/// only).
+fn rx_filters(cfg: &DroneCanConfig) -> [CanFilter; 3] {
     let flags = libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG;
+    let request = |t: &dsdl::DataType| {
+        CanFilter::new(
+            (t.id as u32) << 16 | 1 << 15 | (cfg.node_id as u32) << 8 | 0x80 | libc::CAN_EFF_FLAG,
+            0xFF << 16 | 1 << 15 | 0x7F << 8 | 0x80 | flags,
+        )
+    };
     [
         CanFilter::new(
             (dsdl::ARRAY_COMMAND.id as u32) << 8 | libc::CAN_EFF_FLAG,
             0xFFFF << 8 | 0x80 | flags,
         ),
-        CanFilter::new(
-            (dsdl::GET_NODE_INFO.id as u32) << 16
-                | 1 << 15
-                | (cfg.node_id as u32) << 8
-                | 0x80
-                | libc::CAN_EFF_FLAG,
-            0xFF << 16 | 1 << 15 | 0x7F << 8 | 0x80 | flags,
-        ),
+        request(&dsdl::GET_NODE_INFO),
+        request(&dsdl::PARAM_GETSET),
     ]
+}
+
+/// The node's parameters for param.GetSet, read-only: `node_id`,
+/// `status_rate_hz`, and per actuator `<name>.actuator_id`,
+/// `<name>.travel_rad`, `<name>.moment_arm_m` (empty when not set).
+pub fn param_table(setup: &NodeSetup) -> Vec<ParamInfo> {
+    let real = |v: Option<f64>| v.map_or(ParamValue::Empty, |v| ParamValue::Real(v as f32));
+    let mut t = vec![
+        ParamInfo {
+            name: "node_id".into(),
+            value: ParamValue::Integer(setup.cfg.node_id as i64),
+            max: ParamValue::Integer(127),
+            min: ParamValue::Integer(1),
+        },
+        ParamInfo {
+            name: "status_rate_hz".into(),
+            value: ParamValue::Real(setup.cfg.status_rate_hz as f32),
+            max: ParamValue::Empty,
+            min: ParamValue::Empty,
+        },
+    ];
+    for a in &setup.actuators {
+        t.push(ParamInfo {
+            name: format!("{}.actuator_id", a.name),
+            value: ParamValue::Integer(a.actuator_id as i64),
+            max: ParamValue::Integer(255),
+            min: ParamValue::Integer(0),
+        });
+        for (key, v) in [
+            ("travel_rad", a.travel_rad),
+            ("moment_arm_m", a.moment_arm_m),
+        ] {
+            t.push(ParamInfo {
+                name: format!("{}.{key}", a.name),
+                value: real(v),
+                max: ParamValue::Empty,
+                min: ParamValue::Empty,
+            });
+        }
+    }
+    t
 }
 
 fn zero_frame() -> libc::canfd_frame {
@@ -314,8 +367,9 @@ fn transfer_frames(
 }
 
 /// Starts the node on `handle`'s runtime: opens the interface (an RX socket
-/// filtered to ArrayCommand and GetNodeInfo requests to this node, and two
-/// send-only sockets), then spawns the RX task and the TX thread.
+/// filtered to ArrayCommand and to GetNodeInfo and param.GetSet requests to
+/// this node, and two send-only sockets; or one stand-in connection), then
+/// spawns the RX task and the TX thread.
 ///
 /// `n_channels` is the rig's channel count (the input writer's and the
 /// output ring's); the ring should deliver every
@@ -326,7 +380,8 @@ fn transfer_frames(
 /// with a per-channel sequence number and published at once; refused
 /// commands, malformed frames, duplicates, unmapped ids and other traffic
 /// are counted (the first refusal of a class logged at warn). A GetNodeInfo
-/// request is answered at once with the current NodeStatus. Incomplete
+/// request is answered at once with the current NodeStatus, a param.GetSet
+/// request from [`param_table`] (a set is refused and counted). Incomplete
 /// transfers expire every 100 ms.
 ///
 /// # TX
@@ -374,6 +429,7 @@ pub fn spawn(
             unique_id: setup.unique_id,
             name: setup.name.clone(),
         },
+        params: param_table(setup),
         scratch: [Frame8::default(); 32],
         frames: [zero_frame(); 32],
     };
@@ -415,6 +471,7 @@ struct RxTask {
     /// Per channel, the sequence number of the last staged command.
     seq: Vec<u64>,
     info: NodeInfo,
+    params: Vec<ParamInfo>,
     scratch: [Frame8; 32],
     frames: [libc::canfd_frame; 32],
 }
@@ -482,6 +539,7 @@ impl RxTask {
         };
         let now = actemu_core::clock::now_ns();
         let mut request = None;
+        let mut param = None;
         let RxTask {
             decoder,
             shared: s,
@@ -507,6 +565,17 @@ impl RxTask {
             NodeEvent::Unmapped { .. } => {
                 s.unmapped.fetch_add(1, Ordering::Relaxed);
             }
+            NodeEvent::ParamRequest {
+                source,
+                transfer_id,
+                priority,
+                index,
+                name,
+                name_len,
+                set,
+            } => {
+                param = Some((source, transfer_id, priority, index, name, name_len, set));
+            }
             NodeEvent::NodeInfoRequest { source, transfer_id, priority } => {
                 request = Some((source, transfer_id, priority));
             }
@@ -527,29 +596,84 @@ impl RxTask {
         if let Some((source, transfer_id, priority)) = request {
             self.answer_node_info(source, transfer_id, priority, reply);
         }
+        if let Some((source, transfer_id, priority, index, name, name_len, set)) = param {
+            let name = &name[..name_len as usize];
+            let p = if name.is_empty() {
+                self.params.get(index as usize)
+            } else {
+                self.params.iter().find(|p| p.name.as_bytes() == name)
+            };
+            if set
+                && self
+                    .shared
+                    .param_sets_refused
+                    .fetch_add(1, Ordering::Relaxed)
+                    == 0
+            {
+                tracing::warn!(interface = %self.setup.cfg.interface, "dronecan param.GetSet: a set refused (the parameters are read-only; later ones are counted)");
+            }
+            let mut payload = [0; dsdl::MAX_PARAM_RESPONSE];
+            let len = dsdl::encode_param_response(p, &mut payload);
+            self.respond(
+                &dsdl::PARAM_GETSET,
+                source,
+                transfer_id,
+                priority,
+                len,
+                &payload,
+                reply,
+            );
+            self.shared.param_requests.fetch_add(1, Ordering::Relaxed);
+        }
     }
 
     fn answer_node_info(&mut self, source: u8, transfer_id: u8, priority: u8, reply: &OwnedFd) {
-        let s = &self.shared;
         let mut payload = [0; dsdl::NODE_INFO_FIXED_LEN + dsdl::MAX_NAME_LEN];
-        let len = self.info.encode(&s.node_status(), &mut payload);
+        let len = self.info.encode(&self.shared.node_status(), &mut payload);
+        self.respond(
+            &dsdl::GET_NODE_INFO,
+            source,
+            transfer_id,
+            priority,
+            len,
+            &payload,
+            reply,
+        );
+        self.shared
+            .node_info_requests
+            .fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Sends the first `len` bytes of `payload` as the response of type `t`
+    /// to `source`'s request `transfer_id`.
+    #[allow(clippy::too_many_arguments)]
+    fn respond(
+        &mut self,
+        t: &dsdl::DataType,
+        source: u8,
+        transfer_id: u8,
+        priority: u8,
+        len: usize,
+        payload: &[u8],
+        reply: &OwnedFd,
+    ) {
         let id = CanId {
             priority,
             kind: TransferKind::Response,
-            data_type_id: dsdl::GET_NODE_INFO.id,
+            data_type_id: t.id,
             source: self.setup.cfg.node_id,
             dest: source,
         };
         let n = transfer_frames(
             &id,
             transfer_id,
-            dsdl::GET_NODE_INFO.crc_seed,
+            t.crc_seed,
             &payload[..len],
             &mut self.scratch,
             &mut self.frames,
         );
-        s.node_info_requests.fetch_add(1, Ordering::Relaxed);
-        s.send(reply, &self.frames[..n], &self.setup.cfg.interface);
+        self.shared
+            .send(reply, &self.frames[..n], &self.setup.cfg.interface);
     }
 }
 

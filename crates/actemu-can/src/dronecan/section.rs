@@ -184,6 +184,8 @@ fn report(s: &DroneCanStats, names: &[[&'static str; PER_ACTUATOR]]) -> PortRepo
         c("unmapped", s.unmapped),
         c("ignored", s.ignored),
         c("node_info_requests", s.node_info_requests),
+        c("param_requests", s.param_requests),
+        c("param_sets_refused", s.param_sets_refused),
         c("rx_errors", s.rx_errors),
         c("frames_tx", s.frames_tx),
         c("status_tx", s.status_tx),
@@ -218,7 +220,7 @@ fn report(s: &DroneCanStats, names: &[[&'static str; PER_ACTUATOR]]) -> PortRepo
             s.frames_rx, commands, bad, s.frames_tx
         ),
         summary: format!(
-            "dronecan: {} frames received, {commands} commands applied, {} refused (command type {}, not finite {}, out of range {}), {} malformed frames{}, {} incomplete transfers timed out, {} interrupted, {} duplicates, {} commands for unmapped ids, {} frames ignored, {} GetNodeInfo answered; {} frames sent ({} actuator.Status, {} NodeStatus), {} dropped on a full tx queue, {} send errors, {} ticks dropped by a full ring",
+            "dronecan: {} frames received, {commands} commands applied, {} refused (command type {}, not finite {}, out of range {}), {} malformed frames{}, {} incomplete transfers timed out, {} interrupted, {} duplicates, {} commands for unmapped ids, {} frames ignored, {} GetNodeInfo answered, {} param.GetSet answered ({} sets refused: read-only); {} frames sent ({} actuator.Status, {} NodeStatus), {} dropped on a full tx queue, {} send errors, {} ticks dropped by a full ring",
             s.frames_rx,
             s.rejected_total(),
             class(CommandReject::CommandType),
@@ -236,6 +238,8 @@ fn report(s: &DroneCanStats, names: &[[&'static str; PER_ACTUATOR]]) -> PortRepo
             s.unmapped,
             s.ignored,
             s.node_info_requests,
+            s.param_requests,
+            s.param_sets_refused,
             s.frames_tx,
             s.status_tx,
             s.node_status_tx,

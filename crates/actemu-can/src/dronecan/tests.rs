@@ -124,6 +124,12 @@ fn split_transfers_equal_pydronecan_frames() {
         ("status_nan", dsdl::ACTUATOR_STATUS.crc_seed),
         ("gni_request", dsdl::GET_NODE_INFO.crc_seed),
         ("gni_response", dsdl::GET_NODE_INFO.crc_seed),
+        ("getset_req_index", dsdl::PARAM_GETSET.crc_seed),
+        ("getset_req_name", dsdl::PARAM_GETSET.crc_seed),
+        ("getset_req_set", dsdl::PARAM_GETSET.crc_seed),
+        ("getset_resp_int", dsdl::PARAM_GETSET.crc_seed),
+        ("getset_resp_real", dsdl::PARAM_GETSET.crc_seed),
+        ("getset_resp_empty", dsdl::PARAM_GETSET.crc_seed),
     ];
     for (name, seed) in seeds {
         let want = frames(name);
@@ -433,4 +439,50 @@ fn unique_ids_are_stable_and_differ_by_name() {
     assert_ne!(dsdl::unique_id_of("stage1"), dsdl::unique_id_of("stage2"));
     // FNV-1a 128 of "" is its offset basis.
     assert_eq!(dsdl::unique_id_of("")[..4], [0x6c, 0x62, 0x27, 0x2e]);
+}
+
+#[test]
+fn param_getset_requests_decode_and_responses_encode_like_pydronecan() {
+    use dsdl::{ParamInfo, ParamRequest, ParamValue, decode_param_request, encode_param_response};
+    let p = payload("getset_req_index");
+    assert_eq!(
+        decode_param_request(&p),
+        Some(ParamRequest {
+            index: 1234,
+            value: ParamValue::Empty,
+            name: b""
+        })
+    );
+    let p = payload("getset_req_name");
+    assert_eq!(
+        decode_param_request(&p).unwrap().name,
+        b"tvc_pitch.travel_rad"
+    );
+    let p = payload("getset_req_set");
+    let r = decode_param_request(&p).unwrap();
+    assert_eq!((r.value, r.name), (ParamValue::Real(0.5), &b"node_id"[..]));
+    // A tag beyond the union, a value cut short, a name too long.
+    assert_eq!(decode_param_request(&[0, 7]), None);
+    assert_eq!(decode_param_request(&[0, 1, 0, 0]), None);
+    assert_eq!(decode_param_request(&[0; 95]), None);
+    assert_eq!(decode_param_request(&[0]), None);
+    let mut out = [0; dsdl::MAX_PARAM_RESPONSE];
+    let info = ParamInfo {
+        name: "tvc_pitch.actuator_id".into(),
+        value: ParamValue::Integer(1),
+        max: ParamValue::Integer(255),
+        min: ParamValue::Integer(0),
+    };
+    let n = encode_param_response(Some(&info), &mut out);
+    assert_eq!(out[..n].to_vec(), payload("getset_resp_int"));
+    let info = ParamInfo {
+        name: "tvc_pitch.travel_rad".into(),
+        value: ParamValue::Real(0.174_532_925_199_432_95_f64 as f32),
+        max: ParamValue::Empty,
+        min: ParamValue::Empty,
+    };
+    let n = encode_param_response(Some(&info), &mut out);
+    assert_eq!(out[..n].to_vec(), payload("getset_resp_real"));
+    let n = encode_param_response(None, &mut out);
+    assert_eq!(out[..n].to_vec(), payload("getset_resp_empty"));
 }

@@ -1,5 +1,6 @@
 """A DroneCAN autopilot for actemu's DroneCAN node: a pydronecan node
-(node id 10) that asks for GetNodeInfo, drives two actuators with
+(node id 10) that asks for GetNodeInfo, lists the parameters with
+param.GetSet (by index, by name, and one refused set), drives two actuators with
 uavcan.equipment.actuator.ArrayCommand in phases, sends refused commands and
 malformed transfers (as a second autopilot, node 11, frame by frame), and
 prints every Status and NodeStatus it receives from the target as one JSON
@@ -64,15 +65,53 @@ def array(cmds):
         commands=[Cmd(actuator_id=a, command_type=t, command_value=v) for a, t, v in cmds])
 
 
+# Requests sent, per service (a retry is a second request).
+requests = {"node_info": 0, "param": 0}
+
 # GetNodeInfo, retried until answered (60 s).
 info = []
 deadline = time.monotonic() + 60
 while not info:
     assert time.monotonic() < deadline, "no GetNodeInfo response in 60 s"
+    requests["node_info"] += 1
     node.request(uavcan.protocol.GetNodeInfo.Request(), TARGET,
                  lambda e: e is not None and info.append(e.response), timeout=2)
     spin_for(2.0)
 r = info[0]
+
+
+def call(req):
+    """One service call to the target, answered within 2 s (retried)."""
+    got = []
+    for _ in range(10):
+        requests["param"] += 1
+        node.request(req, TARGET, lambda e: e is not None and got.append(e.response), timeout=2)
+        end = time.monotonic() + 2.0
+        while not got and time.monotonic() < end:
+            node.spin(0.005)
+        if got:
+            return got[0]
+    raise AssertionError(f"no response to {req}")
+
+
+def value_of(v):
+    field = dronecan.get_active_union_field(v)
+    return None if field == "empty" else getattr(v, field)
+
+
+P = uavcan.protocol.param
+# Every parameter by index, until the empty name that ends the list.
+for i in range(64):
+    p = call(P.GetSet.Request(index=i))
+    name = p.name.decode()
+    emit(kind="param", index=i, name=name, value=value_of(p.value), default=value_of(p.default_value),
+         max=value_of(p.max_value), min=value_of(p.min_value))
+    if not name:
+        break
+p = call(P.GetSet.Request(name=list(b"tvc_pitch.travel_rad")))
+emit(kind="param_by_name", name=p.name.decode(), value=value_of(p.value))
+p = call(P.GetSet.Request(name=list(b"node_id"), value=P.Value(integer_value=7)))
+emit(kind="param_set", name=p.name.decode(), value=value_of(p.value))
 emit(kind="node_info", name=r.name.decode(), unique_id=bytes(list(r.hardware_version.unique_id)).hex(),
      sw=[r.software_version.major, r.software_version.minor], uptime=r.status.uptime_sec,
      mode=r.status.mode, health=r.status.health)
@@ -130,5 +169,6 @@ spin_for(0.1)
 drive("p2", [(0, UNITLESS, 0.25), (1, POSITION, 0.02)], 1.5)
 phase = "end"
 spin_for(1.5)  # a NodeStatus after the refused input
-emit(kind="summary", sent=sent, transfers=sum(sent.values()))
+emit(kind="summary", sent=sent, transfers=sum(sent.values()), node_info_requests=requests["node_info"],
+     param_requests=requests["param"])
 node.close()

@@ -71,3 +71,25 @@ resp.software_version.optional_field_flags = 0
 resp.hardware_version.unique_id = list(range(16))
 resp.name = list(b"org.actemu.stage1")
 frames("gni_response", resp, tid=7, src=42, dest=10, prio=30, request=False)
+
+# uavcan.protocol.param.GetSet (service 11): requests by index and by name
+# (a set, too), and responses with integer, real and empty values.
+t = dronecan.TYPENAMES["uavcan.protocol.param.GetSet"]
+print(f"crc uavcan.protocol.param.GetSet {t.default_dtid} {t.get_data_type_signature():016x} {t.base_crc:04x}")
+P = uavcan.protocol.param
+frames("getset_req_index", P.GetSet.Request(index=1234), tid=3, src=10, dest=42, prio=30, request=True)
+frames("getset_req_name", P.GetSet.Request(index=0, name=list(b"tvc_pitch.travel_rad")), tid=4, src=10,
+       dest=42, prio=30, request=True)
+frames("getset_req_set", P.GetSet.Request(index=0, value=P.Value(real_value=0.5), name=list(b"node_id")),
+       tid=5, src=10, dest=42, prio=30, request=True)
+r = P.GetSet.Response(name=list(b"tvc_pitch.actuator_id"))
+r.value = P.Value(integer_value=1)
+r.default_value = P.Value(integer_value=1)
+r.max_value = P.NumericValue(integer_value=255)
+r.min_value = P.NumericValue(integer_value=0)
+frames("getset_resp_int", r, tid=3, src=42, dest=10, prio=30, request=False)
+r = P.GetSet.Response(name=list(b"tvc_pitch.travel_rad"))
+r.value = P.Value(real_value=0.17453292519943295)
+r.default_value = P.Value(real_value=0.17453292519943295)
+frames("getset_resp_real", r, tid=4, src=42, dest=10, prio=30, request=False)
+frames("getset_resp_empty", P.GetSet.Response(), tid=6, src=42, dest=10, prio=30, request=False)
