@@ -13,6 +13,8 @@
 //!   targets): [`decode_command`], [`decode_load`], [`decode_state`],
 //!   [`CounterTracker::accept`], and the whole receive decision
 //!   [`RxDecoder::on_frame`]; [`encode_state`] (layout below).
+//! - [`dronecan`]: the DroneCAN servo node ([`DroneCanConfig`], `[dronecan]`)
+//!   for PX4 and ArduPilot rigs, with its transport and data types.
 //!
 //! # Frame layout (defaults: 11-bit ids, little endian, 4-bit counters)
 //!
@@ -53,6 +55,8 @@
 mod budget;
 mod config;
 mod dbc;
+pub mod dronecan;
+pub mod link;
 mod port;
 mod rx;
 mod section;
@@ -67,6 +71,7 @@ pub use crate::config::{
     MAX_LOAD_FULL_SCALE, Scaling,
 };
 pub use crate::dbc::{dbc, dbc_name};
+pub use crate::dronecan::DroneCanConfig;
 pub use crate::port::{
     ActuatorStats, CanOpenError, CanPortHandle, CanStats, RejectCounts, spawn, state_values,
     wire_flags,
