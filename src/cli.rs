@@ -168,6 +168,11 @@ pub struct SimArgs {
     /// Write the per-tick CSV here instead of stdout.
     #[arg(long, value_name = "OUT.csv")]
     pub out: Option<PathBuf>,
+    /// Add every model state to the CSV, after the usual columns, as
+    /// `<actuator>.<state>` (the state names of `actemu model show`; a name
+    /// with a comma is quoted): the plant's state vector after each tick.
+    #[arg(long)]
+    pub states: bool,
     /// Also record the run as MCAP to this file (deterministic: the same
     /// rig and profile give the same bytes). Without --out, no CSV is
     /// written to stdout. Without --log, a rig's enabled MCAP [log] records

@@ -369,3 +369,125 @@ fn scheduled_failures_act_on_the_ticks_their_triggers_name() {
     assert_eq!(delta(100).to_bits(), delta(199).to_bits());
     assert!(delta(499) < -0.1, "{}", delta(499));
 }
+
+/// A rig of three different models (6, 8 and 4 states), so the `--states`
+/// columns of one channel cannot be mistaken for another's; the names are
+/// those of [`PROFILE`].
+const MIXED_RIG: &str = r#"[rig]
+name = "mixed"
+rate_hz = 1000
+[[actuator]]
+name = "elevon_lo"
+model = { file = "models/actor_models.inp", title = "Shuttle Elevon Actuator (with 2nd order filter)" }
+rate_limit = { deg_s = 20.0 }
+[[actuator]]
+name = "elevon_li"
+model = { file = "models/actor_models.inp", title = "Electro-Mechanical Rudder Actuator, Type-B (feet)" }
+[[actuator]]
+name = "elevon_ro"
+model = { file = "models/actor_models.inp", title = "Shuttle Elevon Actuator (without filter)" }
+"#;
+
+#[test]
+fn sim_states_adds_every_model_state_as_the_lockstep_runner_holds_it() {
+    let dir = temp_dir("rigs-sim-states");
+    let profile = write(&dir, "p.csv", PROFILE);
+    let rig = write(&dir, "mixed.toml", MIXED_RIG);
+    let sim = |extra: &[&str]| {
+        let out = cmd()
+            .current_dir(&dir)
+            .arg("sim")
+            .arg(&rig)
+            .arg("--profile")
+            .arg(&profile)
+            .args(["--duration", "0.7"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", describe(&out));
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let plain = sim(&[]);
+    let with = sim(&["--states"]);
+
+    // The header: the usual columns, then <actuator>.<state> in model order
+    // with `model show`'s names (quoted where a name has a comma).
+    let loaded = actemu_runtime::rig::load(&rig).unwrap();
+    let names = loaded.names();
+    let mut expected = actemu_core::csv_header(&names);
+    let mut state_names = Vec::new();
+    for a in &loaded.actuators {
+        for s in a.model.ss.state_names() {
+            state_names.push(format!("{}.{s}", a.name));
+        }
+    }
+    let header = actemu_core::csv_cells(with.lines().next().unwrap()).unwrap();
+    assert_eq!(header.len(), 2 + 4 * 3 + 6 + 8 + 4);
+    assert_eq!(header[14..], state_names[..]);
+    assert!(header.contains(&"elevon_lo.Engine Rotation, (Delta) (radians)".to_string()));
+    assert!(
+        header.contains(&"elevon_li.Torque Motor Rot Angle (mu), (radians)".to_string()),
+        "{header:?}"
+    );
+    for a in &loaded.actuators {
+        actemu_core::csv_state_columns(&mut expected, &a.name, a.model.ss.state_names());
+    }
+    assert_eq!(with.lines().next().unwrap(), expected);
+
+    // Without --states the CSV is what it was; with it, every row begins
+    // with the very same cells.
+    assert_eq!(
+        plain.lines().next().unwrap(),
+        actemu_core::csv_header(&names)
+    );
+    assert_eq!(plain.lines().count(), with.lines().count());
+    assert_eq!(plain.lines().count(), 1 + 700);
+    for (p, w) in plain.lines().zip(with.lines()).skip(1) {
+        assert!(
+            w.starts_with(p) && w[p.len()..].starts_with(','),
+            "{p}\n{w}"
+        );
+    }
+
+    // The state cells are the lockstep runner's state after each tick, bit
+    // for bit.
+    let prof = actemu_runtime::profile::read(&profile, &names).unwrap();
+    let mut runner = loaded.lockstep();
+    let mut stager = actemu_runtime::profile::Stager::new(&prof, names.len(), loaded.dt_s);
+    let mut moved = [false; 3];
+    for (k, line) in with.lines().skip(1).enumerate() {
+        runner.step_from(&mut stager, &mut []).unwrap();
+        let cells = actemu_core::csv_cells(line).unwrap();
+        assert_eq!(cells[0], k.to_string());
+        let mut col = 14;
+        for (i, m) in moved.iter_mut().enumerate() {
+            for (j, x) in runner.rig().state(i).unwrap().iter().enumerate() {
+                let got: f64 = cells[col].parse().unwrap();
+                assert_eq!(got.to_bits(), x.to_bits(), "tick {k} channel {i} state {j}");
+                *m |= *x != 0.0;
+                col += 1;
+            }
+        }
+        assert_eq!(col, cells.len());
+    }
+    assert_eq!(moved, [true; 3]);
+}
+
+#[test]
+fn sim_states_without_a_csv_is_refused() {
+    let dir = temp_dir("rigs-sim-states-no-csv");
+    let profile = write(&dir, "p.csv", PROFILE);
+    let rig = write(&dir, "mixed.toml", MIXED_RIG);
+    let out = cmd()
+        .current_dir(&dir)
+        .arg("sim")
+        .arg(&rig)
+        .arg("--profile")
+        .arg(&profile)
+        .args(["--states", "--log"])
+        .arg(dir.join("x.mcap"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(describe(&out).contains("--states"), "{}", describe(&out));
+}

@@ -1,5 +1,5 @@
 //! `actemu sim RIG.toml --profile P.csv [--duration S] [--out OUT.csv]
-//! [--log OUT.mcap] [--overwrite]`: offline lockstep, as fast as possible,
+//! [--states] [--log OUT.mcap] [--overwrite]`: offline lockstep, as fast as possible,
 //! every tick written as CSV and/or MCAP. Without `--log`, a rig whose
 //! `[log]` is enabled with format MCAP records to its `[log] path` (default
 //! `<rig>-<UTC timestamp>.mcap`); a CSV-format `[log]` is not used by `sim`
@@ -72,7 +72,23 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         None if a.log.is_some() => None,
         None => Some(Box::new(BufWriter::new(std::io::stdout().lock()))),
     };
-    let mut csv = out.map(|o| CsvSink::new(o, &names, dt)).transpose()?;
+    let mut csv = match out {
+        Some(o) if a.states => {
+            let states: Vec<Vec<String>> = rig
+                .actuators
+                .iter()
+                .map(|x| x.model.ss.state_names().to_vec())
+                .collect();
+            Some(CsvSink::with_states(o, &names, &states, dt)?)
+        }
+        Some(o) => Some(CsvSink::new(o, &names, dt)?),
+        None => None,
+    };
+    if a.states && csv.is_none() {
+        anyhow::bail!(
+            "--states adds columns to the CSV: give --out (with --log no CSV is written)"
+        );
+    }
     #[cfg(not(feature = "mcap"))]
     if a.log.is_some() {
         anyhow::bail!("--log needs the `mcap` feature, not in this build");
@@ -91,21 +107,24 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
     let mut sim = rig.lockstep();
     let mut stager = profile::Stager::new(&profile, names.len(), dt);
     let mut sinks: Vec<&mut dyn TickSink> = Vec::new();
-    if let Some(c) = &mut csv {
-        sinks.push(c);
-    }
     #[cfg(feature = "mcap")]
     if let Some(m) = &mut mcap {
         sinks.push(m);
     }
-    sim.run_from(&mut stager, &mut sinks, Some(n), None, &mut |k| {
+    // The CSV is written here rather than as a sink: its --states cells
+    // are the plant's state, which a sink does not see.
+    for k in 0..n {
+        sim.step_from(&mut stager, &mut sinks)
+            .map_err(|e| anyhow::anyhow!(e))?;
+        if let Some(c) = &mut csv {
+            c.tick_with_states(k, sim.status(), sim.rig())?;
+        }
         if let Some(pb) = &bar
             && k.is_multiple_of(4096)
         {
             pb.set_position(k);
         }
-    })
-    .map_err(|e| anyhow::anyhow!(e))?;
+    }
     drop(sinks);
     if let Some(c) = csv {
         c.finish()?;

@@ -163,7 +163,7 @@ pub use crate::config::{
     PositionLimits, REACH_PER_TRAVEL, RateLimit, ScheduledFailure, Sensor, SensorStage, Stops,
     TimeoutAction, TransportDelay, Trigger, UnknownFailureKind, UnknownHardoverDir, display_number,
 };
-pub use crate::csv::{csv_header, csv_row};
+pub use crate::csv::{csv_cells, csv_header, csv_row, csv_state_cells, csv_state_columns};
 pub use crate::description::{
     ActuatorDescription, ContinuousDescription, DescriptionError, DiscreteDescription,
     RigDescription, RowMajorMatrix,
