@@ -36,6 +36,19 @@ impl Flags {
     /// [`ChannelCounters::plant_fault_ticks`](crate::ChannelCounters::plant_fault_ticks).
     pub const PLANT_FAULT: Flags = Flags(1 << 7);
 
+    /// Every flag with its name (snake case, as a legend or a column says
+    /// it), in bit order.
+    pub const NAMED: [(Flags, &'static str); 8] = [
+        (Flags::SATURATED, "saturated"),
+        (Flags::RATE_LIMITED, "rate_limited"),
+        (Flags::STALE, "stale"),
+        (Flags::REJECTED, "rejected"),
+        (Flags::FAILURE, "failure"),
+        (Flags::POSITION_LIMITED, "position_limited"),
+        (Flags::DROPOUT, "dropout"),
+        (Flags::PLANT_FAULT, "plant_fault"),
+    ];
+
     /// True if every bit of `other` is set in `self`.
     pub const fn contains(self, other: Flags) -> bool {
         self.0 & other.0 == other.0

@@ -281,8 +281,29 @@ pub struct StepInfo {
     pub horizon_s: f64,
 }
 
+/// A sampled unit-step response from rest ([`StateSpace::step_response`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepResponse {
+    /// Sample time, s: sample `k` is at t = k·dt_s.
+    pub dt_s: f64,
+    /// The output at each sample, from `y(0) = D[output, input]`.
+    pub y: Vec<f64>,
+    /// The final value (the DC gain of the pair).
+    pub final_value: f64,
+}
+
+/// The normalized samples `z = (y − y0)/(yf − y0)` of a step simulation.
+struct StepSamples {
+    z: Vec<f64>,
+    dt_s: f64,
+    horizon_s: f64,
+    final_value: f64,
+    y0: f64,
+    change: f64,
+}
+
 /// Balances `a` and carries the similarity to `b` (rows) and `c` (columns).
-fn balanced(
+pub(crate) fn balanced(
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
     c: &DMatrix<f64>,
@@ -296,7 +317,7 @@ fn balanced(
 
 /// Eigenvalues of a real square matrix, via balancing and the real Schur
 /// form, sorted by |λ| then by imaginary part.
-fn eigenvalues_of(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, EigenError> {
+pub(crate) fn eigenvalues_of(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, EigenError> {
     let n = a.nrows();
     if n == 0 {
         return Ok(Vec::new());
@@ -346,7 +367,7 @@ fn gain_through(
 }
 
 /// Phase in degrees, shifted by multiples of 360 to within 180 of `prev`.
-fn unwrap_deg(raw_deg: f64, prev: Option<f64>) -> f64 {
+pub(crate) fn unwrap_deg(raw_deg: f64, prev: Option<f64>) -> f64 {
     match prev {
         None => raw_deg,
         Some(p) => raw_deg + 360.0 * ((p - raw_deg) / 360.0).round(),
@@ -578,66 +599,14 @@ impl StateSpace {
         output: usize,
         opts: StepOptions,
     ) -> Result<StepInfo, StepInfoError> {
-        if input >= self.n_inputs() {
-            return Err(StepInfoError::InputIndex {
-                index: input,
-                count: self.n_inputs(),
-            });
-        }
-        if output >= self.n_outputs() {
-            return Err(StepInfoError::OutputIndex {
-                index: output,
-                count: self.n_outputs(),
-            });
-        }
-        let eig = self.eigenvalues()?;
-        if let Some(l) = eig.iter().find(|l| l.re >= 0.0) {
-            return Err(StepInfoError::Unstable { re: l.re, im: l.im });
-        }
-        let final_value = self.dc_gain()?[(output, input)];
-        let y0 = self.d()[(output, input)];
-        let change = final_value - y0;
-        if change == 0.0 {
-            return Err(StepInfoError::ZeroStepChange { input, output });
-        }
-        let max_samples = StepOptions::MAX_SAMPLES as f64;
-        let (auto_horizon, auto_dt) = if eig.is_empty() {
-            (1.0, 1e-3)
-        } else {
-            let sigma_min = eig.iter().map(|l| -l.re).fold(f64::INFINITY, f64::min);
-            let w_max = eig.iter().map(|l| l.norm()).fold(0.0, f64::max);
-            let h = 10.0 / sigma_min;
-            let dt = (h / 2000.0).min(0.05 / w_max).max(h / max_samples);
-            (h, dt)
-        };
-        let horizon_s = opts.horizon_s.unwrap_or(auto_horizon);
-        let dt_s = opts
-            .dt_s
-            .unwrap_or(auto_dt.min(horizon_s / 2000.0).max(horizon_s / max_samples));
-        let valid = dt_s.is_finite()
-            && dt_s > 0.0
-            && horizon_s.is_finite()
-            && horizon_s > 0.0
-            && horizon_s / dt_s <= max_samples;
-        if !valid {
-            return Err(StepInfoError::InvalidOptions { dt_s, horizon_s });
-        }
-        let disc = zoh(self, dt_s)?;
-        let steps = (horizon_s / dt_s).ceil() as usize;
-        let n = self.n_states();
-        // z = normalized response (y − y0)/(yf − y0): 0 → 1 for any sign.
-        let mut z = Vec::with_capacity(steps + 1);
-        let mut x = DVector::<f64>::zeros(n);
-        let mut next = DVector::<f64>::zeros(n);
-        let gamma = disc.gamma().column(input).into_owned();
-        let c_row = self.c().row(output).transpose();
-        for _ in 0..=steps {
-            // y − y0 = C x: the feed-through D·1 is the initial value.
-            z.push(c_row.dot(&x) / change);
-            next.copy_from(&gamma);
-            next.gemv(1.0, disc.phi(), &x, 1.0);
-            std::mem::swap(&mut x, &mut next);
-        }
+        let StepSamples {
+            z,
+            dt_s,
+            horizon_s,
+            final_value,
+            y0,
+            change,
+        } = self.step_samples(input, output, opts)?;
         // f64::max and the crossings skip NaN: check the samples themselves.
         if !z.iter().all(|v| v.is_finite()) {
             return Err(StepInfoError::NonFiniteResponse);
@@ -709,6 +678,107 @@ impl StateSpace {
         } else {
             Err(StepInfoError::NonFiniteResponse)
         }
+    }
+    /// The step response of the pair `input → output` itself, sampled at
+    /// `dt_s` from t = 0 to the horizon, both chosen as
+    /// [`StateSpace::step_info`] chooses them (its metrics come from these
+    /// very samples): what a step plot draws.
+    ///
+    /// # Errors
+    /// As [`StateSpace::step_info`], less the settling checks.
+    pub fn step_response(
+        &self,
+        input: usize,
+        output: usize,
+        opts: StepOptions,
+    ) -> Result<StepResponse, StepInfoError> {
+        let s = self.step_samples(input, output, opts)?;
+        if !s.z.iter().all(|v| v.is_finite()) {
+            return Err(StepInfoError::NonFiniteResponse);
+        }
+        Ok(StepResponse {
+            dt_s: s.dt_s,
+            y: s.z.iter().map(|z| s.y0 + z * s.change).collect(),
+            final_value: s.final_value,
+        })
+    }
+
+    /// The exact ZOH simulation of a unit step behind [`StateSpace::step_info`]
+    /// and [`StateSpace::step_response`], normalized.
+    fn step_samples(
+        &self,
+        input: usize,
+        output: usize,
+        opts: StepOptions,
+    ) -> Result<StepSamples, StepInfoError> {
+        if input >= self.n_inputs() {
+            return Err(StepInfoError::InputIndex {
+                index: input,
+                count: self.n_inputs(),
+            });
+        }
+        if output >= self.n_outputs() {
+            return Err(StepInfoError::OutputIndex {
+                index: output,
+                count: self.n_outputs(),
+            });
+        }
+        let eig = self.eigenvalues()?;
+        if let Some(l) = eig.iter().find(|l| l.re >= 0.0) {
+            return Err(StepInfoError::Unstable { re: l.re, im: l.im });
+        }
+        let final_value = self.dc_gain()?[(output, input)];
+        let y0 = self.d()[(output, input)];
+        let change = final_value - y0;
+        if change == 0.0 {
+            return Err(StepInfoError::ZeroStepChange { input, output });
+        }
+        let max_samples = StepOptions::MAX_SAMPLES as f64;
+        let (auto_horizon, auto_dt) = if eig.is_empty() {
+            (1.0, 1e-3)
+        } else {
+            let sigma_min = eig.iter().map(|l| -l.re).fold(f64::INFINITY, f64::min);
+            let w_max = eig.iter().map(|l| l.norm()).fold(0.0, f64::max);
+            let h = 10.0 / sigma_min;
+            let dt = (h / 2000.0).min(0.05 / w_max).max(h / max_samples);
+            (h, dt)
+        };
+        let horizon_s = opts.horizon_s.unwrap_or(auto_horizon);
+        let dt_s = opts
+            .dt_s
+            .unwrap_or(auto_dt.min(horizon_s / 2000.0).max(horizon_s / max_samples));
+        let valid = dt_s.is_finite()
+            && dt_s > 0.0
+            && horizon_s.is_finite()
+            && horizon_s > 0.0
+            && horizon_s / dt_s <= max_samples;
+        if !valid {
+            return Err(StepInfoError::InvalidOptions { dt_s, horizon_s });
+        }
+        let disc = zoh(self, dt_s)?;
+        let steps = (horizon_s / dt_s).ceil() as usize;
+        let n = self.n_states();
+        // z = normalized response (y − y0)/(yf − y0): 0 → 1 for any sign.
+        let mut z = Vec::with_capacity(steps + 1);
+        let mut x = DVector::<f64>::zeros(n);
+        let mut next = DVector::<f64>::zeros(n);
+        let gamma = disc.gamma().column(input).into_owned();
+        let c_row = self.c().row(output).transpose();
+        for _ in 0..=steps {
+            // y − y0 = C x: the feed-through D·1 is the initial value.
+            z.push(c_row.dot(&x) / change);
+            next.copy_from(&gamma);
+            next.gemv(1.0, disc.phi(), &x, 1.0);
+            std::mem::swap(&mut x, &mut next);
+        }
+        Ok(StepSamples {
+            z,
+            dt_s,
+            horizon_s,
+            final_value,
+            y0,
+            change,
+        })
     }
 }
 

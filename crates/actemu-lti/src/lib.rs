@@ -13,7 +13,9 @@
 //!   [`modes`](StateSpace::modes) ([`Mode`]), [`dc_gain`](StateSpace::dc_gain),
 //!   [`frequency_response`](StateSpace::frequency_response) ([`FreqPoint`]),
 //!   [`bandwidth_rad_s`](StateSpace::bandwidth_rad_s) and
-//!   [`step_info`](StateSpace::step_info) ([`StepInfo`]).
+//!   [`step_info`](StateSpace::step_info) ([`StepInfo`]),
+//!   [`step_response`](StateSpace::step_response) ([`StepResponse`]),
+//!   [`zeros`](StateSpace::zeros) and [`Margins`].
 //!
 //! # Example
 //! ```
@@ -43,6 +45,7 @@
 mod analysis;
 mod balance;
 mod expm;
+mod margins;
 mod ss;
 mod zoh;
 
@@ -54,8 +57,9 @@ mod test_common;
 
 pub use crate::analysis::{
     BandwidthError, DcGainError, EigenError, FreqPoint, FreqResponseError, Mode, StepInfo,
-    StepInfoError, StepOptions,
+    StepInfoError, StepOptions, StepResponse,
 };
+pub use crate::margins::{Margins, ZerosError, unity_feedback_loop};
 pub use crate::ss::{Discrete, StateSpace, StateSpaceError};
 pub use crate::zoh::{Balancing, ZohError, zoh, zoh_with};
 pub use nalgebra::{Complex, DMatrix};
