@@ -49,6 +49,17 @@ pub enum Command {
     /// lockstep and compare every output bit for bit.
     #[cfg(feature = "mcap")]
     Replay(ReplayArgs),
+    /// Draw pictures (SVG or PNG, by the --out name): step, Bode and
+    /// pole-zero plots of models, or the time series of a run's log or CSV.
+    ///
+    /// Examples:
+    ///   actemu plot bode launch-configs/models/actor_models.inp
+    ///       -t "Shuttle Elevon Actuator (without filter)"
+    ///       -t "Shuttle Elevon Actuator (with 2nd order filter)" -o bode.svg
+    ///   actemu plot step launch-configs/ema-rudder.toml -o step.png
+    ///   actemu plot run.mcap --actuator rudder -o run.png
+    #[cfg(feature = "plot")]
+    Plot(PlotArgs),
     /// The SocketCAN protocol of a rig: export its DBC.
     #[cfg(feature = "can")]
     #[command(subcommand)]
@@ -104,6 +115,93 @@ pub struct ReplayArgs {
     /// print the first differing tick and exit 1 on a mismatch.
     #[arg(long)]
     pub verify: bool,
+}
+
+/// `actemu plot`: a model picture (a subcommand) or a run's time series.
+#[cfg(feature = "plot")]
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct PlotArgs {
+    /// A picture of models instead of a run.
+    #[command(subcommand)]
+    pub model: Option<PlotModelCommand>,
+    /// The time series of a run.
+    #[command(flatten)]
+    pub run: PlotRunArgs,
+}
+
+/// `actemu plot LOG.mcap|OUT.csv`: one panel per signal, one line per
+/// actuator, the status flags as shaded bands.
+#[cfg(feature = "plot")]
+#[derive(Debug, Args)]
+pub struct PlotRunArgs {
+    /// The run: an MCAP log (δc, δc applied, δ, δ̇, δ̈, TL, flags) or a CSV
+    /// of `sim --out` / `log csv` (δ, δ̇, δ̈, flags, and the --states
+    /// columns).
+    #[arg(required = true)]
+    pub input: Option<PathBuf>,
+    /// A signal to draw, one panel each, repeatable: cmd (δc sampled),
+    /// cmd_applied, delta, delta_dot, delta_ddot, load (TL applied), or in a
+    /// CSV any column's part after `<actuator>.` (a state name, or its
+    /// beginning). Default: cmd, delta, delta_dot, delta_ddot, load for a
+    /// log; delta, delta_dot, delta_ddot for a CSV.
+    #[arg(long, short, value_name = "SIGNAL")]
+    pub signal: Vec<String>,
+    /// Only this actuator (repeatable; default: every one).
+    #[arg(long, short, value_name = "NAME")]
+    pub actuator: Vec<String>,
+    /// Leave out the shaded flag bands.
+    #[arg(long)]
+    pub no_flags: bool,
+    /// Only from this model time, s.
+    #[arg(long, value_name = "S")]
+    pub from: Option<f64>,
+    /// Only up to this model time, s.
+    #[arg(long, value_name = "S")]
+    pub to: Option<f64>,
+    /// The picture to write: NAME.svg or NAME.png.
+    #[arg(long, short, value_name = "PICTURE", required = true)]
+    pub out: Option<PathBuf>,
+}
+
+/// `actemu plot step|bode|pzmap`
+#[cfg(feature = "plot")]
+#[derive(Debug, Subcommand)]
+pub enum PlotModelCommand {
+    /// The unit step response δ/δc of each model, with rise, overshoot and
+    /// settling time.
+    Step(PlotModelArgs),
+    /// The frequency response δ/δc (magnitude and phase) of each model,
+    /// with the −3 dB bandwidth, the resonance peak, and the gain and
+    /// phase margins of the equivalent unity-feedback loop L = T/(1 − T).
+    Bode(PlotModelArgs),
+    /// The poles and the zeros of δ/δc of each model in the s-plane, with
+    /// ωn, ζ and f of each mode.
+    Pzmap(PlotModelArgs),
+}
+
+/// Which models a model picture shows, and where it goes.
+#[cfg(feature = "plot")]
+#[derive(Debug, Args)]
+pub struct PlotModelArgs {
+    /// A Flixan data-set file (.Inp) or a rig file (.toml: its actuators'
+    /// linear models; the effects chain is not in them).
+    pub source: PathBuf,
+    /// With an .Inp file: this data set (repeatable, drawn together);
+    /// default: every stable data set of the file.
+    #[arg(long, short, value_name = "TITLE")]
+    pub title: Vec<String>,
+    /// With a rig: only this actuator (repeatable); default: every
+    /// actuator, one curve per distinct model.
+    #[arg(long, short, value_name = "NAME")]
+    pub actuator: Vec<String>,
+    /// pzmap: only poles and zeros with |s| up to this, rad/s (the others
+    /// are counted in the notes).
+    #[arg(long, value_name = "RAD_S")]
+    pub radius: Option<f64>,
+    /// The picture to write: NAME.svg or NAME.png.
+    #[arg(long, short, value_name = "PICTURE")]
+    pub out: PathBuf,
 }
 
 /// `actemu can …`

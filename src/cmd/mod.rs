@@ -13,6 +13,8 @@ mod check;
 #[cfg(feature = "mcap")]
 mod log;
 mod model;
+#[cfg(feature = "plot")]
+mod plot;
 mod run;
 mod sim;
 
@@ -30,6 +32,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Replay(a) => log::replay(&a),
         #[cfg(feature = "can")]
         Command::Can(c) => can::run(c),
+        #[cfg(feature = "plot")]
+        Command::Plot(a) => plot::run(a),
     }
 }
 

@@ -7,7 +7,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-use crate::figure::{Band, Figure, NOTE_PX, Scale, Style, TITLE_PX};
+use crate::figure::{Band, Corner, Figure, NOTE_PX, Scale, Style, TITLE_PX};
 
 /// DejaVu Sans cut to Latin-1, Greek, combining dots and a few signs (see
 /// `fonts/LICENSE` and `tools/subset-plot-font.sh`).
@@ -262,7 +262,12 @@ fn draw<DB: DrawingBackend>(
     let labels: Vec<&str> = fig
         .panels
         .iter()
-        .flat_map(|p| p.series.iter().map(|s| s.label.as_str()))
+        .flat_map(|p| {
+            p.series
+                .iter()
+                .filter(|s| s.colour_of.is_none())
+                .map(|s| s.label.as_str())
+        })
         .fold(Vec::new(), |mut v, l| {
             if !v.contains(&l) {
                 v.push(l);
@@ -370,7 +375,7 @@ fn draw<DB: DrawingBackend>(
                 .map_err(err)?;
         }
         for s in &panel.series {
-            let c = colour(&s.label);
+            let c = colour(s.colour_of.as_deref().unwrap_or(&s.label));
             let pts: Vec<(f64, f64)> = s
                 .points
                 .iter()
@@ -426,7 +431,12 @@ fn draw<DB: DrawingBackend>(
                 .label_font(("sans-serif", 13))
                 .background_style(WHITE.mix(0.85))
                 .border_style(RGBColor(160, 160, 160))
-                .position(SeriesLabelPosition::UpperRight)
+                .position(match panel.legend {
+                    Corner::UpperRight => SeriesLabelPosition::UpperRight,
+                    Corner::UpperLeft => SeriesLabelPosition::UpperLeft,
+                    Corner::LowerLeft => SeriesLabelPosition::LowerLeft,
+                    Corner::LowerRight => SeriesLabelPosition::LowerRight,
+                })
                 .draw()
                 .map_err(err)?;
         }

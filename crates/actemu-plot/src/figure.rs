@@ -33,6 +33,9 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// Line or markers.
     pub style: Style,
+    /// Draw in the colour of the series labelled so (the zeros of a model
+    /// in its poles' colour); `None`: this series' own label.
+    pub colour_of: Option<String>,
 }
 
 impl Series {
@@ -42,6 +45,7 @@ impl Series {
             label: label.into(),
             points: points.into_iter().collect(),
             style: Style::Line,
+            colour_of: None,
         }
     }
 
@@ -55,6 +59,7 @@ impl Series {
             label: label.into(),
             points: points.into_iter().collect(),
             style,
+            colour_of: None,
         }
     }
 }
@@ -88,6 +93,20 @@ impl Marker {
     }
 }
 
+/// Where a panel's legend sits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Corner {
+    /// Top right (the default).
+    #[default]
+    UpperRight,
+    /// Top left.
+    UpperLeft,
+    /// Bottom left.
+    LowerLeft,
+    /// Bottom right.
+    LowerRight,
+}
+
 /// One panel: its own y axis, series, bands and markers.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Panel {
@@ -103,6 +122,8 @@ pub struct Panel {
     pub hlines: Vec<Marker>,
     /// Give x and y the same scale (a pole-zero map), widening one range.
     pub equal_aspect: bool,
+    /// Where the legend sits.
+    pub legend: Corner,
 }
 
 impl Panel {
@@ -131,6 +152,11 @@ impl Panel {
     /// Adds a horizontal marker.
     pub fn hline(mut self, m: Marker) -> Panel {
         self.hlines.push(m);
+        self
+    }
+    /// Puts the legend in `corner`.
+    pub fn legend(mut self, corner: Corner) -> Panel {
+        self.legend = corner;
         self
     }
 }

@@ -30,4 +30,4 @@ mod draw;
 mod figure;
 
 pub use crate::draw::{PlotError, render, render_png, render_svg};
-pub use crate::figure::{Band, Figure, Marker, Panel, Scale, Series, Style};
+pub use crate::figure::{Band, Corner, Figure, Marker, Panel, Scale, Series, Style};
