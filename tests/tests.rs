@@ -10,6 +10,8 @@ mod fuzz_props;
 #[cfg(feature = "mcap")]
 mod mcap;
 mod model_cli;
+#[cfg(feature = "plot")]
+mod plot;
 mod rigs;
 #[cfg(feature = "ros2")]
 mod ros2;

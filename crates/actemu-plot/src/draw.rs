@@ -410,9 +410,14 @@ fn draw<DB: DrawingBackend>(
         }
         for (k, m) in panel.vlines.iter().enumerate() {
             let Some(x) = x_of(scale, m.at) else { continue };
-            let c = RGBColor(60, 60, 60);
+            let c = m.colour_of.as_deref().map_or(RGBColor(60, 60, 60), colour);
             chart
-                .draw_series(LineSeries::new([(x, y0), (x, y1)], c.stroke_width(1)))
+                .draw_series(DashedLineSeries::new(
+                    [(x, y0), (x, y1)],
+                    6,
+                    4,
+                    c.stroke_width(1),
+                ))
                 .map_err(err)?;
             chart
                 .draw_series(std::iter::once(

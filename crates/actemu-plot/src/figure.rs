@@ -81,15 +81,24 @@ pub struct Marker {
     pub at: f64,
     /// Text drawn beside the line.
     pub label: String,
+    /// Draw in the colour of the series labelled so (a model's bandwidth
+    /// in its curve's colour); `None`: grey.
+    pub colour_of: Option<String>,
 }
 
 impl Marker {
-    /// A marker at `at` labelled `label`.
+    /// A grey marker at `at` labelled `label`.
     pub fn new(at: f64, label: impl Into<String>) -> Marker {
         Marker {
             at,
             label: label.into(),
+            colour_of: None,
         }
+    }
+    /// The same marker in the colour of the series labelled `series`.
+    pub fn coloured_as(mut self, series: impl Into<String>) -> Marker {
+        self.colour_of = Some(series.into());
+        self
     }
 }
 

@@ -232,7 +232,7 @@ pub fn bode(a: &PlotModelArgs) -> anyhow::Result<PathBuf> {
             Ok(Some(bw)) => {
                 let hz = bw / std::f64::consts::TAU;
                 note.push_str(&format!(" bandwidth (−3 dB) {bw:.2} rad/s ({hz:.2} Hz);"));
-                mag = mag.vline(Marker::new(bw, format!("−3 dB {hz:.1} Hz")));
+                mag = mag.vline(Marker::new(bw, format!("−3 dB {hz:.1} Hz")).coloured_as(&c.label));
             }
             Ok(None) => note.push_str(" bandwidth above 1e5 rad/s;"),
             Err(e) => note.push_str(&format!(" bandwidth n/a ({e});")),
@@ -251,7 +251,9 @@ pub fn bode(a: &PlotModelArgs) -> anyhow::Result<PathBuf> {
                     " resonance peak {:.2} dB at {:.1} rad/s ({hz:.2} Hz);",
                     p.mag_db, p.w_rad_s
                 ));
-                mag = mag.vline(Marker::new(p.w_rad_s, format!("peak {hz:.1} Hz")));
+                mag = mag.vline(
+                    Marker::new(p.w_rad_s, format!("peak {hz:.1} Hz")).coloured_as(&c.label),
+                );
             }
             None => note.push_str(" no resonance peak;"),
         }
