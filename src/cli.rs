@@ -49,6 +49,14 @@ pub enum Command {
     /// lockstep and compare every output bit for bit.
     #[cfg(feature = "mcap")]
     Replay(ReplayArgs),
+    /// Run a rig offline once per case of a grid of model parameters, in
+    /// parallel, and write one summary row per case (its parameters, peak
+    /// δ, overshoot, rise, settling and saturation time, max rate); each
+    /// row says the `sim --set …` that re-runs it bit for bit.
+    ///
+    /// Example: actemu sweep launch-configs/ema-rudder.toml --profile step.csv
+    ///   --vary rudder.kfb=0.5..1.5:5 --vary rudder.ka=2..4:3 --out sweep.csv
+    Sweep(SweepArgs),
     /// Draw pictures (SVG or PNG, by the --out name): step, Bode and
     /// pole-zero plots of models, or the time series of a run's log or CSV.
     ///
@@ -266,6 +274,11 @@ pub struct SimArgs {
     /// Write the per-tick CSV here instead of stdout.
     #[arg(long, value_name = "OUT.csv")]
     pub out: Option<PathBuf>,
+    /// Change a model parameter before the run: `<actuator>.<param>=<value>`
+    /// (the parameter's TOML name or Flixan symbol, as `actemu model show`
+    /// lists them; repeatable). What a `sweep` row's `sim_args` say.
+    #[arg(long, value_name = "A.PARAM=V")]
+    pub set: Vec<String>,
     /// Add every model state to the CSV, after the usual columns, as
     /// `<actuator>.<state>` (the state names of `actemu model show`; a name
     /// with a comma is quoted): the plant's state vector after each tick.
@@ -282,6 +295,31 @@ pub struct SimArgs {
     /// refused; a symlink there is refused either way).
     #[arg(long)]
     pub overwrite: bool,
+}
+
+/// `actemu sweep`
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// The rig file (TOML).
+    pub rig: PathBuf,
+    /// The input profile (as for `sim`).
+    #[arg(long, value_name = "PROFILE.csv")]
+    pub profile: PathBuf,
+    /// A parameter and its values: `<actuator>.<param>=LO..HI:N` (N evenly
+    /// spaced values from LO to HI, both included) or `<actuator>.<param>=V1,V2,…`;
+    /// repeatable, the cases are every combination (the last --vary
+    /// varies fastest).
+    #[arg(long, value_name = "A.PARAM=LO..HI:N", required = true)]
+    pub vary: Vec<String>,
+    /// Model time of each run, s (default: through the profile's last row).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Write the summary CSV here instead of stdout.
+    #[arg(long, value_name = "SUMMARY.csv")]
+    pub out: Option<PathBuf>,
+    /// Worker threads (default: every core).
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
 }
 
 /// `actemu model …`

@@ -17,4 +17,5 @@ mod rigs;
 mod ros2;
 mod run;
 mod shm;
+mod sweep;
 mod util;

@@ -3,6 +3,8 @@
 use std::path::Path;
 use std::process::ExitCode;
 
+use anyhow::Context;
+
 use actemu_runtime::{Exit, LoadedRig, rig};
 
 use crate::cli::{Cli, Command};
@@ -17,6 +19,7 @@ mod model;
 mod plot;
 mod run;
 mod sim;
+mod sweep;
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
@@ -26,6 +29,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Check(a) => check::run(&a),
         Command::Run(a) => run::run(&a, quiet),
         Command::Sim(a) => sim::run(&a),
+        Command::Sweep(a) => sweep::run(&a),
         #[cfg(feature = "mcap")]
         Command::Log(c) => log::run(c),
         #[cfg(feature = "mcap")]
@@ -51,6 +55,23 @@ pub fn load_rig(path: &Path) -> Result<LoadedRig, ExitCode> {
         );
         Exit::BadInput.into()
     })
+}
+
+/// Applies `sim --set` assignments (`<actuator>.<param>=<value>`) to `rig`.
+pub fn apply_sets(rig: &mut LoadedRig, sets: &[String]) -> anyhow::Result<()> {
+    for s in sets {
+        let (target, value) = s
+            .split_once('=')
+            .with_context(|| format!("--set {s}: expected <actuator>.<param>=<value>"))?;
+        let value: f64 = value
+            .trim()
+            .parse()
+            .with_context(|| format!("--set {s}: {value:?} is not a number"))?;
+        let (a, p) = rig::split_param(target.trim())?;
+        rig.set_model_param(a, p, value)
+            .with_context(|| format!("--set {s}"))?;
+    }
+    Ok(())
 }
 
 /// The number of ticks k with k·dt < `duration_s` (at least 1), or a message.

@@ -1,5 +1,5 @@
 //! `actemu sim RIG.toml --profile P.csv [--duration S] [--out OUT.csv]
-//! [--states] [--log OUT.mcap] [--overwrite]`: offline lockstep, as fast as possible,
+//! [--set A.PARAM=V …] [--states] [--log OUT.mcap] [--overwrite]`: offline lockstep, as fast as possible,
 //! every tick written as CSV and/or MCAP. Without `--log`, a rig whose
 //! `[log]` is enabled with format MCAP records to its `[log] path` (default
 //! `<rig>-<UTC timestamp>.mcap`); a CSV-format `[log]` is not used by `sim`
@@ -20,14 +20,18 @@ use actemu_runtime::csvout::CsvSink;
 use actemu_runtime::{Exit, TickSink, profile};
 
 use crate::cli::SimArgs;
-use crate::cmd::{load_rig, ticks_for};
+use crate::cmd::{apply_sets, load_rig, ticks_for};
 
 /// Runs `sim`.
 pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
-    let rig = match load_rig(&a.rig) {
+    let mut rig = match load_rig(&a.rig) {
         Ok(r) => r,
         Err(code) => return Ok(code),
     };
+    if let Err(e) = apply_sets(&mut rig, &a.set) {
+        eprintln!("error: {}", crate::error_text(&e));
+        return Ok(Exit::BadInput.into());
+    }
     let names = rig.names();
     let profile = match profile::read(&a.profile, &names) {
         Ok(p) => p,

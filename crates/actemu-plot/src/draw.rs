@@ -259,39 +259,19 @@ fn draw<DB: DrawingBackend>(
             }
         }
     };
-    let labels: Vec<&str> = fig
-        .panels
-        .iter()
-        .flat_map(|p| {
-            p.series
-                .iter()
-                .filter(|s| s.colour_of.is_none())
-                .map(|s| s.label.as_str())
-        })
-        .fold(Vec::new(), |mut v, l| {
-            if !v.contains(&l) {
-                v.push(l);
-            }
-            v
-        });
-    let colour = |label: &str| {
-        let i = labels.iter().position(|l| *l == label).unwrap_or(0);
-        PALETTE[i % PALETTE.len()]
-    };
-    let band_labels: Vec<&str> = fig
-        .panels
-        .iter()
-        .flat_map(|p| p.bands.iter().map(|b| b.label.as_str()))
-        .fold(Vec::new(), |mut v, l| {
-            if !v.contains(&l) {
-                v.push(l);
-            }
-            v
-        });
-    let band_colour = |label: &str| {
-        let i = band_labels.iter().position(|l| *l == label).unwrap_or(0);
-        BAND_COLOURS[i % BAND_COLOURS.len()]
-    };
+    let labels = first_seen(fig.panels.iter().flat_map(|p| {
+        p.series
+            .iter()
+            .filter(|s| s.colour_of.is_none())
+            .map(|s| s.label.as_str())
+    }));
+    let colour = |label: &str| pick(&PALETTE, &labels, label);
+    let band_labels = first_seen(
+        fig.panels
+            .iter()
+            .flat_map(|p| p.bands.iter().map(|b| b.label.as_str())),
+    );
+    let band_colour = |label: &str| pick(&BAND_COLOURS, &band_labels, label);
 
     let areas = plots.split_evenly((fig.panels.len().max(1), 1));
     let n = fig.panels.len();
@@ -447,6 +427,23 @@ fn draw<DB: DrawingBackend>(
         }
     }
     Ok(())
+}
+
+/// The distinct labels, in order of first appearance.
+fn first_seen<'a>(labels: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
+    let mut v: Vec<&str> = Vec::new();
+    for l in labels {
+        if !v.contains(&l) {
+            v.push(l);
+        }
+    }
+    v
+}
+
+/// The colour of `label`: its place among `labels`, around `colours`.
+fn pick(colours: &[RGBColor], labels: &[&str], label: &str) -> RGBColor {
+    let i = labels.iter().position(|l| *l == label).unwrap_or(0);
+    colours[i % colours.len()]
 }
 
 fn draw_band<DB: DrawingBackend>(

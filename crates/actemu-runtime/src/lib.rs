@@ -16,7 +16,10 @@
 //! - [`LoadedRig::lockstep`] → [`LockstepRunner`], the one lockstep
 //!   driver (in `actemu-core`): the rig stepped without a wall clock from
 //!   an [`InputSource`] (a [`profile::Stager`], the ports, a recorded log),
-//!   every tick handed to [`TickSink`]s (CSV, MCAP, the monitor's tally).
+//!   every tick handed to [`TickSink`]s (CSV, MCAP, the monitor's tally,
+//!   [`metrics::RunMetrics`]).
+//! - [`LoadedRig::set_model_param`]: one model parameter changed (`sim
+//!   --set`, `sweep --vary`), the channel rebuilt as loading builds it.
 //!
 //! # Example
 //! Load a shipped rig, step it in lockstep with inputs, read δ, δ̇, δ̈:
@@ -42,6 +45,7 @@ mod exit;
 pub mod lock;
 #[cfg(feature = "mcap")]
 pub mod log_events;
+pub mod metrics;
 pub mod monitor;
 pub mod ports;
 pub mod profile;

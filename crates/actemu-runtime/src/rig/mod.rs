@@ -13,6 +13,7 @@
 mod error;
 mod resolve;
 mod schema;
+mod vary;
 
 use std::path::{Path, PathBuf};
 
@@ -23,6 +24,7 @@ use actemu_core::{
 use actemu_models::ActuatorModel;
 
 pub use error::{RigError, RigErrorKind, RigErrors};
+pub use vary::{SetParamError, split_param};
 
 /// Most actuators one rig may have ([`actemu_core::MAX_CHANNELS`]); a port
 /// whose wire format holds fewer refuses a bigger rig at load.

@@ -1,0 +1,174 @@
+//! Changing one model parameter of a loaded rig (`sim --set`, `sweep
+//! --vary`): the actuator's data set with one value replaced, rebuilt,
+//! checked and discretized as loading does, so a run with the change is
+//! the run of a rig file holding that value.
+
+use actemu_core::PlantSpec;
+
+use super::LoadedRig;
+
+/// Why a parameter could not be set.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SetParamError {
+    /// No `actuator.param` in the text.
+    #[error("`{0}`: expected <actuator>.<parameter>, e.g. rudder.kfb")]
+    Syntax(String),
+    /// The rig has no actuator of that name.
+    #[error("no actuator named \"{name}\"; the rig has: {names}")]
+    Actuator {
+        /// The name given.
+        name: String,
+        /// The rig's actuators, comma-separated.
+        names: String,
+    },
+    /// The actuator's model type has no parameter of that name.
+    #[error("{actuator}: model type {kind} has no parameter \"{param}\"; it has: {params}")]
+    Param {
+        /// The actuator.
+        actuator: String,
+        /// The model type's id.
+        kind: &'static str,
+        /// The name given.
+        param: String,
+        /// Its parameters (TOML field names), comma-separated.
+        params: String,
+    },
+    /// The changed data set is not physical, not stable, or cannot be
+    /// discretized.
+    #[error("{actuator}.{param} = {value}: {why}")]
+    Model {
+        /// The actuator.
+        actuator: String,
+        /// The parameter.
+        param: String,
+        /// The value.
+        value: f64,
+        /// What is wrong with the model.
+        why: String,
+    },
+}
+
+/// `actuator.param` split at its first dot.
+pub fn split_param(target: &str) -> Result<(&str, &str), SetParamError> {
+    match target.split_once('.') {
+        Some((a, p)) if !a.is_empty() && !p.is_empty() => Ok((a, p)),
+        _ => Err(SetParamError::Syntax(target.to_string())),
+    }
+}
+
+impl LoadedRig {
+    /// Sets the model parameter `param` (its TOML field name, e.g. `kfb`,
+    /// or its Flixan symbol, case-insensitively) of the actuator `actuator`
+    /// to `value`, and rebuilds that channel's model and plant at the rig's
+    /// dt. A model that was stable must stay stable (one loaded with
+    /// `allow_unstable` may be anything the builder accepts). The rig text
+    /// is left as it was read; the description (and so an MCAP log)
+    /// carries the changed matrices.
+    ///
+    /// # Errors
+    /// An unknown actuator or parameter, or a value the model refuses; the
+    /// rig is then unchanged.
+    pub fn set_model_param(
+        &mut self,
+        actuator: &str,
+        param: &str,
+        value: f64,
+    ) -> Result<(), SetParamError> {
+        let names = self.names().join(", ");
+        let dt = self.dt_s;
+        let a = self
+            .actuators
+            .iter_mut()
+            .find(|a| a.name == actuator)
+            .ok_or_else(|| SetParamError::Actuator {
+                name: actuator.to_string(),
+                names,
+            })?;
+        let mut data = a.model.data.clone();
+        let kind = data.kind();
+        let specs = kind.specs();
+        let i = specs
+            .iter()
+            .position(|s| {
+                s.field.eq_ignore_ascii_case(param) || s.symbol.eq_ignore_ascii_case(param)
+            })
+            .ok_or_else(|| SetParamError::Param {
+                actuator: actuator.to_string(),
+                kind: kind.id(),
+                param: param.to_string(),
+                params: specs.iter().map(|s| s.field).collect::<Vec<_>>().join(", "),
+            })?;
+        let model_err = |why: String| SetParamError::Model {
+            actuator: actuator.to_string(),
+            param: specs[i].field.to_string(),
+            value,
+            why,
+        };
+        let mut values = data.params.values();
+        values[i] = value;
+        data.params = actemu_models::ActuatorParams::from_values(kind, &values)
+            .expect("the values of the same kind");
+        let model = data.build().map_err(|e| model_err(e.to_string()))?;
+        let stable = model.require_stable();
+        if a.stable
+            && let Err(e) = stable
+        {
+            return Err(model_err(e.to_string()));
+        }
+        let nominal = model
+            .ss
+            .discretize(dt)
+            .map_err(|e| model_err(e.to_string()))?;
+        let float = model
+            .float_ss
+            .discretize(dt)
+            .map_err(|e| model_err(e.to_string()))?;
+        a.plant = PlantSpec {
+            nominal,
+            float: Some(float),
+            delta_state: model.delta_state,
+            delta_dot_state: model.delta_dot_state,
+        };
+        a.stable = model.is_stable();
+        a.model = model;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn elevons() -> LoadedRig {
+        crate::rig::load("../../launch-configs/shuttle-elevons.toml".as_ref()).unwrap()
+    }
+
+    #[test]
+    fn a_set_parameter_rebuilds_that_channel_only() {
+        let mut rig = elevons();
+        let before = rig.actuators[1].plant.nominal.phi().clone();
+        let kfb = rig.actuators[1].model.data.params.values()[10];
+        rig.set_model_param("elevon_li", "KFB", kfb * 1.1).unwrap();
+        assert_eq!(rig.actuators[1].model.data.params.values()[10], kfb * 1.1);
+        assert_ne!(rig.actuators[1].plant.nominal.phi(), &before);
+        assert_eq!(rig.actuators[0].plant.nominal.phi(), &before);
+        // The rebuilt rig builds and runs.
+        let _ = rig.build_rig();
+    }
+
+    #[test]
+    fn mistakes_name_what_there_is_and_change_nothing() {
+        let mut rig = elevons();
+        let e = rig.set_model_param("aileron", "kfb", 1.0).unwrap_err();
+        assert!(e.to_string().contains("elevon_lo, elevon_li"), "{e}");
+        let e = rig.set_model_param("elevon_lo", "zeta", 1.0).unwrap_err();
+        assert!(e.to_string().contains("kfb"), "{e}");
+        let phi = rig.actuators[0].plant.nominal.phi().clone();
+        let e = rig.set_model_param("elevon_lo", "kfb", -5.0).unwrap_err();
+        assert!(matches!(e, SetParamError::Model { .. }), "{e}");
+        assert_eq!(rig.actuators[0].plant.nominal.phi(), &phi);
+        assert!(split_param("nodot").is_err());
+        assert_eq!(split_param("a.b.c").unwrap(), ("a", "b.c"));
+    }
+}

@@ -1,0 +1,217 @@
+//! `actemu sweep` and `sim --set`: every row of a sweep is re-run bit for
+//! bit by the `sim` its `sim_args` name, whatever the number of threads.
+
+use std::path::Path;
+
+use crate::util::{cmd, describe, read_csv, root, temp_dir, write};
+
+/// A 0.05 rad step held by a command every 10 ms (the rig's command
+/// timeout would float the rudder otherwise), for 0.5 s.
+fn step_profile(dir: &Path) -> std::path::PathBuf {
+    let rows: String = (0..50)
+        .map(|i| format!("{},0.05\n", i as f64 * 0.01))
+        .collect();
+    write(dir, "step.csv", &format!("t,rudder.cmd\n{rows}"))
+}
+
+fn run_ok(dir: &Path, args: &[&str]) -> String {
+    let o = cmd().current_dir(dir).args(args).output().unwrap();
+    assert!(o.status.success(), "{args:?}: {}", describe(&o));
+    String::from_utf8(o.stdout).unwrap()
+}
+
+#[test]
+fn every_sweep_row_reruns_bit_for_bit_with_sim_and_its_sim_args() {
+    let dir = temp_dir("sweep-grid");
+    let profile = step_profile(&dir);
+    let rig = root().join("launch-configs/ema-rudder.toml");
+    let (rig, profile) = (rig.to_str().unwrap(), profile.to_str().unwrap());
+    let sweep = |jobs: &str| {
+        run_ok(
+            &dir,
+            &[
+                "sweep",
+                rig,
+                "--profile",
+                profile,
+                "--duration",
+                "0.5",
+                "--vary",
+                "rudder.kpl=20..60:3",
+                "--vary",
+                "rudder.je=40,60",
+                "--jobs",
+                jobs,
+            ],
+        )
+    };
+    let two = sweep("2");
+    // The table does not depend on the number of threads.
+    assert_eq!(two, sweep("1"));
+    let (h, rows) = read_csv(&two);
+    assert_eq!(
+        h,
+        [
+            "run",
+            "rudder.kpl",
+            "rudder.je",
+            "seed",
+            "rudder.peak_delta",
+            "rudder.overshoot_pct",
+            "rudder.rise_time_s",
+            "rudder.settling_time_s",
+            "rudder.saturation_time_s",
+            "rudder.max_rate_rad_s",
+            "sim_args",
+            "error"
+        ]
+    );
+    assert_eq!(rows.len(), 6);
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    // The grid, last --vary fastest.
+    let kpl: Vec<&str> = rows.iter().map(|r| r[col("rudder.kpl")].as_str()).collect();
+    let je: Vec<&str> = rows.iter().map(|r| r[col("rudder.je")].as_str()).collect();
+    assert_eq!(kpl, ["20", "20", "40", "40", "60", "60"]);
+    assert_eq!(je, ["40", "60", "40", "60", "40", "60"]);
+    // A stiffer loop rises faster and rates higher.
+    let f = |r: usize, c: &str| rows[r][col(c)].parse::<f64>().unwrap();
+    assert!(f(4, "rudder.rise_time_s") < f(2, "rudder.rise_time_s"));
+    assert!(f(4, "rudder.max_rate_rad_s") > f(0, "rudder.max_rate_rad_s"));
+    // The shipped model's own values (kpl 40, je 52.2) are not in the
+    // grid, so every row differs from the shipped rig's run.
+    let shipped = read_csv(&run_ok(
+        &dir,
+        &["sim", rig, "--profile", profile, "--duration", "0.5"],
+    ))
+    .1;
+    for (r, row) in rows.iter().enumerate() {
+        assert_eq!(row[col("error")], "", "row {r}");
+        let mut args = vec!["sim", rig, "--profile", profile, "--duration", "0.5"];
+        args.extend(row[col("sim_args")].split(' '));
+        let (_, ticks) = read_csv(&run_ok(&dir, &args));
+        assert_eq!(ticks.len(), 1000);
+        // peak δ and max |δ̇| from sim's CSV: the very bits of the row.
+        let delta: Vec<f64> = ticks.iter().map(|t| t[2].parse().unwrap()).collect();
+        let peak = delta
+            .iter()
+            .copied()
+            .fold(0.0f64, |p, d| if d.abs() > p.abs() { d } else { p });
+        let rate = ticks
+            .iter()
+            .map(|t| t[3].parse::<f64>().unwrap().abs())
+            .fold(0.0, f64::max);
+        assert_eq!(
+            peak.to_bits(),
+            f(r, "rudder.peak_delta").to_bits(),
+            "row {r}"
+        );
+        assert_eq!(
+            rate.to_bits(),
+            f(r, "rudder.max_rate_rad_s").to_bits(),
+            "row {r}"
+        );
+        assert_ne!(ticks, shipped, "row {r}");
+    }
+}
+
+#[test]
+fn sim_set_runs_the_rig_file_that_holds_the_value() {
+    let dir = temp_dir("sweep-sim-set");
+    let by_file = "[rig]\nname = \"f\"\nrate_hz = 1000\n[[actuator]]\nname = \"elevon\"\nmodel = { file = \"models/actor_models.inp\", title = \"Shuttle Elevon Actuator (with 2nd order filter)\" }\n";
+    // The same data set inline, with kfb = 1.5 instead of 1.38396.
+    let inline = "[rig]\nname = \"i\"\nrate_hz = 1000\n[[actuator]]\nname = \"elevon\"\nmodel = { type = \"hydraulic-b\", kav = 198.329, kact = 0.09438, kt = 0.16020E+07, r = 0.7226, ie = 268.67, be = 1250.0, kb = 0.0, kl = 0.204E+07, tc = 0.12, kdpf = 0.26E-03, kfb = 1.5, compensator = [2, 0.015, 65.0, 0.6, 65.0] }\n";
+    let f = write(&dir, "file.toml", by_file);
+    let i = write(&dir, "inline.toml", inline);
+    let p = write(
+        &dir,
+        "p.csv",
+        "t,elevon.cmd,elevon.tl\n0,0.3,0\n0.2,-0.7,3000\n",
+    );
+    let sim = |rig: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "sim",
+            rig.to_str().unwrap(),
+            "--profile",
+            p.to_str().unwrap(),
+            "--duration",
+            "0.5",
+        ];
+        args.extend(extra);
+        run_ok(&dir, &args)
+    };
+    let set = sim(&f, &["--set", "elevon.kfb=1.5"]);
+    assert_eq!(set, sim(&i, &[]));
+    // By the Flixan symbol too, and it changed something.
+    assert_eq!(set, sim(&f, &["--set", "elevon.Kfb=1.5"]));
+    assert_ne!(set, sim(&f, &[]));
+}
+
+#[test]
+fn sweep_and_set_mistakes_name_what_there_is() {
+    let dir = temp_dir("sweep-mistakes");
+    let profile = step_profile(&dir);
+    let rig = root().join("launch-configs/ema-rudder.toml");
+    let (rig, profile) = (rig.to_str().unwrap(), profile.to_str().unwrap());
+    let fails = |args: &[&str]| {
+        let o = cmd().current_dir(&dir).args(args).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", describe(&o));
+        String::from_utf8(o.stderr).unwrap()
+    };
+    let e = fails(&[
+        "sweep",
+        rig,
+        "--profile",
+        profile,
+        "--vary",
+        "rudder.ka=1..2:2",
+    ]);
+    assert!(
+        e.contains("no parameter \"ka\"") && e.contains("kpl, krf"),
+        "{e}"
+    );
+    let e = fails(&[
+        "sweep",
+        rig,
+        "--profile",
+        profile,
+        "--vary",
+        "aileron.kpl=1..2:2",
+    ]);
+    assert!(
+        e.contains("no actuator named \"aileron\"") && e.contains("rudder"),
+        "{e}"
+    );
+    let e = fails(&[
+        "sweep",
+        rig,
+        "--profile",
+        profile,
+        "--vary",
+        "rudder.kpl=1..2",
+    ]);
+    assert!(e.contains("LO..HI:N"), "{e}");
+    let e = fails(&["sim", rig, "--profile", profile, "--set", "rudder.kpl"]);
+    assert!(e.contains("<actuator>.<param>=<value>"), "{e}");
+    // A value the model refuses is that row's error; the others run.
+    let out = run_ok(
+        &dir,
+        &[
+            "sweep",
+            rig,
+            "--profile",
+            profile,
+            "--duration",
+            "0.1",
+            "--vary",
+            "rudder.je=-1,52.2",
+        ],
+    );
+    let (h, rows) = read_csv(&out);
+    let err = h.iter().position(|c| c == "error").unwrap();
+    assert!(
+        rows[0][err].starts_with("\"rudder.je = -1: "),
+        "{:?}",
+        rows[0]
+    );
+    assert_eq!(rows[1][err], "");
+}
