@@ -55,17 +55,18 @@ pub enum Command {
     /// row says the `sim --set …` that re-runs it bit for bit.
     ///
     /// Example: actemu sweep launch-configs/ema-rudder.toml --profile step.csv
-    ///   --vary rudder.kfb=0.5..1.5:5 --vary rudder.ka=2..4:3 --out sweep.csv
+    /// --vary rudder.kpl=20..60:5 --vary rudder.je=40,60 --out sweep.csv
     Sweep(SweepArgs),
     /// Draw pictures (SVG or PNG, by the --out name): step, Bode and
     /// pole-zero plots of models, or the time series of a run's log or CSV.
     ///
-    /// Examples:
-    ///   actemu plot bode launch-configs/models/actor_models.inp
-    ///       -t "Shuttle Elevon Actuator (without filter)"
-    ///       -t "Shuttle Elevon Actuator (with 2nd order filter)" -o bode.svg
-    ///   actemu plot step launch-configs/ema-rudder.toml -o step.png
-    ///   actemu plot run.mcap --actuator rudder -o run.png
+    /// Example: actemu plot bode launch-configs/models/actor_models.inp -t
+    /// "Shuttle Elevon Actuator (without filter)" -t "Shuttle Elevon Actuator
+    /// (with 2nd order filter)" -o bode.svg
+    ///
+    /// Example: actemu plot step launch-configs/ema-rudder.toml -o step.png
+    ///
+    /// Example: actemu plot run.mcap --actuator rudder -o run.png
     #[cfg(feature = "plot")]
     Plot(PlotArgs),
     /// The SocketCAN protocol of a rig: export its DBC.
@@ -145,9 +146,11 @@ pub struct PlotArgs {
 pub struct PlotRunArgs {
     /// The run: an MCAP log (δc, δc applied, δ, δ̇, δ̈, TL, flags) or a CSV
     /// of `sim --out` / `log csv` (δ, δ̇, δ̈, flags, and the --states
-    /// columns).
+    /// columns). Several runs of one rig and length (e.g. a sweep's --runs
+    /// DIR/*.csv) are drawn together without flags, a line each, or from 9
+    /// runs on as their envelope (min and max at each tick).
     #[arg(required = true)]
-    pub input: Option<PathBuf>,
+    pub input: Vec<PathBuf>,
     /// A signal to draw, one panel each, repeatable: cmd (δc sampled),
     /// cmd_applied, delta, delta_dot, delta_ddot, load (TL applied), or in a
     /// CSV any column's part after `<actuator>.` (a state name, or its
@@ -320,6 +323,10 @@ pub struct SweepArgs {
     /// Worker threads (default: every core).
     #[arg(long, value_name = "N")]
     pub jobs: Option<usize>,
+    /// Also write each case's per-tick CSV (the columns of `sim --out`) to
+    /// DIR/run-<n>.csv, n the row's `run` (DIR is created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub runs: Option<PathBuf>,
 }
 
 /// `actemu model …`

@@ -215,3 +215,93 @@ fn sweep_and_set_mistakes_name_what_there_is() {
     );
     assert_eq!(rows[1][err], "");
 }
+
+#[test]
+#[cfg(feature = "plot")]
+fn sweep_runs_are_sims_csvs_and_plot_draws_their_envelope() {
+    let dir = temp_dir("sweep-runs");
+    let profile = step_profile(&dir);
+    let rig = root().join("launch-configs/ema-rudder.toml");
+    let (rig, profile) = (rig.to_str().unwrap(), profile.to_str().unwrap());
+    let summary = run_ok(
+        &dir,
+        &[
+            "sweep",
+            rig,
+            "--profile",
+            profile,
+            "--duration",
+            "0.2",
+            "--vary",
+            "rudder.kpl=20..60:3",
+            "--vary",
+            "rudder.je=40..60:3",
+            "--runs",
+            "runs",
+        ],
+    );
+    let (h, rows) = read_csv(&summary);
+    assert_eq!(rows.len(), 9);
+    // Each run's CSV is the CSV of the sim its row names, byte for byte.
+    let args = &rows[4][h.iter().position(|c| c == "sim_args").unwrap()];
+    let mut sim = vec!["sim", rig, "--profile", profile, "--duration", "0.2"];
+    sim.extend(args.split(' '));
+    let run4 = std::fs::read_to_string(dir.join("runs/run-4.csv")).unwrap();
+    assert_eq!(run4, run_ok(&dir, &sim));
+
+    let runs: Vec<String> = (0..9).map(|i| format!("runs/run-{i}.csv")).collect();
+    let mut args: Vec<&str> = vec!["plot"];
+    args.extend(runs.iter().map(String::as_str));
+    args.extend(["-s", "delta", "-o", "envelope.svg"]);
+    run_ok(&dir, &args);
+    let svg = std::fs::read_to_string(dir.join("envelope.svg")).unwrap();
+    for text in [
+        "envelope of 9 runs",
+        "rudder: min of 9",
+        "rudder: max of 9",
+        "δ (rad)",
+    ] {
+        assert!(svg.contains(text), "no {text:?}");
+    }
+    assert!(!svg.contains("rate_limited"));
+    // A few runs: a line each, named by its file.
+    run_ok(
+        &dir,
+        &[
+            "plot",
+            "runs/run-0.csv",
+            "runs/run-8.csv",
+            "-s",
+            "delta",
+            "-o",
+            "two.svg",
+        ],
+    );
+    let svg = std::fs::read_to_string(dir.join("two.svg")).unwrap();
+    assert!(svg.contains("run-0") && svg.contains("run-8"));
+    // Runs of another length are refused.
+    run_ok(
+        &dir,
+        &[
+            "sim",
+            rig,
+            "--profile",
+            profile,
+            "--duration",
+            "0.1",
+            "--out",
+            "short.csv",
+        ],
+    );
+    let o = cmd()
+        .current_dir(&dir)
+        .args(["plot", "runs/run-0.csv", "short.csv", "-o", "x.svg"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        describe(&o).contains("one rig and one length"),
+        "{}",
+        describe(&o)
+    );
+}

@@ -1,5 +1,5 @@
 //! `actemu sweep RIG --profile P --vary A.PARAM=LO..HI:N … [--duration S]
-//! [--out SUMMARY.csv] [--jobs N]`: the rig run offline once per case of
+//! [--out SUMMARY.csv] [--jobs N] [--runs DIR]`: the rig run offline once per case of
 //! the grid (every combination of the --vary values), in parallel on a
 //! rayon pool, one summary row per case in case order (so the table is the
 //! same whatever the number of threads). Each case is the rig file loaded
@@ -15,6 +15,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use rayon::prelude::*;
 
+use actemu_runtime::csvout::CsvSink;
 use actemu_runtime::metrics::{ChannelMetrics, RunMetrics};
 use actemu_runtime::profile::{self, Profile};
 use actemu_runtime::rig::{self, SetParamError, split_param};
@@ -111,7 +112,7 @@ fn sim_args(varies: &[Vary], case: &[f64]) -> String {
 }
 
 /// Runs one case: the rig text loaded afresh, the parameters set, `n`
-/// ticks from the profile.
+/// ticks from the profile; with `csv`, every tick also written there.
 fn run_case(
     path: &std::path::Path,
     text: &str,
@@ -119,6 +120,7 @@ fn run_case(
     varies: &[Vary],
     case: &[f64],
     n: u64,
+    csv: Option<&std::path::Path>,
 ) -> Result<Vec<ChannelMetrics>, String> {
     let mut rig = rig::parse(path, text).map_err(|e| e.to_string())?;
     for (v, &x) in varies.iter().zip(case) {
@@ -128,9 +130,26 @@ fn run_case(
     let mut sim = rig.lockstep();
     let mut stager = profile::Stager::new(profile, rig.actuators.len(), rig.dt_s);
     let mut metrics = RunMetrics::new(rig.actuators.len(), rig.dt_s);
-    let mut sinks: [&mut dyn TickSink; 1] = [&mut metrics];
+    let mut log = match csv {
+        Some(p) => {
+            let f = File::create(p).map_err(|e| format!("creating {}: {e}", p.display()))?;
+            Some(
+                CsvSink::new(BufWriter::new(f), &rig.names(), rig.dt_s)
+                    .map_err(|e| e.to_string())?,
+            )
+        }
+        None => None,
+    };
+    let mut sinks: Vec<&mut dyn TickSink> = vec![&mut metrics];
+    if let Some(l) = &mut log {
+        sinks.push(l);
+    }
     sim.run_from(&mut stager, &mut sinks, Some(n), None, &mut |_| {})
         .map_err(|e| e.to_string())?;
+    drop(sinks);
+    if let Some(l) = log {
+        l.finish().map_err(|e| e.to_string())?;
+    }
     Ok(metrics.finish())
 }
 
@@ -178,6 +197,9 @@ fn sweep(a: &SweepArgs) -> anyhow::Result<ExitCode> {
         );
     }
     let cases = grid(&varies);
+    if let Some(d) = &a.runs {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+    }
     let jobs = a.jobs.unwrap_or_else(rayon::current_num_threads).max(1);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
@@ -197,8 +219,10 @@ fn sweep(a: &SweepArgs) -> anyhow::Result<ExitCode> {
     let results: Vec<Result<Vec<ChannelMetrics>, String>> = pool.install(|| {
         cases
             .par_iter()
-            .map(|c| {
-                let r = run_case(&a.rig, &text, &profile, &varies, c, n);
+            .enumerate()
+            .map(|(i, c)| {
+                let csv = a.runs.as_ref().map(|d| d.join(format!("run-{i}.csv")));
+                let r = run_case(&a.rig, &text, &profile, &varies, c, n, csv.as_deref());
                 if let Some(pb) = &bar {
                     pb.inc(1);
                 }

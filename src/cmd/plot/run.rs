@@ -1,6 +1,8 @@
-//! `actemu plot LOG.mcap|OUT.csv`: a run's signals over model time, one
+//! `actemu plot LOG.mcap|OUT.csv …`: a run's signals over model time, one
 //! panel per signal and one line per actuator, its status flags as shaded
-//! bands. The log is read by `actemu-mcap`'s strict reader (a damaged or
+//! bands; several runs of one rig (a sweep's `--runs`) drawn together, a
+//! line each, or from [`ENVELOPE_FROM`] runs on their envelope (min and
+//! max at each tick). The log is read by `actemu-mcap`'s strict reader (a damaged or
 //! unfinished log is refused: recover it first), the CSV by the core's
 //! `csv_cells` (the columns of `sim --out`, `--states` included).
 
@@ -39,25 +41,50 @@ fn axis_label(signal: &str) -> String {
     }
 }
 
-/// `plot LOG.mcap|OUT.csv`.
-pub fn series(a: &PlotRunArgs) -> anyhow::Result<PathBuf> {
-    let (Some(input), Some(out)) = (&a.input, &a.out) else {
-        bail!("give the run (LOG.mcap or OUT.csv) and --out PICTURE");
-    };
+/// From this many runs on, `plot` draws their envelope instead of a line
+/// each.
+const ENVELOPE_FROM: usize = 9;
+
+/// One run file, read by its kind.
+fn read_run(input: &Path) -> anyhow::Result<Run> {
     let is_mcap = input
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
-    let run = if is_mcap {
-        read_mcap(input)?
+    if is_mcap {
+        read_mcap(input)
     } else {
-        read_csv(input)?
+        read_csv(input)
+    }
+}
+
+/// `plot LOG.mcap|OUT.csv …`.
+pub fn series(a: &PlotRunArgs) -> anyhow::Result<PathBuf> {
+    let (Some(first_input), Some(out)) = (a.input.first(), &a.out) else {
+        bail!("give the run (LOG.mcap or OUT.csv) and --out PICTURE");
     };
+    let runs: Vec<Run> = a
+        .input
+        .iter()
+        .map(|p| read_run(p))
+        .collect::<anyhow::Result<_>>()?;
+    let run = &runs[0];
     for n in &a.actuator {
         if !run.actuators.contains(n) {
             bail!(
                 "{}: no actuator named \"{n}\"; the run has: {}",
-                input.display(),
+                first_input.display(),
                 run.actuators.join(", ")
+            );
+        }
+    }
+    // Several runs (a sweep's --runs) must be the same rig over the same
+    // ticks, to be drawn over one another.
+    for (r, p) in runs.iter().zip(&a.input).skip(1) {
+        if r.actuators != run.actuators || r.t != run.t {
+            bail!(
+                "{}: not the actuators and ticks of {} (runs drawn together must be of one rig and one length)",
+                p.display(),
+                first_input.display()
             );
         }
     }
@@ -75,34 +102,73 @@ pub fn series(a: &PlotRunArgs) -> anyhow::Result<PathBuf> {
         .filter(|&k| run.t[k] >= from && run.t[k] <= to)
         .collect();
     if window.is_empty() {
-        bail!("{}: no tick between --from and --to", input.display());
+        bail!("{}: no tick between --from and --to", first_input.display());
     }
-    let bands = if a.no_flags {
+    // The flags of one run only: the bands of many would cover the plot.
+    let bands = if a.no_flags || runs.len() > 1 {
         Vec::new()
     } else {
-        flag_bands(&run, &chosen, &window)
+        flag_bands(run, &chosen, &window)
+    };
+    let what = match &a.input[..] {
+        [one] => one
+            .file_name()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned(),
+        many if many.len() >= ENVELOPE_FROM => format!("envelope of {} runs", many.len()),
+        many => format!("{} runs", many.len()),
     };
     let mut fig = Figure::new(
-        format!(
-            "{} ({} ticks, dt = {} s)",
-            input.file_name().unwrap_or_default().to_string_lossy(),
-            window.len(),
-            run.dt_s
-        ),
+        format!("{what} ({} ticks, dt = {} s)", window.len(), run.dt_s),
         "t (s)",
     );
     fig.panel_height_px = 240;
+    let stem = |p: &PathBuf| {
+        p.file_stem()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned()
+    };
     for signal in &signals {
         let mut panel = Panel::new(String::new());
         let mut label = None;
         for &i in &chosen {
-            let (name, values) = column(&run, i, signal)
-                .with_context(|| format!("{}: actuator {}", input.display(), run.actuators[i]))?;
-            label.get_or_insert_with(|| axis_label(name));
-            panel = panel.series(Series::line(
-                run.actuators[i].clone(),
-                window.iter().map(|&k| (run.t[k], values[k])),
-            ));
+            let actuator = &run.actuators[i];
+            let mut columns = Vec::new();
+            for (r, p) in runs.iter().zip(&a.input) {
+                let (name, values) = column(r, i, signal)
+                    .with_context(|| format!("{}: actuator {actuator}", p.display()))?;
+                label.get_or_insert_with(|| axis_label(name));
+                columns.push(values);
+            }
+            let line = |name: String, f: &dyn Fn(usize) -> f64| {
+                Series::line(name, window.iter().map(|&k| (run.t[k], f(k))))
+            };
+            if runs.len() >= ENVELOPE_FROM {
+                let n = runs.len();
+                let lo = |k: usize| columns.iter().map(|c| c[k]).fold(f64::INFINITY, f64::min);
+                let hi = |k: usize| {
+                    columns
+                        .iter()
+                        .map(|c| c[k])
+                        .fold(f64::NEG_INFINITY, f64::max)
+                };
+                panel = panel
+                    .series(line(format!("{actuator}: min of {n}"), &lo))
+                    .series(line(format!("{actuator}: max of {n}"), &hi));
+            } else if runs.len() > 1 {
+                for (c, p) in columns.iter().zip(&a.input) {
+                    let name = if chosen.len() > 1 {
+                        format!("{} {actuator}", stem(p))
+                    } else {
+                        stem(p)
+                    };
+                    panel = panel.series(line(name, &|k| c[k]));
+                }
+            } else {
+                panel = panel.series(line(actuator.clone(), &|k| columns[0][k]));
+            }
         }
         panel.y_label = label.unwrap_or_default();
         for b in &bands {
