@@ -49,8 +49,8 @@ pub enum Command {
     /// lockstep and compare every output bit for bit.
     #[cfg(feature = "mcap")]
     Replay(ReplayArgs),
-    /// Run a rig offline once per case of a grid of model parameters, in
-    /// parallel, and write one summary row per case (its parameters, peak
+    /// Run a rig offline once per case of a grid (and/or Monte Carlo draws)
+    /// of model parameters, in parallel, and write one summary row per case (its parameters, peak
     /// δ, overshoot, rise, settling and saturation time, max rate); each
     /// row says the `sim --set …` that re-runs it bit for bit.
     ///
@@ -312,8 +312,27 @@ pub struct SweepArgs {
     /// spaced values from LO to HI, both included) or `<actuator>.<param>=V1,V2,…`;
     /// repeatable, the cases are every combination (the last --vary
     /// varies fastest).
-    #[arg(long, value_name = "A.PARAM=LO..HI:N", required = true)]
+    #[arg(
+        long,
+        value_name = "A.PARAM=LO..HI:N",
+        required_unless_present = "monte_carlo"
+    )]
     pub vary: Vec<String>,
+    /// Monte Carlo: this many random cases (for each --vary case, if any),
+    /// the parameters of --random drawn for each.
+    #[arg(long, value_name = "N", requires = "random")]
+    pub monte_carlo: Option<usize>,
+    /// A parameter drawn at random in each Monte Carlo case:
+    /// `<actuator>.<param>=uniform:LO..HI` or
+    /// `<actuator>.<param>=normal:MEAN,SD` (optionally `,LO..HI`: clipped
+    /// to that range); repeatable.
+    #[arg(long, value_name = "A.PARAM=DIST", requires = "monte_carlo")]
+    pub random: Vec<String>,
+    /// The Monte Carlo seed: case j's draws come from a generator seeded
+    /// with (seed, j), the same j for every --vary case (common random
+    /// numbers), so the table is a function of the seed.
+    #[arg(long, value_name = "SEED", default_value_t = 1)]
+    pub seed: u64,
     /// Model time of each run, s (default: through the profile's last row).
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,

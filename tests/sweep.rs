@@ -305,3 +305,65 @@ fn sweep_runs_are_sims_csvs_and_plot_draws_their_envelope() {
         describe(&o)
     );
 }
+
+#[test]
+fn monte_carlo_draws_are_recorded_seeded_and_rerun_with_sim() {
+    let dir = temp_dir("sweep-monte-carlo");
+    let profile = step_profile(&dir);
+    let rig = root().join("launch-configs/ema-rudder.toml");
+    let (rig, profile) = (rig.to_str().unwrap(), profile.to_str().unwrap());
+    let mc = |seed: &str, jobs: &str| {
+        run_ok(
+            &dir,
+            &[
+                "sweep",
+                rig,
+                "--profile",
+                profile,
+                "--duration",
+                "0.2",
+                "--vary",
+                "rudder.kpl=30,50",
+                "--monte-carlo",
+                "4",
+                "--random",
+                "rudder.je=normal:52.2,8,40..65",
+                "--random",
+                "rudder.be=uniform:1200..2000",
+                "--seed",
+                seed,
+                "--jobs",
+                jobs,
+            ],
+        )
+    };
+    let a = mc("5", "2");
+    assert_eq!(a, mc("5", "1"));
+    assert_ne!(a, mc("6", "2"));
+    let (h, rows) = read_csv(&a);
+    assert_eq!(rows.len(), 2 * 4);
+    let col = |c: &str| h.iter().position(|x| x == c).unwrap();
+    let je: Vec<f64> = rows
+        .iter()
+        .map(|r| r[col("rudder.je")].parse().unwrap())
+        .collect();
+    assert!(je.iter().all(|v| (40.0..=65.0).contains(v)), "{je:?}");
+    // The same draws for each --vary case (common random numbers).
+    assert_eq!(je[..4], je[4..]);
+    assert!(je[0] != je[1]);
+    // A row re-runs with its sim_args: the very peak δ.
+    let mut sim = vec!["sim", rig, "--profile", profile, "--duration", "0.2"];
+    sim.extend(rows[6][col("sim_args")].split(' '));
+    let (_, ticks) = read_csv(&run_ok(&dir, &sim));
+    let peak = ticks
+        .iter()
+        .map(|t| t[2].parse::<f64>().unwrap())
+        .fold(0.0f64, |p, d| if d.abs() > p.abs() { d } else { p });
+    assert_eq!(
+        peak.to_bits(),
+        rows[6][col("rudder.peak_delta")]
+            .parse::<f64>()
+            .unwrap()
+            .to_bits()
+    );
+}

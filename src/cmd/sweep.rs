@@ -15,6 +15,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use rayon::prelude::*;
 
+use actemu_core::{Rng, SplitMix64};
 use actemu_runtime::csvout::CsvSink;
 use actemu_runtime::metrics::{ChannelMetrics, RunMetrics};
 use actemu_runtime::profile::{self, Profile};
@@ -81,6 +82,98 @@ fn parse_vary(s: &str) -> anyhow::Result<Vary> {
         param: p.to_string(),
         values,
     })
+}
+
+/// How a `--random` parameter is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Dist {
+    /// Uniform in [lo, hi).
+    Uniform { lo: f64, hi: f64 },
+    /// Normal, clamped to `clip` if given.
+    Normal {
+        mean: f64,
+        sd: f64,
+        clip: Option<(f64, f64)>,
+    },
+}
+
+impl Dist {
+    fn draw(self, rng: &mut Rng) -> f64 {
+        match self {
+            Dist::Uniform { lo, hi } => lo + (hi - lo) * rng.uniform(),
+            Dist::Normal { mean, sd, clip } => {
+                let x = mean + sd * rng.gaussian();
+                clip.map_or(x, |(lo, hi)| x.clamp(lo, hi))
+            }
+        }
+    }
+}
+
+/// One `--random`: the target and its distribution.
+#[derive(Debug, Clone, PartialEq)]
+struct Random {
+    actuator: String,
+    param: String,
+    dist: Dist,
+}
+
+/// Parses `<a>.<p>=uniform:LO..HI` or `<a>.<p>=normal:MEAN,SD[,LO..HI]`.
+fn parse_random(s: &str) -> anyhow::Result<Random> {
+    let usage = || {
+        format!(
+            "--random {s}: expected <actuator>.<param>=uniform:LO..HI or =normal:MEAN,SD[,LO..HI]"
+        )
+    };
+    let (target, spec) = s.split_once('=').with_context(usage)?;
+    let (a, p) = split_param(target.trim())?;
+    let num = |t: &str| -> anyhow::Result<f64> {
+        t.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .with_context(|| format!("--random {s}: {t:?} is not a finite number"))
+    };
+    let range = |t: &str| -> anyhow::Result<(f64, f64)> {
+        let (lo, hi) = t.split_once("..").with_context(usage)?;
+        let (lo, hi) = (num(lo)?, num(hi)?);
+        if lo > hi {
+            bail!("--random {s}: LO > HI");
+        }
+        Ok((lo, hi))
+    };
+    let (kind, args) = spec.split_once(':').with_context(usage)?;
+    let dist = match kind.trim() {
+        "uniform" => {
+            let (lo, hi) = range(args)?;
+            Dist::Uniform { lo, hi }
+        }
+        "normal" => {
+            let parts: Vec<&str> = args.splitn(3, ',').collect();
+            let (mean, sd) = match parts[..] {
+                [m, sd, ..] => (num(m)?, num(sd)?),
+                _ => bail!(usage()),
+            };
+            if sd < 0.0 {
+                bail!("--random {s}: SD must be >= 0");
+            }
+            let clip = parts.get(2).map(|r| range(r)).transpose()?;
+            Dist::Normal { mean, sd, clip }
+        }
+        _ => bail!(usage()),
+    };
+    Ok(Random {
+        actuator: a.to_string(),
+        param: p.to_string(),
+        dist,
+    })
+}
+
+/// The Monte Carlo draws of case `j`: a generator seeded from (seed, j),
+/// one draw per `--random` in order.
+fn draws(randoms: &[Random], seed: u64, j: u64) -> Vec<f64> {
+    let mut mix = SplitMix64(seed ^ j.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let mut rng = Rng::seed_from(mix.next_u64());
+    randoms.iter().map(|r| r.dist.draw(&mut rng)).collect()
 }
 
 /// Every combination of the values, the last --vary varying fastest.
@@ -176,14 +269,6 @@ fn sweep(a: &SweepArgs) -> anyhow::Result<ExitCode> {
         .iter()
         .map(|s| parse_vary(s))
         .collect::<anyhow::Result<_>>()?;
-    // A misspelt actuator or parameter fails here, not in every case (a
-    // value the model refuses is that case's error).
-    for v in &varies {
-        match base.set_model_param(&v.actuator, &v.param, v.values[0]) {
-            Ok(()) | Err(SetParamError::Model { .. }) => {}
-            Err(e) => return Err(e).context(format!("--vary {}.{}", v.actuator, v.param)),
-        }
-    }
     let profile = profile::read(&a.profile, &names).map_err(|e| anyhow::anyhow!("{e}"))?;
     let dt = base.dt_s;
     let n = match a.duration {
@@ -196,7 +281,48 @@ fn sweep(a: &SweepArgs) -> anyhow::Result<ExitCode> {
             a.profile.display()
         );
     }
-    let cases = grid(&varies);
+    let randoms: Vec<Random> = a
+        .random
+        .iter()
+        .map(|s| parse_random(s))
+        .collect::<anyhow::Result<_>>()?;
+    let mut cases = grid(&varies);
+    if let Some(n) = a.monte_carlo {
+        if n == 0 {
+            bail!("--monte-carlo must be at least 1");
+        }
+        cases = cases
+            .into_iter()
+            .flat_map(|c| {
+                let randoms = &randoms;
+                (0..n as u64).map(move |j| {
+                    let mut c = c.clone();
+                    c.extend(draws(randoms, a.seed, j));
+                    c
+                })
+            })
+            .collect();
+    }
+    // The targets of a case's values: the --vary ones, then the --random.
+    let varies: Vec<Vary> = varies
+        .into_iter()
+        .chain(randoms.iter().map(|r| Vary {
+            actuator: r.actuator.clone(),
+            param: r.param.clone(),
+            values: vec![match r.dist {
+                Dist::Uniform { lo, .. } => lo,
+                Dist::Normal { mean, .. } => mean,
+            }],
+        }))
+        .collect();
+    // A misspelt actuator or parameter fails here, not in every case (a
+    // value the model refuses is that case's error).
+    for v in &varies {
+        match base.set_model_param(&v.actuator, &v.param, v.values[0]) {
+            Ok(()) | Err(SetParamError::Model { .. }) => {}
+            Err(e) => return Err(e).context(format!("{}.{}", v.actuator, v.param)),
+        }
+    }
     if let Some(d) = &a.runs {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
@@ -331,6 +457,43 @@ mod tests {
         ] {
             assert!(parse_vary(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn random_specs_parse_and_draws_are_a_function_of_seed_and_case() {
+        let r = parse_random("rudder.je=normal:52,5,45..60").unwrap();
+        assert_eq!(
+            r.dist,
+            Dist::Normal {
+                mean: 52.0,
+                sd: 5.0,
+                clip: Some((45.0, 60.0))
+            }
+        );
+        let u = parse_random("rudder.kpl=uniform:20..60").unwrap();
+        assert_eq!(u.dist, Dist::Uniform { lo: 20.0, hi: 60.0 });
+        for bad in [
+            "a.b=uniform:2..1",
+            "a.b=normal:1",
+            "a.b=normal:1,-1",
+            "a.b=beta:1,2",
+            "a.b=uniform",
+        ] {
+            assert!(parse_random(bad).is_err(), "{bad}");
+        }
+        let rs = [r, u];
+        assert_eq!(draws(&rs, 7, 3), draws(&rs, 7, 3));
+        assert_ne!(draws(&rs, 7, 3), draws(&rs, 7, 4));
+        assert_ne!(draws(&rs, 7, 3), draws(&rs, 8, 3));
+        for j in 0..500 {
+            let d = draws(&rs, 1, j);
+            assert!(
+                (45.0..=60.0).contains(&d[0]) && (20.0..60.0).contains(&d[1]),
+                "{d:?}"
+            );
+        }
+        // The clip is reached: a normal of SD 5 leaves [45, 60] now and then.
+        assert!((0..500).any(|j| draws(&rs, 1, j)[0] == 45.0));
     }
 
     #[test]
