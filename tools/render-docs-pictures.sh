@@ -14,4 +14,4 @@ trap 'rm -rf "$tmp"' EXIT
 printf 't,rudder.cmd,rudder.tl\n0,0.2,0\n0.15,-0.3,500\n0.3,0.05,0\n' >"$tmp/p.csv"
 "$actemu" sim launch-configs/ema-rudder.toml --profile "$tmp/p.csv" --duration 0.5 \
   --log "$tmp/rudder.mcap" --overwrite
-"$actemu" plot "$tmp/rudder.mcap" -s cmd -s delta -s delta_dot -s load -o docs/rudder-run.png
+"$actemu" plot "$tmp/rudder.mcap" -s cmd -s cmd_applied -s delta -s delta_dot -s load -o docs/rudder-run.png
