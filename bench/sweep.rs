@@ -5,7 +5,7 @@
 //! `cargo bench --bench sweep`.
 //!
 //! The grid: the shipped EMA rudder rig (2 kHz), 8 × 5 = 40 cases of
-//! `rudder.kpl` and `rudder.je`, 1 s of model time (2000 ticks) each,
+//! `rudder.kpl` and `rudder.je`, 5 s of model time (10,000 ticks) each,
 //! driven by a 0.05 rad step. Each configuration is timed `REPEATS` times;
 //! the median is shown.
 
@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
-const REPEATS: usize = 3;
+const REPEATS: usize = 5;
 const KPL: [f64; 8] = [20.0, 25.0, 30.0, 35.0, 40.0, 45.0, 50.0, 55.0];
 const JE: [f64; 5] = [40.0, 45.0, 50.0, 55.0, 60.0];
 
@@ -66,7 +66,7 @@ fn main() {
     }
     let rig = dir.join("rudder.toml");
     std::fs::write(&rig, text).unwrap();
-    let rows: String = (0..100)
+    let rows: String = (0..500)
         .map(|i| format!("{},0.05\n", i as f64 * 0.01))
         .collect();
     let profile = dir.join("step.csv");
@@ -77,7 +77,7 @@ fn main() {
             .arg(&rig)
             .arg("--profile")
             .arg(&profile)
-            .args(["--duration", "1"]);
+            .args(["--duration", "5"]);
     };
 
     // Baseline: one `sim` process per case, its CSV to /dev/null.
@@ -118,7 +118,7 @@ fn main() {
     let timed: Vec<(usize, f64)> = jobs.iter().map(|&j| (j, sweep(j))).collect();
 
     println!(
-        "sweep of {cases} cases × 2000 ticks (EMA rudder, 2 kHz), median of {REPEATS}; {cores} cores"
+        "sweep of {cases} cases × 10,000 ticks (EMA rudder, 2 kHz), median of {REPEATS}; {cores} cores"
     );
     println!("| how | wall (s) | runs/s | vs one sim process per case |\n|---|---:|---:|---:|");
     println!(
