@@ -49,6 +49,26 @@ pub enum Command {
     /// lockstep and compare every output bit for bit.
     #[cfg(feature = "mcap")]
     Replay(ReplayArgs),
+    /// Run a rig offline once per case of a grid (and/or Monte Carlo draws)
+    /// of model parameters, in parallel, and write one summary row per case (its parameters, peak
+    /// δ, overshoot, rise, settling and saturation time, max rate); each
+    /// row says the `sim --set …` that re-runs it bit for bit.
+    ///
+    /// Example: actemu sweep launch-configs/ema-rudder.toml --profile step.csv
+    /// --vary rudder.kpl=20..60:5 --vary rudder.je=40,60 --out sweep.csv
+    Sweep(SweepArgs),
+    /// Draw pictures (SVG or PNG, by the --out name): step, Bode and
+    /// pole-zero plots of models, or the time series of a run's log or CSV.
+    ///
+    /// Example: actemu plot bode launch-configs/models/actor_models.inp -t
+    /// "Shuttle Elevon Actuator (without filter)" -t "Shuttle Elevon Actuator
+    /// (with 2nd order filter)" -o bode.svg
+    ///
+    /// Example: actemu plot step launch-configs/ema-rudder.toml -o step.png
+    ///
+    /// Example: actemu plot run.mcap --actuator rudder -o run.png
+    #[cfg(feature = "plot")]
+    Plot(PlotArgs),
     /// The SocketCAN protocol of a rig: export its DBC.
     #[cfg(feature = "can")]
     #[command(subcommand)]
@@ -104,6 +124,95 @@ pub struct ReplayArgs {
     /// print the first differing tick and exit 1 on a mismatch.
     #[arg(long)]
     pub verify: bool,
+}
+
+/// `actemu plot`: a model picture (a subcommand) or a run's time series.
+#[cfg(feature = "plot")]
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct PlotArgs {
+    /// A picture of models instead of a run.
+    #[command(subcommand)]
+    pub model: Option<PlotModelCommand>,
+    /// The time series of a run.
+    #[command(flatten)]
+    pub run: PlotRunArgs,
+}
+
+/// `actemu plot LOG.mcap|OUT.csv`: one panel per signal, one line per
+/// actuator, the status flags as shaded bands.
+#[cfg(feature = "plot")]
+#[derive(Debug, Args)]
+pub struct PlotRunArgs {
+    /// The run: an MCAP log (δc, δc applied, δ, δ̇, δ̈, TL, flags) or a CSV
+    /// of `sim --out` / `log csv` (δ, δ̇, δ̈, flags, and the --states
+    /// columns). Several runs of one rig and length (e.g. a sweep's --runs
+    /// DIR/*.csv) are drawn together without flags, a line each, or from 9
+    /// runs on as their envelope (min and max at each tick).
+    #[arg(required = true)]
+    pub input: Vec<PathBuf>,
+    /// A signal to draw, one panel each, repeatable: cmd (δc sampled),
+    /// cmd_applied, delta, delta_dot, delta_ddot, load (TL applied), or in a
+    /// CSV any column's part after `<actuator>.` (a state name, or its
+    /// beginning). Default: cmd, delta, delta_dot, delta_ddot, load for a
+    /// log; delta, delta_dot, delta_ddot for a CSV.
+    #[arg(long, short, value_name = "SIGNAL")]
+    pub signal: Vec<String>,
+    /// Only this actuator (repeatable; default: every one).
+    #[arg(long, short, value_name = "NAME")]
+    pub actuator: Vec<String>,
+    /// Leave out the shaded flag bands.
+    #[arg(long)]
+    pub no_flags: bool,
+    /// Only from this model time, s.
+    #[arg(long, value_name = "S")]
+    pub from: Option<f64>,
+    /// Only up to this model time, s.
+    #[arg(long, value_name = "S")]
+    pub to: Option<f64>,
+    /// The picture to write: NAME.svg or NAME.png.
+    #[arg(long, short, value_name = "PICTURE", required = true)]
+    pub out: Option<PathBuf>,
+}
+
+/// `actemu plot step|bode|pzmap`
+#[cfg(feature = "plot")]
+#[derive(Debug, Subcommand)]
+pub enum PlotModelCommand {
+    /// The unit step response δ/δc of each model, with rise, overshoot and
+    /// settling time.
+    Step(PlotModelArgs),
+    /// The frequency response δ/δc (magnitude and phase) of each model,
+    /// with the −3 dB bandwidth, the resonance peak, and the gain and
+    /// phase margins of the equivalent unity-feedback loop L = T/(1 − T).
+    Bode(PlotModelArgs),
+    /// The poles and the zeros of δ/δc of each model in the s-plane, with
+    /// ωn, ζ and f of each mode.
+    Pzmap(PlotModelArgs),
+}
+
+/// Which models a model picture shows, and where it goes.
+#[cfg(feature = "plot")]
+#[derive(Debug, Args)]
+pub struct PlotModelArgs {
+    /// A Flixan data-set file (.Inp) or a rig file (.toml: its actuators'
+    /// linear models; the effects chain is not in them).
+    pub source: PathBuf,
+    /// With an .Inp file: this data set (repeatable, drawn together);
+    /// default: every stable data set of the file.
+    #[arg(long, short, value_name = "TITLE")]
+    pub title: Vec<String>,
+    /// With a rig: only this actuator (repeatable); default: every
+    /// actuator, one curve per distinct model.
+    #[arg(long, short, value_name = "NAME")]
+    pub actuator: Vec<String>,
+    /// pzmap: only poles and zeros with |s| up to this, rad/s (the others
+    /// are counted in the notes).
+    #[arg(long, value_name = "RAD_S")]
+    pub radius: Option<f64>,
+    /// The picture to write: NAME.svg or NAME.png.
+    #[arg(long, short, value_name = "PICTURE")]
+    pub out: PathBuf,
 }
 
 /// `actemu can …`
@@ -168,6 +277,16 @@ pub struct SimArgs {
     /// Write the per-tick CSV here instead of stdout.
     #[arg(long, value_name = "OUT.csv")]
     pub out: Option<PathBuf>,
+    /// Change a model parameter before the run: `<actuator>.<param>=<value>`
+    /// (the parameter's TOML name or Flixan symbol, as `actemu model show`
+    /// lists them; repeatable). What a `sweep` row's `sim_args` say.
+    #[arg(long, value_name = "A.PARAM=V")]
+    pub set: Vec<String>,
+    /// Add every model state to the CSV, after the usual columns, as
+    /// `<actuator>.<state>` (the state names of `actemu model show`; a name
+    /// with a comma is quoted): the plant's state vector after each tick.
+    #[arg(long)]
+    pub states: bool,
     /// Also record the run as MCAP to this file (deterministic: the same
     /// rig and profile give the same bytes). Without --out, no CSV is
     /// written to stdout. Without --log, a rig's enabled MCAP [log] records
@@ -179,6 +298,54 @@ pub struct SimArgs {
     /// refused; a symlink there is refused either way).
     #[arg(long)]
     pub overwrite: bool,
+}
+
+/// `actemu sweep`
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// The rig file (TOML).
+    pub rig: PathBuf,
+    /// The input profile (as for `sim`).
+    #[arg(long, value_name = "PROFILE.csv")]
+    pub profile: PathBuf,
+    /// A parameter and its values: `<actuator>.<param>=LO..HI:N` (N evenly
+    /// spaced values from LO to HI, both included) or `<actuator>.<param>=V1,V2,…`;
+    /// repeatable, the cases are every combination (the last --vary
+    /// varies fastest).
+    #[arg(
+        long,
+        value_name = "A.PARAM=LO..HI:N",
+        required_unless_present = "monte_carlo"
+    )]
+    pub vary: Vec<String>,
+    /// Monte Carlo: this many random cases (for each --vary case, if any),
+    /// the parameters of --random drawn for each.
+    #[arg(long, value_name = "N", requires = "random")]
+    pub monte_carlo: Option<usize>,
+    /// A parameter drawn at random in each Monte Carlo case:
+    /// `<actuator>.<param>=uniform:LO..HI` or
+    /// `<actuator>.<param>=normal:MEAN,SD` (optionally `,LO..HI`: clipped
+    /// to that range); repeatable.
+    #[arg(long, value_name = "A.PARAM=DIST", requires = "monte_carlo")]
+    pub random: Vec<String>,
+    /// The Monte Carlo seed: case j's draws come from a generator seeded
+    /// with (seed, j), the same j for every --vary case (common random
+    /// numbers), so the table is a function of the seed.
+    #[arg(long, value_name = "SEED", default_value_t = 1)]
+    pub seed: u64,
+    /// Model time of each run, s (default: through the profile's last row).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Write the summary CSV here instead of stdout.
+    #[arg(long, value_name = "SUMMARY.csv")]
+    pub out: Option<PathBuf>,
+    /// Worker threads (default: every core).
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
+    /// Also write each case's per-tick CSV (the columns of `sim --out`) to
+    /// DIR/run-<n>.csv, n the row's `run` (DIR is created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub runs: Option<PathBuf>,
 }
 
 /// `actemu model …`

@@ -12,9 +12,12 @@ mod fuzz_props;
 #[cfg(feature = "mcap")]
 mod mcap;
 mod model_cli;
+#[cfg(feature = "plot")]
+mod plot;
 mod rigs;
 #[cfg(feature = "ros2")]
 mod ros2;
 mod run;
 mod shm;
+mod sweep;
 mod util;
