@@ -650,6 +650,11 @@ impl OutputReceiver {
     pub fn dropped_ticks(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
     }
+    /// Whole ticks waiting in the ring now (a consumer's backlog, e.g. to
+    /// switch to a cheaper codec before the ring is full). Wait-free.
+    pub fn backlog_ticks(&self) -> usize {
+        self.consumer.slots() / (self.n_channels + 1)
+    }
     /// True once the real-time side is gone.
     pub fn is_abandoned(&self) -> bool {
         self.consumer.is_abandoned()
@@ -937,6 +942,19 @@ mod tests {
             }
         }
         assert_eq!(ticks, [0, 4, 8]);
+    }
+
+    #[test]
+    fn backlog_counts_the_whole_ticks_waiting_in_the_ring() {
+        let (mut sink, mut rx) = output_ring(16, 3, 1);
+        assert_eq!(rx.backlog_ticks(), 0);
+        for k in 0..5 {
+            assert!(push(&mut sink, k, 3));
+        }
+        assert_eq!(rx.backlog_ticks(), 5);
+        let mut buf = TickBuf::new(3);
+        assert!(rx.pop_tick(&mut buf));
+        assert_eq!(rx.backlog_ticks(), 4);
     }
 
     fn push(sink: &mut OutputSink, k: u64, n: usize) -> bool {

@@ -1,14 +1,17 @@
 //! Sustained recording benchmark: 64 channels at 10 kHz, in lockstep (the
 //! writer driven between steps, as `actemu sim` does) and in real time (the
 //! executive on its deadline loop, the recorder thread polling the ring),
-//! for zstd (levels 3 and 1), lz4 and none. Prints a table: ticks, drops,
-//! overruns, writer CPU share (writer CPU time, CLOCK_THREAD_CPUTIME_ID, per
-//! second of simulated time: the share of one core the recorder needs at the
-//! rated load), bytes per tick per channel, wall time.
+//! for zstd (levels 3 and 1, the default), lz4 and none. Prints a table:
+//! ticks, drops, overruns, writer CPU share (writer CPU time,
+//! CLOCK_THREAD_CPUTIME_ID, per second of simulated time: the share of one
+//! core the recorder needs at the rated load), bytes per tick per channel,
+//! the recorder's switches to LZ4 chunks under backlog, wall time.
 //!
 //! `cargo bench -p actemu-mcap --bench record` runs 3 s per case;
 //! `ACTEMU_BENCH_SECS=30` runs the full 30 s; `ACTEMU_BENCH_ONLY=rt` or
-//! `=lockstep` runs one mode.
+//! `=lockstep` runs one mode; `ACTEMU_BENCH_CASES=zstd-1,lz4-0` some
+//! codec-level cases (`zstd-0` = level 3); `ACTEMU_BENCH_CHUNK=BYTES` another
+//! chunk size (default 1 MiB); `ACTEMU_BENCH_KEEP=1` keeps the logs.
 //!
 //! Real time, on a machine with 2 or more CPUs: the recorder thread is
 //! pinned to CPU 0 and the real-time thread to CPU 1 with SCHED_FIFO 80
@@ -44,6 +47,14 @@ fn rig(dt: f64) -> RigDescription {
         ));
     }
     r
+}
+
+/// `ACTEMU_BENCH_CHUNK`, else the default chunk size.
+fn chunk_size_bytes() -> u64 {
+    std::env::var("ACTEMU_BENCH_CHUNK")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(LogConfig::default().chunk_size_bytes)
 }
 
 /// The inputs of tick `k`, the same in both modes.
@@ -82,7 +93,21 @@ struct Row {
     overruns: u64,
     cpu_share: f64,
     bytes_per_tick_ch: f64,
+    /// Switches to LZ4 chunks under backlog and back (`compression` events).
+    fallbacks: u64,
     wall_s: f64,
+}
+
+/// The `compression` events of the log at `path` (the recorder's switches
+/// to LZ4 chunks and back), then removes the log unless `ACTEMU_BENCH_KEEP`.
+fn fallbacks_and_remove(path: &std::path::Path) -> u64 {
+    let n = actemu_mcap::log_info(path)
+        .map(|i| i.events.get("compression").copied().unwrap_or(0))
+        .unwrap_or(0);
+    if std::env::var_os("ACTEMU_BENCH_KEEP").is_none() {
+        let _ = std::fs::remove_file(path);
+    }
+    n
 }
 
 fn lockstep(comp: LogCompression, level: u32, secs: f64, dir: &std::path::Path) -> Row {
@@ -91,6 +116,8 @@ fn lockstep(comp: LogCompression, level: u32, secs: f64, dir: &std::path::Path) 
     let path = dir.join(format!("lockstep-{}-{level}.mcap", comp.as_str()));
     let cfg = LogConfig {
         compression: comp,
+        compression_level: level,
+        chunk_size_bytes: chunk_size_bytes(),
         ..Default::default()
     };
     let (sink, mut rx) = output_ring(1024, N, 1);
@@ -129,7 +156,7 @@ fn lockstep(comp: LogCompression, level: u32, secs: f64, dir: &std::path::Path) 
     cpu += thread_cpu_ns() - c0;
     let wall_s = t0.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&path).unwrap().len();
-    let _ = std::fs::remove_file(&path);
+    let fallbacks = fallbacks_and_remove(&path);
     Row {
         mode: "lockstep",
         comp: label(comp, level),
@@ -139,6 +166,7 @@ fn lockstep(comp: LogCompression, level: u32, secs: f64, dir: &std::path::Path) 
         // Writer CPU needed per second of simulated time at 10 kHz.
         cpu_share: cpu as f64 / 1e9 / (s.ticks as f64 * dt),
         bytes_per_tick_ch: bytes as f64 / s.ticks as f64 / N as f64,
+        fallbacks,
         wall_s,
     }
 }
@@ -149,6 +177,8 @@ fn real_time(comp: LogCompression, level: u32, secs: f64, dir: &std::path::Path)
     let path = dir.join(format!("rt-{}-{level}.mcap", comp.as_str()));
     let cfg = LogConfig {
         compression: comp,
+        compression_level: level,
+        chunk_size_bytes: chunk_size_bytes(),
         ..Default::default()
     };
     let (sink, rx) = output_ring(ring_capacity_ticks(RATE_HZ, N), N, 1);
@@ -189,7 +219,7 @@ fn real_time(comp: LogCompression, level: u32, secs: f64, dir: &std::path::Path)
     let s = recorder.finish().unwrap();
     let wall_s = t0.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&path).unwrap().len();
-    let _ = std::fs::remove_file(&path);
+    let fallbacks = fallbacks_and_remove(&path);
     Row {
         mode: "real time",
         comp: label(comp, level),
@@ -200,6 +230,7 @@ fn real_time(comp: LogCompression, level: u32, secs: f64, dir: &std::path::Path)
         // the rated load; the same measure as in lockstep).
         cpu_share: s.writer_cpu_ns as f64 / 1e9 / (s.ticks as f64 * dt),
         bytes_per_tick_ch: bytes as f64 / s.ticks.max(1) as f64 / N as f64,
+        fallbacks,
         wall_s,
     }
 }
@@ -227,11 +258,16 @@ fn restore_affinity(set: &libc::cpu_set_t) {
 }
 
 fn label(comp: LogCompression, level: u32) -> String {
-    match (comp, level) {
-        (LogCompression::Zstd, 0) => "zstd (level 3, default)".into(),
+    let d = LogConfig::default();
+    let mut s = match (comp, level) {
+        (LogCompression::Zstd, 0) => "zstd level 3".to_string(),
         (c, 0) => c.as_str().into(),
         (c, l) => format!("{} level {l}", c.as_str()),
+    };
+    if (comp, level) == (d.compression, d.compression_level) {
+        s.push_str(" (default)");
     }
+    s
 }
 
 fn main() {
@@ -252,6 +288,13 @@ fn main() {
         (LogCompression::None, 0),
     ] {
         let only = std::env::var("ACTEMU_BENCH_ONLY").unwrap_or_default();
+        if let Ok(c) = std::env::var("ACTEMU_BENCH_CASES")
+            && !c
+                .split(',')
+                .any(|c| c == format!("{}-{level}", comp.as_str()))
+        {
+            continue;
+        }
         if only != "rt" {
             rows.push(lockstep(comp, level, secs, &dir));
         }
@@ -259,7 +302,11 @@ fn main() {
             rows.push(real_time(comp, level, secs, &dir));
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    if std::env::var_os("ACTEMU_BENCH_KEEP").is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    } else {
+        eprintln!("logs kept in {}", dir.display());
+    }
     println!(
         "{N} channels at {RATE_HZ} Hz, {secs} s per case (ring {} ticks of {} records of {} B)",
         ring_capacity_ticks(RATE_HZ, N),
@@ -267,12 +314,12 @@ fn main() {
         actemu_mcap::RING_RECORD_BYTES
     );
     println!(
-        "| mode | compression | ticks | drops | overruns | writer CPU share | bytes/tick/channel | wall s |"
+        "| mode | compression | ticks | drops | overruns | writer CPU share | bytes/tick/channel | lz4 switches | wall s |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for r in rows {
         println!(
-            "| {} | {} | {} | {} | {} | {:.1} % | {:.1} | {:.2} |",
+            "| {} | {} | {} | {} | {} | {:.1} % | {:.1} | {} | {:.2} |",
             r.mode,
             r.comp,
             r.ticks,
@@ -280,6 +327,7 @@ fn main() {
             r.overruns,
             100.0 * r.cpu_share,
             r.bytes_per_tick_ch,
+            r.fallbacks,
             r.wall_s
         );
     }

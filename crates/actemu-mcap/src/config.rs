@@ -7,12 +7,15 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum LogCompression {
-    /// zstd, single-threaded (the default). On a 2-core machine
-    /// multi-threaded zstd is slower than one thread and steals the
-    /// real-time thread's core.
+    /// zstd, single-threaded (the default, at level 1). On a 2-core
+    /// machine multi-threaded zstd is slower than one thread and steals the
+    /// real-time thread's core. The recorder thread writes LZ4 chunks
+    /// instead while its ring is more than half full, and zstd again below
+    /// an eighth ([`LogWriter::fall_back_on_backlog`](crate::LogWriter::fall_back_on_backlog)).
     #[default]
     Zstd,
-    /// LZ4 frame compression (faster, larger files).
+    /// LZ4 frame compression (faster per byte, files about 10 % larger
+    /// than zstd level 1 on tick data).
     Lz4,
     /// No compression.
     None,
@@ -25,6 +28,15 @@ impl LogCompression {
             LogCompression::Zstd => Some(mcap::Compression::Zstd),
             LogCompression::Lz4 => Some(mcap::Compression::Lz4),
             LogCompression::None => None,
+        }
+    }
+    /// The chunk codec at `level` (0 = the codec's default).
+    pub(crate) fn codec(self, level: u32) -> crate::chunked::ChunkCodec {
+        use crate::chunked::ChunkCodec;
+        match self {
+            LogCompression::Zstd => ChunkCodec::Zstd(level as i32),
+            LogCompression::Lz4 => ChunkCodec::Lz4(level),
+            LogCompression::None => ChunkCodec::None,
         }
     }
     /// `"zstd"`, `"lz4"` or `"none"`.
@@ -44,7 +56,7 @@ impl LogCompression {
 /// [log]
 /// path = "runs/hil.mcap"      # default: "<rig>-<UTC timestamp>.mcap" (see default_log_path)
 /// compression = "zstd"        # "zstd" (default) | "lz4" | "none"
-/// compression_level = 0       # default 0 = the library default (zstd 3)
+/// compression_level = 1       # default 1; 0 = the library default (zstd 3)
 /// chunk_size_bytes = 1048576  # default 1 MiB (uncompressed); a kill -9 loses at most one chunk
 /// joint_states_every = 1      # decimation of /<rig>/joint_states, ticks (default 1)
 /// overwrite = false           # replace an existing file at `path` (default false; `--overwrite`)
@@ -58,9 +70,11 @@ pub struct LogConfig {
     pub path: Option<PathBuf>,
     /// Chunk compression (default zstd).
     pub compression: LogCompression,
-    /// Compression level, 0 = the library default (zstd 3; LZ4 default);
-    /// zstd accepts up to 22 (default 0). On actemu's tick data zstd
-    /// levels 1 and 3 give the same file size (`benches/record.rs`).
+    /// Compression level, 0 = the library default (zstd 3; LZ4 fast);
+    /// zstd accepts up to 22, LZ4 up to 16 (below 3 all are LZ4's fast
+    /// mode). Default 1: at 64 channels × 10 kHz zstd level 1 needs about
+    /// two thirds of level 3's writer CPU for a file 5 % larger
+    /// (`benches/record.rs`).
     pub compression_level: u32,
     /// Target uncompressed chunk size, bytes (default 1 MiB, 4 KiB..=256 MiB).
     pub chunk_size_bytes: u64,
@@ -90,7 +104,7 @@ impl Default for LogConfig {
             enabled: true,
             path: None,
             compression: LogCompression::Zstd,
-            compression_level: 0,
+            compression_level: 1,
             chunk_size_bytes: 1 << 20,
             joint_states_every: 1,
             dynamic_joint_states_every: 1,
@@ -160,6 +174,11 @@ impl LogConfig {
             );
         }
         Ok(())
+    }
+
+    /// The codec the log's chunks start with.
+    pub(crate) fn chunk_codec(&self) -> crate::chunked::ChunkCodec {
+        self.compression.codec(self.compression_level)
     }
 
     /// The file to write: `path` if set, else [`default_log_path`] for `rig`

@@ -103,6 +103,7 @@
 //! ```
 #![deny(missing_docs)]
 
+mod chunked;
 mod config;
 mod meta;
 mod msgs;

@@ -218,33 +218,76 @@ impl<'a> Cdr<'a> {
             self.string(s.as_ref());
         }
     }
+    /// A `string[]` encoded once by [`encode_strings`], appended whole:
+    /// a string sequence holds only 4-aligned lengths and bytes, so its
+    /// encoding is the same at every 4-aligned position.
+    pub(crate) fn encoded_strings(&mut self, block: &EncodedStrings) {
+        self.align(4);
+        self.buf.extend_from_slice(&block.0);
+    }
     /// A `float64[]` of `n` values produced by `f`.
     pub(crate) fn f64s(&mut self, n: usize, f: impl Fn(usize) -> f64) {
-        self.len(n);
-        for i in 0..n {
-            self.f64(f(i));
-        }
+        self.u64s(n, |i| f(i).to_bits());
     }
     /// A `uint64[]` of `n` values produced by `f`.
     pub(crate) fn u64s(&mut self, n: usize, f: impl Fn(usize) -> u64) {
         self.len(n);
+        // After the first element every one is aligned: align once.
+        if n > 0 {
+            self.align(8);
+        }
+        self.buf.reserve(8 * n);
         for i in 0..n {
-            self.u64(f(i));
+            self.buf.extend_from_slice(&f(i).to_le_bytes());
         }
     }
     /// A `uint32[]` of `n` values produced by `f`.
     pub(crate) fn u32s(&mut self, n: usize, f: impl Fn(usize) -> u32) {
         self.len(n);
+        self.buf.reserve(4 * n);
         for i in 0..n {
-            self.u32(f(i));
+            self.buf.extend_from_slice(&f(i).to_le_bytes());
         }
     }
+}
+
+/// A `string[]` in CDR, encoded once for [`Cdr::encoded_strings`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct EncodedStrings(Vec<u8>);
+
+/// Encodes `v` as a CDR `string[]` starting at a 4-aligned position.
+pub(crate) fn encode_strings<S: AsRef<str>>(v: &[S]) -> EncodedStrings {
+    let mut buf = Vec::new();
+    let mut c = Cdr::new(&mut buf);
+    c.strings(v);
+    buf.drain(..actemu_msgs::CDR_LE_HEADER.len());
+    EncodedStrings(buf)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use actemu_msgs::{decode_cdr, encode_cdr_le};
+
+    #[test]
+    fn pre_encoded_strings_equal_strings_encoded_in_place_at_every_alignment() {
+        let names = ["a", "elevon_left", "", "xyz"];
+        let block = encode_strings(&names);
+        for lead in 0..8 {
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            let mut ca = Cdr::new(&mut a);
+            let mut cb = Cdr::new(&mut b);
+            for _ in 0..lead {
+                ca.buf.push(7);
+                cb.buf.push(7);
+            }
+            ca.strings(&names);
+            ca.f64(1.5);
+            cb.encoded_strings(&block);
+            cb.f64(1.5);
+            assert_eq!(a, b, "{lead} leading bytes");
+        }
+    }
 
     #[test]
     fn hand_encoder_matches_serde_encoder_for_tick() {
@@ -294,6 +337,14 @@ mod tests {
         c.u32s(2, |i| m.flags[i]);
         assert_eq!(got, want);
         let back: TickMsg = decode_cdr(&got).unwrap();
+        // Empty arrays keep their (unaligned) place too.
+        let mut a = Vec::new();
+        let mut c = Cdr::new(&mut a);
+        c.u32(1);
+        c.u64s(0, |_| 0);
+        c.f64s(1, |_| 2.0);
+        // header, u32, empty u64[] length, f64[] length, pad to 8, the f64
+        assert_eq!(a.len(), 4 + 4 + 4 + 4 + 4 + 8);
         assert_eq!(back.cmd[1].to_bits(), 0x7ff8_0000_0000_0001);
     }
 }

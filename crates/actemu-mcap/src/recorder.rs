@@ -72,7 +72,8 @@ impl Recorder {
         outputs: OutputReceiver,
         failures: Option<FailureLogReceiver>,
     ) -> Result<RecorderHandle, RecordOpenError> {
-        let writer = LogWriter::create(path, cfg, rig)?;
+        let mut writer = LogWriter::create(path, cfg, rig)?;
+        writer.fall_back_on_backlog(outputs.capacity_ticks());
         let shared = writer.shared();
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, notes) = mpsc::channel::<Note>();

@@ -3,9 +3,10 @@
 //! thread runs one; `actemu sim` may drive one directly with
 //! [`LogWriter::drain`] between lockstep steps.
 
+use crate::chunked::{ChunkCodec, McapFile};
 use crate::config::LogConfig;
 use crate::meta::{MetaError, to_checked_metadata, topic_prefix};
-use crate::msgs::{Cdr, EventMsg, TickMsg, TimingMsg};
+use crate::msgs::{Cdr, EncodedStrings, EventMsg, TickMsg, TimingMsg, encode_strings};
 use actemu_core::RigDescription;
 use actemu_core::{
     AppliedFailure, ChannelInput, ChannelStatus, FailureAction, FailureLogReceiver, Flags,
@@ -354,6 +355,18 @@ impl RecordSummary {
     }
 }
 
+/// While the recorder's ring holds more than `high` ticks, a zstd log's
+/// chunks are written with LZ4 (several times cheaper per byte here), until
+/// it holds fewer than `low` again: the writer catches up instead of the
+/// ring dropping ticks (MCAP gives each chunk its own compression).
+#[derive(Debug, Clone, Copy)]
+struct Fallback {
+    high: usize,
+    low: usize,
+    capacity: usize,
+    active: bool,
+}
+
 struct Ids {
     joint_states: u16,
     dynamic: u16,
@@ -371,12 +384,18 @@ struct Ids {
 /// "no seeking" mode) straight to the file, so after a `kill -9` the file
 /// holds every complete chunk and [`recover`](crate::recover) restores it.
 pub struct LogWriter {
-    w: mcap::Writer<LogFile>,
+    w: McapFile<LogFile>,
     /// The first write error (a full disk): recording has stopped.
     failed: Option<String>,
     path: PathBuf,
     ids: Ids,
     names: Vec<String>,
+    /// The configured codec, and the LZ4 fallback under backlog if enabled.
+    codec: ChunkCodec,
+    fallback: Option<Fallback>,
+    /// `names` and [`DYNAMIC_INTERFACES`] as CDR `string[]`, encoded once.
+    names_cdr: EncodedStrings,
+    interfaces_cdr: EncodedStrings,
     period_ns: u64,
     origin_ns: u64,
     every: [u64; 5],
@@ -426,31 +445,28 @@ impl LogWriter {
             path: pb.clone(),
             source,
         };
-        let opts = mcap::WriteOptions::new()
-            .profile("ros2")
-            .library(concat!("actemu-mcap ", env!("CARGO_PKG_VERSION")))
-            .compression(cfg.compression.to_mcap())
-            .compression_level(cfg.compression_level)
-            // 0 = no zstd worker threads: compression runs on the recorder
-            // thread itself (mcap 0.26 `WriteOptions::compression_threads`).
-            .compression_threads(0)
-            .chunk_size(Some(cfg.chunk_size_bytes))
-            // Chunks are built in memory and written whole: the file never
-            // holds a half-patched chunk header, so a killed run stays
-            // readable up to its last chunk.
-            .disable_seeking(true);
-        let mut w = opts.create(LogFile::new(file)).map_err(mcap_err)?;
+        // Chunks are built in memory and written whole: the file never
+        // holds a half-written chunk, so a killed run stays readable up to
+        // its last chunk.
+        let mut w = McapFile::create(
+            LogFile::new(file),
+            "ros2",
+            concat!("actemu-mcap ", env!("CARGO_PKG_VERSION")),
+            cfg.chunk_codec(),
+            cfg.chunk_size_bytes,
+        )
+        .map_err(|e| mcap_err(e.into()))?;
         for (name, metadata) in meta {
-            w.write_metadata(&mcap::records::Metadata { name, metadata })
-                .map_err(mcap_err)?;
+            w.metadata(&mcap::records::Metadata { name, metadata })
+                .map_err(|e| mcap_err(e.into()))?;
         }
         let topics = Topics::new(&topic_prefix(rig));
         let mut chan = |topic: &str, name: &str, schema: &str| -> Result<u16, RecordOpenError> {
             let s = w
                 .add_schema(name, "ros2msg", schema.as_bytes())
-                .map_err(mcap_err)?;
-            w.add_channel(s, topic, "cdr", &BTreeMap::new())
-                .map_err(mcap_err)
+                .map_err(|e| mcap_err(e.into()))?;
+            w.add_channel(s, topic, "cdr")
+                .map_err(|e| mcap_err(e.into()))
         };
         let ids = Ids {
             events: chan(&topics.events, EventMsg::ROS_TYPE, EventMsg::SCHEMA)?,
@@ -478,7 +494,7 @@ impl LogWriter {
             timing: chan(&topics.timing, TimingMsg::ROS_TYPE, TimingMsg::SCHEMA)?,
         };
         // Header and metadata reach the disk now, before the first chunk.
-        w.flush().map_err(mcap_err)?;
+        w.flush().map_err(|e| mcap_err(e.into()))?;
         let n = rig.actuators.len();
         Ok(LogWriter {
             w,
@@ -486,6 +502,10 @@ impl LogWriter {
             path: pb.clone(),
             ids,
             names: rig.names(),
+            codec: cfg.chunk_codec(),
+            fallback: None,
+            names_cdr: encode_strings(&rig.names()),
+            interfaces_cdr: encode_strings(&DYNAMIC_INTERFACES),
             period_ns: rig.period_ns(),
             origin_ns: rig.time_origin_ns,
             every: [
@@ -525,6 +545,44 @@ impl LogWriter {
         &self.path
     }
 
+    /// Makes [`drain`](Self::drain) write a zstd log's chunks with LZ4
+    /// while the ring holds more than half of `capacity_ticks`, and go back
+    /// to zstd once it holds less than an eighth; each switch is an event
+    /// of kind `compression`. Does nothing for LZ4 or uncompressed logs.
+    /// The [`Recorder`](crate::Recorder) thread turns it on; a lockstep
+    /// `sim` does not (its chunks then depend only on its inputs).
+    pub fn fall_back_on_backlog(&mut self, capacity_ticks: usize) {
+        if matches!(self.codec, ChunkCodec::Zstd(_)) {
+            self.fallback = Some(Fallback {
+                high: capacity_ticks / 2,
+                low: capacity_ticks / 8,
+                capacity: capacity_ticks,
+                active: false,
+            });
+        }
+    }
+
+    fn adapt_codec(&mut self, tick: u64, backlog: usize) -> Result<(), RecordError> {
+        let Some(f) = &mut self.fallback else {
+            return Ok(());
+        };
+        let detail = if !f.active && backlog > f.high {
+            f.active = true;
+            self.w.set_codec(ChunkCodec::Lz4(0));
+            format!(
+                "recorder ring {backlog} of {} ticks full: chunks are lz4 until it is below {}",
+                f.capacity, f.low
+            )
+        } else if f.active && backlog < f.low {
+            f.active = false;
+            self.w.set_codec(self.codec);
+            format!("recorder ring down to {backlog} ticks: chunks are zstd again")
+        } else {
+            return Ok(());
+        };
+        self.write_event(tick, "compression", None, backlog as u64, &detail, "")
+    }
+
     /// Live counters.
     pub fn stats(&self) -> RecorderStats {
         self.shared.snapshot()
@@ -548,15 +606,9 @@ impl LogWriter {
 
     fn put(&mut self, channel_id: u16, tick: u64) -> Result<(), RecordError> {
         let t = self.log_time(tick);
-        let header = mcap::records::MessageHeader {
-            channel_id,
-            sequence: tick as u32,
-            log_time: t,
-            publish_time: t,
-        };
         self.w
-            .write_to_known_channel(&header, &self.buf)
-            .map_err(|e| self.err(e))?;
+            .message(channel_id, tick as u32, t, t, &self.buf)
+            .map_err(|e| self.err(e.into()))?;
         self.summary.messages += 1;
         Ok(())
     }
@@ -768,7 +820,7 @@ impl LogWriter {
             let mut c = Cdr::new(&mut self.buf);
             c.time(stamp);
             c.string("");
-            c.strings(&self.names);
+            c.encoded_strings(&self.names_cdr);
             let j = |i: usize| JointValues::of(&status[i]);
             c.f64s(n, |i| j(i).position);
             c.f64s(n, |i| j(i).velocity);
@@ -779,10 +831,10 @@ impl LogWriter {
             let mut c = Cdr::new(&mut self.buf);
             c.time(stamp);
             c.string("");
-            c.strings(&self.names);
+            c.encoded_strings(&self.names_cdr);
             c.len(n);
             for s in status {
-                c.strings(&DYNAMIC_INTERFACES);
+                c.encoded_strings(&self.interfaces_cdr);
                 let v = interface_values(s);
                 c.f64s(v.len(), |j| v[j]);
             }
@@ -961,6 +1013,7 @@ impl LogWriter {
                 self.shared.dropped_failures.store(d, Ordering::Relaxed);
             }
             self.note_dropped(t.tick(), rx.dropped_ticks())?;
+            self.adapt_codec(t.tick(), rx.backlog_ticks())?;
             self.write_tick(t.tick(), t.t_s(), t.timing(), t.inputs(), t.status())?;
             written += 1;
         }
@@ -973,7 +1026,7 @@ impl LogWriter {
         if self.failed.is_some() {
             return Ok(());
         }
-        let r = self.w.flush().map_err(|e| self.err(e));
+        let r = self.w.flush().map_err(|e| self.err(e.into()));
         self.absorb(r)
     }
 
@@ -1004,12 +1057,12 @@ impl LogWriter {
         self.flush_failures(None)?;
         let metadata = crate::meta::seal(self.summary.to_metadata("recorder"));
         self.w
-            .write_metadata(&mcap::records::Metadata {
+            .metadata(&mcap::records::Metadata {
                 name: "actemu.summary".into(),
                 metadata,
             })
-            .map_err(|e| self.err(e))?;
-        self.w.finish().map_err(|e| self.err(e))?;
+            .map_err(|e| self.err(e.into()))?;
+        self.w.finish().map_err(|e| self.err(e.into()))?;
         Ok(())
     }
 }

@@ -680,3 +680,63 @@ fn log_config_reads_from_toml_and_rejects_unknown_keys() {
     let e = toml::from_str::<LogConfig>("compresion = \"lz4\"\n").unwrap_err();
     assert!(e.to_string().contains("compresion"), "{e}");
 }
+
+#[test]
+fn a_zstd_log_falls_back_to_lz4_chunks_while_the_ring_is_backed_up_and_still_replays() {
+    let dir = tmp("fallback");
+    let rec = rig_record(1e-3);
+    let n = rec.actuators.len();
+    let path = dir.join("fallback.mcap");
+    // 1000 ticks wait in a 1024-tick ring when the writer starts: above
+    // half full it writes lz4 chunks, below an eighth zstd again.
+    let (sink, mut rx) = output_ring(1024, n, 1);
+    let mut sim = Executive::new(rec.build_rig().unwrap(), SchedConfig::new(rec.period_ns()))
+        .output(sink)
+        .into_lockstep();
+    let cfg = LogConfig {
+        chunk_size_bytes: 4096,
+        ..Default::default()
+    };
+    assert_eq!(cfg.compression, LogCompression::Zstd);
+    let mut log = actemu_mcap::LogWriter::create(&path, &cfg, &rec).unwrap();
+    log.fall_back_on_backlog(rx.capacity_ticks());
+    let mut inputs = vec![actemu_core::ChannelInput::default(); n];
+    for k in 0..1000u64 {
+        for (ch, x) in inputs.iter_mut().enumerate() {
+            x.cmd = actemu_core::Sample {
+                value: cmd(ch, k),
+                seq: k + 1,
+                stamp_ns: k * 1_000_000,
+            };
+        }
+        sim.step_with(&inputs);
+    }
+    log.drain(&mut rx, None).unwrap();
+    let s = log.finish().unwrap();
+    assert_eq!((s.ticks, s.dropped_ticks), (1000, 0));
+
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let codecs: Vec<&str> = summary
+        .chunk_indexes
+        .iter()
+        .map(|c| c.compression.as_str())
+        .collect();
+    let first_lz4 = codecs.iter().position(|&c| c == "lz4").expect("lz4 chunks");
+    let last_lz4 = codecs.iter().rposition(|&c| c == "lz4").unwrap();
+    assert!(
+        codecs[last_lz4 + 1..].iter().all(|&c| c == "zstd") && last_lz4 + 1 < codecs.len(),
+        "zstd again once the ring drained: {codecs:?}"
+    );
+    assert!(
+        codecs[..first_lz4].iter().all(|&c| c == "zstd"),
+        "{codecs:?}"
+    );
+    let info = log_info(&path).unwrap();
+    assert_eq!(info.events.get("compression"), Some(&2), "{info}");
+    assert!(info.finished);
+    let r = verify(&path).unwrap();
+    assert!(r.passed(), "{r:?}");
+    assert_eq!(r.ticks_checked, 1000);
+    let _ = std::fs::remove_dir_all(&dir);
+}
