@@ -14,7 +14,7 @@ pub enum LogCompression {
     /// an eighth ([`LogWriter::fall_back_on_backlog`](crate::LogWriter::fall_back_on_backlog)).
     #[default]
     Zstd,
-    /// LZ4 frame compression (faster per byte, files about 10 % larger
+    /// LZ4 frame compression (cheaper per byte, files about 12 % larger
     /// than zstd level 1 on tick data).
     Lz4,
     /// No compression.

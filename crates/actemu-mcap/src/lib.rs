@@ -34,6 +34,13 @@
 //! renaming it into place.
 //! - [`LogConfig`]: the rig TOML's `[log]` section.
 //!
+//! # Compression
+//! Chunks are written by the crate's own chunk writer (standard MCAP with
+//! the `mcap` crate's record types; each chunk built in a reused buffer and
+//! compressed in one call): zstd level 1 by default, and while the
+//! [`Recorder`] thread's ring is more than half full, LZ4 (see
+//! [`LogWriter::fall_back_on_backlog`]; `benches/record.rs` measures both).
+//!
 //! # Topics (all `ros2msg` schemas with dependencies appended, `cdr` encoding)
 //! | topic | type | content |
 //! |---|---|---|
