@@ -738,5 +738,13 @@ fn a_zstd_log_falls_back_to_lz4_chunks_while_the_ring_is_backed_up_and_still_rep
     let r = verify(&path).unwrap();
     assert!(r.passed(), "{r:?}");
     assert_eq!(r.ticks_checked, 1000);
+    // The Python `mcap` reader (Foxglove's format, chunk by chunk) reads
+    // the mixed file whole.
+    if let Some((counts, _)) = python_decode(&path, &dir) {
+        let c = &counts["counts"];
+        for t in ["joint_states", "dynamic_joint_states", "actemu/tick"] {
+            assert_eq!(c[format!("/test_rig/{t}")], 1000, "{t}: {counts}");
+        }
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
