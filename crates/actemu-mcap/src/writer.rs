@@ -356,7 +356,8 @@ impl RecordSummary {
 }
 
 /// While the recorder's ring holds more than `high` ticks, a zstd log's
-/// chunks are written with LZ4 (several times cheaper per byte here), until
+/// chunks are written with LZ4 (at 64 channels × 10 kHz 0.6–0.7× the
+/// writer CPU of zstd 3 and 0.9× that of zstd 1, `benches/record.rs`), until
 /// it holds fewer than `low` again: the writer catches up instead of the
 /// ring dropping ticks (MCAP gives each chunk its own compression).
 #[derive(Debug, Clone, Copy)]
@@ -380,9 +381,10 @@ struct Ids {
 /// Writes one MCAP log: `LogWriter::create(..)?`, then [`write_tick`](LogWriter::write_tick)
 /// (or [`drain`](LogWriter::drain) a ring), then [`finish`](LogWriter::finish).
 ///
-/// Chunks are compressed in memory and written whole (the MCAP writer's
-/// "no seeking" mode) straight to the file, so after a `kill -9` the file
-/// holds every complete chunk and [`recover`](crate::recover) restores it.
+/// Chunks are built and compressed in memory and written whole straight to
+/// the file (the crate's own chunk writer, see the crate docs), so after a
+/// `kill -9` the file holds every complete chunk and
+/// [`recover`](crate::recover) restores it.
 pub struct LogWriter {
     w: McapFile<LogFile>,
     /// The first write error (a full disk): recording has stopped.
