@@ -51,7 +51,9 @@ fn body<T>(v: &T) -> io::Result<Vec<u8>>
 where
     T: for<'a> BinWrite<Args<'a> = ()>,
 {
-    let mut c = Cursor::new(Vec::new());
+    // One allocation instead of a dozen small growths (a chunk's message
+    // indexes are a few hundred bytes each).
+    let mut c = Cursor::new(Vec::with_capacity(1024));
     v.write_le(&mut c).map_err(io::Error::other)?;
     Ok(c.into_inner())
 }
