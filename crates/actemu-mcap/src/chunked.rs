@@ -109,7 +109,9 @@ impl<W: Write> McapFile<W> {
             crc: crc32fast::Hasher::new(),
             codec,
             chunk_size: chunk_size as usize,
-            chunk: Vec::with_capacity(chunk_size as usize + (64 << 10)),
+            // A chunk grows past the target by at most one tick's messages;
+            // very large targets grow on demand instead of up front.
+            chunk: Vec::with_capacity((chunk_size as usize).min(4 << 20) + (64 << 10)),
             chunk_bounds: None,
             chunk_index: Vec::new(),
             packed: Vec::new(),
