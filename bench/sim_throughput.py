@@ -21,14 +21,17 @@ bench/sim_throughput.sh builds actemu and does that. Per rig it:
 4. compares dlsim's outputs with the plant-only CSV (delta, delta_dot,
    delta_ddot): max |difference| / max |output| per rig. actemu's tick k
    publishes y = C x(k+1) + D u(k) (the state is advanced, then read), so
-   the outputs are formed from dlsim's states one step on.
+   the outputs are formed from dlsim's states one step on;
+5. exports each actuator's system with `actemu model qdr --dt` (the
+   Flixan .Qdr text, 12 significant digits) and says how far those matrices
+   are from the log's and how far dlsim's outputs with them are from sim's.
 
 Prints a Markdown table; --raw DIR keeps every timing as JSON there.
 """
 
 import argparse
 import json
-import os
+import re
 import statistics
 import subprocess
 import sys
@@ -118,6 +121,36 @@ def matrices(log: Path):
     return [out[i] for i in sorted(out)]
 
 
+def qdr_matrices(actemu: Path, inp: Path, title: str, dt: float):
+    """(Phi, Gamma, C, D) as `actemu model qdr --dt` exports them (Flixan
+    .Qdr text, 12 significant digits)."""
+    text = subprocess.run(
+        [str(actemu), "model", "qdr", str(inp), "--title", title, "--dt", repr(dt)],
+        capture_output=True, text=True, check=True,
+    ).stdout
+    mats, cur, cols = {}, None, []
+    for line in text.splitlines():
+        m = re.match(r"Matrix (\w)\s+Size =\s*(\d+) X\s*(\d+)", line)
+        if m:
+            cur = mats[m[1]] = np.zeros((int(m[2]), int(m[3])))
+        elif cur is not None and "Column" in line:
+            cols = [int(c) - 1 for c in re.findall(r"(\d+)-Column", line)]
+        elif cur is not None and (m := re.match(r"\s*(\d+)-Row(.*)", line)):
+            vals = [float(v) for v in m[2].split()]
+            cur[int(m[1]) - 1, cols[: len(vals)]] = vals
+    return mats["A"], mats["B"], mats["C"], mats["D"]
+
+
+def simulate(phi, gam, c, d, dt, x0, u):
+    """actemu's outputs of one actuator through scipy.signal.dlsim: tick k
+    publishes y = C x(k+1) + D u(k) (the state is advanced first), so dlsim
+    runs the inputs with one more (repeated) row and the outputs are formed
+    from its states one step on."""
+    ui = np.vstack([u, u[-1:]])
+    _, _, x = scipy.signal.dlsim((phi, gam, c, d, dt), ui, x0=x0)
+    return (x[1:] @ c.T + u @ d.T)[:, :3]
+
+
 def read_csv_outputs(path: Path, n: int) -> np.ndarray:
     """delta, delta_dot, delta_ddot of every actuator: [tick, ch, 3]."""
     rows = []
@@ -176,15 +209,23 @@ def main() -> int:
             for _ in range(a.repeat):
                 t0 = time.perf_counter()
                 for i, (phi, gam, c, d, dt, x0) in enumerate(systems):
-                    # actemu's tick k publishes y = C x(k+1) + D u(k): the
-                    # state is advanced first. dlsim gives x(0..N) for the
-                    # inputs with one more (repeated) row.
-                    ui = np.vstack([u[:, i, :], u[-1:, i, :]])
-                    _, _, x = scipy.signal.dlsim((phi, gam, c, d, dt), ui, x0=x0)
-                    y_py[:, i, :] = (x[1:] @ c.T + u[:, i, :] @ d.T)[:, :3]
+                    y_py[:, i, :] = simulate(phi, gam, c, d, dt, x0, u[:, i, :])
                 t_dlsim.append(time.perf_counter() - t0)
             peak = np.max(np.abs(y_sim), axis=(0, 1))
             err = np.max(np.abs(y_py - y_sim), axis=(0, 1)) / peak
+            # The same systems as `actemu model qdr --dt` exports them (12
+            # digits): how far those matrices and their outputs are off.
+            y_qdr = np.empty_like(y_sim)
+            qdr_mat_err = 0.0
+            for i, act in enumerate(rig["actuator"]):
+                model = act["model"]
+                q = qdr_matrices(actemu, rig_path.parent / model["file"], model["title"], 1.0 / rate)
+                exact = systems[i][:4]
+                for qm, em in zip(q, exact):
+                    scale = max(np.max(np.abs(em)), 1e-300)
+                    qdr_mat_err = max(qdr_mat_err, float(np.max(np.abs(qm - em)) / scale))
+                y_qdr[:, i, :] = simulate(*q, systems[i][4], systems[i][5], u[:, i, :])
+            qdr_err = np.max(np.abs(y_qdr - y_sim), axis=(0, 1)) / peak
             med = statistics.median
             r = {
                 "rig": rig_path.stem,
@@ -197,6 +238,8 @@ def main() -> int:
                 "start_plant_s": start_plant,
                 "dlsim_s": t_dlsim,
                 "rel_err": err.tolist(),
+                "qdr_matrix_rel_err": qdr_mat_err,
+                "qdr_rel_err": qdr_err.tolist(),
             }
             r["tc"] = ticks * n
             r["full_tc_s"] = r["tc"] / med(t_full)
@@ -216,16 +259,18 @@ def main() -> int:
     )
     print(
         "| rig | ch | rate Hz | `sim`, full chain + MCAP | `sim`, plant only + CSV | same, start-up removed "
-        "| scipy `dlsim` | `sim` plant / dlsim | max err / peak (δ, δ̇, δ̈) |"
+        "| scipy `dlsim` | `sim` plant / dlsim | max err / peak (δ, δ̇, δ̈) "
+        "| `model qdr` matrices: rel. err, outputs' max err / peak |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---|---|")
     for r in results:
         e = ", ".join(f"{x:.1e}" for x in r["rel_err"])
         ticking = "—" if r["plant_tick_tc_s"] is None else f"{r['plant_tick_tc_s'] / 1e6:.2f} M"
         print(
             f"| {r['rig']} | {r['channels']} | {r['rate_hz']:.0f} | {r['full_tc_s'] / 1e6:.2f} M "
             f"| {r['plant_tc_s'] / 1e6:.2f} M | {ticking} "
-            f"| {r['dlsim_tc_s'] / 1e6:.3f} M | {r['plant_tc_s'] / r['dlsim_tc_s']:.0f}× | {e} |"
+            f"| {r['dlsim_tc_s'] / 1e6:.3f} M | {r['plant_tc_s'] / r['dlsim_tc_s']:.0f}× | {e} "
+            f"| {r['qdr_matrix_rel_err']:.1e}; {max(r['qdr_rel_err']):.1e} |"
         )
     return 0
 
