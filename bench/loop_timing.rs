@@ -1,11 +1,17 @@
-//! Loop timing of the real-time executive with 16 channels at 1 kHz and
-//! 10 kHz — wake latency p50/p99/p99.9/max and TET — beside `cyclictest`
-//! (Debian package rt-tests) run right before and right after with the same
-//! period and priority. Prints a table; `cargo bench --bench loop_timing`.
+//! Loop timing of the real-time executive — wake latency p50/p99/p99.9/max
+//! and TET — with the full effects chain on every channel, beside
+//! `cyclictest` (Debian package rt-tests) run right before and right after
+//! with the same period, priority and CPU. Prints a table;
+//! `cargo bench --bench loop_timing`.
 //!
-//! Options: `--secs S` (default 10), `--prio P` (default 80; 0 = none),
-//! `--cpu C` (default none). Settings the OS refuses are reported and the
-//! run goes on without them.
+//! Options: `--secs S` per run (default 10), `--prio P` (default 80; 0 =
+//! none), `--cpu C` (default none; the bench's command writer and ring
+//! consumer then run on another CPU), `--cases R:N,…` (rate in Hz : channels;
+//! default `1000:16,10000:16,10000:64,10000:256`), `--pm-qos` to also run
+//! actemu holding `/dev/cpu_dma_latency` at 0 and cyclictest with
+//! `--laptop` (without it), so both sides are seen with and without the PM
+//! QoS request cyclictest makes by default. Settings the OS refuses are
+//! reported and the run goes on without them.
 
 use actemu_core::testing::{random_model, servo_with_float};
 use actemu_core::*;
@@ -13,7 +19,8 @@ use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-const N: usize = 16;
+#[path = "common.rs"]
+mod common;
 
 fn arg(name: &str) -> Option<String> {
     let a: Vec<String> = std::env::args().collect();
@@ -22,62 +29,58 @@ fn arg(name: &str) -> Option<String> {
         .and_then(|i| a.get(i + 1).cloned())
 }
 
-fn rig(dt: f64) -> Rig {
+/// `n` channels, every one with the full chain; models alternate between
+/// the 3-state servo with a float variant and random 4- to 12-state ones.
+fn rig(dt: f64, n: usize) -> Rig {
     let mut b = RigBuilder::new(dt).seed(3);
-    for i in 0..N {
-        let cfg = ChannelConfig {
-            rate_limit: Some(RateLimit {
-                up_rad_s: 2.0,
-                down_rad_s: 2.0,
-            }),
-            position_limits: Some(PositionLimits {
-                min_rad: -0.3,
-                max_rad: 0.3,
-            }),
-            stops: Some(Stops {
-                min_rad: -0.35,
-                max_rad: 0.35,
-            }),
-            delay: TransportDelay {
-                ticks: 1,
-                max_extra_ticks: 0,
-            },
-            sensor: Sensor {
-                delta: SensorStage {
-                    bias: 0.0,
-                    noise_std: 1e-4,
-                    quantum: 1e-5,
-                },
-                ..Default::default()
-            },
-            ..Default::default()
-        };
+    for i in 0..n {
         let spec = if i % 2 == 0 {
             servo_with_float(dt, 50.0)
         } else {
             random_model(4 + i % 9, dt, i as u64)
         };
-        b = b.channel(cfg, spec);
+        b = b.channel(common::full_chain(i), spec);
     }
     b.build().unwrap()
+}
+
+/// Pins the calling helper thread away from the real-time CPU, if one is set.
+fn pin_away_from(rt_cpu: Option<usize>) {
+    let Some(rt) = rt_cpu else { return };
+    let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if n > 1 {
+        let other = if rt == 0 { 1 } else { 0 };
+        let _ = apply_thread_setup(&SchedConfig {
+            cpu: Some(other),
+            ..SchedConfig::new(1)
+        });
+    }
 }
 
 struct Ours {
     report: RunReport,
 }
 
-fn ours(period_ns: u64, secs: f64, prio: Option<i32>, cpu: Option<usize>) -> Ours {
+fn ours(
+    period_ns: u64,
+    n: usize,
+    secs: f64,
+    prio: Option<i32>,
+    cpu: Option<usize>,
+    pm_qos: bool,
+) -> Ours {
     let dt = period_ns as f64 * 1e-9;
-    let mut bus = InputBus::new(N);
+    let mut bus = InputBus::new(n);
     let mut w = bus.writer();
-    let (sink, mut rx) = output_ring(4096, N, 1);
+    let (sink, mut rx) = output_ring(4096, n, 1);
     let stop = Arc::new(AtomicBool::new(false));
     let ws = stop.clone();
     // A transport-like writer and a consumer draining the ring, as in a rig.
     let writer = std::thread::spawn(move || {
+        pin_away_from(cpu);
         let mut k = 0u64;
         while !ws.load(Ordering::Relaxed) {
-            for ch in 0..N {
+            for ch in 0..n {
                 let _ = w.stage_cmd(ch, 0.2 * ((k as f64) * 0.01 + ch as f64).sin());
             }
             w.publish();
@@ -87,23 +90,25 @@ fn ours(period_ns: u64, secs: f64, prio: Option<i32>, cpu: Option<usize>) -> Our
     });
     let cs = stop.clone();
     let consumer = std::thread::spawn(move || {
-        let mut n = 0u64;
+        pin_away_from(cpu);
+        let mut got = 0u64;
         while !cs.load(Ordering::Relaxed) || rx.pop().is_some() {
             while rx.pop().is_some() {
-                n += 1;
+                got += 1;
             }
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
-        n
+        got
     });
     let sched = SchedConfig {
         priority: prio,
         cpu,
         mlockall: true,
+        cpu_latency_us: pm_qos.then_some(0),
         ..SchedConfig::new(period_ns)
     };
     let ticks = (secs / dt).round() as u64;
-    let report = Executive::new(rig(dt), sched)
+    let report = Executive::new(rig(dt, n), sched)
         .inputs(bus.into_sampler())
         .output(sink)
         .max_ticks(ticks)
@@ -127,7 +132,13 @@ struct Ct {
 
 /// Runs cyclictest for `secs` with one thread at `period_ns`; percentiles
 /// from its 1 µs histogram.
-fn cyclictest(period_ns: u64, secs: f64, prio: Option<i32>, cpu: Option<usize>) -> Option<Ct> {
+fn cyclictest(
+    period_ns: u64,
+    secs: f64,
+    prio: Option<i32>,
+    cpu: Option<usize>,
+    laptop: bool,
+) -> Option<Ct> {
     let interval_us = (period_ns / 1000).max(1);
     let loops = (secs * 1e9 / period_ns as f64) as u64;
     let mut cmd = Command::new("cyclictest");
@@ -137,6 +148,10 @@ fn cyclictest(period_ns: u64, secs: f64, prio: Option<i32>, cpu: Option<usize>) 
         .arg(format!("-p{}", prio.unwrap_or(0)));
     if let Some(c) = cpu {
         cmd.arg(format!("-a{c}"));
+    }
+    if laptop {
+        // No /dev/cpu_dma_latency request: idle CPUs may sleep as usual.
+        cmd.arg("--laptop");
     }
     let out = cmd.output().ok()?;
     let text = String::from_utf8_lossy(&out.stdout);
@@ -203,41 +218,69 @@ fn main() {
         .or(Some(80))
         .filter(|&p| p > 0);
     let cpu = arg("--cpu").and_then(|s| s.parse::<usize>().ok());
+    let pm_qos = std::env::args().any(|a| a == "--pm-qos");
+    let cases: Vec<(u64, usize)> = arg("--cases")
+        .unwrap_or_else(|| "1000:16,10000:16,10000:64,10000:256".into())
+        .split(',')
+        .filter_map(|c| {
+            let (r, n) = c.split_once(':')?;
+            Some((r.parse().ok()?, n.parse().ok()?))
+        })
+        .collect();
     println!(
-        "## Loop timing, {N} channels, {secs} s per run, priority {prio:?}, cpu {cpu:?} (µs)\n"
+        "## Loop timing, full effects chain, {secs} s per run, priority {prio:?}, cpu {cpu:?} (µs)\n"
     );
     println!(
-        "| run | wake p50 | wake p99 | wake p99.9 | wake max | TET p50 | TET p99 | TET max | overruns |"
+        "| run | channels | wake p50 | wake p99 | wake p99.9 | wake max | TET p50 | TET p99 | TET max | TET p99 / period | overruns |"
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
-    for (rate, period) in [("1 kHz", 1_000_000u64), ("10 kHz", 100_000)] {
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for (rate_hz, n) in cases {
+        let period = 1_000_000_000 / rate_hz.max(1);
+        let rate = if rate_hz >= 1000 {
+            format!("{} kHz", rate_hz / 1000)
+        } else {
+            format!("{rate_hz} Hz")
+        };
         let row_ct = |label: &str, c: Option<Ct>| match c {
             Some(c) => println!(
-                "| cyclictest {rate} {label} | {} | {} | {} | {} | — | — | — | — |",
+                "| cyclictest {rate} {label} | — | {} | {} | {} | {} | — | — | — | — | — |",
                 us(c.p50),
                 us(c.p99),
                 us(c.p999),
                 us(c.max)
             ),
-            None => println!("| cyclictest {rate} {label} | not available | | | | | | | |"),
+            None => println!("| cyclictest {rate} {label} | not available | | | | | | | | | |"),
         };
-        row_ct("before", cyclictest(period, secs, prio, cpu));
-        let o = ours(period, secs, prio, cpu);
-        let r = &o.report;
-        println!(
-            "| actemu {rate} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            us(r.wake_latency.p50),
-            us(r.wake_latency.p99),
-            us(r.wake_latency.p999),
-            us(r.wake_latency.max),
-            us(r.tet.p50),
-            us(r.tet.p99),
-            us(r.tet.max),
-            r.overruns
-        );
-        for w in &r.warnings {
-            println!("|  warning: {w} | | | | | | | | |");
+        let row_ours = |label: &str, o: Ours| {
+            let r = &o.report;
+            println!(
+                "| actemu {rate}{label} | {n} | {} | {} | {} | {} | {} | {} | {} | {:.1} % | {} |",
+                us(r.wake_latency.p50),
+                us(r.wake_latency.p99),
+                us(r.wake_latency.p999),
+                us(r.wake_latency.max),
+                us(r.tet.p50),
+                us(r.tet.p99),
+                us(r.tet.max),
+                100.0 * r.tet.p99 as f64 / period as f64,
+                r.overruns
+            );
+            for w in &r.warnings {
+                println!("|  warning: {w} | | | | | | | | | | |");
+            }
+        };
+        row_ct("before", cyclictest(period, secs, prio, cpu, false));
+        row_ours("", ours(period, n, secs, prio, cpu, false));
+        if pm_qos {
+            row_ours(
+                ", cpu_latency_us = 0",
+                ours(period, n, secs, prio, cpu, true),
+            );
+            row_ct(
+                "--laptop (no PM QoS)",
+                cyclictest(period, secs, prio, cpu, true),
+            );
         }
-        row_ct("after", cyclictest(period, secs, prio, cpu));
+        row_ct("after", cyclictest(period, secs, prio, cpu, false));
     }
 }

@@ -1,7 +1,10 @@
 //! ns per channel-step: the core's plant stepper for every model size against
 //! a hand-written fixed-size matvec of the same size measured in the same
-//! run, the full effects chain on top, and the scaling of a rig from 1 to 64
-//! channels. Prints tables; `cargo bench --bench plant_step`.
+//! run, the full effects chain on top, the scaling of a rig from 1 to 256
+//! channels, and plants batched across channels ([`PlantBatch`]) against
+//! the one-by-one step and the FLOP floor. Prints tables;
+//! `cargo bench --bench plant_step` (`-- --quick` for shorter runs,
+//! `-- --batch` for the batch table only).
 //!
 //! Method: each figure is the minimum over 7 repetitions of the mean over a
 //! batch of steps (the minimum is the least disturbed by other processes on
@@ -13,6 +16,10 @@ use actemu_core::testing::random_model;
 use actemu_core::*;
 use std::hint::black_box;
 use std::time::Instant;
+
+#[path = "common.rs"]
+mod common;
+use common::{full_chain, full_chain_quiet};
 
 const DT: f64 = 1e-3;
 const REPS: usize = 15;
@@ -193,54 +200,26 @@ fn plant_step(p: &mut Plant, u: [f64; 2]) -> [f64; 3] {
     p.step(false, u)
 }
 
-fn full_chain(i: usize) -> ChannelConfig {
-    ChannelConfig {
-        deadband: Some(Deadband { width_rad: 1e-4 }),
-        bias_rad: 1e-3,
-        position_limits: Some(PositionLimits {
-            min_rad: -0.3,
-            max_rad: 0.3,
-        }),
-        rate_limit: Some(RateLimit {
-            up_rad_s: 2.0,
-            down_rad_s: 1.5,
-        }),
-        delay: TransportDelay {
-            ticks: 2,
-            max_extra_ticks: 2,
-        },
-        stops: Some(Stops {
-            min_rad: -0.25,
-            max_rad: 0.25,
-        }),
-        sensor: Sensor {
-            delta: SensorStage {
-                bias: 0.0,
-                noise_std: 1e-4,
-                quantum: 1e-5,
-            },
-            ..Default::default()
-        },
-        timeout: Some(CommandTimeout {
-            after_s: 0.05,
-            action: TimeoutAction::Hold,
-        }),
-        name: format!("ch{i}"),
-        ..Default::default()
-    }
+/// Which effects chain the rig's channels have.
+#[derive(Clone, Copy)]
+enum Chain {
+    /// Default configuration: every stage off.
+    Bare,
+    /// [`full_chain`].
+    Full,
+    /// [`full_chain_quiet`].
+    FullQuiet,
 }
 
-fn rig_ns(specs: &[PlantSpec], chain: bool, ticks: usize) -> f64 {
+fn rig_ns(specs: &[PlantSpec], chain: Chain, ticks: usize) -> f64 {
     let mut b = RigBuilder::new(DT).seed(1);
     for (i, s) in specs.iter().enumerate() {
-        b = b.channel(
-            if chain {
-                full_chain(i)
-            } else {
-                ChannelConfig::default()
-            },
-            s.clone(),
-        );
+        let cfg = match chain {
+            Chain::Bare => ChannelConfig::default(),
+            Chain::Full => full_chain(i),
+            Chain::FullQuiet => full_chain_quiet(i),
+        };
+        b = b.channel(cfg, s.clone());
     }
     let mut rig = b.build().unwrap();
     let mut f = InputFrame::new(specs.len());
@@ -253,19 +232,132 @@ fn rig_ns(specs: &[PlantSpec], chain: bool, ticks: usize) -> f64 {
     per_tick / specs.len() as f64
 }
 
+/// Peak f64 multiply-add rate of this core in this run, FLOP/ns: 32
+/// independent `a·x + b` chains (the compiler vectorises them across
+/// registers), so neither latency nor memory limits it. The better of the
+/// baseline (SSE2) build and an AVX build, since `PlantBatch` uses AVX
+/// where the CPU has it.
+fn peak_flops_per_ns() -> f64 {
+    #[inline(always)]
+    fn chains(iters: usize) -> f64 {
+        const W: usize = 32;
+        let mut best = f64::INFINITY;
+        for _ in 0..REPS {
+            let mut acc = black_box([1.0f64; W]);
+            let (a, b) = (black_box(0.999_999), black_box(1e-9));
+            let t = Instant::now();
+            for _ in 0..iters {
+                for v in acc.iter_mut() {
+                    *v = *v * a + b;
+                }
+            }
+            black_box(acc);
+            best = best.min(t.elapsed().as_nanos() as f64);
+        }
+        (2 * W * iters) as f64 / best
+    }
+    #[target_feature(enable = "avx")]
+    fn chains_avx(iters: usize) -> f64 {
+        chains(iters)
+    }
+    let sse2 = chains(200_000);
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU has AVX.
+        sse2.max(unsafe { chains_avx(200_000) })
+    } else {
+        sse2
+    }
+}
+
+/// FLOPs of one channel-step of an n-state plant: `Γu` (3n), `Φx` (2n²),
+/// `Du` (9) and `Cx` (6n).
+fn step_flops(n: usize) -> usize {
+    2 * n * n + 9 * n + 9
+}
+
+/// ns per channel-step for `nch` plants of `n` states, one by one
+/// (`Plant::step` each) and batched (`PlantBatch::step`), in alternation;
+/// checks the two agree bit for bit on the last step.
+fn one_by_one_and_batched_ns(n: usize, nch: usize, steps: usize) -> (f64, f64) {
+    let specs: Vec<PlantSpec> = (0..nch)
+        .map(|i| random_model(n, DT, (n * 1000 + i) as u64))
+        .collect();
+    let mut alone: Vec<Plant> = specs.iter().map(|s| Plant::new(s).unwrap()).collect();
+    let mut batch = PlantBatch::new(&alone).unwrap();
+    let ticks = (steps / nch).max(500);
+    let mut u = vec![[0.0, 0.5]; nch];
+    let float = vec![false; nch];
+    let mut y = vec![[0.0; 3]; nch];
+    let (mut b1, mut bb) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..REPS {
+        let t = Instant::now();
+        for k in 0..ticks {
+            let u0 = black_box(k as f64 * 1e-6);
+            for (p, y) in alone.iter_mut().zip(y.iter_mut()) {
+                *y = p.step(false, [u0, 0.5]);
+            }
+            black_box(&mut y);
+        }
+        b1 = b1.min(t.elapsed().as_nanos() as f64 / (ticks * nch) as f64);
+        let t = Instant::now();
+        for k in 0..ticks {
+            let u0 = black_box(k as f64 * 1e-6);
+            for v in u.iter_mut() {
+                v[0] = u0;
+            }
+            batch.step(&u, &float, &mut y);
+            black_box(&mut y);
+        }
+        bb = bb.min(t.elapsed().as_nanos() as f64 / (ticks * nch) as f64);
+    }
+    let want: Vec<[f64; 3]> = alone
+        .iter_mut()
+        .map(|p| p.step(false, [1.0, 0.5]))
+        .collect();
+    u.iter_mut().for_each(|v| v[0] = 1.0);
+    batch.step(&u, &float, &mut y);
+    assert_eq!(want, y, "batched and one-by-one steps differ");
+    (b1, bb)
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
+    let only_batch = std::env::args().any(|a| a == "--batch");
     let steps = if quick { 20_000 } else { 200_000 };
-    println!("## ns per channel-step by model size (min of {REPS} runs of {steps} steps)\n");
+    let peak = peak_flops_per_ns();
     println!(
-        "| states | hand, row-major | hand, column-major | Plant::step | ratio to row-major | ratio to column-major | Rig, bare channel | Rig, full chain |"
+        "## Batched across channels: ns per channel-step (min of {REPS} runs), peak {peak:.2} FLOP/ns measured in this run\n"
     );
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!(
+        "| states | channels | one by one | batched | batched / one by one | FLOP floor | batched / floor |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|---:|");
+    for n in [4usize, 8, 12] {
+        let floor = step_flops(n) as f64 / peak;
+        for nch in [1usize, 4, 16, 64, 256] {
+            let (one, bat) = one_by_one_and_batched_ns(n, nch, steps);
+            println!(
+                "| {n} | {nch} | {one:.1} | {bat:.1} | {:.2} | {floor:.2} | {:.1} |",
+                bat / one,
+                bat / floor
+            );
+        }
+    }
+    if only_batch {
+        return;
+    }
+    println!("\n## ns per channel-step by model size (min of {REPS} runs of {steps} steps)\n");
+    println!(
+        "| states | hand, row-major | hand, column-major | Plant::step | ratio to row-major | ratio to column-major | Rig, bare channel | Rig, full chain | full chain / Plant::step | Rig, full chain without noise | that / Plant::step |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for n in (3..=12).chain([14]) {
         let spec = random_model(n, DT, n as u64);
         let (hand, hand_t, core) = hand_and_core_ns(&spec, steps);
-        let bare = rig_ns(std::slice::from_ref(&spec), false, steps);
-        let full = rig_ns(std::slice::from_ref(&spec), true, steps);
+        let one = std::slice::from_ref(&spec);
+        let bare = rig_ns(one, Chain::Bare, steps);
+        let full = rig_ns(one, Chain::Full, steps);
+        let quiet = rig_ns(one, Chain::FullQuiet, steps);
         let f = |v: f64| {
             if v.is_nan() {
                 "—".to_string()
@@ -281,11 +373,13 @@ fn main() {
             }
         };
         println!(
-            "| {n} | {} | {} | {core:.1} | {} | {} | {bare:.1} | {full:.1} |",
+            "| {n} | {} | {} | {core:.1} | {} | {} | {bare:.1} | {full:.1} | {:.2} | {quiet:.1} | {:.2} |",
             f(hand),
             f(hand_t),
             r(hand),
-            r(hand_t)
+            r(hand_t),
+            full / core,
+            quiet / core
         );
     }
     println!(
@@ -294,13 +388,13 @@ fn main() {
     println!("| channels | bare channel | full chain | full chain, µs per tick |");
     println!("|---:|---:|---:|---:|");
     let sizes = [3usize, 4, 6, 8, 12];
-    for nch in [1usize, 2, 4, 8, 16, 32, 64] {
+    for nch in [1usize, 2, 4, 8, 16, 32, 64, 256] {
         let specs: Vec<PlantSpec> = (0..nch)
             .map(|i| random_model(sizes[i % sizes.len()], DT, i as u64))
             .collect();
         let ticks = (steps / nch).max(2000);
-        let bare = rig_ns(&specs, false, ticks);
-        let full = rig_ns(&specs, true, ticks);
+        let bare = rig_ns(&specs, Chain::Bare, ticks);
+        let full = rig_ns(&specs, Chain::Full, ticks);
         println!(
             "| {nch} | {bare:.1} | {full:.1} | {:.2} |",
             full * nch as f64 / 1000.0

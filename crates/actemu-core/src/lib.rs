@@ -179,7 +179,7 @@ pub use crate::lockstep::{FromPorts, InputSource, LockstepEnd, SinkError, TickSi
 pub use crate::names::{MAX_CHANNELS, is_valid_actuator_name, is_valid_rig_name};
 pub use crate::names::{RIG_NAME_RULE, ros_namespace, ros_token};
 pub use crate::outfile::create_output_file;
-pub use crate::plant::{Plant, PlantError, PlantSpec};
+pub use crate::plant::{Plant, PlantBatch, PlantBatchError, PlantError, PlantSpec};
 #[cfg(feature = "tokio")]
 pub use crate::port::port_runtime;
 pub use crate::port::{
@@ -193,8 +193,8 @@ pub use crate::runner::{
     Executive, HookFactory, LockstepRunner, RunOutcome, RunReport, TimingStats,
 };
 pub use crate::sched::{
-    OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup,
-    set_current_thread_fifo,
+    CpuLatencyRequest, OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup,
+    request_cpu_latency, set_current_thread_fifo,
 };
 pub use crate::stats::{Histogram, Summary};
 pub use crate::status::{ChannelStatus, Flags, TickTiming};

@@ -10,7 +10,9 @@ use crate::io::{
 };
 use crate::notify::TickNotifier;
 use crate::rig::Rig;
-use crate::sched::{OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup};
+use crate::sched::{
+    OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup, request_cpu_latency,
+};
 use crate::stats::{Histogram, Summary};
 use crate::status::{ChannelStatus, TickTiming};
 use std::sync::Arc;
@@ -295,7 +297,8 @@ impl Executive {
                 rig_dt_ns,
             });
         }
-        let warnings = apply_thread_setup(&self.sched);
+        let mut warnings = apply_thread_setup(&self.sched);
+        let _cpu_latency = request_cpu_latency(&self.sched, &mut warnings);
         if self.sched.mlockall {
             prefault_stack();
         }

@@ -32,6 +32,12 @@ pub struct SchedConfig {
     pub mlockall: bool,
     /// Overrun policy.
     pub overrun: OverrunPolicy,
+    /// Hold a PM QoS CPU latency request of this many µs
+    /// (`/dev/cpu_dma_latency`) for the run, as `cyclictest` does by
+    /// default (0 keeps idle CPUs out of every sleep state, e.g. a VM's
+    /// halt, at the cost of polling; see the README's loop-timing table).
+    /// `None` leaves the system's idle policy alone.
+    pub cpu_latency_us: Option<u32>,
 }
 
 impl SchedConfig {
@@ -44,6 +50,7 @@ impl SchedConfig {
             cpu: None,
             mlockall: false,
             overrun: OverrunPolicy::Skip,
+            cpu_latency_us: None,
         }
     }
 }
@@ -115,6 +122,13 @@ pub enum SetupWarning {
         /// The OS error.
         errno: i32,
     },
+    /// The PM QoS CPU latency request could not be made.
+    CpuLatency {
+        /// The latency asked for, µs.
+        us: u32,
+        /// The OS error.
+        errno: i32,
+    },
 }
 
 impl fmt::Display for SetupWarning {
@@ -142,6 +156,13 @@ impl fmt::Display for SetupWarning {
                     os(errno)
                 )
             }
+            SetupWarning::CpuLatency { us, errno } => {
+                write!(
+                    f,
+                    "cpu latency request of {us} µs not applied ({}); idle CPUs may sleep deeply",
+                    os(errno)
+                )
+            }
         }
     }
 }
@@ -150,10 +171,48 @@ fn errno() -> i32 {
     std::io::Error::last_os_error().raw_os_error().unwrap_or(0)
 }
 
+/// A PM QoS CPU latency request, held while this lives (the kernel drops
+/// it when the file is closed).
+#[derive(Debug)]
+pub struct CpuLatencyRequest {
+    _file: std::fs::File,
+}
+
+/// Makes the configured PM QoS CPU latency request, if any; a refusal
+/// (no `/dev/cpu_dma_latency`, no permission) is pushed to `warnings`.
+pub fn request_cpu_latency(
+    cfg: &SchedConfig,
+    warnings: &mut Vec<SetupWarning>,
+) -> Option<CpuLatencyRequest> {
+    use std::io::Write;
+    let us = cfg.cpu_latency_us?;
+    // The kernel reads a binary s32 (what cyclictest writes).
+    let value = i32::try_from(us).unwrap_or(i32::MAX);
+    let r = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")
+        .and_then(|mut f| f.write_all(&value.to_ne_bytes()).map(|()| f));
+    match r {
+        Ok(file) => Some(CpuLatencyRequest { _file: file }),
+        Err(e) => {
+            warnings.push(SetupWarning::CpuLatency {
+                us,
+                errno: e.raw_os_error().unwrap_or(0),
+            });
+            None
+        }
+    }
+}
+
 /// Applies the configured settings to the calling thread; returns one
 /// warning per setting that was refused.
+///
+/// The thread's timer slack is also set to 1 ns: without SCHED_FIFO the
+/// kernel may otherwise defer its wake-up by the default 50 µs.
 pub fn apply_thread_setup(cfg: &SchedConfig) -> Vec<SetupWarning> {
     let mut warnings = Vec::new();
+    // SAFETY: plain prctl on the calling thread; cannot fail for a value > 0.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
     if cfg.mlockall {
         // SAFETY: plain syscall with constant flags.
         if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {

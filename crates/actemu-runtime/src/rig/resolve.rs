@@ -386,6 +386,7 @@ fn rig_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<(String, f64, SchedCo
         cpu,
         mlockall: rt.mlockall,
         overrun,
+        ..SchedConfig::new(period_ns)
     };
     Some((name, period_ns as f64 * 1e-9, sched))
 }
