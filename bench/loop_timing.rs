@@ -10,8 +10,10 @@
 //! default `1000:16,10000:16,10000:64,10000:256`), `--pm-qos` to also run
 //! actemu holding `/dev/cpu_dma_latency` at 0 and cyclictest with
 //! `--laptop` (without it), so both sides are seen with and without the PM
-//! QoS request cyclictest makes by default. Settings the OS refuses are
-//! reported and the run goes on without them.
+//! QoS request cyclictest makes by default; `--probe` to also run the
+//! executive's bare sleep loop (no work) with the kernel's default 50 µs
+//! timer slack and with the 1 ns the executive sets. Settings the OS
+//! refuses are reported and the run goes on without them.
 
 use actemu_core::testing::{random_model, servo_with_float};
 use actemu_core::*;
@@ -123,6 +125,54 @@ fn ours(
     Ours { report }
 }
 
+/// The executive's sleep and timestamp with no work between wake-ups:
+/// separates what the tick's work does to the next wake-up (caches, TLB)
+/// from what the platform does. `slack_ns` overrides the 1 ns timer slack
+/// the executive sets (the kernel's default is 50 µs; SCHED_FIFO threads
+/// ignore it).
+fn bare_loop(
+    period_ns: u64,
+    secs: f64,
+    prio: Option<i32>,
+    cpu: Option<usize>,
+    slack_ns: Option<u64>,
+    pm_qos: bool,
+) -> Summary {
+    let ticks = (secs * 1e9 / period_ns as f64) as u64;
+    std::thread::spawn(move || {
+        let cfg = SchedConfig {
+            priority: prio,
+            cpu,
+            mlockall: true,
+            cpu_latency_us: pm_qos.then_some(0),
+            ..SchedConfig::new(period_ns)
+        };
+        let mut warnings = apply_thread_setup(&cfg);
+        let _qos = request_cpu_latency(&cfg, &mut warnings);
+        if let Some(ns) = slack_ns {
+            // SAFETY: plain prctl on the calling thread.
+            unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong) };
+        }
+        let mut h = Histogram::new();
+        let mut deadline = clock::now_ns() + period_ns;
+        for _ in 0..ticks {
+            clock::sleep_until_ns(deadline);
+            let wake = clock::now_ns();
+            h.record(wake.saturating_sub(deadline));
+            // Missed periods are skipped, as the executive's default
+            // overrun policy and cyclictest do: a catch-up loop would
+            // count one stall once per period it spans.
+            deadline += period_ns;
+            while deadline <= wake {
+                deadline += period_ns;
+            }
+        }
+        h.summary()
+    })
+    .join()
+    .unwrap()
+}
+
 struct Ct {
     p50: u64,
     p99: u64,
@@ -219,6 +269,7 @@ fn main() {
         .filter(|&p| p > 0);
     let cpu = arg("--cpu").and_then(|s| s.parse::<usize>().ok());
     let pm_qos = std::env::args().any(|a| a == "--pm-qos");
+    let probe = std::env::args().any(|a| a == "--probe");
     let cases: Vec<(u64, usize)> = arg("--cases")
         .unwrap_or_else(|| "1000:16,10000:16,10000:64,10000:256".into())
         .split(',')
@@ -269,7 +320,32 @@ fn main() {
                 println!("|  warning: {w} | | | | | | | | | | |");
             }
         };
+        let row_bare = |label: &str, b: Summary| {
+            println!(
+                "| bare loop {rate}, {label} | — | {} | {} | {} | {} | — | — | — | — | — |",
+                us(b.p50),
+                us(b.p99),
+                us(b.p999),
+                us(b.max)
+            )
+        };
         row_ct("before", cyclictest(period, secs, prio, cpu, false));
+        if probe {
+            row_bare(
+                "timer slack 50 µs",
+                bare_loop(period, secs, prio, cpu, Some(50_000), false),
+            );
+            row_bare(
+                "timer slack 1 ns",
+                bare_loop(period, secs, prio, cpu, None, false),
+            );
+            if pm_qos {
+                row_bare(
+                    "cpu_latency_us = 0",
+                    bare_loop(period, secs, prio, cpu, None, true),
+                );
+            }
+        }
         row_ours("", ours(period, n, secs, prio, cpu, false));
         if pm_qos {
             row_ours(

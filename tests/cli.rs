@@ -421,6 +421,17 @@ fn rig_level_values_are_checked() {
         "rig.realtime.priority",
         "must be a SCHED_FIFO priority in 1..=99 (got 120)",
     );
+    let text = BASE.replace(
+        "rate_hz = 1000\n",
+        "rate_hz = 1000\n[rig.realtime]\ncpu_latency_us = -1\n",
+    );
+    expect_error(
+        "cpu_latency_us",
+        &text,
+        "-1",
+        "rig.realtime.cpu_latency_us",
+        "must be a latency in 0..=2147483647 µs (got -1)",
+    );
 }
 
 #[test]

@@ -257,3 +257,35 @@ pub fn set_current_thread_fifo(priority: i32) -> Result<(), i32> {
     let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
     if r == 0 { Ok(()) } else { Err(r) }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cpu_latency_request_is_made_only_when_configured_and_a_refusal_is_a_warning() {
+        let mut warnings = Vec::new();
+        let cfg = SchedConfig::new(1_000_000);
+        assert!(request_cpu_latency(&cfg, &mut warnings).is_none());
+        assert!(warnings.is_empty());
+        let cfg = SchedConfig {
+            cpu_latency_us: Some(0),
+            ..cfg
+        };
+        // Root gets the request; anyone else gets one warning naming it.
+        match request_cpu_latency(&cfg, &mut warnings) {
+            Some(_held) => assert!(warnings.is_empty()),
+            None => {
+                assert!(matches!(
+                    warnings[..],
+                    [SetupWarning::CpuLatency { us: 0, .. }]
+                ));
+                assert!(
+                    warnings[0]
+                        .to_string()
+                        .contains("cpu latency request of 0 µs")
+                );
+            }
+        }
+    }
+}

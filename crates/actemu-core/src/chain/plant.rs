@@ -51,9 +51,9 @@ impl PlantStage {
             return [latched, 0.0, 0.0];
         }
         // Advance and output in one dispatch; a stop overrides the output.
-        let (y, delta) = self.plant.step_delta(self.float || stale_float, u);
+        let y = self.plant.step(self.float || stale_float, u);
         match stops {
-            Some(s) => s.apply(&mut self.plant, y, delta, flags),
+            Some(s) => s.apply(&mut self.plant, y, flags),
             None => y,
         }
     }
@@ -75,16 +75,10 @@ impl MechanicalStops {
         }
     }
 
-    /// The output `y` of `plant` whose state holds δ = `d`, or the stop it
-    /// ran into.
+    /// The output `y` of `plant`, or the stop it ran into.
     #[inline]
-    pub(crate) fn apply(
-        &mut self,
-        plant: &mut Plant,
-        y: [f64; 3],
-        d: f64,
-        flags: &mut Flags,
-    ) -> [f64; 3] {
+    pub(crate) fn apply(&mut self, plant: &mut Plant, y: [f64; 3], flags: &mut Flags) -> [f64; 3] {
+        let d = plant.delta();
         let stop = if d > self.stops.max_rad {
             self.stops.max_rad
         } else if d < self.stops.min_rad {

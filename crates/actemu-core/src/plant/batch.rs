@@ -233,9 +233,9 @@ impl<const N: usize> Group<N> {
 
     fn step(&mut self, u: &[[f64; 2]], float: &[bool], y: &mut [[f64; 3]]) {
         let n = self.on_float.len();
-        for c in 0..n {
-            if float[c] != self.on_float[c] {
-                self.switch(c, float[c]);
+        for (c, &f) in float.iter().enumerate().take(n) {
+            if f != self.on_float[c] {
+                self.switch(c, f);
             }
         }
         #[cfg(target_arch = "x86_64")]

@@ -204,16 +204,14 @@ impl<const N: usize> Fixed<N> {
     }
     // Its own function per N: the dispatch in `Kernel::step` becomes a jump
     // table of tail calls and each kernel gets registers to itself.
-    // Returns x[di] too, so the chain's stops read δ without a second
-    // dispatch on the kernel.
     #[inline(never)]
-    fn step(&mut self, float: bool, u: [f64; 2], di: usize) -> ([f64; 3], f64) {
+    fn step(&mut self, float: bool, u: [f64; 2]) -> [f64; 3] {
         let m = match (&self.float, float) {
             (Some(f), true) => f,
             _ => &self.nominal,
         };
         m.advance(&mut self.x, u);
-        (m.output(&self.x, u), self.x[di])
+        m.output(&self.x, u)
     }
 }
 
@@ -336,12 +334,12 @@ macro_rules! kernels {
                 }
             }
             #[inline]
-            fn step(&mut self, float: bool, u: [f64; 2], di: usize) -> ([f64; 3], f64) {
+            fn step(&mut self, float: bool, u: [f64; 2]) -> [f64; 3] {
                 match self {
-                    $(Kernel::$v(k) => k.step(float, u, di),)*
+                    $(Kernel::$v(k) => k.step(float, u),)*
                     Kernel::Flat(k) => {
                         k.advance(float, u);
-                        (k.output(float, u), k.x[di])
+                        k.output(float, u)
                     }
                 }
             }
@@ -478,14 +476,7 @@ impl Plant {
     /// both (the stepper's hot path).
     #[inline]
     pub fn step(&mut self, float: bool, u: [f64; 2]) -> [f64; 3] {
-        self.kernel.step(float, u, self.delta_state).0
-    }
-
-    /// [`Plant::step`] that also returns δ as held in the new state (what
-    /// [`Plant::delta`] would read after it), from the same dispatch.
-    #[inline]
-    pub(crate) fn step_delta(&mut self, float: bool, u: [f64; 2]) -> ([f64; 3], f64) {
-        self.kernel.step(float, u, self.delta_state)
+        self.kernel.step(float, u)
     }
 
     /// `y = Cx + Du` (the first three outputs: δ, δ̇, δ̈) for the current

@@ -377,6 +377,24 @@ fn rig_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<(String, f64, SchedCo
         Some(c) => Some(*c.get_ref() as usize),
         None => None,
     };
+    let cpu_latency_us = match &rt.cpu_latency_us {
+        Some(l) if !(0..=i32::MAX as i64).contains(l.get_ref()) => {
+            cx.err(
+                l.span(),
+                "rig.realtime.cpu_latency_us",
+                EValue,
+                format!(
+                    "must be a latency in 0..={} µs (got {})",
+                    i32::MAX,
+                    l.get_ref()
+                ),
+            );
+            ok = false;
+            None
+        }
+        Some(l) => Some(*l.get_ref() as u32),
+        None => None,
+    };
     if !ok {
         return None;
     }
@@ -386,7 +404,7 @@ fn rig_section(cx: &mut Ctx<'_>, file: &RigFile) -> Option<(String, f64, SchedCo
         cpu,
         mlockall: rt.mlockall,
         overrun,
-        ..SchedConfig::new(period_ns)
+        cpu_latency_us,
     };
     Some((name, period_ns as f64 * 1e-9, sched))
 }

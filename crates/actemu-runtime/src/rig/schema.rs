@@ -71,6 +71,8 @@ pub struct RealtimeSection {
     /// mlockall before the loop.
     #[serde(default)]
     pub mlockall: bool,
+    /// PM QoS CPU latency request held for the run, µs.
+    pub cpu_latency_us: Option<Spanned<i64>>,
 }
 
 /// The `model` table: either `file` + `title`, or `type` + the Flixan
