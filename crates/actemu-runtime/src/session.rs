@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use actemu_core::{
     Executive, FromPorts, InputBus, LockstepEnd, RunOutcome, SchedError, Summary, TickSink,
-    apply_thread_setup, output_ring,
+    apply_thread_setup, output_ring, request_cpu_latency,
 };
 
 use crate::exit::Exit;
@@ -159,9 +159,14 @@ fn real_time(
     // The settings are applied again on the real-time thread; trying them
     // here first reports a refusal once, before the run, not after it.
     let sched = rig.sched;
-    let warnings = std::thread::spawn(move || apply_thread_setup(&sched))
-        .join()
-        .unwrap_or_default();
+    let warnings = std::thread::spawn(move || {
+        let mut w = apply_thread_setup(&sched);
+        // Made and dropped at once: only whether it is permitted matters here.
+        drop(request_cpu_latency(&sched, &mut w));
+        w
+    })
+    .join()
+    .unwrap_or_default();
     for w in &warnings {
         say(&format!("  warning: {w}"));
     }
