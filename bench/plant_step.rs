@@ -320,6 +320,32 @@ fn one_by_one_and_batched_ns(n: usize, nch: usize, steps: usize) -> (f64, f64) {
     (b1, bb)
 }
 
+/// ns per call of the sensor noise's Gaussian draw (`Rng::gaussian`,
+/// Box–Muller: one `ln`, one `sqrt` and one `sincos` per two calls) and of
+/// the libm functions it calls, each on its own; min over `REPS`.
+fn noise_ns(calls: usize) -> [f64; 3] {
+    let mut best = [f64::INFINITY; 3];
+    for _ in 0..REPS {
+        let mut r = Rng::seed_from(1);
+        let t = Instant::now();
+        for _ in 0..calls {
+            black_box(r.gaussian());
+        }
+        best[0] = best[0].min(t.elapsed().as_nanos() as f64 / calls as f64);
+        let t = Instant::now();
+        for i in 0..calls {
+            black_box(black_box(0.1 + i as f64 * 1e-7).ln());
+        }
+        best[1] = best[1].min(t.elapsed().as_nanos() as f64 / calls as f64);
+        let t = Instant::now();
+        for i in 0..calls {
+            black_box(black_box(i as f64 * 3e-6).sin_cos());
+        }
+        best[2] = best[2].min(t.elapsed().as_nanos() as f64 / calls as f64);
+    }
+    best
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let only_batch = std::env::args().any(|a| a == "--batch");
@@ -382,6 +408,11 @@ fn main() {
             quiet / core
         );
     }
+    let [g, ln, sc] = noise_ns(steps);
+    println!(
+        "\nSensor noise: `Rng::gaussian` {g:.1} ns per call (every other call runs `ln` {ln:.1} ns, `sqrt` and `sincos` {sc:.1} ns, i.e. {:.1} ns per call in libm alone)",
+        (ln + sc) / 2.0
+    );
     println!(
         "\n## Rig scaling, mixed models (3, 4, 6, 8, 12 states in turn), ns per channel-step\n"
     );
