@@ -12,6 +12,10 @@
 
 use actemu_lti::Discrete;
 
+mod batch;
+
+pub use batch::{PlantBatch, PlantBatchError};
+
 /// What the caller hands the core for one channel: the discretized model,
 /// optionally its float (zero servo forward gain) variant over the same state
 /// vector, and where δ and δ̇ live in that state vector.
