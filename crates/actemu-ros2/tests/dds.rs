@@ -446,8 +446,10 @@ fn peer_restart_is_served_while_the_rate_holds() {
             .as_nanos() as i64,
         epoch,
     );
-    // Until 150 joint states arrived (60 s deadline), not a count in a
-    // wall-clock window.
+    // Until 300 joint states arrived (60 s deadline), not a count in a
+    // wall-clock window; 150 of them must be from after the kill (on a
+    // loaded machine the first ones can be ticks whose deadline, their
+    // stamp, came before the kill but which were published after it).
     let out = Command::new(PEER)
         .args([
             "listen",
@@ -455,7 +457,7 @@ fn peer_restart_is_served_while_the_rate_holds() {
             &names().join(","),
             "60000",
             "0",
-            "150",
+            "300",
         ])
         .output()
         .unwrap();
