@@ -284,8 +284,8 @@ fn plot_of_a_log_has_one_panel_per_signal_and_the_flag_bands() {
     for label in [
         "δc (rad)",
         "δ (rad)",
-        "δ̇ (rad/s)",
-        "δ̈ (rad/s²)",
+        "dδ/dt (rad/s)",
+        "d²δ/dt² (rad/s²)",
         "TL (model torque unit)",
         "t (s)",
         "rudder",

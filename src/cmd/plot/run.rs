@@ -34,8 +34,8 @@ fn axis_label(signal: &str) -> String {
         "cmd" => "δc (rad)".into(),
         "cmd_applied" => "δc applied (rad)".into(),
         "delta" => "δ (rad)".into(),
-        "delta_dot" => "δ̇ (rad/s)".into(),
-        "delta_ddot" => "δ̈ (rad/s²)".into(),
+        "delta_dot" => "dδ/dt (rad/s)".into(),
+        "delta_ddot" => "d²δ/dt² (rad/s²)".into(),
         "load" => "TL (model torque unit)".into(),
         other => other.into(),
     }
