@@ -150,6 +150,7 @@ mod request;
 mod rig;
 mod rng;
 mod runner;
+pub mod scenario;
 mod sched;
 pub mod stamp;
 mod stats;

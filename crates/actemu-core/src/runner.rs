@@ -11,6 +11,7 @@ use crate::io::{
 use crate::notify::TickNotifier;
 use crate::permit::TickGate;
 use crate::rig::Rig;
+use crate::scenario::Scenario;
 use crate::sched::{OverrunPolicy, SchedConfig, SchedError, SetupWarning, apply_thread_setup};
 use crate::stats::{Histogram, Summary};
 use crate::status::{ChannelStatus, TickTiming};
@@ -75,6 +76,7 @@ struct Engine {
     sinks: Vec<OutputSink>,
     notifiers: Vec<TickNotifier>,
     hooks: Vec<Box<dyn TickHook>>,
+    scenario: Option<Scenario>,
     frame: InputFrame,
     stats: TimingStats,
 }
@@ -108,6 +110,9 @@ impl Engine {
                 }
             }
         }
+        if let Some(s) = &mut self.scenario {
+            s.start_tick(self.rig.tick(), &mut self.rig, self.failure_log.as_mut());
+        }
         match replay {
             Some(inputs) => self.frame.copy_from(inputs),
             None => {
@@ -121,8 +126,14 @@ impl Engine {
             }
         }
         let tick = self.rig.tick();
+        if let Some(s) = &self.scenario {
+            s.override_inputs(tick, &mut self.frame);
+        }
         let t_s = tick as f64 * self.rig.dt_s();
         let status = self.rig.step(&self.frame);
+        if let Some(s) = &mut self.scenario {
+            s.end_tick(status);
+        }
         let frame = TickFrame {
             tick,
             t_s,
@@ -183,6 +194,7 @@ pub struct Executive {
     notifiers: Vec<TickNotifier>,
     gates: Vec<TickGate>,
     factories: Vec<HookFactory>,
+    scenario: Option<Scenario>,
     sched: SchedConfig,
     max_ticks: Option<u64>,
 }
@@ -210,6 +222,7 @@ impl Executive {
             notifiers: Vec::new(),
             gates: Vec::new(),
             factories: Vec::new(),
+            scenario: None,
             sched,
             max_ticks: None,
         }
@@ -258,6 +271,14 @@ impl Executive {
         self.factories.push(Box::new(factory));
         self
     }
+    /// Runs this scenario in every tick ([`crate::scenario`]): due actions
+    /// at the tick's start (failure commands after the failure queue's, and
+    /// logged in the failure log), overrides after sampling, conditions
+    /// after the step.
+    pub fn scenario(mut self, s: Scenario) -> Executive {
+        self.scenario = Some(s);
+        self
+    }
     /// Stops the run after `n` ticks.
     pub fn max_ticks(mut self, n: u64) -> Executive {
         self.max_ticks = Some(n);
@@ -276,6 +297,7 @@ impl Executive {
                 sinks: self.sinks,
                 notifiers: self.notifiers,
                 hooks,
+                scenario: self.scenario,
                 frame: InputFrame::new(n),
                 stats: TimingStats::default(),
             },
