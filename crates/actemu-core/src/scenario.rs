@@ -33,11 +33,11 @@ pub const OVERRIDE_STAMP_NS: u64 = u64::MAX;
 
 /// When an action acts.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Trigger {
+pub enum When {
     /// At the start of this tick.
     Tick(u64),
     /// At the tick after the first tick whose outputs meet the condition.
-    When(Condition),
+    Met(Condition),
 }
 
 /// A condition on one tick's outputs.
@@ -90,7 +90,7 @@ pub enum Effect {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScenarioAction {
     /// When.
-    pub trigger: Trigger,
+    pub when: When,
     /// What, in order.
     pub effects: Vec<Effect>,
 }
@@ -181,9 +181,9 @@ impl Scenario {
                     }
                 }
             }
-            match a.trigger {
-                Trigger::Tick(k) => timed.push((k, i as u32)),
-                Trigger::When(c) => {
+            match a.when {
+                When::Tick(k) => timed.push((k, i as u32)),
+                When::Met(c) => {
                     let Condition::AbsDeltaAbove { channel, .. } = c;
                     check(i, channel)?;
                     waiting.push((c, i as u32));
@@ -331,7 +331,7 @@ mod tests {
         let s = Scenario::new(
             vec![
                 ScenarioAction {
-                    trigger: Trigger::Tick(0),
+                    when: When::Tick(0),
                     effects: vec![Effect::Override {
                         channel: 0,
                         cmd_rad: Some(0.1),
@@ -339,7 +339,7 @@ mod tests {
                     }],
                 },
                 ScenarioAction {
-                    trigger: Trigger::When(Condition::AbsDeltaAbove {
+                    when: When::Met(Condition::AbsDeltaAbove {
                         channel: 0,
                         rad: 0.05,
                     }),
@@ -374,7 +374,7 @@ mod tests {
     fn out_of_range_channels_are_refused_at_build() {
         let e = Scenario::new(
             vec![ScenarioAction {
-                trigger: Trigger::Tick(3),
+                when: When::Tick(3),
                 effects: vec![Effect::Release { channel: 2 }],
             }],
             2,

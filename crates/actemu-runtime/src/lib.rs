@@ -48,6 +48,7 @@ pub mod profile;
 #[cfg(feature = "mcap")]
 pub mod record;
 pub mod rig;
+pub mod scenario;
 pub mod session;
 
 pub use crate::exit::Exit;
