@@ -49,6 +49,29 @@ pub fn load_rig(path: &Path) -> Result<LoadedRig, ExitCode> {
     })
 }
 
+/// Loads `path` as a scenario of `rig`, or prints every error on stderr
+/// and gives the exit code.
+pub fn load_scenario(
+    path: Option<&Path>,
+    rig: &LoadedRig,
+) -> Result<Option<actemu_runtime::scenario::LoadedScenario>, ExitCode> {
+    let Some(path) = path else { return Ok(None) };
+    actemu_runtime::scenario::load(path, rig)
+        .map(Some)
+        .map_err(|errors| {
+            for e in &errors.0 {
+                eprintln!("error: {e}");
+            }
+            let n = errors.0.len();
+            eprintln!(
+                "error: {} has {n} error{}",
+                path.display(),
+                if n == 1 { "" } else { "s" }
+            );
+            Exit::BadInput.into()
+        })
+}
+
 /// The number of ticks k with k·dt < `duration_s` (at least 1), or a message.
 pub fn ticks_for(duration_s: f64, dt_s: f64) -> anyhow::Result<u64> {
     if !(duration_s.is_finite() && duration_s > 0.0) {

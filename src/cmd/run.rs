@@ -12,12 +12,16 @@ use actemu_runtime::Exit;
 use actemu_runtime::session::{self, RunOptions};
 
 use crate::cli::RunArgs;
-use crate::cmd::{load_rig, ticks_for};
+use crate::cmd::{load_rig, load_scenario, ticks_for};
 
 /// Runs `run`.
 pub fn run(a: &RunArgs, quiet: bool) -> anyhow::Result<ExitCode> {
     let mut rig = match load_rig(&a.rig) {
         Ok(r) => r,
+        Err(code) => return Ok(code),
+    };
+    let scenario = match load_scenario(a.scenario.as_deref(), &rig) {
+        Ok(s) => s,
         Err(code) => return Ok(code),
     };
     if let Some(p) = &a.log {
@@ -46,7 +50,7 @@ pub fn run(a: &RunArgs, quiet: bool) -> anyhow::Result<ExitCode> {
         .context("installing the signal handlers")?;
         signal_hook::flag::register(sig, stop.clone()).context("installing the signal handlers")?;
     }
-    match session::run(&rig, opts, &stop, &mut |line| eprintln!("{line}")) {
+    match session::run_scenario(&rig, scenario.as_ref(), opts, &stop, &mut |line| eprintln!("{line}")) {
         Ok(exit) => Ok(exit.into()),
         Err(e) => {
             eprintln!("error: {e}");

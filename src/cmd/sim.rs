@@ -20,7 +20,7 @@ use actemu_runtime::csvout::CsvSink;
 use actemu_runtime::{Exit, TickSink, profile};
 
 use crate::cli::SimArgs;
-use crate::cmd::{load_rig, ticks_for};
+use crate::cmd::{load_rig, load_scenario, ticks_for};
 
 /// Runs `sim`.
 pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
@@ -28,7 +28,23 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         Ok(r) => r,
         Err(code) => return Ok(code),
     };
+    let scenario = match load_scenario(a.scenario.as_deref(), &rig) {
+        Ok(s) => s,
+        Err(code) => return Ok(code),
+    };
     let names = rig.names();
+    // The scenario runs in the tick; its failure commands go to a failure
+    // log and every action to the MCAP log as events.
+    let mut exec = actemu_core::Executive::new(rig.build_rig(), rig.sched);
+    #[allow(unused_mut)]
+    let mut feed = None;
+    if let Some(s) = &scenario {
+        let mut compiled = s.compile(names.len());
+        let events = compiled.events();
+        let (fs, fl) = actemu_core::failure_log(s.actions.iter().map(|a| a.effects.len()).sum());
+        exec = exec.scenario(compiled).failure_log(fs);
+        feed = Some((fl, events, s.clone()));
+    }
     let profile = match profile::read(&a.profile, &names) {
         Ok(p) => p,
         Err(e) => {
@@ -58,10 +74,19 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
     };
     #[cfg(feature = "mcap")]
     let mut mcap = match plan {
-        Some(p) => Some(actemu_runtime::record::DirectLog::new(
-            p.time_origin_ns(0).overwrite(a.overwrite).writer()?,
-            dt,
-        )),
+        Some(p) => {
+            let log = actemu_runtime::record::DirectLog::new(
+                p.time_origin_ns(0).overwrite(a.overwrite).writer()?,
+                dt,
+            );
+            Some(match feed.take() {
+                Some((fl, events, scenario)) => log.scenario(
+                    fl,
+                    actemu_runtime::record::ScenarioFeed { events, scenario },
+                ),
+                None => log,
+            })
+        }
         None => None,
     };
     // CSV to --out, else to stdout unless an MCAP log is the output.
@@ -88,7 +113,7 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         pb
     });
     let started = Instant::now();
-    let mut sim = rig.lockstep();
+    let mut sim = exec.into_lockstep();
     let mut stager = profile::Stager::new(&profile, names.len(), dt);
     let mut sinks: Vec<&mut dyn TickSink> = Vec::new();
     if let Some(c) = &mut csv {

@@ -105,6 +105,27 @@ pub struct ScenarioEvent {
     pub action: u32,
 }
 
+/// The consumer side of [`Scenario::events`] (the log's thread or the
+/// lockstep driver).
+pub struct ScenarioEvents(rtrb::Consumer<ScenarioEvent>);
+
+impl core::fmt::Debug for ScenarioEvents {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("ScenarioEvents").finish()
+    }
+}
+
+impl ScenarioEvents {
+    /// The next event, if any.
+    pub fn pop(&mut self) -> Option<ScenarioEvent> {
+        self.0.pop().ok()
+    }
+    /// True once the scenario (the tick) is gone.
+    pub fn is_abandoned(&self) -> bool {
+        self.0.is_abandoned()
+    }
+}
+
 /// Why a scenario cannot run on a rig.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum ScenarioError {
@@ -213,10 +234,10 @@ impl Scenario {
     /// action once, so it fills only if nobody drains it and actions repeat
     /// (they do not: each acts once), and a full ring counts the event as
     /// dropped ([`Scenario::dropped_events`]).
-    pub fn events(&mut self) -> rtrb::Consumer<ScenarioEvent> {
+    pub fn events(&mut self) -> ScenarioEvents {
         let (p, c) = rtrb::RingBuffer::new(self.actions.len().max(1));
         self.events = Some(p);
-        c
+        ScenarioEvents(c)
     }
 
     /// Events that a full ring dropped.

@@ -18,7 +18,58 @@ use actemu_mcap::{
 use std::sync::mpsc::Receiver;
 
 use crate::rig::LoadedRig;
+use crate::scenario::LoadedScenario;
+use actemu_core::scenario::ScenarioEvents;
 use actemu_core::{SinkError, TickSink};
+
+/// A scenario's events on their way to the log: every action that took
+/// effect becomes a `scenario_action` event at the tick it acted at.
+#[derive(Debug)]
+pub struct ScenarioFeed {
+    /// The tick's side.
+    pub events: ScenarioEvents,
+    /// The scenario (the events' descriptions).
+    pub scenario: LoadedScenario,
+}
+
+impl ScenarioFeed {
+    /// Writes every event waiting to `w`, each at its own tick.
+    pub fn write_to(&mut self, w: &mut LogWriter) -> Result<(), RecordError> {
+        while let Some(e) = self.events.pop() {
+            let (detail, data) = self.scenario.event(e);
+            w.write_event(e.tick, crate::scenario::EVENT_KIND, None, 1, &detail, &data)?;
+        }
+        Ok(())
+    }
+
+    /// Real time: a thread that hands every event to the recorder as a
+    /// note (written at the recorder's last tick, the event's own tick in
+    /// its data) until `stop` is raised and the tick is gone.
+    pub fn spawn_forwarder(
+        mut self,
+        notes: std::sync::mpsc::Sender<Note>,
+    ) -> std::thread::JoinHandle<()> {
+        std::thread::spawn(move || {
+            loop {
+                let gone = self.events.is_abandoned();
+                while let Some(e) = self.events.pop() {
+                    let (detail, data) = self.scenario.event(e);
+                    let _ = notes.send(Note {
+                        kind: crate::scenario::EVENT_KIND.to_string(),
+                        channel: None,
+                        count: 1,
+                        detail: format!("{detail} (acted at tick {})", e.tick),
+                        data,
+                    });
+                }
+                if gone {
+                    break;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+        })
+    }
+}
 
 /// Capacity of the failure log (applied failure commands waiting for the
 /// recorder).
@@ -178,11 +229,16 @@ pub struct RingLog {
     /// Notes from other threads (the ports' logged warnings,
     /// [`crate::log_events`]), written as events at the last tick written.
     pub notes: Receiver<Note>,
+    /// The scenario's events, if the run has one.
+    pub scenario: Option<ScenarioFeed>,
 }
 
 impl RingLog {
     fn drain(&mut self) -> Result<(), RecordError> {
         self.writer.drain(&mut self.rx, Some(&mut self.failures))?;
+        if let Some(f) = &mut self.scenario {
+            f.write_to(&mut self.writer)?;
+        }
         while let Ok(n) = self.notes.try_recv() {
             let tick = self.writer.stats().last_tick;
             self.writer
@@ -220,12 +276,27 @@ pub struct DirectLog {
     /// The writer.
     pub writer: LogWriter,
     dt_s: f64,
+    failures: Option<FailureLogReceiver>,
+    scenario: Option<ScenarioFeed>,
 }
 
 impl DirectLog {
     /// Writes ticks of period `dt_s` to `writer`.
     pub fn new(writer: LogWriter, dt_s: f64) -> DirectLog {
-        DirectLog { writer, dt_s }
+        DirectLog {
+            writer,
+            dt_s,
+            failures: None,
+            scenario: None,
+        }
+    }
+
+    /// Also writes the executive's applied failure commands (from its
+    /// failure log) and the scenario's events, each before its tick.
+    pub fn scenario(mut self, failures: FailureLogReceiver, feed: ScenarioFeed) -> DirectLog {
+        self.failures = Some(failures);
+        self.scenario = Some(feed);
+        self
     }
 }
 
@@ -236,6 +307,14 @@ impl TickSink for DirectLog {
         inputs: &[ChannelInput],
         status: &[ChannelStatus],
     ) -> Result<(), SinkError> {
+        if let Some(f) = &mut self.failures {
+            while let Some(a) = f.pop() {
+                self.writer.write_failure(a);
+            }
+        }
+        if let Some(s) = &mut self.scenario {
+            s.write_to(&mut self.writer)?;
+        }
         // Timing 0: lockstep has no deadlines, and a measured TET would make
         // two runs' logs differ.
         self.writer.write_tick(

@@ -20,6 +20,7 @@ use crate::lock::{LockError, RigLock};
 use crate::monitor::{self, CsvLog, Tally, us};
 use crate::ports::{OpenError, Ports};
 use crate::rig::{LoadedRig, LogFormat};
+use crate::scenario::LoadedScenario;
 
 /// How to run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -63,6 +64,20 @@ pub enum RunError {
 /// [`Exit::Ok`].
 pub fn run(
     rig: &LoadedRig,
+    opts: RunOptions,
+    stop: &Arc<AtomicBool>,
+    say: &mut dyn FnMut(&str),
+) -> Result<Exit, RunError> {
+    run_scenario(rig, None, opts, stop, say)
+}
+
+/// [`run`] with a scenario ([`crate::scenario`]) run by the tick; its
+/// actions that take effect are recorded in the MCAP log (failure commands
+/// as `failure_*` events that replay re-applies, every action as a
+/// `scenario_action` event).
+pub fn run_scenario(
+    rig: &LoadedRig,
+    scenario: Option<&LoadedScenario>,
     opts: RunOptions,
     stop: &Arc<AtomicBool>,
     say: &mut dyn FnMut(&str),
@@ -111,6 +126,23 @@ pub fn run(
         say(&format!("  {line}"));
     }
     let exec = exec.inputs(bus.into_sampler());
+    let (exec, feed) = match scenario {
+        Some(s) => {
+            say(&format!(
+                "  scenario: {} ({} action{})",
+                s.path.display(),
+                s.actions.len(),
+                if s.actions.len() == 1 { "" } else { "s" }
+            ));
+            for d in &s.descriptions {
+                say(&format!("    {d}"));
+            }
+            let mut compiled = s.compile(names.len());
+            let events = compiled.events();
+            (exec.scenario(compiled), Some((events, s.clone())))
+        }
+        None => (exec, None),
+    };
     let exec = match max_ticks {
         Some(n) => exec.max_ticks(n),
         None => exec,
@@ -127,9 +159,9 @@ pub fn run(
     #[cfg(not(feature = "mcap"))]
     let mcap = None::<()>;
     let code = if opts.lockstep {
-        lockstep(exec, rig, log, mcap, max_ticks, stop, quiet, &mut t, say)?
+        lockstep(exec, rig, log, mcap, feed, max_ticks, stop, quiet, &mut t, say)?
     } else {
-        real_time(exec, rig, log, mcap, stop, quiet, &mut t, say)?
+        real_time(exec, rig, log, mcap, feed, stop, quiet, &mut t, say)?
     };
     drop(lock);
     Ok(code)
@@ -145,12 +177,16 @@ type Mcap = Option<(
 #[cfg(not(feature = "mcap"))]
 type Mcap = Option<()>;
 
+/// The scenario's event ring and the scenario, if the run has one.
+type Feed = Option<(actemu_core::scenario::ScenarioEvents, LoadedScenario)>;
+
 #[allow(clippy::too_many_arguments)]
 fn real_time(
     exec: Executive,
     rig: &LoadedRig,
     log: Option<CsvLog>,
     mcap: Mcap,
+    feed: Feed,
     stop: &Arc<AtomicBool>,
     quiet: bool,
     t: &mut Ports,
@@ -179,8 +215,15 @@ fn real_time(
     if let Some(r) = &recorder {
         crate::log_events::record_events_to(r.note_sender());
     }
+    #[cfg(feature = "mcap")]
+    let forwarder = match (&recorder, feed) {
+        (Some(r), Some((events, scenario))) => Some(
+            crate::record::ScenarioFeed { events, scenario }.spawn_forwarder(r.note_sender()),
+        ),
+        _ => None,
+    };
     #[cfg(not(feature = "mcap"))]
-    let _ = mcap;
+    let _ = (mcap, feed);
     // The status line's tail: the transports' counters, then the recorder's.
     let transports_status = t.status_probe();
     #[cfg(feature = "mcap")]
@@ -203,6 +246,12 @@ fn real_time(
     // The executive has stopped: the ports go (outside their runtimes).
     t.shutdown();
     let report = report??;
+    // The scenario's ring is gone with the executive: its last events are
+    // with the recorder once the forwarder ends.
+    #[cfg(feature = "mcap")]
+    if let Some(f) = forwarder {
+        f.join().map_err(|_| RunError::Panicked("scenario"))?;
+    }
     let m = mon.join().map_err(|_| RunError::Panicked("monitor"))?;
     // The executive has stopped: the recorder drains what is left and
     // finishes the file (summary, indexes, footer).
@@ -276,6 +325,7 @@ fn lockstep(
     rig: &LoadedRig,
     log: Option<CsvLog>,
     mcap: Mcap,
+    feed: Feed,
     max_ticks: Option<u64>,
     stop: &AtomicBool,
     quiet: bool,
@@ -298,12 +348,14 @@ fn lockstep(
                 rx,
                 failures,
                 notes,
+                scenario: feed
+                    .map(|(events, scenario)| crate::record::ScenarioFeed { events, scenario }),
             })
         }
         None => None,
     };
     #[cfg(not(feature = "mcap"))]
-    let _ = mcap;
+    let _ = (mcap, feed);
     let mut csv = log.map(|l| CsvTick(l, rig.dt_s));
     let mut tally = Tally::named(rig.names());
     let started = Instant::now();
