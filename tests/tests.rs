@@ -16,5 +16,7 @@ mod rigs;
 #[cfg(feature = "ros2")]
 mod ros2;
 mod run;
+#[cfg(feature = "mcap")]
+mod scenario;
 mod shm;
 mod util;

@@ -50,7 +50,9 @@ pub fn run(a: &RunArgs, quiet: bool) -> anyhow::Result<ExitCode> {
         .context("installing the signal handlers")?;
         signal_hook::flag::register(sig, stop.clone()).context("installing the signal handlers")?;
     }
-    match session::run_scenario(&rig, scenario.as_ref(), opts, &stop, &mut |line| eprintln!("{line}")) {
+    match session::run_scenario(&rig, scenario.as_ref(), opts, &stop, &mut |line| {
+        eprintln!("{line}")
+    }) {
         Ok(exit) => Ok(exit.into()),
         Err(e) => {
             eprintln!("error: {e}");

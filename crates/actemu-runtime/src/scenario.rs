@@ -29,7 +29,7 @@ use actemu_core::{FailureRequest, Trigger};
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::rig::{Locator, LoadedRig, RigError, RigErrorKind, RigErrors};
+use crate::rig::{LoadedRig, Locator, RigError, RigErrorKind, RigErrors};
 
 /// A scenario file as written.
 #[derive(Debug, Deserialize)]
@@ -151,8 +151,7 @@ pub fn parse(path: &Path, text: &str, rig: &LoadedRig) -> Result<LoadedScenario,
             )
         };
         // The trigger.
-        let n_triggers =
-            s.t_s.is_some() as u8 + s.tick.is_some() as u8 + s.when.is_some() as u8;
+        let n_triggers = s.t_s.is_some() as u8 + s.tick.is_some() as u8 + s.when.is_some() as u8;
         let mut when = None;
         let mut when_text = String::new();
         if n_triggers != 1 {
@@ -160,7 +159,9 @@ pub fn parse(path: &Path, text: &str, rig: &LoadedRig) -> Result<LoadedScenario,
                 a.span(),
                 key.clone(),
                 RigErrorKind::Schema,
-                format!("an action needs exactly one of `t_s`, `tick` or `when` (got {n_triggers})"),
+                format!(
+                    "an action needs exactly one of `t_s`, `tick` or `when` (got {n_triggers})"
+                ),
             );
         } else if let Some(t) = &s.t_s {
             let v = *t.get_ref();
@@ -400,7 +401,9 @@ mod tests {
             "s.toml:3:8: action[0].fail: failure request: unknown actuator \"rudder\""
         );
         assert_eq!(
-            errors("[[action]]\ntick = 3\nrelease = \"elevon_lo\"\n\n[[action]]\nt_s = -1\nrelease = \"elevon_lo\"\n"),
+            errors(
+                "[[action]]\ntick = 3\nrelease = \"elevon_lo\"\n\n[[action]]\nt_s = -1\nrelease = \"elevon_lo\"\n"
+            ),
             "s.toml:6:7: action[1].t_s: must be a finite time >= 0 s (got -1)"
         );
         let e = errors(

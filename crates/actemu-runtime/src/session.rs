@@ -159,7 +159,9 @@ pub fn run_scenario(
     #[cfg(not(feature = "mcap"))]
     let mcap = None::<()>;
     let code = if opts.lockstep {
-        lockstep(exec, rig, log, mcap, feed, max_ticks, stop, quiet, &mut t, say)?
+        lockstep(
+            exec, rig, log, mcap, feed, max_ticks, stop, quiet, &mut t, say,
+        )?
     } else {
         real_time(exec, rig, log, mcap, feed, stop, quiet, &mut t, say)?
     };
@@ -217,9 +219,9 @@ fn real_time(
     }
     #[cfg(feature = "mcap")]
     let forwarder = match (&recorder, feed) {
-        (Some(r), Some((events, scenario))) => Some(
-            crate::record::ScenarioFeed { events, scenario }.spawn_forwarder(r.note_sender()),
-        ),
+        (Some(r), Some((events, scenario))) => {
+            Some(crate::record::ScenarioFeed { events, scenario }.spawn_forwarder(r.note_sender()))
+        }
         _ => None,
     };
     #[cfg(not(feature = "mcap"))]

@@ -22,8 +22,8 @@ use actemu_core::{
 };
 use actemu_models::ActuatorModel;
 
-pub use error::{RigError, RigErrorKind, RigErrors};
 pub(crate) use error::Locator;
+pub use error::{RigError, RigErrorKind, RigErrors};
 
 /// Most actuators one rig may have ([`actemu_core::MAX_CHANNELS`]); a port
 /// whose wire format holds fewer refuses a bigger rig at load.
