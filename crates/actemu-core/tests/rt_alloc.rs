@@ -247,6 +247,73 @@ fn realtime_allocates_nothing() {
     assert_eq!(n, 0, "allocations on the real-time thread");
 }
 
+/// A scenario in the tick: timed failures, overrides and releases on every
+/// channel, a condition per channel, the failure log and the event ring.
+fn scenario_allocates_nothing() {
+    use actemu_core::scenario::{Condition, Effect, Scenario, ScenarioAction, When};
+    let mut actions = Vec::new();
+    for ch in 0..N as u32 {
+        let k = 30 + 7 * ch as u64;
+        actions.push(ScenarioAction {
+            when: When::Tick(k),
+            effects: vec![Effect::Override {
+                channel: ch,
+                cmd_rad: Some(0.2),
+                load: Some(1.0),
+            }],
+        });
+        actions.push(ScenarioAction {
+            when: When::Tick(k + 500),
+            effects: vec![Effect::Release { channel: ch }],
+        });
+        actions.push(ScenarioAction {
+            when: When::Tick(k + 100),
+            effects: vec![Effect::Failure(FailureCommand {
+                channel: ch,
+                action: FailureAction::Set(Failure::Drift { rate_rad_s: 0.01 }),
+            })],
+        });
+        actions.push(ScenarioAction {
+            when: When::Met(Condition::AbsDeltaAbove {
+                channel: ch,
+                rad: 0.05,
+            }),
+            effects: vec![Effect::Failure(FailureCommand {
+                channel: ch,
+                action: FailureAction::ClearAll,
+            })],
+        });
+    }
+    let n_actions = actions.len();
+    let mut sc = Scenario::new(actions, N).unwrap();
+    let mut events = sc.events();
+    let (fs, mut fl) = failure_log(4 * N);
+    let mut ls = Executive::new(build_rig(), SchedConfig::new(1_000_000))
+        .scenario(sc)
+        .failure_log(fs)
+        .into_lockstep();
+    ls.run(20); // warm-up
+    A.arm();
+    let mut fired = 0;
+    let mut logged = 0;
+    for _ in 0..2000u64 {
+        ls.step();
+        while events.pop().is_some() {
+            fired += 1;
+        }
+        while fl.pop().is_some() {
+            logged += 1;
+        }
+    }
+    A.disarm();
+    let n = A.take();
+    println!(
+        "scenario: 2000 ticks x {N} channels, {n_actions} actions, {fired} fired, {logged} failure commands logged, {n} allocations"
+    );
+    assert!(fired >= 3 * N, "the timed actions fired ({fired})");
+    assert_eq!(n, 0, "allocations on the tick path with a scenario");
+}
+
 fn main() {
     // The counter itself works: one armed allocation is seen.
     A.arm();
@@ -256,5 +323,6 @@ fn main() {
     assert_eq!(A.take(), 1, "counting allocator self-check");
     lockstep_allocates_nothing();
     realtime_allocates_nothing();
-    println!("2 passed, 0 failed");
+    scenario_allocates_nothing();
+    println!("3 passed, 0 failed");
 }
