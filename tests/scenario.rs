@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use actemu_testkit::read_csv;
 
-use crate::util::{cmd, describe, shipped_with_name, temp_dir, write};
+use crate::util::{cmd, describe, root, shipped_with_name, temp_dir, write};
 
 /// A copy of the shipped elevons rig under a name unique to this test.
 fn rig_copy(test: &str) -> (PathBuf, PathBuf) {
@@ -228,4 +228,18 @@ fn a_scenario_gives_the_same_bits_in_sim_and_run_lockstep_and_both_logs_replay()
             "{log}: {info}"
         );
     }
+}
+
+#[test]
+fn the_shipped_scenario_runs_on_its_rig_and_its_log_replays() {
+    let (dir, rig) = rig_copy("shipped");
+    let scenario = root().join("launch-configs/scenarios/elevon-jam.toml");
+    let text = std::fs::read_to_string(&scenario).unwrap();
+    sim(&dir, &rig, "t\n", Some(&text), &["--log", "shipped.mcap"]);
+    let out = cmd()
+        .current_dir(&dir)
+        .args(["replay", "--verify", "shipped.mcap"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
 }

@@ -1,4 +1,4 @@
-//! `actemu run RIG.toml [--duration S] [--lockstep]`: the rig served to its
+//! `actemu run RIG.toml [--duration S] [--lockstep] [--scenario FILE]`: the rig served to its
 //! transports in real time (or lockstep) until Ctrl-C/SIGTERM or the
 //! duration (`actemu_runtime::session`), every line on stderr.
 

@@ -1,5 +1,5 @@
 //! `actemu sim RIG.toml --profile P.csv [--duration S] [--out OUT.csv]
-//! [--log OUT.mcap] [--overwrite]`: offline lockstep, as fast as possible,
+//! [--log OUT.mcap] [--overwrite] [--scenario FILE]`: offline lockstep, as fast as possible,
 //! every tick written as CSV and/or MCAP. Without `--log`, a rig whose
 //! `[log]` is enabled with format MCAP records to its `[log] path` (default
 //! `<rig>-<UTC timestamp>.mcap`); a CSV-format `[log]` is not used by `sim`
@@ -7,7 +7,9 @@
 //!
 //! The MCAP log of `sim` is deterministic: its time origin is 0 and its
 //! timing fields (wake latency, TET) are 0, so the same rig file and
-//! profile give byte-identical logs.
+//! profile give byte-identical logs. A scenario (`--scenario`,
+//! `actemu_runtime::scenario`) runs in the tick as in `run`; its failure
+//! commands and `scenario_action` events are written before their tick.
 
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
