@@ -10,7 +10,8 @@ use crate::chain::{
     SensorPath, TimeoutWatch,
 };
 use crate::config::{
-    ChannelBounds, ChannelConfig, ConfigError, Failure, FailureKind, HardoverDir, TimeoutAction,
+    ChannelBounds, ChannelConfig, ConfigError, Failure, FailureKind, HardoverDir, PositionLimits,
+    RateLimit, TimeoutAction,
 };
 use crate::io::ChannelInput;
 use crate::plant::Plant;
@@ -128,6 +129,45 @@ impl ActiveFailures {
     }
 }
 
+/// Why a limits change was refused. Display names the channel and reads
+/// like `channel 2: has no rate limit to change (the rig file sets none)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum LimitsError {
+    /// The channel index is out of range.
+    #[error("channel {channel}: no such channel ({n_channels} channels)")]
+    NoSuchChannel {
+        /// The index given.
+        channel: usize,
+        /// Channels in the rig.
+        n_channels: usize,
+    },
+    /// A rate is not finite and > 0.
+    #[error("channel {channel}: rate limits must be finite and > 0")]
+    BadRateLimit {
+        /// Channel index.
+        channel: usize,
+    },
+    /// The position limits are not finite with min < max.
+    #[error("channel {channel}: position limits must be finite with min < max")]
+    BadPositionLimits {
+        /// Channel index.
+        channel: usize,
+    },
+    /// The channel was built without a rate limit.
+    #[error("channel {channel}: has no rate limit to change (the rig file sets none)")]
+    NoRateLimit {
+        /// Channel index.
+        channel: usize,
+    },
+    /// The channel was built without position limits.
+    #[error("channel {channel}: has no position limits to change (the rig file sets none)")]
+    NoPositionLimits {
+        /// Channel index.
+        channel: usize,
+    },
+}
+
 /// One channel: its configuration and the stages of its effects chain, each
 /// holding its own state.
 #[derive(Debug, Clone)]
@@ -218,6 +258,45 @@ impl Channel {
             plant_fault_ticks: 0,
             cfg,
         })
+    }
+
+    /// Changes the rate and/or position limits from the next tick on
+    /// ([`crate::Rig::set_limits`]); `cfg` follows, so
+    /// [`crate::Rig::config`] shows the limits in force.
+    pub(crate) fn set_limits(
+        &mut self,
+        channel: usize,
+        rate: Option<RateLimit>,
+        position: Option<PositionLimits>,
+        dt_s: f64,
+    ) -> Result<(), LimitsError> {
+        if let Some(r) = rate {
+            if !(r.up_rad_s.is_finite() && r.up_rad_s > 0.0)
+                || !(r.down_rad_s.is_finite() && r.down_rad_s > 0.0)
+            {
+                return Err(LimitsError::BadRateLimit { channel });
+            }
+            if self.rate.is_none() {
+                return Err(LimitsError::NoRateLimit { channel });
+            }
+        }
+        if let Some(l) = position {
+            if !(l.min_rad.is_finite() && l.max_rad.is_finite() && l.min_rad < l.max_rad) {
+                return Err(LimitsError::BadPositionLimits { channel });
+            }
+            if self.clip.is_none() {
+                return Err(LimitsError::NoPositionLimits { channel });
+            }
+        }
+        if let (Some(r), Some(stage)) = (rate, &mut self.rate) {
+            stage.set(r, dt_s);
+            self.cfg.rate_limit = Some(r);
+        }
+        if let (Some(l), Some(stage)) = (position, &mut self.clip) {
+            stage.set(l);
+            self.cfg.position_limits = Some(l);
+        }
+        Ok(())
     }
 
     /// The plant being stepped.

@@ -158,7 +158,9 @@ mod status;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
 
-pub use crate::channel::{ActiveFailures, ChannelCounters, FailureError, PLANT_GUARD_PER_REACH};
+pub use crate::channel::{
+    ActiveFailures, ChannelCounters, FailureError, LimitsError, PLANT_GUARD_PER_REACH,
+};
 pub use crate::config::{
     ChannelBounds, ChannelConfig, CommandTimeout, ConfigError, Deadband, FULL_TURN_RAD, Failure,
     FailureKind, HardoverDir, Hysteresis, MAX_DELAY_TICKS, MIN_QUANTUM, MIN_QUANTUM_PER_REACH,
@@ -190,7 +192,7 @@ pub use crate::port::{
     PortSpec, ReportsProbe, RigInfo, SectionError, default_ring_ticks, fifo_below,
 };
 pub use crate::request::{FailureParseError, FailureRequest, FailureTarget};
-pub use crate::rig::{Rig, RigBuildError, RigBuilder};
+pub use crate::rig::{LimitsCommand, Rig, RigBuildError, RigBuilder};
 pub use crate::rng::{Rng, SplitMix64};
 pub use crate::runner::{
     Executive, HookFactory, LockstepRunner, RunOutcome, RunReport, TimingStats,

@@ -1,11 +1,25 @@
 //! A rig: N channels of mixed models stepped together on one tick index.
 
-use crate::channel::{ActiveFailures, Channel, ChannelCounters, FailureError};
-use crate::config::{ChannelConfig, ConfigError, Failure, FailureKind};
+use crate::channel::{ActiveFailures, Channel, ChannelCounters, FailureError, LimitsError};
+use crate::config::{
+    ChannelConfig, ConfigError, Failure, FailureKind, PositionLimits, RateLimit,
+};
 use crate::io::{FailureAction, FailureCommand, InputFrame};
 use crate::plant::{Plant, PlantError, PlantSpec};
 use crate::rng::SplitMix64;
 use crate::status::ChannelStatus;
+
+/// A run-time change of one channel's limits ([`Rig::set_limits`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct LimitsCommand {
+    /// Channel index.
+    pub channel: u32,
+    /// The new command rate limit, if it changes.
+    pub rate_limit: Option<RateLimit>,
+    /// The new command position limits, if they change.
+    pub position_limits: Option<PositionLimits>,
+}
 
 /// Why a rig could not be built. Names the channel by index and name.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -250,6 +264,27 @@ impl Rig {
             self.last_failure_error = Some(e);
         }
         r
+    }
+    /// Changes a channel's limits at run time, from the next [`Rig::step`]
+    /// on: the command rate limit and/or the command position limits
+    /// (`None` keeps that one). Only limits the channel was built with can
+    /// change (a stage is never added at run time); the rate limiter goes on
+    /// from its current output, so a change never makes the command jump.
+    /// The mechanical stops and the hardover target stay as built.
+    ///
+    /// # Real-time
+    /// Allocation-free, O(1).
+    pub fn set_limits(&mut self, cmd: LimitsCommand) -> Result<(), LimitsError> {
+        let n_channels = self.channels.len();
+        let channel = cmd.channel as usize;
+        let dt_s = self.dt_s;
+        self.channels
+            .get_mut(channel)
+            .ok_or(LimitsError::NoSuchChannel {
+                channel,
+                n_channels,
+            })?
+            .set_limits(channel, cmd.rate_limit, cmd.position_limits, dt_s)
     }
     /// Failure commands that could not be applied, and the last such error.
     pub fn failure_command_errors(&self) -> (u64, Option<FailureError>) {

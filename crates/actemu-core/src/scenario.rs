@@ -23,7 +23,7 @@
 //! to a wait-free ring ([`Scenario::events`]) for the log's events topic.
 
 use crate::io::{AppliedFailure, FailureCommand, FailureLogSink, InputFrame, Sample};
-use crate::rig::Rig;
+use crate::rig::{LimitsCommand, Rig};
 use crate::status::ChannelStatus;
 
 /// The arrival stamp of an overriding sample: no clock gives it, so an
@@ -83,6 +83,10 @@ pub enum Effect {
         /// Channel index.
         channel: u32,
     },
+    /// Changes a channel's rate and/or position limits
+    /// ([`Rig::set_limits`]); a refusal is counted
+    /// ([`Scenario::refused_limits`]).
+    Limits(LimitsCommand),
 }
 
 /// One action of a scenario: a trigger and the effects it fires (one
@@ -165,6 +169,7 @@ pub struct Scenario {
     overrides: Vec<Overridden>,
     events: Option<rtrb::Producer<ScenarioEvent>>,
     dropped_events: u64,
+    refused_limits: u64,
 }
 
 impl core::fmt::Debug for Scenario {
@@ -197,6 +202,7 @@ impl Scenario {
             for e in &a.effects {
                 match *e {
                     Effect::Failure(c) => check(i, c.channel)?,
+                    Effect::Limits(c) => check(i, c.channel)?,
                     Effect::Override { channel, .. } | Effect::Release { channel } => {
                         check(i, channel)?
                     }
@@ -222,6 +228,7 @@ impl Scenario {
             overrides: vec![Overridden::default(); n_channels],
             events: None,
             dropped_events: 0,
+            refused_limits: 0,
         })
     }
 
@@ -238,6 +245,11 @@ impl Scenario {
         let (p, c) = rtrb::RingBuffer::new(self.actions.len().max(1));
         self.events = Some(p);
         ScenarioEvents(c)
+    }
+
+    /// Limits changes the rig refused (a channel without that stage).
+    pub fn refused_limits(&self) -> u64 {
+        self.refused_limits
     }
 
     /// Events that a full ring dropped.
@@ -283,6 +295,11 @@ impl Scenario {
                 } => self.overrides[channel as usize] = Overridden { cmd_rad, load },
                 Effect::Release { channel } => {
                     self.overrides[channel as usize] = Overridden::default()
+                }
+                Effect::Limits(cmd) => {
+                    if rig.set_limits(cmd).is_err() {
+                        self.refused_limits += 1;
+                    }
                 }
             }
         }
@@ -389,6 +406,73 @@ mod tests {
             }
         }
         assert!(met.is_some());
+    }
+
+    #[test]
+    fn a_rate_limit_change_acts_from_its_tick_without_a_jump() {
+        use crate::config::RateLimit;
+        let rate = |r: f64| RateLimit {
+            up_rad_s: r,
+            down_rad_s: r,
+        };
+        let cfg = ChannelConfig {
+            rate_limit: Some(rate(1.0)),
+            ..ChannelConfig::default()
+        };
+        let rig = RigBuilder::new(1e-3)
+            .channel(cfg, servo_with_float(1e-3, 60.0))
+            .build()
+            .unwrap();
+        let s = Scenario::new(
+            vec![
+                ScenarioAction {
+                    when: When::Tick(0),
+                    effects: vec![Effect::Override {
+                        channel: 0,
+                        cmd_rad: Some(1.0),
+                        load: None,
+                    }],
+                },
+                ScenarioAction {
+                    when: When::Tick(100),
+                    effects: vec![Effect::Limits(LimitsCommand {
+                        channel: 0,
+                        rate_limit: Some(rate(0.5)),
+                        position_limits: None,
+                    })],
+                },
+            ],
+            1,
+        )
+        .unwrap();
+        let mut r = Executive::new(rig, SchedConfig::new(1_000_000))
+            .scenario(s)
+            .into_lockstep();
+        let mut applied = Vec::new();
+        for _ in 0..200 {
+            applied.push(r.step()[0].cmd_applied);
+        }
+        // 1 rad/s = 1 mrad per tick up to tick 99, then 0.5 mrad per tick.
+        assert!((applied[99] - 0.1).abs() < 1e-12, "{}", applied[99]);
+        assert!((applied[100] - applied[99] - 0.5e-3).abs() < 1e-12);
+        assert!((applied[199] - 0.15).abs() < 1e-12, "{}", applied[199]);
+        assert_eq!(r.rig().config(0).unwrap().rate_limit, Some(rate(0.5)));
+        // A channel built without position limits refuses a change of them.
+        let e = r
+            .rig_mut()
+            .set_limits(LimitsCommand {
+                channel: 0,
+                rate_limit: None,
+                position_limits: Some(crate::config::PositionLimits {
+                    min_rad: -0.1,
+                    max_rad: 0.1,
+                }),
+            })
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "channel 0: has no position limits to change (the rig file sets none)"
+        );
     }
 
     #[test]

@@ -105,6 +105,13 @@ impl PositionClip {
     }
 }
 
+impl PositionClip {
+    /// New limits from the next tick on (the count goes on).
+    pub(crate) fn set(&mut self, limits: PositionLimits) {
+        self.limits = limits;
+    }
+}
+
 impl CommandStage for PositionClip {
     #[inline]
     fn apply(&mut self, cmd: f64, flags: &mut Flags) -> f64 {
@@ -139,6 +146,15 @@ impl RateLimiter {
             prev: initial,
             limited_ticks: 0,
         }
+    }
+}
+
+impl RateLimiter {
+    /// New rates from the next tick on; the limiter goes on from where it
+    /// is (no jump), its per-tick steps formed as in [`RateLimiter::new`].
+    pub(crate) fn set(&mut self, cfg: RateLimit, dt_s: f64) {
+        self.up = cfg.up_rad_s * dt_s;
+        self.down = cfg.down_rad_s * dt_s;
     }
 }
 
