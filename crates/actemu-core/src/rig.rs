@@ -1,9 +1,7 @@
 //! A rig: N channels of mixed models stepped together on one tick index.
 
 use crate::channel::{ActiveFailures, Channel, ChannelCounters, FailureError, LimitsError};
-use crate::config::{
-    ChannelConfig, ConfigError, Failure, FailureKind, PositionLimits, RateLimit,
-};
+use crate::config::{ChannelConfig, ConfigError, Failure, FailureKind, PositionLimits, RateLimit};
 use crate::io::{FailureAction, FailureCommand, InputFrame};
 use crate::plant::{Plant, PlantError, PlantSpec};
 use crate::rng::SplitMix64;

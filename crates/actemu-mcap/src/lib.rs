@@ -125,6 +125,5 @@ pub use crate::tools::{
     Mismatch, VerifyError, VerifyReport, VerifyStop, log_csv, log_info, read_log_bytes,
     recorded_rig, recover, rewrite, verify,
 };
-pub use crate::writer::{
-    LogWriter, RecordError, RecordOpenError, RecordSummary, RecorderStats, Topics,
-};
+pub use crate::writer::{EventSource, LIMITS_EVENT, LogWriter, TickEvent, limits_event};
+pub use crate::writer::{RecordError, RecordOpenError, RecordSummary, RecorderStats, Topics};

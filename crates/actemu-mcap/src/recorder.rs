@@ -72,7 +72,24 @@ impl Recorder {
         outputs: OutputReceiver,
         failures: Option<FailureLogReceiver>,
     ) -> Result<RecorderHandle, RecordOpenError> {
-        let writer = LogWriter::create(path, cfg, rig)?;
+        Recorder::spawn_with_events(cfg, path, rig, outputs, failures, None)
+    }
+
+    /// [`Recorder::spawn`], the writer also taking events from `events`
+    /// ([`LogWriter::set_event_source`]: a scenario's actions, each before
+    /// its tick).
+    pub fn spawn_with_events(
+        cfg: &LogConfig,
+        path: &Path,
+        rig: &RigDescription,
+        outputs: OutputReceiver,
+        failures: Option<FailureLogReceiver>,
+        events: Option<Box<dyn crate::EventSource>>,
+    ) -> Result<RecorderHandle, RecordOpenError> {
+        let mut writer = LogWriter::create(path, cfg, rig)?;
+        if let Some(e) = events {
+            writer.set_event_source(e);
+        }
         let shared = writer.shared();
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, notes) = mpsc::channel::<Note>();

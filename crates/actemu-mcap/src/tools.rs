@@ -1166,6 +1166,8 @@ pub fn verify(path: &Path) -> Result<VerifyReport, VerifyError> {
         finished: false,
     };
     let mut pending: Vec<(u64, FailureCommand)> = Vec::new();
+    // Run-time limits changes (a scenario's), re-applied at their ticks.
+    let mut pending_limits: Vec<(u64, actemu_core::LimitsCommand)> = Vec::new();
     let mut inputs = Vec::with_capacity(n);
     let mut recorded = Vec::with_capacity(n);
     let mut fail: Option<VerifyError> = None;
@@ -1197,6 +1199,19 @@ pub fn verify(path: &Path) -> Result<VerifyReport, VerifyError> {
                     }
                 }
             }
+            if e.kind == crate::writer::LIMITS_EVENT {
+                match serde_json::from_str::<actemu_core::LimitsCommand>(&e.data) {
+                    Ok(cmd) => pending_limits.push((e.tick, cmd)),
+                    Err(err) => {
+                        fail = Some(VerifyError::FailureEvent {
+                            path: path.to_path_buf(),
+                            tick: e.tick,
+                            message: format!("limits event: {err}"),
+                        });
+                        return Ok(false);
+                    }
+                }
+            }
         } else if topic == topics.tick {
             let m = decode_tick(path, topic, sequence, data)?;
             if !tick_is_consistent(&m, n) {
@@ -1217,6 +1232,14 @@ pub fn verify(path: &Path) -> Result<VerifyReport, VerifyError> {
                 if k <= m.tick {
                     let _ = runner.apply(cmd);
                     report.failures_applied += 1;
+                    false
+                } else {
+                    true
+                }
+            });
+            pending_limits.retain(|&(k, cmd)| {
+                if k <= m.tick {
+                    let _ = runner.rig_mut().set_limits(cmd);
                     false
                 } else {
                     true

@@ -82,6 +82,48 @@ pub(crate) fn create_log_file(path: &Path, overwrite: bool) -> std::io::Result<F
     actemu_core::create_output_file(path, overwrite)
 }
 
+/// An event that belongs before the messages of its tick
+/// ([`LogWriter::set_event_source`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TickEvent {
+    /// The tick it acted at.
+    pub tick: u64,
+    /// Event kind (`scenario_action`, [`LIMITS_EVENT`]).
+    pub kind: String,
+    /// Channel index, `None` for the whole rig.
+    pub channel: Option<usize>,
+    /// A count.
+    pub count: u64,
+    /// Human-readable text.
+    pub detail: String,
+    /// Machine-readable JSON.
+    pub data: String,
+}
+
+/// Where a writer takes [`TickEvent`]s from (a scenario's event ring),
+/// polled on the writer's thread before every tick it writes.
+pub trait EventSource: Send {
+    /// Appends every event available now, in tick order.
+    fn poll(&mut self, out: &mut VecDeque<TickEvent>);
+}
+
+/// The event kind of a run-time limits change; `replay` re-applies it at
+/// its tick.
+pub const LIMITS_EVENT: &str = "limits_set";
+
+/// The log event of a limits change applied at `tick`: its data is the
+/// command as JSON, which `replay` reads back.
+pub fn limits_event(tick: u64, cmd: &actemu_core::LimitsCommand, detail: &str) -> TickEvent {
+    TickEvent {
+        tick,
+        kind: LIMITS_EVENT.to_string(),
+        channel: Some(cmd.channel as usize),
+        count: 1,
+        detail: detail.to_string(),
+        data: serde_json::to_string(cmd).unwrap_or_default(),
+    }
+}
+
 /// The topics of a log, for rig prefix `p` = `/<rig>`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Topics {
@@ -386,6 +428,8 @@ pub struct LogWriter {
     last_overruns: u64,
     last_dropped: u64,
     pending_failures: VecDeque<AppliedFailure>,
+    events: Option<Box<dyn EventSource>>,
+    pending_events: VecDeque<TickEvent>,
     summary: RecordSummary,
     shared: Arc<SharedStats>,
 }
@@ -501,6 +545,8 @@ impl LogWriter {
             last_overruns: 0,
             last_dropped: 0,
             pending_failures: VecDeque::new(),
+            events: None,
+            pending_events: VecDeque::new(),
             summary: RecordSummary {
                 path: pb,
                 ticks: 0,
@@ -653,6 +699,27 @@ impl LogWriter {
         self.pending_failures.push_back(f);
     }
 
+    /// Takes events from `source` (a scenario's actions) from now on: each
+    /// is written just before the messages of its tick, like a failure
+    /// command, so a replay meets it before the tick it acts at.
+    pub fn set_event_source(&mut self, source: Box<dyn EventSource>) {
+        self.events = Some(source);
+    }
+
+    fn flush_events(&mut self, up_to_tick: Option<u64>) -> Result<(), RecordError> {
+        if let Some(src) = &mut self.events {
+            src.poll(&mut self.pending_events);
+        }
+        while let Some(e) = self.pending_events.front() {
+            if up_to_tick.is_some_and(|k| e.tick > k) {
+                break;
+            }
+            let e = self.pending_events.pop_front().expect("front exists");
+            self.write_event_inner(e.tick, &e.kind, e.channel, e.count, &e.detail, &e.data)?;
+        }
+        Ok(())
+    }
+
     fn flush_failures(&mut self, up_to_tick: Option<u64>) -> Result<(), RecordError> {
         while let Some(f) = self.pending_failures.front().copied() {
             if up_to_tick.is_some_and(|k| f.tick > k) {
@@ -731,6 +798,7 @@ impl LogWriter {
             });
         }
         self.flush_failures(Some(tick))?;
+        self.flush_events(Some(tick))?;
         self.edge_events(tick, timing, status)?;
         // The tick's deadline on the wall clock, as on ROS 2; lockstep ticks
         // (no deadline) keep origin + k·dt.
@@ -1002,6 +1070,7 @@ impl LogWriter {
 
     fn finish_file(&mut self) -> Result<(), RecordError> {
         self.flush_failures(None)?;
+        self.flush_events(None)?;
         let metadata = crate::meta::seal(self.summary.to_metadata("recorder"));
         self.w
             .write_metadata(&mcap::records::Metadata {

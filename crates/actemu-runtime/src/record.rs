@@ -32,42 +32,25 @@ pub struct ScenarioFeed {
     pub scenario: LoadedScenario,
 }
 
-impl ScenarioFeed {
-    /// Writes every event waiting to `w`, each at its own tick.
-    pub fn write_to(&mut self, w: &mut LogWriter) -> Result<(), RecordError> {
+impl actemu_mcap::EventSource for ScenarioFeed {
+    fn poll(&mut self, out: &mut std::collections::VecDeque<actemu_mcap::TickEvent>) {
         while let Some(e) = self.events.pop() {
             let (detail, data) = self.scenario.event(e);
-            w.write_event(e.tick, crate::scenario::EVENT_KIND, None, 1, &detail, &data)?;
-        }
-        Ok(())
-    }
-
-    /// Real time: a thread that hands every event to the recorder as a
-    /// note (written at the recorder's last tick, the event's own tick in
-    /// its data) until `stop` is raised and the tick is gone.
-    pub fn spawn_forwarder(
-        mut self,
-        notes: std::sync::mpsc::Sender<Note>,
-    ) -> std::thread::JoinHandle<()> {
-        std::thread::spawn(move || {
-            loop {
-                let gone = self.events.is_abandoned();
-                while let Some(e) = self.events.pop() {
-                    let (detail, data) = self.scenario.event(e);
-                    let _ = notes.send(Note {
-                        kind: crate::scenario::EVENT_KIND.to_string(),
-                        channel: None,
-                        count: 1,
-                        detail: format!("{detail} (acted at tick {})", e.tick),
-                        data,
-                    });
+            // A limits change is also its own event, which replay re-applies.
+            for effect in &self.scenario.actions[e.action as usize].effects {
+                if let actemu_core::scenario::Effect::Limits(cmd) = effect {
+                    out.push_back(actemu_mcap::limits_event(e.tick, cmd, &detail));
                 }
-                if gone {
-                    break;
-                }
-                std::thread::sleep(std::time::Duration::from_millis(5));
             }
-        })
+            out.push_back(actemu_mcap::TickEvent {
+                tick: e.tick,
+                kind: crate::scenario::EVENT_KIND.to_string(),
+                channel: None,
+                count: 1,
+                detail,
+                data,
+            });
+        }
     }
 }
 
@@ -161,18 +144,21 @@ impl McapPlan {
         (exec.output(sink).failure_log(fs), rx, fl)
     }
 
-    /// Real time: starts the recorder thread.
+    /// Real time: starts the recorder thread (taking the scenario's
+    /// events, if the run has one, each before its tick).
     pub fn spawn(
         &self,
         rx: OutputReceiver,
         fl: FailureLogReceiver,
+        scenario: Option<ScenarioFeed>,
     ) -> Result<Arc<RecorderHandle>, LogError> {
-        let h = Recorder::spawn(&self.cfg, &self.path, &self.record, rx, Some(fl)).map_err(
-            |source| LogError::Create {
-                path: self.path.clone(),
-                source: Box::new(source),
-            },
-        )?;
+        let events = scenario.map(|f| Box::new(f) as Box<dyn actemu_mcap::EventSource>);
+        let h =
+            Recorder::spawn_with_events(&self.cfg, &self.path, &self.record, rx, Some(fl), events)
+                .map_err(|source| LogError::Create {
+                    path: self.path.clone(),
+                    source: Box::new(source),
+                })?;
         Ok(Arc::new(h))
     }
 
@@ -229,16 +215,11 @@ pub struct RingLog {
     /// Notes from other threads (the ports' logged warnings,
     /// [`crate::log_events`]), written as events at the last tick written.
     pub notes: Receiver<Note>,
-    /// The scenario's events, if the run has one.
-    pub scenario: Option<ScenarioFeed>,
 }
 
 impl RingLog {
     fn drain(&mut self) -> Result<(), RecordError> {
         self.writer.drain(&mut self.rx, Some(&mut self.failures))?;
-        if let Some(f) = &mut self.scenario {
-            f.write_to(&mut self.writer)?;
-        }
         while let Ok(n) = self.notes.try_recv() {
             let tick = self.writer.stats().last_tick;
             self.writer
@@ -277,7 +258,6 @@ pub struct DirectLog {
     pub writer: LogWriter,
     dt_s: f64,
     failures: Option<FailureLogReceiver>,
-    scenario: Option<ScenarioFeed>,
 }
 
 impl DirectLog {
@@ -287,7 +267,6 @@ impl DirectLog {
             writer,
             dt_s,
             failures: None,
-            scenario: None,
         }
     }
 
@@ -295,7 +274,7 @@ impl DirectLog {
     /// failure log) and the scenario's events, each before its tick.
     pub fn scenario(mut self, failures: FailureLogReceiver, feed: ScenarioFeed) -> DirectLog {
         self.failures = Some(failures);
-        self.scenario = Some(feed);
+        self.writer.set_event_source(Box::new(feed));
         self
     }
 }
@@ -311,9 +290,6 @@ impl TickSink for DirectLog {
             while let Some(a) = f.pop() {
                 self.writer.write_failure(a);
             }
-        }
-        if let Some(s) = &mut self.scenario {
-            s.write_to(&mut self.writer)?;
         }
         // Timing 0: lockstep has no deadlines, and a measured TET would make
         // two runs' logs differ.

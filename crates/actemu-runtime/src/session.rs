@@ -210,20 +210,20 @@ fn real_time(
     let (sink, rx) = output_ring(capacity, n, 1);
     #[cfg(feature = "mcap")]
     let recorder = match mcap {
-        Some((m, rrx, fl)) => Some(m.spawn(rrx, fl).map_err(|e| RunError::Log(e.to_string()))?),
+        Some((m, rrx, fl)) => {
+            let feed =
+                feed.map(|(events, scenario)| crate::record::ScenarioFeed { events, scenario });
+            Some(
+                m.spawn(rrx, fl, feed)
+                    .map_err(|e| RunError::Log(e.to_string()))?,
+            )
+        }
         None => None,
     };
     #[cfg(feature = "mcap")]
     if let Some(r) = &recorder {
         crate::log_events::record_events_to(r.note_sender());
     }
-    #[cfg(feature = "mcap")]
-    let forwarder = match (&recorder, feed) {
-        (Some(r), Some((events, scenario))) => {
-            Some(crate::record::ScenarioFeed { events, scenario }.spawn_forwarder(r.note_sender()))
-        }
-        _ => None,
-    };
     #[cfg(not(feature = "mcap"))]
     let _ = (mcap, feed);
     // The status line's tail: the transports' counters, then the recorder's.
@@ -248,12 +248,6 @@ fn real_time(
     // The executive has stopped: the ports go (outside their runtimes).
     t.shutdown();
     let report = report??;
-    // The scenario's ring is gone with the executive: its last events are
-    // with the recorder once the forwarder ends.
-    #[cfg(feature = "mcap")]
-    if let Some(f) = forwarder {
-        f.join().map_err(|_| RunError::Panicked("scenario"))?;
-    }
     let m = mon.join().map_err(|_| RunError::Panicked("monitor"))?;
     // The executive has stopped: the recorder drains what is left and
     // finishes the file (summary, indexes, footer).
@@ -345,13 +339,15 @@ fn lockstep(
         Some((m, rx, failures)) => {
             let (tx, notes) = std::sync::mpsc::channel();
             crate::log_events::record_events_to(tx);
+            let mut writer = m.writer().map_err(|e| RunError::Log(e.to_string()))?;
+            if let Some((events, scenario)) = feed {
+                writer.set_event_source(Box::new(crate::record::ScenarioFeed { events, scenario }));
+            }
             Some(crate::record::RingLog {
-                writer: m.writer().map_err(|e| RunError::Log(e.to_string()))?,
+                writer,
                 rx,
                 failures,
                 notes,
-                scenario: feed
-                    .map(|(events, scenario)| crate::record::ScenarioFeed { events, scenario }),
             })
         }
         None => None,
