@@ -41,6 +41,14 @@ fail = "elevon_ri drift 0.01"
 [[action]]
 tick = 400
 release = "elevon_li"
+
+[[action]]
+tick = 0
+override = { actuator = "elevon_ro", cmd_deg = 15.0 }
+
+[[action]]
+t_s = 0.25
+limits = { actuator = "elevon_ro", rate_deg_s = 5.0 }
 "#;
 
 /// `sim` of `rig` for 0.5 s on `profile` with `scenario`: the CSV rows.
@@ -149,6 +157,27 @@ fn each_scenario_action_acts_at_its_tick_in_sim() {
     assert_eq!(lo_flags[k], "0", "no failure flag at the tick that met it");
     assert_ne!(lo_flags[k + 1], "0", "the failure flag at the next tick");
 
+    // The rate limit of elevon_ro drops from 20 to 5 deg/s at t = 0.25 s:
+    // the same bits as without the change up to tick 249, then slower.
+    let ramp = sim(
+        &dir,
+        &rig,
+        "t\n",
+        Some("[[action]]\ntick = 0\noverride = { actuator = \"elevon_ro\", cmd_deg = 15.0 }\n"),
+        &[],
+    );
+    let ro = column(&with, "elevon_ro.delta");
+    let ro_ramp = column(&ramp, "elevon_ro.delta");
+    assert_eq!(ro[..250], ro_ramp[..250]);
+    assert_ne!(ro[260], ro_ramp[260]);
+    // Over the last 0.25 s the command ramps at 5 deg/s, not 20 (the
+    // servo's lag and notch make δ̇ ring around it: compare the travel).
+    let travel = |d: &[String]| -> f64 {
+        (d[499].parse::<f64>().unwrap() - d[250].parse::<f64>().unwrap()).to_degrees()
+    };
+    assert!(travel(&ro_ramp) > 0.249 * 15.0, "{}", travel(&ro_ramp));
+    assert!(travel(&ro) < 0.249 * 8.0, "{}", travel(&ro));
+
     // The drift of elevon_ri starts at t = 0.3 s (tick 300).
     let ri = column(&with, "elevon_ri.delta");
     assert!(ri[..=300].iter().all(|d| d == "0"), "{:?}", &ri[295..=301]);
@@ -183,7 +212,7 @@ fn a_scenario_gives_the_same_bits_in_sim_and_run_lockstep_and_both_logs_replay()
         assert!(out.status.success(), "{}", describe(&out));
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(
-            err.contains("scenario: ") && err.contains("(5 actions)"),
+            err.contains("scenario: ") && err.contains("(7 actions)"),
             "{}",
             describe(&out)
         );
@@ -222,7 +251,8 @@ fn a_scenario_gives_the_same_bits_in_sim_and_run_lockstep_and_both_logs_replay()
             .output()
             .unwrap();
         let info = String::from_utf8_lossy(&out.stdout);
-        assert!(info.contains("scenario_action 5"), "{log}: {info}");
+        assert!(info.contains("scenario_action 7"), "{log}: {info}");
+        assert!(info.contains("limits_set 1"), "{log}: {info}");
         assert!(
             info.contains("failure_set        elevon_lo        stuck"),
             "{log}: {info}"

@@ -51,6 +51,38 @@ struct ActionSection {
     #[serde(rename = "override")]
     override_: Option<Spanned<OverrideSection>>,
     release: Option<Spanned<String>>,
+    limits: Option<Spanned<LimitsSection>>,
+}
+
+/// `action.limits`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LimitsSection {
+    actuator: Spanned<String>,
+    rate_rad_s: Option<Spanned<f64>>,
+    rate_deg_s: Option<Spanned<f64>>,
+    min_rad: Option<Spanned<f64>>,
+    min_deg: Option<Spanned<f64>>,
+    max_rad: Option<Spanned<f64>>,
+    max_deg: Option<Spanned<f64>>,
+}
+
+/// One of a `_rad` / `_deg` pair, in radians with its span and key, or an
+/// error if both are given.
+fn angle(
+    rad: &Option<Spanned<f64>>,
+    deg: &Option<Spanned<f64>>,
+    names: (&'static str, &'static str),
+) -> Result<
+    Option<(f64, std::ops::Range<usize>, &'static str)>,
+    (std::ops::Range<usize>, &'static str),
+> {
+    match (rad, deg) {
+        (Some(r), None) => Ok(Some((*r.get_ref(), r.span(), names.0))),
+        (None, Some(d)) => Ok(Some((d.get_ref().to_radians(), d.span(), names.1))),
+        (None, None) => Ok(None),
+        (Some(_), Some(d)) => Err((d.span(), names.1)),
+    }
 }
 
 /// `action.when`.
@@ -233,8 +265,10 @@ pub fn parse(path: &Path, text: &str, rig: &LoadedRig) -> Result<LoadedScenario,
             }
         }
         // The effect.
-        let n_effects =
-            s.fail.is_some() as u8 + s.override_.is_some() as u8 + s.release.is_some() as u8;
+        let n_effects = s.fail.is_some() as u8
+            + s.override_.is_some() as u8
+            + s.release.is_some() as u8
+            + s.limits.is_some() as u8;
         let mut effects = None;
         let mut effect_text = String::new();
         if n_effects != 1 {
@@ -243,7 +277,7 @@ pub fn parse(path: &Path, text: &str, rig: &LoadedRig) -> Result<LoadedScenario,
                 key.clone(),
                 RigErrorKind::Schema,
                 format!(
-                    "an action needs exactly one of `fail`, `override` or `release` (got {n_effects})"
+                    "an action needs exactly one of `fail`, `override`, `release` or `limits` (got {n_effects})"
                 ),
             );
         } else if let Some(f) = &s.fail {
@@ -355,6 +389,134 @@ pub fn parse(path: &Path, text: &str, rig: &LoadedRig) -> Result<LoadedScenario,
                 )),
             }
         }
+        if let Some(l) = &s.limits {
+            let l_ref = l.get_ref();
+            let ch = channel_of(&l_ref.actuator);
+            if ch.is_none() {
+                err!(
+                    l_ref.actuator.span(),
+                    format!("{key}.limits.actuator"),
+                    RigErrorKind::Value,
+                    unknown(&l_ref.actuator),
+                );
+            }
+            let mut picked = Vec::new();
+            for (r, d, names) in [
+                (
+                    &l_ref.rate_rad_s,
+                    &l_ref.rate_deg_s,
+                    ("rate_rad_s", "rate_deg_s"),
+                ),
+                (&l_ref.min_rad, &l_ref.min_deg, ("min_rad", "min_deg")),
+                (&l_ref.max_rad, &l_ref.max_deg, ("max_rad", "max_deg")),
+            ] {
+                match angle(r, d, names) {
+                    Ok(v) => picked.push(v),
+                    Err((span, field)) => {
+                        picked.push(None);
+                        err!(
+                            span,
+                            format!("{key}.limits.{field}"),
+                            RigErrorKind::Value,
+                            format!("give `{}` or `{field}`, not both", names.0),
+                        );
+                    }
+                }
+            }
+            let (rate, min, max) = (picked[0].clone(), picked[1].clone(), picked[2].clone());
+            let position = match (&min, &max) {
+                (Some((lo, _, _)), Some((hi, _, _))) => Some((*lo, *hi)),
+                (None, None) => None,
+                (Some((_, span, f)), None) | (None, Some((_, span, f))) => {
+                    err!(
+                        span.clone(),
+                        format!("{key}.limits.{f}"),
+                        RigErrorKind::Value,
+                        "position limits change together: give both `min_*` and `max_*`",
+                    );
+                    None
+                }
+            };
+            if rate.is_none() && position.is_none() && min.is_none() && max.is_none() {
+                err!(
+                    l.span(),
+                    format!("{key}.limits"),
+                    RigErrorKind::Schema,
+                    "a limits change needs `rate_rad_s` (or `rate_deg_s`) and/or `min_*` with `max_*`",
+                );
+            } else if let Some(c) = ch {
+                // The one check of a channel's configuration, on the
+                // channel as it would be after the change.
+                let mut cfg = rig.actuators[c].config.clone();
+                let mut fault = None;
+                if let Some((v, span, f)) = &rate {
+                    if cfg.rate_limit.is_none() {
+                        fault = Some((
+                            span.clone(),
+                            *f,
+                            "the actuator has no rate limit to change (set one in the rig file)"
+                                .to_string(),
+                        ));
+                    }
+                    cfg.rate_limit = Some(actemu_core::RateLimit {
+                        up_rad_s: *v,
+                        down_rad_s: *v,
+                    });
+                }
+                if let (Some((lo, hi)), Some((_, span, f))) = (position, &min) {
+                    if cfg.position_limits.is_none() {
+                        fault = Some((span.clone(), *f, "the actuator has no position limits to change (set them in the rig file)".to_string()));
+                    }
+                    cfg.position_limits = Some(actemu_core::PositionLimits {
+                        min_rad: lo,
+                        max_rad: hi,
+                    });
+                }
+                if fault.is_none()
+                    && let Err(e) = cfg.validate(rig.dt_s)
+                {
+                    let at = if e.field.starts_with("rate_limit") {
+                        rate.as_ref()
+                    } else if e.field.starts_with("position_limits.max") {
+                        max.as_ref()
+                    } else {
+                        min.as_ref()
+                    };
+                    fault = Some(match at {
+                        Some((_, span, f)) => (span.clone(), *f, format!("the actuator's {e}")),
+                        None => (l.span(), "", format!("the actuator's {e}")),
+                    });
+                }
+                match fault {
+                    Some((span, f, msg)) => err!(
+                        span,
+                        if f.is_empty() {
+                            format!("{key}.limits")
+                        } else {
+                            format!("{key}.limits.{f}")
+                        },
+                        RigErrorKind::Value,
+                        msg,
+                    ),
+                    None => {
+                        let cmd = actemu_core::LimitsCommand {
+                            channel: c as u32,
+                            rate_limit: rate.as_ref().and(cfg.rate_limit),
+                            position_limits: position.and(cfg.position_limits),
+                        };
+                        let mut t = format!("limits {}", names[c]);
+                        if let Some(r) = cmd.rate_limit {
+                            t += &format!(" rate {} rad/s", r.up_rad_s);
+                        }
+                        if let Some(p) = cmd.position_limits {
+                            t += &format!(" position {}..{} rad", p.min_rad, p.max_rad);
+                        }
+                        effect_text = t;
+                        effects = Some(vec![Effect::Limits(cmd)]);
+                    }
+                }
+            }
+        }
         if let (Some(when), Some(effects)) = (when, effects) {
             actions.push(ScenarioAction { when, effects });
             let name = s
@@ -418,12 +580,22 @@ mod tests {
             "{e}"
         );
         assert_eq!(
+            errors("[[action]]\ntick = 1\nlimits = { actuator = \"elevon_lo\", min_deg = -5 }\n"),
+            "s.toml:3:46: action[0].limits.min_deg: position limits change together: give both `min_*` and `max_*`"
+        );
+        assert_eq!(
+            errors(
+                "[[action]]\ntick = 1\nlimits = { actuator = \"elevon_lo\", rate_deg_s = -5 }\n"
+            ),
+            "s.toml:3:49: action[0].limits.rate_deg_s: the actuator's rate_limit.up_rad_s must be finite and > 0 (got -0.08726646259971647)"
+        );
+        assert_eq!(
             errors("[[action]]\nrelease = \"elevon_lo\"\n"),
             "s.toml:1:1: action[0]: an action needs exactly one of `t_s`, `tick` or `when` (got 0)"
         );
         assert_eq!(
             errors("[[action]]\ntick = 1\nrelese = \"elevon_lo\"\n"),
-            "s.toml:3:1: action[0].relese: unknown key `relese`, expected one of `name`, `t_s`, `tick`, `when`, `fail`, `override`, `release`"
+            "s.toml:3:1: action[0].relese: unknown key `relese`, expected one of `name`, `t_s`, `tick`, `when`, `fail`, `override`, `release`, `limits`"
         );
     }
 
