@@ -151,7 +151,7 @@ pub struct RunArgs {
     /// existing file is refused; a symlink there is refused either way).
     #[arg(long)]
     pub overwrite: bool,
-    /// A scenario file (TOML): failures and command overrides at given
+    /// A scenario file (TOML): failures, limit changes and command overrides at given
     /// times or ticks, or when |δ| of an actuator first exceeds a value
     /// (see the README, "Scenario files"); recorded in the MCAP log.
     #[arg(long, value_name = "FILE")]
@@ -184,7 +184,7 @@ pub struct SimArgs {
     /// refused; a symlink there is refused either way).
     #[arg(long)]
     pub overwrite: bool,
-    /// A scenario file (TOML): failures and command overrides at given
+    /// A scenario file (TOML): failures, limit changes and command overrides at given
     /// times or ticks, or when |δ| of an actuator first exceeds a value
     /// (see the README, "Scenario files"); recorded in the MCAP log.
     #[arg(long, value_name = "FILE")]

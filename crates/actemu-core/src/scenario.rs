@@ -1,4 +1,5 @@
-//! Scenarios: a timeline of failure commands and command overrides, each
+//! Scenarios: a timeline of failure commands, limit changes
+//! ([`Rig::set_limits`]) and command overrides, each
 //! due at a tick or on a condition, applied by the tick itself so that a
 //! real-time run, a lockstep run and `sim` apply them identically.
 //!
@@ -11,8 +12,8 @@
 //! 1. at the start, after the failure queue: every action due at k (timed
 //!    at k, or whose condition was met at k − 1) takes effect; a failure
 //!    command is applied to the rig and logged in the failure log like an
-//!    on-demand one (so replay re-applies it), an override or release
-//!    changes the override table;
+//!    on-demand one (so replay re-applies it), a limits change is applied
+//!    to the rig, an override or release changes the override table;
 //! 2. after sampling (or the replayed inputs): the overridden channels'
 //!    commands or load torques are replaced, so the tick's recorded inputs
 //!    are what the rig was driven with;

@@ -1,5 +1,5 @@
 //! Scenario files (`run --scenario FILE`, `sim --scenario FILE`): a
-//! timeline of failure requests and command overrides for one rig, each at
+//! timeline of failure requests, limit changes and command overrides for one rig, each at
 //! a time, at a tick, or on a condition of the outputs, read with the same
 //! spanned errors as the rig file (`file:line:col: key: message`) and
 //! compiled into an [`actemu_core::scenario::Scenario`] that the tick runs.
@@ -16,10 +16,14 @@
 //! [[action]]
 //! t_s = 1.5
 //! release = "elevon_lo"
+//!
+//! [[action]]
+//! t_s = 2.0
+//! limits = { actuator = "elevon_li", rate_deg_s = 5.0, min_deg = -10.0, max_deg = 10.0 }
 //! ```
 //!
 //! Each `[[action]]` has exactly one trigger (`t_s`, `tick` or `when`) and
-//! exactly one effect (`fail`, `override` or `release`); an optional `name`
+//! exactly one effect (`fail`, `override`, `release` or `limits`); an optional `name`
 //! labels its log event.
 
 use std::path::{Path, PathBuf};
