@@ -271,9 +271,8 @@ impl Channel {
         dt_s: f64,
     ) -> Result<(), LimitsError> {
         if let Some(r) = rate {
-            if !(r.up_rad_s.is_finite() && r.up_rad_s > 0.0)
-                || !(r.down_rad_s.is_finite() && r.down_rad_s > 0.0)
-            {
+            let positive = |v: f64| v.is_finite() && v > 0.0;
+            if !(positive(r.up_rad_s) && positive(r.down_rad_s)) {
                 return Err(LimitsError::BadRateLimit { channel });
             }
             if self.rate.is_none() {

@@ -71,16 +71,16 @@ struct LimitsSection {
     max_deg: Option<Spanned<f64>>,
 }
 
-/// One of a `_rad` / `_deg` pair, in radians with its span and key, or an
-/// error if both are given.
+/// A value in radians with the span and key it was written at.
+type Placed = (f64, std::ops::Range<usize>, &'static str);
+
+/// One of a `_rad` / `_deg` pair, in radians with its span and key, or the
+/// place of the second if both are given.
 fn angle(
     rad: &Option<Spanned<f64>>,
     deg: &Option<Spanned<f64>>,
     names: (&'static str, &'static str),
-) -> Result<
-    Option<(f64, std::ops::Range<usize>, &'static str)>,
-    (std::ops::Range<usize>, &'static str),
-> {
+) -> Result<Option<Placed>, (std::ops::Range<usize>, &'static str)> {
     match (rad, deg) {
         (Some(r), None) => Ok(Some((*r.get_ref(), r.span(), names.0))),
         (None, Some(d)) => Ok(Some((d.get_ref().to_radians(), d.span(), names.1))),
