@@ -129,6 +129,10 @@ pub struct CanDbcArgs {
 pub struct CheckArgs {
     /// The rig file (TOML).
     pub rig: PathBuf,
+    /// Also check this scenario file against the rig and list its actions
+    /// as they will run (times as ticks).
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
 }
 
 /// `actemu run`

@@ -272,4 +272,25 @@ fn the_shipped_scenario_runs_on_its_rig_and_its_log_replays() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", describe(&out));
+    // `check --scenario` lists the actions as they will run.
+    let out = cmd()
+        .arg("check")
+        .arg(root().join("launch-configs/shuttle-elevons.toml"))
+        .arg("--scenario")
+        .arg(&scenario)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", describe(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("(6 actions)"), "{text}");
+    assert!(
+        text.contains(
+            "action[1] \"jam\" when |elevon_lo.delta| > 0.017453292519943295 rad: fail elevon_lo stuck"
+        ),
+        "{text}"
+    );
+    assert!(
+        text.contains("action[2] at t = 0.2 s (tick 200): override elevon_li cmd"),
+        "{text}"
+    );
 }

@@ -1,11 +1,12 @@
-//! `actemu check RIG.toml`: load and validate, print what would run.
+//! `actemu check RIG.toml [--scenario FILE]`: load and validate, print what
+//! would run (and the scenario's actions as compiled).
 
 use std::process::ExitCode;
 
 use actemu_runtime::Exit;
 
 use crate::cli::CheckArgs;
-use crate::cmd::load_rig;
+use crate::cmd::{load_rig, load_scenario};
 
 /// Runs `check`.
 pub fn run(a: &CheckArgs) -> anyhow::Result<ExitCode> {
@@ -90,6 +91,21 @@ pub fn run(a: &CheckArgs) -> anyhow::Result<ExitCode> {
             "none".into()
         }
     );
+    match load_scenario(a.scenario.as_deref(), &rig) {
+        Ok(Some(s)) => {
+            println!(
+                "  scenario: {} ({} action{})",
+                s.path.display(),
+                s.actions.len(),
+                if s.actions.len() == 1 { "" } else { "s" }
+            );
+            for d in &s.descriptions {
+                println!("    {d}");
+            }
+        }
+        Ok(None) => {}
+        Err(code) => return Ok(code),
+    }
     Ok(if refused {
         Exit::BadInput.into()
     } else {

@@ -604,6 +604,25 @@ mod tests {
     }
 
     #[test]
+    fn every_prefix_and_edge_number_of_a_scenario_loads_or_errs_without_panic() {
+        let rig = rig();
+        let text =
+            std::fs::read_to_string("../../launch-configs/scenarios/elevon-jam.toml").unwrap();
+        assert!(parse(Path::new("s.toml"), &text, &rig).is_ok());
+        for (i, _) in text.char_indices() {
+            let _ = parse(Path::new("s.toml"), &text[..i], &rig);
+        }
+        for edge in ["nan", "inf", "-inf", "1e308", "-1e308", "0", "-0", "1e-320"] {
+            for number in ["2.0", "1.0", "0.2", "-1.5", "5.0", "-10.0", "10.0", "0.45"] {
+                let t = text.replace(number, edge);
+                if let Err(e) = parse(Path::new("s.toml"), &t, &rig) {
+                    assert!(e.0.iter().all(|e| e.line > 0), "{e}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn actions_compile_to_ticks_channels_and_effects() {
         let s = parse(
             Path::new("s.toml"),
