@@ -47,6 +47,9 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         exec = exec.scenario(compiled).failure_log(fs);
         feed = Some((fl, events, s.clone()));
     }
+    // Without the `mcap` feature nothing records the scenario's actions.
+    #[cfg(not(feature = "mcap"))]
+    drop(feed);
     let profile = match profile::read(&a.profile, &names) {
         Ok(p) => p,
         Err(e) => {
