@@ -238,6 +238,10 @@ pub struct CanDbcArgs {
 pub struct CheckArgs {
     /// The rig file (TOML).
     pub rig: PathBuf,
+    /// Also check this scenario file against the rig and list its actions
+    /// as they will run (times as ticks).
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
 }
 
 /// `actemu run`
@@ -260,6 +264,11 @@ pub struct RunArgs {
     /// existing file is refused; a symlink there is refused either way).
     #[arg(long)]
     pub overwrite: bool,
+    /// A scenario file (TOML): failures, limit changes and command overrides at given
+    /// times or ticks, or when |δ| of an actuator first exceeds a value
+    /// (see the README, "Scenario files"); recorded in the MCAP log.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
 }
 
 /// `actemu sim`
@@ -298,6 +307,11 @@ pub struct SimArgs {
     /// refused; a symlink there is refused either way).
     #[arg(long)]
     pub overwrite: bool,
+    /// A scenario file (TOML): failures, limit changes and command overrides at given
+    /// times or ticks, or when |δ| of an actuator first exceeds a value
+    /// (see the README, "Scenario files"); recorded in the MCAP log.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
 }
 
 /// `actemu sweep`

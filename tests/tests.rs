@@ -18,6 +18,8 @@ mod rigs;
 #[cfg(feature = "ros2")]
 mod ros2;
 mod run;
+#[cfg(feature = "mcap")]
+mod scenario;
 mod shm;
 mod sweep;
 mod util;

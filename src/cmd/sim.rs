@@ -1,5 +1,5 @@
 //! `actemu sim RIG.toml --profile P.csv [--duration S] [--out OUT.csv]
-//! [--set A.PARAM=V …] [--states] [--log OUT.mcap] [--overwrite]`: offline lockstep, as fast as possible,
+//! [--set A.PARAM=V …] [--states] [--log OUT.mcap] [--overwrite] [--scenario FILE]`: offline lockstep, as fast as possible,
 //! every tick written as CSV and/or MCAP. Without `--log`, a rig whose
 //! `[log]` is enabled with format MCAP records to its `[log] path` (default
 //! `<rig>-<UTC timestamp>.mcap`); a CSV-format `[log]` is not used by `sim`
@@ -7,7 +7,9 @@
 //!
 //! The MCAP log of `sim` is deterministic: its time origin is 0 and its
 //! timing fields (wake latency, TET) are 0, so the same rig file and
-//! profile give byte-identical logs.
+//! profile give byte-identical logs. A scenario (`--scenario`,
+//! `actemu_runtime::scenario`) runs in the tick as in `run`; its failure
+//! commands and `scenario_action` events are written before their tick.
 
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
@@ -20,7 +22,7 @@ use actemu_runtime::csvout::CsvSink;
 use actemu_runtime::{Exit, TickSink, profile};
 
 use crate::cli::SimArgs;
-use crate::cmd::{apply_sets, load_rig, ticks_for};
+use crate::cmd::{apply_sets, load_rig, load_scenario, ticks_for};
 
 /// Runs `sim`.
 pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
@@ -32,7 +34,26 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         eprintln!("error: {}", crate::error_text(&e));
         return Ok(Exit::BadInput.into());
     }
+    let scenario = match load_scenario(a.scenario.as_deref(), &rig) {
+        Ok(s) => s,
+        Err(code) => return Ok(code),
+    };
     let names = rig.names();
+    // The scenario runs in the tick; its failure commands go to a failure
+    // log and every action to the MCAP log as events.
+    let mut exec = actemu_core::Executive::new(rig.build_rig(), rig.sched);
+    #[allow(unused_mut)]
+    let mut feed = None;
+    if let Some(s) = &scenario {
+        let mut compiled = s.compile(names.len());
+        let events = compiled.events();
+        let (fs, fl) = actemu_core::failure_log(s.actions.iter().map(|a| a.effects.len()).sum());
+        exec = exec.scenario(compiled).failure_log(fs);
+        feed = Some((fl, events, s.clone()));
+    }
+    // Without the `mcap` feature nothing records the scenario's actions.
+    #[cfg(not(feature = "mcap"))]
+    drop(feed);
     let profile = match profile::read(&a.profile, &names) {
         Ok(p) => p,
         Err(e) => {
@@ -62,10 +83,19 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
     };
     #[cfg(feature = "mcap")]
     let mut mcap = match plan {
-        Some(p) => Some(actemu_runtime::record::DirectLog::new(
-            p.time_origin_ns(0).overwrite(a.overwrite).writer()?,
-            dt,
-        )),
+        Some(p) => {
+            let log = actemu_runtime::record::DirectLog::new(
+                p.time_origin_ns(0).overwrite(a.overwrite).writer()?,
+                dt,
+            );
+            Some(match feed.take() {
+                Some((fl, events, scenario)) => log.scenario(
+                    fl,
+                    actemu_runtime::record::ScenarioFeed { events, scenario },
+                ),
+                None => log,
+            })
+        }
         None => None,
     };
     // CSV to --out, else to stdout unless an MCAP log is the output.
@@ -108,7 +138,7 @@ pub fn run(a: &SimArgs) -> anyhow::Result<ExitCode> {
         pb
     });
     let started = Instant::now();
-    let mut sim = rig.lockstep();
+    let mut sim = exec.into_lockstep();
     let mut stager = profile::Stager::new(&profile, names.len(), dt);
     let mut sinks: Vec<&mut dyn TickSink> = Vec::new();
     #[cfg(feature = "mcap")]

@@ -18,7 +18,41 @@ use actemu_mcap::{
 use std::sync::mpsc::Receiver;
 
 use crate::rig::LoadedRig;
+use crate::scenario::LoadedScenario;
+use actemu_core::scenario::ScenarioEvents;
 use actemu_core::{SinkError, TickSink};
+
+/// A scenario's events on their way to the log: every action that took
+/// effect becomes a `scenario_action` event at the tick it acted at.
+#[derive(Debug)]
+pub struct ScenarioFeed {
+    /// The tick's side.
+    pub events: ScenarioEvents,
+    /// The scenario (the events' descriptions).
+    pub scenario: LoadedScenario,
+}
+
+impl actemu_mcap::EventSource for ScenarioFeed {
+    fn poll(&mut self, out: &mut std::collections::VecDeque<actemu_mcap::TickEvent>) {
+        while let Some(e) = self.events.pop() {
+            let (detail, data) = self.scenario.event(e);
+            // A limits change is also its own event, which replay re-applies.
+            for effect in &self.scenario.actions[e.action as usize].effects {
+                if let actemu_core::scenario::Effect::Limits(cmd) = effect {
+                    out.push_back(actemu_mcap::limits_event(e.tick, cmd, &detail));
+                }
+            }
+            out.push_back(actemu_mcap::TickEvent {
+                tick: e.tick,
+                kind: crate::scenario::EVENT_KIND.to_string(),
+                channel: None,
+                count: 1,
+                detail,
+                data,
+            });
+        }
+    }
+}
 
 /// Capacity of the failure log (applied failure commands waiting for the
 /// recorder).
@@ -110,18 +144,21 @@ impl McapPlan {
         (exec.output(sink).failure_log(fs), rx, fl)
     }
 
-    /// Real time: starts the recorder thread.
+    /// Real time: starts the recorder thread (taking the scenario's
+    /// events, if the run has one, each before its tick).
     pub fn spawn(
         &self,
         rx: OutputReceiver,
         fl: FailureLogReceiver,
+        scenario: Option<ScenarioFeed>,
     ) -> Result<Arc<RecorderHandle>, LogError> {
-        let h = Recorder::spawn(&self.cfg, &self.path, &self.record, rx, Some(fl)).map_err(
-            |source| LogError::Create {
-                path: self.path.clone(),
-                source: Box::new(source),
-            },
-        )?;
+        let events = scenario.map(|f| Box::new(f) as Box<dyn actemu_mcap::EventSource>);
+        let h =
+            Recorder::spawn_with_events(&self.cfg, &self.path, &self.record, rx, Some(fl), events)
+                .map_err(|source| LogError::Create {
+                    path: self.path.clone(),
+                    source: Box::new(source),
+                })?;
         Ok(Arc::new(h))
     }
 
@@ -220,12 +257,25 @@ pub struct DirectLog {
     /// The writer.
     pub writer: LogWriter,
     dt_s: f64,
+    failures: Option<FailureLogReceiver>,
 }
 
 impl DirectLog {
     /// Writes ticks of period `dt_s` to `writer`.
     pub fn new(writer: LogWriter, dt_s: f64) -> DirectLog {
-        DirectLog { writer, dt_s }
+        DirectLog {
+            writer,
+            dt_s,
+            failures: None,
+        }
+    }
+
+    /// Also writes the executive's applied failure commands (from its
+    /// failure log) and the scenario's events, each before its tick.
+    pub fn scenario(mut self, failures: FailureLogReceiver, feed: ScenarioFeed) -> DirectLog {
+        self.failures = Some(failures);
+        self.writer.set_event_source(Box::new(feed));
+        self
     }
 }
 
@@ -236,6 +286,11 @@ impl TickSink for DirectLog {
         inputs: &[ChannelInput],
         status: &[ChannelStatus],
     ) -> Result<(), SinkError> {
+        if let Some(f) = &mut self.failures {
+            while let Some(a) = f.pop() {
+                self.writer.write_failure(a);
+            }
+        }
         // Timing 0: lockstep has no deadlines, and a measured TET would make
         // two runs' logs differ.
         self.writer.write_tick(

@@ -20,6 +20,7 @@ use crate::lock::{LockError, RigLock};
 use crate::monitor::{self, CsvLog, Tally, us};
 use crate::ports::{OpenError, Ports};
 use crate::rig::{LoadedRig, LogFormat};
+use crate::scenario::LoadedScenario;
 
 /// How to run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -63,6 +64,20 @@ pub enum RunError {
 /// [`Exit::Ok`].
 pub fn run(
     rig: &LoadedRig,
+    opts: RunOptions,
+    stop: &Arc<AtomicBool>,
+    say: &mut dyn FnMut(&str),
+) -> Result<Exit, RunError> {
+    run_scenario(rig, None, opts, stop, say)
+}
+
+/// [`run`] with a scenario ([`crate::scenario`]) run by the tick; its
+/// actions that take effect are recorded in the MCAP log (failure commands
+/// as `failure_*` events that replay re-applies, every action as a
+/// `scenario_action` event).
+pub fn run_scenario(
+    rig: &LoadedRig,
+    scenario: Option<&LoadedScenario>,
     opts: RunOptions,
     stop: &Arc<AtomicBool>,
     say: &mut dyn FnMut(&str),
@@ -111,6 +126,23 @@ pub fn run(
         say(&format!("  {line}"));
     }
     let exec = exec.inputs(bus.into_sampler());
+    let (exec, feed) = match scenario {
+        Some(s) => {
+            say(&format!(
+                "  scenario: {} ({} action{})",
+                s.path.display(),
+                s.actions.len(),
+                if s.actions.len() == 1 { "" } else { "s" }
+            ));
+            for d in &s.descriptions {
+                say(&format!("    {d}"));
+            }
+            let mut compiled = s.compile(names.len());
+            let events = compiled.events();
+            (exec.scenario(compiled), Some((events, s.clone())))
+        }
+        None => (exec, None),
+    };
     let exec = match max_ticks {
         Some(n) => exec.max_ticks(n),
         None => exec,
@@ -127,9 +159,11 @@ pub fn run(
     #[cfg(not(feature = "mcap"))]
     let mcap = None::<()>;
     let code = if opts.lockstep {
-        lockstep(exec, rig, log, mcap, max_ticks, stop, quiet, &mut t, say)?
+        lockstep(
+            exec, rig, log, mcap, feed, max_ticks, stop, quiet, &mut t, say,
+        )?
     } else {
-        real_time(exec, rig, log, mcap, stop, quiet, &mut t, say)?
+        real_time(exec, rig, log, mcap, feed, stop, quiet, &mut t, say)?
     };
     drop(lock);
     Ok(code)
@@ -145,12 +179,16 @@ type Mcap = Option<(
 #[cfg(not(feature = "mcap"))]
 type Mcap = Option<()>;
 
+/// The scenario's event ring and the scenario, if the run has one.
+type Feed = Option<(actemu_core::scenario::ScenarioEvents, LoadedScenario)>;
+
 #[allow(clippy::too_many_arguments)]
 fn real_time(
     exec: Executive,
     rig: &LoadedRig,
     log: Option<CsvLog>,
     mcap: Mcap,
+    feed: Feed,
     stop: &Arc<AtomicBool>,
     quiet: bool,
     t: &mut Ports,
@@ -177,7 +215,14 @@ fn real_time(
     let (sink, rx) = output_ring(capacity, n, 1);
     #[cfg(feature = "mcap")]
     let recorder = match mcap {
-        Some((m, rrx, fl)) => Some(m.spawn(rrx, fl).map_err(|e| RunError::Log(e.to_string()))?),
+        Some((m, rrx, fl)) => {
+            let feed =
+                feed.map(|(events, scenario)| crate::record::ScenarioFeed { events, scenario });
+            Some(
+                m.spawn(rrx, fl, feed)
+                    .map_err(|e| RunError::Log(e.to_string()))?,
+            )
+        }
         None => None,
     };
     #[cfg(feature = "mcap")]
@@ -185,7 +230,7 @@ fn real_time(
         crate::log_events::record_events_to(r.note_sender());
     }
     #[cfg(not(feature = "mcap"))]
-    let _ = mcap;
+    let _ = (mcap, feed);
     // The status line's tail: the transports' counters, then the recorder's.
     let transports_status = t.status_probe();
     #[cfg(feature = "mcap")]
@@ -281,6 +326,7 @@ fn lockstep(
     rig: &LoadedRig,
     log: Option<CsvLog>,
     mcap: Mcap,
+    feed: Feed,
     max_ticks: Option<u64>,
     stop: &AtomicBool,
     quiet: bool,
@@ -298,8 +344,12 @@ fn lockstep(
         Some((m, rx, failures)) => {
             let (tx, notes) = std::sync::mpsc::channel();
             crate::log_events::record_events_to(tx);
+            let mut writer = m.writer().map_err(|e| RunError::Log(e.to_string()))?;
+            if let Some((events, scenario)) = feed {
+                writer.set_event_source(Box::new(crate::record::ScenarioFeed { events, scenario }));
+            }
             Some(crate::record::RingLog {
-                writer: m.writer().map_err(|e| RunError::Log(e.to_string()))?,
+                writer,
                 rx,
                 failures,
                 notes,
@@ -308,7 +358,7 @@ fn lockstep(
         None => None,
     };
     #[cfg(not(feature = "mcap"))]
-    let _ = mcap;
+    let _ = (mcap, feed);
     let mut csv = log.map(|l| CsvTick(l, rig.dt_s));
     let mut tally = Tally::named(rig.names());
     let started = Instant::now();

@@ -23,6 +23,7 @@ use actemu_core::{
 };
 use actemu_models::ActuatorModel;
 
+pub(crate) use error::Locator;
 pub use error::{RigError, RigErrorKind, RigErrors};
 pub use vary::{SetParamError, split_param};
 
