@@ -260,6 +260,12 @@ pub struct RunArgs {
     /// existing file is refused; a symlink there is refused either way).
     #[arg(long)]
     pub overwrite: bool,
+    /// Serve the Foxglove live view on this address (`host:port`, e.g.
+    /// 127.0.0.1:8765), whatever the rig's [live] section says (its
+    /// rate_hz is kept; default 100 Hz).
+    #[cfg(feature = "live")]
+    #[arg(long, value_name = "HOST:PORT")]
+    pub live: Option<std::net::SocketAddr>,
 }
 
 /// `actemu sim`

@@ -9,6 +9,8 @@ mod conformance;
 #[cfg(all(feature = "dronecan", feature = "mcap"))]
 mod dronecan;
 mod fuzz_props;
+#[cfg(feature = "live")]
+mod live;
 #[cfg(feature = "mcap")]
 mod mcap;
 mod model_cli;

@@ -30,6 +30,10 @@ pub fn run(a: &RunArgs, quiet: bool) -> anyhow::Result<ExitCode> {
             rig.log.mcap.overwrite = true;
         }
     }
+    #[cfg(feature = "live")]
+    if let Some(addr) = a.live {
+        set_live(&mut rig.ports, addr);
+    }
     let opts = RunOptions {
         max_ticks: a.duration.map(|d| ticks_for(d, rig.dt_s)).transpose()?,
         lockstep: a.lockstep,
@@ -53,4 +57,17 @@ pub fn run(a: &RunArgs, quiet: bool) -> anyhow::Result<ExitCode> {
             Ok(Exit::Failed.into())
         }
     }
+}
+
+/// `--live ADDR`: the rig's live view moved to `addr` (its rate kept), or
+/// one added at the default rate.
+#[cfg(feature = "live")]
+fn set_live(ports: &mut Vec<Box<dyn actemu_core::PortSpec>>, addr: std::net::SocketAddr) {
+    use actemu_live::{DEFAULT_RATE_HZ, LiveSpec};
+    let rate = ports
+        .iter()
+        .find_map(|p| (p.as_ref() as &dyn std::any::Any).downcast_ref::<LiveSpec>())
+        .map_or(DEFAULT_RATE_HZ, LiveSpec::rate_hz);
+    ports.retain(|p| p.section() != "live");
+    ports.push(Box::new(LiveSpec::new(addr, rate)));
 }

@@ -112,6 +112,7 @@
 
 mod chunked;
 mod config;
+mod encode;
 mod meta;
 mod msgs;
 mod reader;
@@ -120,6 +121,7 @@ mod tools;
 mod writer;
 
 pub use crate::config::{LogCompression, LogConfig, LogConfigError, default_log_path};
+pub use crate::encode::{EdgeEvent, EdgeEvents, TickEncoder, TopicSchema};
 pub use crate::meta::MAX_MODEL_STATES;
 pub use crate::meta::{FORMAT, MetaError};
 pub use crate::msgs::{EventMsg, TickMsg, TimingMsg};

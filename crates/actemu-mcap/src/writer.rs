@@ -5,18 +5,14 @@
 
 use crate::chunked::{ChunkCodec, McapFile};
 use crate::config::LogConfig;
+use crate::encode::{EdgeEvents, TickEncoder};
 use crate::meta::{MetaError, to_checked_metadata, topic_prefix};
-use crate::msgs::{Cdr, EncodedStrings, EventMsg, TickMsg, TimingMsg, encode_strings};
 use actemu_core::RigDescription;
 use actemu_core::{
-    AppliedFailure, ChannelInput, ChannelStatus, FailureAction, FailureLogReceiver, Flags,
-    OutputReceiver, TickBuf, TickTiming,
+    AppliedFailure, ChannelInput, ChannelStatus, FailureAction, FailureLogReceiver, OutputReceiver,
+    TickBuf, TickTiming,
 };
 use actemu_msgs::builtin_interfaces::Time;
-use actemu_msgs::control_msgs::DynamicJointState;
-use actemu_msgs::sensor_msgs::JointState;
-use actemu_msgs::std_msgs::Float64MultiArray;
-use actemu_msgs::{DYNAMIC_INTERFACES, JointValues, RosMessage, interface_values};
 use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -395,16 +391,14 @@ pub struct LogWriter {
     /// The configured codec, and the LZ4 fallback under backlog if enabled.
     codec: ChunkCodec,
     fallback: Option<Fallback>,
-    /// `names` and [`DYNAMIC_INTERFACES`] as CDR `string[]`, encoded once.
-    names_cdr: EncodedStrings,
-    interfaces_cdr: EncodedStrings,
+    /// The payloads, encoded as the live view encodes them.
+    enc: TickEncoder,
     period_ns: u64,
     origin_ns: u64,
     every: [u64; 5],
     buf: Vec<u8>,
     tick_buf: TickBuf,
-    prev_flags: Vec<Flags>,
-    last_overruns: u64,
+    edges: EdgeEvents,
     last_dropped: u64,
     pending_failures: VecDeque<AppliedFailure>,
     summary: RecordSummary,
@@ -470,30 +464,16 @@ impl LogWriter {
             w.add_channel(s, topic, "cdr")
                 .map_err(|e| mcap_err(e.into()))
         };
+        let [events, joint_states, dynamic, commands, load, timing] = topics.view_schemas();
+        let mut add = |t: crate::encode::TopicSchema<'_>| chan(t.topic, t.schema_name, t.schema);
         let ids = Ids {
-            events: chan(&topics.events, EventMsg::ROS_TYPE, EventMsg::SCHEMA)?,
-            tick: chan(&topics.tick, TickMsg::ROS_TYPE, TickMsg::SCHEMA)?,
-            joint_states: chan(
-                &topics.joint_states,
-                JointState::ROS_TYPE,
-                JointState::SCHEMA,
-            )?,
-            dynamic: chan(
-                &topics.dynamic_joint_states,
-                DynamicJointState::ROS_TYPE,
-                DynamicJointState::SCHEMA,
-            )?,
-            commands: chan(
-                &topics.commands,
-                Float64MultiArray::ROS_TYPE,
-                Float64MultiArray::SCHEMA,
-            )?,
-            load: chan(
-                &topics.load_torque,
-                Float64MultiArray::ROS_TYPE,
-                Float64MultiArray::SCHEMA,
-            )?,
-            timing: chan(&topics.timing, TimingMsg::ROS_TYPE, TimingMsg::SCHEMA)?,
+            events: add(events)?,
+            tick: add(topics.tick_schema())?,
+            joint_states: add(joint_states)?,
+            dynamic: add(dynamic)?,
+            commands: add(commands)?,
+            load: add(load)?,
+            timing: add(timing)?,
         };
         // Header and metadata reach the disk now, before the first chunk.
         w.flush().map_err(|e| mcap_err(e.into()))?;
@@ -506,8 +486,7 @@ impl LogWriter {
             names: rig.names(),
             codec: cfg.chunk_codec(),
             fallback: None,
-            names_cdr: encode_strings(&rig.names()),
-            interfaces_cdr: encode_strings(&DYNAMIC_INTERFACES),
+            enc: TickEncoder::new(&rig.names()),
             period_ns: rig.period_ns(),
             origin_ns: rig.time_origin_ns,
             every: [
@@ -519,8 +498,7 @@ impl LogWriter {
             ],
             buf: Vec::with_capacity(4096 + n * 512),
             tick_buf: TickBuf::new(n),
-            prev_flags: vec![Flags::NONE; n],
-            last_overruns: 0,
+            edges: EdgeEvents::new(n),
             last_dropped: 0,
             pending_failures: VecDeque::new(),
             summary: RecordSummary {
@@ -680,19 +658,16 @@ impl LogWriter {
         data: &str,
     ) -> Result<(), RecordError> {
         let stamp = Time::from_nanos(self.log_time(tick) as i64);
-        let actuator = channel
-            .and_then(|c| self.names.get(c))
-            .map(String::as_str)
-            .unwrap_or("");
-        let mut c = Cdr::new(&mut self.buf);
-        c.time(stamp);
-        c.u64(tick);
-        c.string(kind);
-        c.i32(channel.map(|c| c as i32).unwrap_or(-1));
-        c.string(actuator);
-        c.u64(count);
-        c.string(detail);
-        c.string(data);
+        self.enc.event(
+            &mut self.buf,
+            stamp,
+            tick,
+            kind,
+            channel,
+            count,
+            detail,
+            data,
+        );
         self.put(self.ids.events, tick)?;
         self.summary.events += 1;
         self.shared
@@ -795,75 +770,29 @@ impl LogWriter {
         let stamp = Time::from_nanos(stamp_ns as i64);
         let dropped = self.summary.dropped_ticks;
 
-        let mut c = Cdr::new(&mut self.buf);
-        c.u64(tick);
-        c.f64(t_s);
-        c.i64(timing.wake_latency_ns);
-        c.u64(timing.tet_ns);
-        c.u64(timing.overruns);
-        c.u64(dropped);
-        c.f64s(n, |i| inputs[i].cmd.value);
-        c.u64s(n, |i| inputs[i].cmd.seq);
-        c.u64s(n, |i| inputs[i].cmd.stamp_ns);
-        c.f64s(n, |i| inputs[i].load.value);
-        c.u64s(n, |i| inputs[i].load.seq);
-        c.u64s(n, |i| inputs[i].load.stamp_ns);
-        c.f64s(n, |i| status[i].cmd_applied);
-        c.f64s(n, |i| status[i].load_torque);
-        c.f64s(n, |i| status[i].delta);
-        c.f64s(n, |i| status[i].delta_dot);
-        c.f64s(n, |i| status[i].delta_ddot);
-        c.u64s(n, |i| status[i].last_seq);
-        c.u32s(n, |i| status[i].flags.0);
+        self.enc
+            .tick(&mut self.buf, tick, t_s, timing, dropped, inputs, status);
         self.put(self.ids.tick, tick)?;
 
         let due = |every: u64| tick.is_multiple_of(every);
         if due(self.every[0]) {
-            let mut c = Cdr::new(&mut self.buf);
-            c.time(stamp);
-            c.string("");
-            c.encoded_strings(&self.names_cdr);
-            let j = |i: usize| JointValues::of(&status[i]);
-            c.f64s(n, |i| j(i).position);
-            c.f64s(n, |i| j(i).velocity);
-            c.f64s(n, |i| j(i).effort);
+            self.enc.joint_states(&mut self.buf, stamp, status);
             self.put(self.ids.joint_states, tick)?;
         }
         if due(self.every[1]) {
-            let mut c = Cdr::new(&mut self.buf);
-            c.time(stamp);
-            c.string("");
-            c.encoded_strings(&self.names_cdr);
-            c.len(n);
-            for s in status {
-                c.encoded_strings(&self.interfaces_cdr);
-                let v = interface_values(s);
-                c.f64s(v.len(), |j| v[j]);
-            }
+            self.enc.dynamic_joint_states(&mut self.buf, stamp, status);
             self.put(self.ids.dynamic, tick)?;
         }
         if due(self.every[2]) {
-            let mut c = Cdr::new(&mut self.buf);
-            c.len(0);
-            c.u32(0);
-            c.f64s(n, |i| inputs[i].cmd.value);
+            self.enc.commands(&mut self.buf, inputs);
             self.put(self.ids.commands, tick)?;
         }
         if due(self.every[3]) {
-            let mut c = Cdr::new(&mut self.buf);
-            c.len(0);
-            c.u32(0);
-            c.f64s(n, |i| inputs[i].load.value);
+            self.enc.load_torque(&mut self.buf, inputs);
             self.put(self.ids.load, tick)?;
         }
         if due(self.every[4]) {
-            let mut c = Cdr::new(&mut self.buf);
-            c.time(stamp);
-            c.u64(tick);
-            c.i64(timing.wake_latency_ns);
-            c.u64(timing.tet_ns);
-            c.u64(timing.overruns);
-            c.u64(dropped);
+            self.enc.timing(&mut self.buf, stamp, tick, timing, dropped);
             self.put(self.ids.timing, tick)?;
         }
         let s = &mut self.summary;
@@ -885,51 +814,12 @@ impl LogWriter {
         timing: TickTiming,
         status: &[ChannelStatus],
     ) -> Result<(), RecordError> {
-        for (i, st) in status.iter().enumerate() {
-            let prev = self.prev_flags[i];
-            let now = st.flags;
-            self.prev_flags[i] = now;
-            for (flag, on, off) in [
-                (Flags::FAILURE, "failure_active", "failure_inactive"),
-                (Flags::STALE, "timeout", "timeout_cleared"),
-                (Flags::REJECTED, "rejected_input", ""),
-                (Flags::PLANT_FAULT, "plant_fault", "plant_fault_cleared"),
-            ] {
-                let (was, is) = (prev.contains(flag), now.contains(flag));
-                if is && !was {
-                    self.write_event_inner(
-                        tick,
-                        on,
-                        Some(i),
-                        1,
-                        &format!("flags {:#x}", now.0),
-                        "",
-                    )?;
-                } else if was && !is && !off.is_empty() {
-                    self.write_event_inner(
-                        tick,
-                        off,
-                        Some(i),
-                        1,
-                        &format!("flags {:#x}", now.0),
-                        "",
-                    )?;
-                }
-            }
-        }
-        if timing.overruns > self.last_overruns {
-            let new = timing.overruns - self.last_overruns;
-            self.last_overruns = timing.overruns;
-            self.write_event_inner(
-                tick,
-                "overrun",
-                None,
-                timing.overruns,
-                &format!("{new} new overrun(s), {} in total", timing.overruns),
-                "",
-            )?;
-        }
-        Ok(())
+        let mut edges = std::mem::replace(&mut self.edges, EdgeEvents::new(0));
+        let r = edges.scan(timing, status, |e| {
+            self.write_event_inner(tick, e.kind, e.channel, e.count, &e.detail, "")
+        });
+        self.edges = edges;
+        r
     }
 
     /// Records that the ring has dropped `total` ticks so far (an event at
@@ -1072,10 +962,14 @@ impl LogWriter {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::msgs::{EventMsg, TickMsg, TimingMsg};
     use crate::reader::{Item, read_log};
     use actemu_core::ActuatorDescription;
     use actemu_core::testing::servo_with_float;
-    use actemu_core::{ChannelConfig, Sample};
+    use actemu_core::{ChannelConfig, Flags, Sample};
+    use actemu_msgs::control_msgs::DynamicJointState;
+    use actemu_msgs::sensor_msgs::JointState;
+    use actemu_msgs::std_msgs::Float64MultiArray;
     use actemu_msgs::std_msgs::{Header, MultiArrayLayout};
     use actemu_msgs::{encode_cdr_le, fill_dynamic_joint_state, fill_joint_state};
 

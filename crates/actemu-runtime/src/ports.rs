@@ -61,6 +61,8 @@ pub const REGISTRY: &[PortKind] = &[
     PortKind::of::<actemu_can::CanConfig>(),
     #[cfg(feature = "dronecan")]
     PortKind::of::<actemu_can::DroneCanConfig>(),
+    #[cfg(feature = "live")]
+    PortKind::of::<actemu_live::LiveConfig>(),
 ];
 
 /// Every port section actemu knows, with the cargo feature that builds it
@@ -70,6 +72,7 @@ pub const KNOWN_SECTIONS: &[(&str, &str)] = &[
     ("ros2", "the ROS 2 port"),
     ("can", "the SocketCAN port"),
     ("dronecan", "the DroneCAN servo node"),
+    ("live", "the Foxglove live view"),
 ];
 
 /// Why a port's section did not load.

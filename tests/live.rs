@@ -1,0 +1,166 @@
+//! The live view (`[live]`, issue 16): a real Foxglove WebSocket client
+//! (Python `websockets`, crates/actemu-live/tests/foxglove_client.py)
+//! against `actemu run`, its decoded payloads checked against the run's
+//! own log.
+
+use std::time::{Duration, Instant};
+
+use actemu_testkit::{json_number, json_str, read_csv};
+
+use crate::util::{describe, spawn_run, stop_run, temp_dir, write};
+
+/// The stuck failure starts at this tick (4.0 s at 1 kHz), a multiple of
+/// the live decimation (10): its `failure_active` event is on a tick sent.
+const FAILURE_TICK: u64 = 4000;
+
+#[test]
+fn a_foxglove_client_receives_the_log_topics_and_the_delta_the_log_recorded() {
+    let Some(py) =
+        actemu_testkit::python(&["websockets"], "crates/actemu-live/tests/requirements.txt")
+    else {
+        return;
+    };
+    let dir = temp_dir("live-ws");
+    let name = format!("live_ws_{}", std::process::id());
+    let rig = write(
+        &dir,
+        "rig.toml",
+        &format!(
+            r#"[rig]
+name = "{name}"
+rate_hz = 1000
+
+[[actuator]]
+name = "fin1"
+model = {{ file = "models/actor_models.inp", title = "Missile Actuator" }}
+initial_cmd_deg = 5.0
+sensor.delta = {{ noise_std = 1e-4 }}
+
+[[actuator.failure]]
+kind = "stuck"
+start_tick = {FAILURE_TICK}
+end_tick = {end}
+
+[shm]
+enabled = false
+
+[live]
+address = "127.0.0.1:0"
+rate_hz = 100
+"#,
+            end = FAILURE_TICK + 500
+        ),
+    );
+    let (child, rx) = spawn_run(&dir, &rig, &["--duration", "600", "--log", "run.csv"]);
+    // The banner names the port the server bound.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut seen = String::new();
+    let url = loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let line = rx
+            .recv_timeout(left)
+            .unwrap_or_else(|_| panic!("no live banner in 60 s:\n{seen}"));
+        if let Some(i) = line.find("live: Foxglove WebSocket on ") {
+            let rest = &line[i + "live: Foxglove WebSocket on ".len()..];
+            break rest.split(' ').next().unwrap().to_string();
+        }
+        seen.push_str(&line);
+        seen.push('\n');
+    };
+    assert!(url.starts_with("ws://127.0.0.1:"), "{url}");
+    let prefix = format!("/{name}");
+    let out = std::process::Command::new(&py)
+        .arg(actemu_testkit::workspace_root().join("crates/actemu-live/tests/foxglove_client.py"))
+        .args([
+            &url,
+            &prefix,
+            "20",
+            "failure_active",
+            &FAILURE_TICK.to_string(),
+        ])
+        .output()
+        .unwrap();
+    let stderr = stop_run(child, &rx);
+    assert!(
+        out.status.success(),
+        "{}\n--- run\n{stderr}",
+        describe(&out)
+    );
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<&str> = stdout.lines().collect();
+
+    // The six viewer topics of the MCAP log, with its schemas.
+    let topics: Vec<(String, String)> = lines
+        .iter()
+        .filter(|l| l.contains("\"topic\""))
+        .map(|l| {
+            assert_eq!(json_str(l, "schema_encoding"), "ros2msg", "{l}");
+            assert_eq!(json_str(l, "encoding"), "cdr", "{l}");
+            (
+                json_str(l, "topic").to_string(),
+                json_str(l, "schema").to_string(),
+            )
+        })
+        .collect();
+    let want: Vec<(String, String)> = [
+        ("commands", "std_msgs/msg/Float64MultiArray"),
+        ("dynamic_joint_states", "control_msgs/msg/DynamicJointState"),
+        ("events", "actemu_msgs/msg/Event"),
+        ("joint_states", "sensor_msgs/msg/JointState"),
+        ("load_torque", "std_msgs/msg/Float64MultiArray"),
+        ("timing", "actemu_msgs/msg/TickTiming"),
+    ]
+    .iter()
+    .map(|(t, s)| (format!("{prefix}/{t}"), s.to_string()))
+    .collect();
+    assert_eq!(topics, want);
+
+    // δ of every tick received, bit for bit as the run's CSV log has it.
+    let csv = std::fs::read_to_string(dir.join("run.csv")).unwrap();
+    let (header, rows) = read_csv(&csv);
+    let col = header.iter().position(|h| h == "fin1.delta").unwrap();
+    let ticks: Vec<&&str> = lines
+        .iter()
+        .filter(|l| l.starts_with("{\"tick\""))
+        .collect();
+    assert_eq!(ticks.len(), 20, "{stdout}");
+    let mut prev = None;
+    for l in ticks {
+        let k = json_number(l, "tick") as u64;
+        assert_eq!(k % 10, 0, "decimated to 100 Hz: {l}");
+        assert!(prev.is_none_or(|p| k > p), "ticks in order: {l}");
+        prev = Some(k);
+        assert!(l.contains("\"names\": [\"fin1\"]"), "{l}");
+        assert_eq!(json_number(l, "n_cmd"), 1.0, "{l}");
+        let row = &rows[k as usize];
+        assert_eq!(row[0], k.to_string());
+        let live = f64::from_bits(u64::from_str_radix(json_str(l, "delta_bits"), 16).unwrap());
+        let logged: f64 = row[col].parse().unwrap();
+        assert_eq!(
+            live.to_bits(),
+            logged.to_bits(),
+            "tick {k}: live {live}, log {logged}"
+        );
+        assert!(live > 0.0, "the step to 5 deg has started: {l}");
+    }
+
+    // The failure's flag edge, if the client was connected before it.
+    let first = json_number(
+        lines.iter().find(|l| l.contains("first_tick")).unwrap(),
+        "first_tick",
+    ) as u64;
+    if first < FAILURE_TICK {
+        let ev = lines
+            .iter()
+            .find(|l| l.contains("\"event\": \"failure_active\""))
+            .unwrap_or_else(|| panic!("no failure_active event:\n{stdout}"));
+        assert_eq!(json_number(ev, "tick") as u64, FAILURE_TICK, "{ev}");
+        assert_eq!(json_str(ev, "actuator"), "fin1", "{ev}");
+    } else {
+        eprintln!(
+            "live: the client connected at tick {first}, after the failure; its event is not checked"
+        );
+    }
+    assert!(stderr.contains("live view on ws://127.0.0.1:"), "{stderr}");
+    assert!(stderr.contains("ticks sent"), "{stderr}");
+}
