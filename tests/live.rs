@@ -164,3 +164,65 @@ rate_hz = 100
     assert!(stderr.contains("live view on ws://127.0.0.1:"), "{stderr}");
     assert!(stderr.contains("ticks sent"), "{stderr}");
 }
+
+/// The shipped Foxglove layout names only topics that `[live]` (and the
+/// log) serve for launch-configs/missile-fins.toml, and only its actuators.
+#[test]
+fn the_shipped_foxglove_layout_plots_what_missile_fins_serves() {
+    let root = crate::util::root();
+    let rig = std::fs::read_to_string(root.join("launch-configs/missile-fins.toml")).unwrap();
+    assert!(rig.contains("name = \"missile-fins\""));
+    let n = rig.matches("[[actuator]]").count();
+    let layout =
+        std::fs::read_to_string(root.join("launch-configs/foxglove-missile-fins.json")).unwrap();
+    let topics = [
+        "joint_states",
+        "dynamic_joint_states",
+        "commands",
+        "load_torque",
+        "timing",
+        "events",
+    ];
+    let mut paths = 0;
+    for p in layout.split("\"/missile_fins/").skip(1) {
+        let path = p.split('"').next().unwrap();
+        let topic = path.split('.').next().unwrap();
+        assert!(topics.contains(&topic), "{path}: not a live topic");
+        // The first index of a per-actuator array is an actuator.
+        if let Some(i) = path.split('[').nth(1) {
+            let i: usize = i.split(']').next().unwrap().parse().unwrap();
+            assert!(i < n, "{path}: the rig has {n} actuators");
+        }
+        paths += 1;
+    }
+    // δc and δ per fin, TET and latency, flags per fin, events.
+    assert_eq!(paths, 2 * n + 2 + n + 1, "{layout}");
+}
+
+/// A bad `[live]` key is a rig error at its place, and `check` describes
+/// a good section.
+#[test]
+fn check_places_a_bad_live_address_and_describes_a_good_one() {
+    let dir = temp_dir("live-check");
+    let base = "[rig]\nname = \"live-check\"\nrate_hz = 1000\n\n[[actuator]]\nname = \"a\"\nmodel = { file = \"models/actor_models.inp\", title = \"Missile Actuator\" }\n\n[live]\n";
+    write(
+        &dir,
+        "rig.toml",
+        &format!("{base}address = \"localhost\"\n"),
+    );
+    let out = crate::util::check_in(&dir, "rig.toml");
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("rig.toml:10:11: live.address: must be host:port"),
+        "{err}"
+    );
+    write(&dir, "rig.toml", &format!("{base}rate_hz = 50\n"));
+    let out = crate::util::check_in(&dir, "rig.toml");
+    assert!(out.status.success(), "{}", describe(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("live: Foxglove WebSocket on ws://127.0.0.1:8765, every 20 tick(s)"),
+        "{text}"
+    );
+}

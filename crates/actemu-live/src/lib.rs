@@ -382,3 +382,71 @@ impl Drop for LivePort {
         self.shutdown();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rig(rate_hz: f64) -> RigInfo {
+        RigInfo {
+            name: "unit".into(),
+            actuators: vec!["a".into()],
+            dt_s: 1.0 / rate_hz,
+            rate_hz,
+            lockstep: false,
+            rt_priority: None,
+        }
+    }
+
+    fn section(text: &str) -> LiveConfig {
+        toml::from_str(text).unwrap()
+    }
+
+    #[test]
+    fn the_defaults_are_loopback_8765_at_100_hz() {
+        let c = section("");
+        assert_eq!(
+            (c.enabled, c.address.as_str(), c.rate_hz),
+            (true, DEFAULT_ADDRESS, 100.0)
+        );
+        assert!(c.resolve(&rig(1000.0)).unwrap().is_some());
+        assert!(
+            section("enabled = false")
+                .resolve(&rig(1000.0))
+                .unwrap()
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn a_bad_address_or_rate_names_its_key() {
+        let e = section("address = \"localhost:8765\"")
+            .resolve(&rig(1000.0))
+            .unwrap_err();
+        assert_eq!(e.key, "address");
+        assert!(e.message.contains("numeric host"), "{e}");
+        for r in ["0", "-1", "nan"] {
+            let e = section(&format!("rate_hz = {r}"))
+                .resolve(&rig(1000.0))
+                .unwrap_err();
+            assert_eq!(e.key, "rate_hz", "{r}");
+        }
+    }
+
+    #[test]
+    fn the_decimation_is_the_nearest_whole_divisor_and_at_least_one() {
+        let s = |hz| LiveSpec::new(DEFAULT_ADDRESS.parse().unwrap(), hz);
+        assert_eq!(s(100.0).every(1000.0), 10);
+        assert_eq!(s(100.0).every(2000.0), 20);
+        assert_eq!(s(30.0).every(1000.0), 33);
+        assert_eq!(s(5000.0).every(1000.0), 1);
+    }
+
+    #[test]
+    fn check_warns_of_a_non_loopback_address() {
+        let s = LiveSpec::new("0.0.0.0:8765".parse().unwrap(), 100.0);
+        assert_eq!(s.check(&rig(1000.0)).warnings.len(), 1);
+        let s = LiveSpec::new(DEFAULT_ADDRESS.parse().unwrap(), 100.0);
+        assert!(s.check(&rig(1000.0)).warnings.is_empty());
+    }
+}
