@@ -3,9 +3,12 @@
 //! against `actemu run`, its decoded payloads checked against the run's
 //! own log.
 
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use actemu_testkit::{json_number, json_str, read_csv};
+use actemu_testkit::{json_number, json_str, lines_of, number_after, read_csv};
 
 use crate::util::{describe, spawn_run, stop_run, temp_dir, write};
 
@@ -13,15 +16,13 @@ use crate::util::{describe, spawn_run, stop_run, temp_dir, write};
 /// the live decimation (10): its `failure_active` event is on a tick sent.
 const FAILURE_TICK: u64 = 4000;
 
-#[test]
-fn a_foxglove_client_receives_the_log_topics_and_the_delta_the_log_recorded() {
-    let Some(py) =
-        actemu_testkit::python(&["websockets"], "crates/actemu-live/tests/requirements.txt")
-    else {
-        return;
-    };
-    let dir = temp_dir("live-ws");
-    let name = format!("live_ws_{}", std::process::id());
+/// A 1 kHz rig in a fresh directory, `[shm]` off, `[live]` on a free
+/// loopback port at 100 Hz: one fin stepping to 5° with sensor noise, stuck
+/// from [`FAILURE_TICK`] for 500 ticks. Returns the directory, the rig's
+/// name and the rig file.
+fn live_rig(test: &str) -> (PathBuf, String, PathBuf) {
+    let dir = temp_dir(test);
+    let name = format!("{}_{}", test.replace('-', "_"), std::process::id());
     let rig = write(
         &dir,
         "rig.toml",
@@ -51,26 +52,45 @@ rate_hz = 100
             end = FAILURE_TICK + 500
         ),
     );
-    let (child, rx) = spawn_run(&dir, &rig, &["--duration", "600", "--log", "run.csv"]);
-    // The banner names the port the server bound.
+    (dir, name, rig)
+}
+
+/// The live view's URL from the run's banner (the port it bound).
+fn live_url(rx: &mpsc::Receiver<String>) -> String {
     let deadline = Instant::now() + Duration::from_secs(60);
     let mut seen = String::new();
-    let url = loop {
+    let key = "live: Foxglove WebSocket on ";
+    loop {
         let left = deadline.saturating_duration_since(Instant::now());
         let line = rx
             .recv_timeout(left)
             .unwrap_or_else(|_| panic!("no live banner in 60 s:\n{seen}"));
-        if let Some(i) = line.find("live: Foxglove WebSocket on ") {
-            let rest = &line[i + "live: Foxglove WebSocket on ".len()..];
-            break rest.split(' ').next().unwrap().to_string();
+        if let Some(i) = line.find(key) {
+            return line[i + key.len()..].split(' ').next().unwrap().to_string();
         }
         seen.push_str(&line);
         seen.push('\n');
+    }
+}
+
+fn client_script() -> PathBuf {
+    actemu_testkit::workspace_root().join("crates/actemu-live/tests/foxglove_client.py")
+}
+
+#[test]
+fn a_foxglove_client_receives_the_log_topics_and_the_delta_the_log_recorded() {
+    let Some(py) =
+        actemu_testkit::python(&["websockets"], "crates/actemu-live/tests/requirements.txt")
+    else {
+        return;
     };
+    let (dir, name, rig) = live_rig("live-ws");
+    let (child, rx) = spawn_run(&dir, &rig, &["--duration", "600", "--log", "run.csv"]);
+    let url = live_url(&rx);
     assert!(url.starts_with("ws://127.0.0.1:"), "{url}");
     let prefix = format!("/{name}");
-    let out = std::process::Command::new(&py)
-        .arg(actemu_testkit::workspace_root().join("crates/actemu-live/tests/foxglove_client.py"))
+    let out = Command::new(&py)
+        .arg(client_script())
         .args([
             &url,
             &prefix,
@@ -225,4 +245,55 @@ fn check_places_a_bad_live_address_and_describes_a_good_one() {
         text.contains("live: Foxglove WebSocket on ws://127.0.0.1:8765, every 20 tick(s)"),
         "{text}"
     );
+}
+
+/// A viewer that subscribes to everything and then never reads: the run
+/// goes on sending (the SDK drops the client's oldest queued messages, the
+/// ring never waits), and SIGTERM still ends it cleanly, the viewer still
+/// connected.
+#[test]
+fn a_stalled_viewer_neither_stops_the_run_nor_its_shutdown() {
+    let Some(py) =
+        actemu_testkit::python(&["websockets"], "crates/actemu-live/tests/requirements.txt")
+    else {
+        return;
+    };
+    let (dir, name, rig) = live_rig("live-stall");
+    let (child, rx) = spawn_run(&dir, &rig, &["--duration", "600"]);
+    let url = live_url(&rx);
+    let mut viewer = Command::new(&py)
+        .arg(client_script())
+        .args(["--stall", &url, &format!("/{name}")])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let said = lines_of(viewer.stdout.take().unwrap());
+    let line = said
+        .recv_timeout(Duration::from_secs(60))
+        .expect("the stalled viewer subscribes");
+    assert_eq!(line, "{\"subscribed\": 6}");
+    // 300 more ticks sent (3 s of run) with the viewer connected and
+    // reading nothing.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut first = None;
+    let mut seen = String::new();
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let l = rx
+            .recv_timeout(left)
+            .unwrap_or_else(|_| panic!("the run stopped sending:\n{seen}"));
+        if l.contains("live 1 viewer(s) ") {
+            let sent = number_after(&l, "viewer(s) ");
+            let f = *first.get_or_insert(sent);
+            if sent >= f + 300 {
+                break;
+            }
+        }
+        seen.push_str(&l);
+        seen.push('\n');
+    }
+    let stderr = stop_run(child, &rx);
+    let _ = viewer.kill();
+    let _ = viewer.wait();
+    assert!(stderr.contains("ticks sent"), "{stderr}");
 }

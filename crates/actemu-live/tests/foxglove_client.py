@@ -11,6 +11,9 @@ what it received as JSON lines on stdout:
   {"event": kind, "tick": k, "channel": c, "actuator": a}                  (each event)
 
 Usage: foxglove_client.py URL PREFIX N_TICKS EVENT_KIND EVENT_TICK
+       foxglove_client.py --stall URL PREFIX
+With --stall it subscribes to every channel, prints {"subscribed": n} and
+then never reads again (a stalled viewer) until it is killed.
 It exits once it has N_TICKS ticks whose joint states and timing both
 arrived and, if the first tick it received came before EVENT_TICK, an
 event of EVENT_KIND; or fails after 60 s.
@@ -167,6 +170,22 @@ async def main(url, prefix, n_ticks, event_kind, event_tick):
                     done += 1
 
 
+async def stall(url, prefix):
+    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None, proxy=None, ping_interval=None) as ws:
+        channels = []
+        while len(channels) < 6:
+            m = json.loads(await ws.recv())
+            if m["op"] == "advertise":
+                channels += [c for c in m["channels"] if c["topic"].startswith(prefix + "/")]
+        subs = [{"id": i + 1, "channelId": c["id"]} for i, c in enumerate(channels)]
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+        print(json.dumps({"subscribed": len(subs)}), flush=True)
+        await asyncio.sleep(3600)
+
+
 if __name__ == "__main__":
+    if sys.argv[1] == "--stall":
+        asyncio.run(stall(sys.argv[2], sys.argv[3]))
+        sys.exit(0)
     url, prefix, n, kind, at = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4], int(sys.argv[5])
     asyncio.run(asyncio.wait_for(main(url, prefix, n, kind, at), 60))
