@@ -297,3 +297,33 @@ fn a_stalled_viewer_neither_stops_the_run_nor_its_shutdown() {
     let _ = viewer.wait();
     assert!(stderr.contains("ticks sent"), "{stderr}");
 }
+
+/// An address already taken fails the run before its first tick, naming
+/// the port and the address (`run --live` on a rig without `[live]`).
+#[test]
+fn a_taken_live_address_fails_the_run_with_the_address() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let dir = temp_dir("live-taken");
+    let rig = write(
+        &dir,
+        "rig.toml",
+        &format!(
+            "[rig]\nname = \"live_taken_{}\"\nrate_hz = 1000\n\n[[actuator]]\nname = \"a\"\nmodel = {{ file = \"models/actor_models.inp\", title = \"Missile Actuator\" }}\n\n[shm]\nenabled = false\n",
+            std::process::id()
+        ),
+    );
+    let out = crate::util::cmd()
+        .current_dir(&dir)
+        .arg("run")
+        .arg(&rig)
+        .args(["--lockstep", "--duration", "0.01", "--live", &addr])
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(&format!("live port: cannot listen on {addr}")),
+        "{err}"
+    );
+}

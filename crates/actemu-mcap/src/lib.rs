@@ -33,6 +33,9 @@
 //! intact chunk and whole ticks only, and reads its output back before
 //! renaming it into place.
 //! - [`LogConfig`]: the rig TOML's `[log]` section.
+//! - [`TickEncoder`], [`EdgeEvents`], [`Topics::view_schemas`]: each topic's
+//!   CDR payload, the flag-edge events and the schemas, shared with the live
+//!   view (`actemu-live`) so that both carry the same bytes.
 //!
 //! # Compression
 //! Chunks are written by the crate's own chunk writer (standard MCAP with
