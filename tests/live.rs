@@ -1,14 +1,14 @@
 //! The live view (`[live]`, issue 16): a real Foxglove WebSocket client
 //! (Python `websockets`, crates/actemu-live/tests/foxglove_client.py)
-//! against `actemu run`, its decoded payloads checked against the run's
-//! own log.
+//! against `actemu run`, its payloads checked against the run's own MCAP
+//! log, byte for byte.
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use actemu_testkit::{json_number, json_str, lines_of, number_after, read_csv};
+use actemu_testkit::{json_number, json_str, lines_of, number_after};
 
 use crate::util::{describe, spawn_run, stop_run, temp_dir, write};
 
@@ -78,14 +78,14 @@ fn client_script() -> PathBuf {
 }
 
 #[test]
-fn a_foxglove_client_receives_the_log_topics_and_the_delta_the_log_recorded() {
+fn a_foxglove_client_receives_the_log_topics_with_the_bytes_the_log_recorded() {
     let Some(py) =
         actemu_testkit::python(&["websockets"], "crates/actemu-live/tests/requirements.txt")
     else {
         return;
     };
     let (dir, name, rig) = live_rig("live-ws");
-    let (child, rx) = spawn_run(&dir, &rig, &["--duration", "600", "--log", "run.csv"]);
+    let (child, rx) = spawn_run(&dir, &rig, &["--duration", "600", "--log", "run.mcap"]);
     let url = live_url(&rx);
     assert!(url.starts_with("ws://127.0.0.1:"), "{url}");
     let prefix = format!("/{name}");
@@ -135,10 +135,20 @@ fn a_foxglove_client_receives_the_log_topics_and_the_delta_the_log_recorded() {
     .collect();
     assert_eq!(topics, want);
 
-    // δ of every tick received, bit for bit as the run's CSV log has it.
-    let csv = std::fs::read_to_string(dir.join("run.csv")).unwrap();
-    let (header, rows) = read_csv(&csv);
-    let col = header.iter().position(|h| h == "fin1.delta").unwrap();
+    // Every tick received: its joint states and commands payloads are the
+    // bytes the run's MCAP log holds for that tick, and δ is the logged δ.
+    let log = actemu_mcap::read_log_bytes(&std::fs::read(dir.join("run.mcap")).unwrap())
+        .unwrap_or_else(|e| panic!("the run's log: {e}\n{stderr}"));
+    let logged = |topic: &str, k: u64| {
+        let topic = format!("{prefix}/{topic}");
+        log.messages
+            .iter()
+            .find(|m| m.topic == topic && m.sequence == k as u32)
+            .unwrap_or_else(|| panic!("{topic} of tick {k} not in the log"))
+            .data
+            .clone()
+    };
+    let hex = |s: &str| actemu_testkit::hex_bytes(s);
     let ticks: Vec<&&str> = lines
         .iter()
         .filter(|l| l.starts_with("{\"tick\""))
@@ -152,14 +162,23 @@ fn a_foxglove_client_receives_the_log_topics_and_the_delta_the_log_recorded() {
         prev = Some(k);
         assert!(l.contains("\"names\": [\"fin1\"]"), "{l}");
         assert_eq!(json_number(l, "n_cmd"), 1.0, "{l}");
-        let row = &rows[k as usize];
-        assert_eq!(row[0], k.to_string());
+        assert_eq!(
+            hex(json_str(l, "joint_states_hex")),
+            logged("joint_states", k),
+            "tick {k}"
+        );
+        assert_eq!(
+            hex(json_str(l, "commands_hex")),
+            logged("commands", k),
+            "tick {k}"
+        );
         let live = f64::from_bits(u64::from_str_radix(json_str(l, "delta_bits"), 16).unwrap());
-        let logged: f64 = row[col].parse().unwrap();
+        let t = log.ticks.iter().find(|t| t.tick == k).unwrap();
         assert_eq!(
             live.to_bits(),
-            logged.to_bits(),
-            "tick {k}: live {live}, log {logged}"
+            t.delta[0].to_bits(),
+            "tick {k}: live {live}, log {}",
+            t.delta[0]
         );
         assert!(live > 0.0, "the step to 5 deg has started: {l}");
     }

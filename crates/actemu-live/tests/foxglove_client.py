@@ -7,7 +7,8 @@ what it received as JSON lines on stdout:
 
   {"topic": t, "schema": name, "schema_encoding": e, "encoding": m}      (each channel)
   {"first_tick": k}
-  {"tick": k, "names": [...], "delta_bits": "%016x ...", "n_cmd": n}     (N_TICKS lines)
+  {"tick": k, "names": [...], "delta_bits": "%016x ...", "n_cmd": n,
+   "joint_states_hex": payload, "commands_hex": payload}                  (N_TICKS lines)
   {"event": kind, "tick": k, "channel": c, "actuator": a}                  (each event)
 
 Usage: foxglove_client.py URL PREFIX N_TICKS EVENT_KIND EVENT_TICK
@@ -149,7 +150,7 @@ async def main(url, prefix, n_ticks, event_kind, event_tick):
             payload = bytes(msg[13:])
             if sub == 1:
                 stamp, names, position = joint_state(payload)
-                joints[stamp] = (names, position)
+                joints[stamp] = (names, position, payload)
             elif sub == 2:
                 stamp, tick = timing(payload)
                 ticks[stamp] = tick
@@ -158,15 +159,16 @@ async def main(url, prefix, n_ticks, event_kind, event_tick):
                     print(json.dumps({"first_tick": tick}), flush=True)
             elif sub == 3:
                 # Sent just before the timing of the same tick: the last one.
-                cmds["last"] = float64_array(payload)
+                cmds["last"] = (float64_array(payload), payload)
             elif sub == 4:
                 stamp, tick, kind, channel, actuator = event(payload)
                 print(json.dumps({"event": kind, "tick": tick, "channel": channel, "actuator": actuator}), flush=True)
                 seen_event = seen_event or kind == event_kind
             for stamp in [s for s in joints if s in ticks]:
-                names, position = joints.pop(stamp)
+                names, position, raw = joints.pop(stamp)
+                cmd, cmd_raw = cmds.get("last", ([], b""))
                 if done < n_ticks:
-                    print(json.dumps({"tick": ticks.pop(stamp), "names": names, "delta_bits": " ".join("%016x" % b for b in position), "n_cmd": len(cmds.get("last", []))}), flush=True)
+                    print(json.dumps({"tick": ticks.pop(stamp), "names": names, "delta_bits": " ".join("%016x" % b for b in position), "n_cmd": len(cmd), "joint_states_hex": raw.hex(), "commands_hex": cmd_raw.hex()}), flush=True)
                     done += 1
 
 
