@@ -269,6 +269,12 @@ pub struct RunArgs {
     /// (see the README, "Scenario files"); recorded in the MCAP log.
     #[arg(long, value_name = "FILE")]
     pub scenario: Option<PathBuf>,
+    /// Serve the Foxglove live view on this address (`host:port`, e.g.
+    /// 127.0.0.1:8765), whatever the rig's [live] section says (its
+    /// rate_hz is kept; default 100 Hz).
+    #[cfg(feature = "live")]
+    #[arg(long, value_name = "HOST:PORT")]
+    pub live: Option<std::net::SocketAddr>,
 }
 
 /// `actemu sim`

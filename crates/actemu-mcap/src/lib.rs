@@ -33,6 +33,9 @@
 //! intact chunk and whole ticks only, and reads its output back before
 //! renaming it into place.
 //! - [`LogConfig`]: the rig TOML's `[log]` section.
+//! - [`TickEncoder`], [`EdgeEvents`], [`Topics::view_schemas`]: each topic's
+//!   CDR payload, the flag-edge events and the schemas, shared with the live
+//!   view (`actemu-live`) so that both carry the same bytes.
 //!
 //! # Compression
 //! Chunks are written by the crate's own chunk writer (standard MCAP with
@@ -112,6 +115,7 @@
 
 mod chunked;
 mod config;
+mod encode;
 mod meta;
 mod msgs;
 mod reader;
@@ -120,6 +124,7 @@ mod tools;
 mod writer;
 
 pub use crate::config::{LogCompression, LogConfig, LogConfigError, default_log_path};
+pub use crate::encode::{EdgeEvent, EdgeEvents, TickEncoder, TopicSchema};
 pub use crate::meta::MAX_MODEL_STATES;
 pub use crate::meta::{FORMAT, MetaError};
 pub use crate::msgs::{EventMsg, TickMsg, TimingMsg};
