@@ -105,7 +105,13 @@ mod tests {
                 d / 1_000_000 - 1
             })
             .sum();
-        assert_eq!(skipped, report.skipped_periods, "{stamps:?}");
+        // Periods skipped after the last tick (its own overrun, on a
+        // loaded machine) are counted but leave no gap between stamps.
+        assert!(
+            skipped <= report.skipped_periods,
+            "{skipped} > {} {stamps:?}",
+            report.skipped_periods
+        );
         assert!(
             before < stamps[0] && stamps[49] < after + 1_000_000,
             "{before} {stamps:?} {after}"

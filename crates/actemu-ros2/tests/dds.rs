@@ -596,11 +596,14 @@ fn states_are_stamped_with_their_tick_deadline_on_the_wall_clock() {
         "arrival − stamp: median {head} ns (first 500), {tail} ns (last 500); {} ticks, {} skipped periods",
         report.ticks, report.skipped_periods
     );
-    // A tick (the sample is computed after its deadline) plus transport;
-    // 3 ms is generous for a loaded 2-core machine, where the old stamps
-    // (start time + k·dt) were 32 ms behind at start and growing.
-    assert!(head < 3_000_000 && tail < 3_000_000, "{head} {tail}");
-    assert!((tail - head).abs() < 2_000_000, "drift: {head} → {tail}");
+    // A tick (the sample is computed after its deadline) plus transport,
+    // and on a loaded machine the port's wake-up: 0.1–0.6 ms median on a
+    // quiet one, 3.6 ms seen with every core busy (903 of 3300 periods
+    // skipped). The bounds still refuse the old stamps (start time + k·dt),
+    // which were 32 ms behind at start and fell back by every skipped
+    // period (65 → 314 ms under load).
+    assert!(head < 20_000_000 && tail < 20_000_000, "{head} {tail}");
+    assert!((tail - head).abs() < 10_000_000, "drift: {head} → {tail}");
 }
 
 fn python() -> Option<std::path::PathBuf> {
