@@ -73,6 +73,50 @@ pub enum Command {
     #[cfg(feature = "can")]
     #[command(subcommand)]
     Can(CanCommand),
+    /// Control a running rig over its iceoryx2 control service: status,
+    /// failures, stop. Each request acts at the next tick and is answered
+    /// with that tick; only the user running the rig may control it.
+    ///
+    /// Example: actemu ctl shuttle-elevons fail elevon_lo hardover max
+    #[cfg(feature = "shm")]
+    Ctl(CtlArgs),
+}
+
+/// `actemu ctl RIG …`
+#[cfg(feature = "shm")]
+#[derive(Debug, clap::Args)]
+pub struct CtlArgs {
+    /// The rig's name (`[rig] name` of its rig file).
+    pub rig: String,
+    /// Seconds to wait for the answer.
+    #[arg(long, default_value_t = 15.0)]
+    pub timeout: f64,
+    /// What to ask.
+    #[command(subcommand)]
+    pub request: CtlCommand,
+}
+
+/// A request of `actemu ctl`.
+#[cfg(feature = "shm")]
+#[derive(Debug, clap::Subcommand)]
+pub enum CtlCommand {
+    /// The newest tick, and per actuator δc, δ and the failures set at run time.
+    Status,
+    /// Set or clear a failure, in the `~/set_failure` syntax after the
+    /// actuator (or `*`): stuck | hardover max|min | float | drift RATE |
+    /// oscillatory AMP FREQ | delayed TICKS | intermittent P MIN MAX |
+    /// clear [KIND].
+    ///
+    /// Example: actemu ctl shuttle-elevons fail elevon_lo clear
+    Fail {
+        /// The actuator, or `*` for all.
+        actuator: String,
+        /// The failure and its parameters, or `clear [KIND]`.
+        #[arg(required = true, num_args = 1.., allow_hyphen_values = true, trailing_var_arg = true)]
+        failure: Vec<String>,
+    },
+    /// End the run (as Ctrl-C would; the run exits 0).
+    Stop,
 }
 
 /// `actemu log …`

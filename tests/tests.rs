@@ -6,6 +6,8 @@ mod can;
 mod chain;
 mod cli;
 mod conformance;
+#[cfg(all(feature = "shm", feature = "mcap"))]
+mod ctl;
 #[cfg(all(feature = "dronecan", feature = "mcap"))]
 mod dronecan;
 mod fuzz_props;

@@ -12,6 +12,8 @@ use crate::cli::{Cli, Command};
 #[cfg(feature = "can")]
 mod can;
 mod check;
+#[cfg(feature = "shm")]
+mod ctl;
 #[cfg(feature = "mcap")]
 mod log;
 mod model;
@@ -38,6 +40,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Can(c) => can::run(c),
         #[cfg(feature = "plot")]
         Command::Plot(a) => plot::run(a),
+        #[cfg(feature = "shm")]
+        Command::Ctl(a) => ctl::run(&a),
     }
 }
 

@@ -697,6 +697,9 @@ impl core::fmt::Debug for FailureSender {
 /// The tick's side of the failure queue; drained at the start of every tick.
 pub struct FailureReceiver {
     pub(crate) consumer: rtrb::Consumer<FailureCommand>,
+    /// Where the tick reports each command it applied, for a sender that
+    /// acknowledges requests with their tick ([`failure_queue_acked`]).
+    pub(crate) acks: Option<rtrb::Producer<AppliedFailure>>,
 }
 
 impl core::fmt::Debug for FailureReceiver {
@@ -708,7 +711,44 @@ impl core::fmt::Debug for FailureReceiver {
 /// A failure command queue of `capacity` commands.
 pub fn failure_queue(capacity: usize) -> (FailureSender, FailureReceiver) {
     let (producer, consumer) = rtrb::RingBuffer::new(capacity.max(1));
-    (FailureSender { producer }, FailureReceiver { consumer })
+    (
+        FailureSender { producer },
+        FailureReceiver {
+            consumer,
+            acks: None,
+        },
+    )
+}
+
+/// The sender's side of the acknowledgements of a [`failure_queue_acked`]:
+/// one [`AppliedFailure`] per command the tick applied, in order.
+pub struct FailureAcks {
+    consumer: rtrb::Consumer<AppliedFailure>,
+}
+
+impl core::fmt::Debug for FailureAcks {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("FailureAcks").finish()
+    }
+}
+
+impl FailureAcks {
+    /// The next acknowledgement, if the tick applied another command.
+    pub fn pop(&mut self) -> Option<AppliedFailure> {
+        self.consumer.pop().ok()
+    }
+}
+
+/// A failure queue of `capacity` commands whose tick reports back the tick
+/// each command acted at and the rig's verdict (a control service answers
+/// with it). The acknowledgement ring has the same capacity: a sender that
+/// waits for its acks before sending more never loses one (the tick drops
+/// an ack it has no room for rather than wait).
+pub fn failure_queue_acked(capacity: usize) -> (FailureSender, FailureReceiver, FailureAcks) {
+    let (tx, mut rx) = failure_queue(capacity);
+    let (producer, consumer) = rtrb::RingBuffer::new(capacity.max(1));
+    rx.acks = Some(producer);
+    (tx, rx, FailureAcks { consumer })
 }
 
 impl FailureSender {

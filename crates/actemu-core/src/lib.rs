@@ -173,11 +173,11 @@ pub use crate::description::{
     RigDescription, RowMajorMatrix,
 };
 pub use crate::io::{
-    AppliedFailure, ChannelInput, FailureAction, FailureCommand, FailureLogReceiver,
+    AppliedFailure, ChannelInput, FailureAcks, FailureAction, FailureCommand, FailureLogReceiver,
     FailureLogSink, FailureReceiver, FailureSender, InputBus, InputFrame, InputSampler,
     InputWriter, OUTPUT_RECORD_BYTES, OUTPUT_RING_MAX_BYTES, OutputReceiver, OutputRecord,
     OutputSink, Sample, TickBuf, TickFrame, TickHook, WriteError, failure_log, failure_queue,
-    output_ring, output_ring_capacity,
+    failure_queue_acked, output_ring, output_ring_capacity,
 };
 pub use crate::lockstep::{FromPorts, InputSource, LockstepEnd, SinkError, TickSink};
 pub use crate::names::{MAX_CHANNELS, is_valid_actuator_name, is_valid_rig_name};

@@ -30,8 +30,8 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use crate::io::{
-    FailureReceiver, FailureSender, InputBus, InputWriter, OutputReceiver, OutputSink, TickHook,
-    failure_queue, output_ring,
+    FailureAcks, FailureReceiver, FailureSender, InputBus, InputWriter, OutputReceiver, OutputSink,
+    TickHook, failure_queue, failure_queue_acked, output_ring,
 };
 use crate::runner::{Executive, HookFactory};
 
@@ -326,6 +326,14 @@ impl<'a> PortContext<'a> {
         let (tx, rx) = failure_queue(capacity);
         self.failures.push(rx);
         tx
+    }
+
+    /// A failure queue of `capacity` commands whose tick acknowledges each
+    /// command with the tick it acted at ([`crate::failure_queue_acked`]).
+    pub fn failure_queue_acked(&mut self, capacity: usize) -> (FailureSender, FailureAcks) {
+        let (tx, rx, acks) = failure_queue_acked(capacity);
+        self.failures.push(rx);
+        (tx, acks)
     }
 
     /// A hook polled inside every tick, built by `factory` on the real-time

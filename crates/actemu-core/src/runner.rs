@@ -99,13 +99,16 @@ impl Engine {
             for _ in 0..rx.consumer.buffer().capacity() {
                 match rx.consumer.pop() {
                     Ok(cmd) => {
-                        let result = self.rig.apply(cmd);
+                        let applied = AppliedFailure {
+                            tick: self.rig.tick(),
+                            command: cmd,
+                            result: self.rig.apply(cmd),
+                        };
                         if let Some(log) = &mut self.failure_log {
-                            log.push(AppliedFailure {
-                                tick: self.rig.tick(),
-                                command: cmd,
-                                result,
-                            });
+                            log.push(applied);
+                        }
+                        if let Some(acks) = &mut rx.acks {
+                            let _ = acks.push(applied);
                         }
                     }
                     Err(_) => break,

@@ -107,6 +107,7 @@
 
 mod cleanup;
 mod client;
+mod ctl;
 mod latency;
 mod limits;
 mod names;
@@ -119,6 +120,10 @@ pub use actemu_core::{ChannelStatus, Flags};
 pub use crate::{
     cleanup::{CleanupError, CleanupReport, NodeSummary, cleanup_dead_nodes, list_nodes},
     client::{ClientOpenError, ClientSendError, Sent, ShmClient},
+    ctl::{
+        CtlError, CtlReply, CtlRequest, CtlResponse, MAX_ANSWER, MAX_REQUEST, ctl_request,
+        ctl_service_name,
+    },
     latency::{LatencyStats, PingError, PingOptions, PingReport, ping},
     limits::ShmLimits,
     names::{

@@ -9,7 +9,7 @@
 //! [`Port::open_error`] says why.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
 
 use actemu_core::{
@@ -17,6 +17,7 @@ use actemu_core::{
     PortReport, PortSpec, RigInfo, Sample, SectionError, TickFrame, TickHook,
 };
 
+use crate::ctl::{CtlServer, ctl_service_name};
 use crate::port::{Input, ShmPort};
 use crate::{LogLevel, MAX_CHANNELS, ShmLimits, cleanup_dead_nodes, set_iceoryx2_log_level};
 
@@ -231,7 +232,35 @@ impl PortSpec for ShmSpec {
             rig.n_channels(),
             rig.actuators.join(", ")
         ));
-        Ok(Box::new(ShmRunning { stats, errors }))
+        // The control service, on a thread of its own.
+        let (failures, acks) = ctx.failure_queue_acked(CTL_QUEUE);
+        let shutdown = Arc::new(AtomicBool::new(false));
+        let ctl = CtlServer {
+            rig: rig.name.clone(),
+            actuators: rig.actuators.clone(),
+            failures,
+            acks,
+            ticks: ctx.output_ring(CTL_RING_TICKS, 1),
+            stop: ctx.stop_flag(),
+            shutdown: shutdown.clone(),
+        }
+        .spawn()
+        .map_err(|e| {
+            format!(
+                "iceoryx2 control service {}: {e}",
+                ctl_service_name(&rig.name)
+            )
+        })?;
+        ctx.banner(format!(
+            "iceoryx2: control service {} (actemu ctl {} status|fail|stop)",
+            ctl_service_name(&rig.name),
+            rig.name
+        ));
+        Ok(Box::new(ShmRunning {
+            stats,
+            errors,
+            ctl: Some((shutdown, ctl)),
+        }))
     }
 }
 
@@ -252,7 +281,16 @@ struct ShmStats {
 struct ShmRunning {
     stats: Arc<ShmStats>,
     errors: mpsc::Receiver<crate::PortOpenError>,
+    /// The control thread's shutdown flag and handle.
+    ctl: Option<(Arc<AtomicBool>, std::thread::JoinHandle<()>)>,
 }
+
+/// Failure commands the control service may have in flight (one request
+/// for every channel of a full rig).
+const CTL_QUEUE: usize = crate::MAX_CHANNELS;
+/// Ticks the control service's ring holds (it drains every 2 ms; a full
+/// ring only makes `status` older, and is counted).
+const CTL_RING_TICKS: usize = 256;
 
 impl Port for ShmRunning {
     fn report(&self) -> PortReport {
@@ -292,6 +330,13 @@ impl Port for ShmRunning {
                 get(&s.state_publish_failures),
             ),
             counters,
+        }
+    }
+
+    fn shutdown(&mut self) {
+        if let Some((flag, handle)) = self.ctl.take() {
+            flag.store(true, Ordering::Relaxed);
+            let _ = handle.join();
         }
     }
 

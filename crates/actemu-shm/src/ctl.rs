@@ -1,0 +1,424 @@
+//! The run-time control service of a rig: iceoryx2 request-response on
+//! `actemu/<rig>/ctl`, served by a thread of its own (never the real-time
+//! one), and the client that `actemu ctl` uses.
+//!
+//! A request is one line of text:
+//!
+//! | request | answer |
+//! |---|---|
+//! | `status` | the newest tick, and per actuator δc, δ (deg) and the failures set by this service |
+//! | `fail <failure request>` | the [`FailureRequest`] syntax (`elevon_lo stuck`, `* clear`, …); acts at the next tick and is answered with that tick |
+//! | `stop` | raises the run's stop flag; answered with the newest tick seen |
+//!
+//! Failures go to the tick through an acknowledged failure queue
+//! ([`actemu_core::failure_queue_acked`]): the executive logs every command it
+//! applies (the MCAP log's failure events, which `replay` re-applies), and
+//! reports back the tick it acted at, which is the tick of the answer.
+//!
+//! # Authorisation
+//! iceoryx2 (built without its `dev_permissions` feature, as here) creates a
+//! service's shared memory `0600` and its static files owner-read-only, so
+//! only the user who runs the rig can open the service; another user's
+//! client fails to open it (or to create its node) with
+//! `InsufficientPermissions`, which [`CtlError::NotPermitted`] reports.
+//! The kernel enforces it: root, with `CAP_DAC_OVERRIDE`, is not refused.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use actemu_core::{
+    FailureAcks, FailureAction, FailureRequest, FailureSender, OutputReceiver, TickBuf,
+};
+use iceoryx2::node::NodeCreationFailure;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::request_response::RequestResponseOpenError;
+
+use crate::names::create_node;
+
+/// Longest request text, bytes.
+pub const MAX_REQUEST: usize = 248;
+/// Longest answer text, bytes (longer answers are cut at a character).
+pub const MAX_ANSWER: usize = 4080;
+
+/// A control request (`actemu.CtlRequest.v1`): `len` bytes of UTF-8 text.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("actemu.CtlRequest.v1")]
+#[repr(C)]
+pub struct CtlRequest {
+    len: u32,
+    _reserved: u32,
+    text: [u8; MAX_REQUEST],
+}
+
+/// A control answer (`actemu.CtlResponse.v1`).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("actemu.CtlResponse.v1")]
+#[repr(C)]
+pub struct CtlResponse {
+    ok: u32,
+    len: u32,
+    tick: u64,
+    text: [u8; MAX_ANSWER],
+}
+
+impl CtlResponse {
+    fn new(ok: bool, tick: u64, text: &str) -> CtlResponse {
+        let mut n = text.len().min(MAX_ANSWER);
+        while !text.is_char_boundary(n) {
+            n -= 1;
+        }
+        let mut r = CtlResponse {
+            ok: ok as u32,
+            len: n as u32,
+            tick,
+            text: [0; MAX_ANSWER],
+        };
+        r.text[..n].copy_from_slice(&text.as_bytes()[..n]);
+        r
+    }
+}
+
+/// The service name of `rig`'s control service: `actemu/<rig>/ctl`.
+pub fn ctl_service_name(rig: &str) -> String {
+    format!("actemu/{rig}/ctl")
+}
+
+/// An answer of the control service.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CtlReply {
+    /// The rig did what was asked.
+    pub ok: bool,
+    /// The tick the request took effect at (`fail`), or the newest tick
+    /// the service had seen (`status`, `stop`, a refusal).
+    pub tick: u64,
+    /// What happened, or why it was refused.
+    pub text: String,
+}
+
+/// Why a control request got no answer.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CtlError {
+    /// The request does not fit [`MAX_REQUEST`] bytes.
+    #[error("request too long ({0} bytes, at most {MAX_REQUEST})")]
+    TooLong(usize),
+    /// The rig name is not valid.
+    #[error("rig name {0:?} is invalid: use 1 to 64 characters of A-Z a-z 0-9 _ - .")]
+    InvalidRigName(String),
+    /// No running rig serves the control service.
+    #[error("rig {0:?} is not running (no service actemu/{0}/ctl)")]
+    NotRunning(String),
+    /// The operating system refused access: another user runs the rig.
+    #[error(
+        "not permitted to control rig {rig:?}: its iceoryx2 files belong to another user (only the user running the rig may control it; {what})"
+    )]
+    NotPermitted {
+        /// The rig.
+        rig: String,
+        /// What iceoryx2 could not do.
+        what: String,
+    },
+    /// Another iceoryx2 error.
+    #[error("control service of rig {rig:?}: {what}")]
+    Ipc {
+        /// The rig.
+        rig: String,
+        /// What failed.
+        what: String,
+    },
+    /// No answer within the timeout (a stopped or stalled rig).
+    #[error("rig {0:?} did not answer within {1:?}")]
+    Timeout(String, Duration),
+}
+
+/// Sends `request` to the control service of the running rig `rig` and
+/// waits up to `timeout` for the answer.
+pub fn ctl_request(rig: &str, request: &str, timeout: Duration) -> Result<CtlReply, CtlError> {
+    if request.len() > MAX_REQUEST {
+        return Err(CtlError::TooLong(request.len()));
+    }
+    if !crate::is_valid_rig_name(rig) {
+        return Err(CtlError::InvalidRigName(rig.into()));
+    }
+    let ipc = |what: String| CtlError::Ipc {
+        rig: rig.into(),
+        what,
+    };
+    let node = create_node(&format!("actemu-ctl-{rig}")).map_err(|e| {
+        // iceoryx2 reports a root directory it may not enter as an
+        // internal error; say what the kernel said.
+        let root = iceoryx2::config::Config::global_config()
+            .global
+            .root_path()
+            .to_string();
+        let denied = std::fs::read_dir(&root)
+            .is_err_and(|e| e.kind() == std::io::ErrorKind::PermissionDenied);
+        match e {
+            NodeCreationFailure::InsufficientPermissions => CtlError::NotPermitted {
+                rig: rig.into(),
+                what: "cannot create an iceoryx2 node".into(),
+            },
+            _ if denied => CtlError::NotPermitted {
+                rig: rig.into(),
+                what: format!("permission denied on {root}"),
+            },
+            e => ipc(format!("cannot create an iceoryx2 node: {e:?}")),
+        }
+    })?;
+    let name = ServiceName::new(&ctl_service_name(rig))
+        .map_err(|_| CtlError::InvalidRigName(rig.into()))?;
+    let service = node
+        .service_builder(&name)
+        .request_response::<CtlRequest, CtlResponse>()
+        .open()
+        .map_err(|e| match e {
+            RequestResponseOpenError::DoesNotExist => CtlError::NotRunning(rig.into()),
+            RequestResponseOpenError::InsufficientPermissions => CtlError::NotPermitted {
+                rig: rig.into(),
+                what: "cannot open the service".into(),
+            },
+            e => ipc(format!("cannot open the service: {e:?}")),
+        })?;
+    let client = service
+        .client_builder()
+        .create()
+        .map_err(|e| ipc(format!("cannot create a client: {e:?}")))?;
+    let mut req = CtlRequest {
+        len: request.len() as u32,
+        _reserved: 0,
+        text: [0; MAX_REQUEST],
+    };
+    req.text[..request.len()].copy_from_slice(request.as_bytes());
+    let pending = client
+        .send_copy(req)
+        .map_err(|e| ipc(format!("cannot send: {e:?}")))?;
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(r) = pending
+            .receive()
+            .map_err(|e| ipc(format!("cannot receive: {e:?}")))?
+        {
+            let p = r.payload();
+            let n = (p.len as usize).min(MAX_ANSWER);
+            return Ok(CtlReply {
+                ok: p.ok != 0,
+                tick: p.tick,
+                text: String::from_utf8_lossy(&p.text[..n]).into_owned(),
+            });
+        }
+        if Instant::now() >= deadline {
+            return Err(CtlError::Timeout(rig.into(), timeout));
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// What the control thread is given by the port.
+pub(crate) struct CtlServer {
+    pub rig: String,
+    pub actuators: Vec<String>,
+    pub failures: FailureSender,
+    pub acks: FailureAcks,
+    pub ticks: OutputReceiver,
+    pub stop: Arc<AtomicBool>,
+    pub shutdown: Arc<AtomicBool>,
+}
+
+/// How long a `fail` request waits for the tick to apply it.
+const APPLY_TIMEOUT: Duration = Duration::from_secs(10);
+/// The control thread's poll period (it never touches the real-time thread).
+const POLL: Duration = Duration::from_millis(2);
+
+impl CtlServer {
+    /// Creates the service; the error says why it could not.
+    pub(crate) fn spawn(self) -> Result<std::thread::JoinHandle<()>, String> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let handle = std::thread::Builder::new()
+            .name("actemu-ctl".into())
+            .spawn(move || self.serve(tx))
+            .map_err(|e| e.to_string())?;
+        rx.recv()
+            .map_err(|_| "control thread ended".to_string())??;
+        Ok(handle)
+    }
+
+    fn serve(mut self, opened: std::sync::mpsc::Sender<Result<(), String>>) {
+        let open = || -> Result<_, String> {
+            let node = create_node(&format!("actemu-ctl-server-{}", self.rig))
+                .map_err(|e| format!("node: {e:?}"))?;
+            let name =
+                ServiceName::new(&ctl_service_name(&self.rig)).map_err(|e| format!("{e:?}"))?;
+            let service = node
+                .service_builder(&name)
+                .request_response::<CtlRequest, CtlResponse>()
+                .max_servers(1)
+                .create()
+                .map_err(|e| format!("service {}: {e:?}", ctl_service_name(&self.rig)))?;
+            let server = service
+                .server_builder()
+                .create()
+                .map_err(|e| format!("server: {e:?}"))?;
+            Ok((node, service, server))
+        };
+        let (_node, _service, server) = match open() {
+            Ok(o) => {
+                let _ = opened.send(Ok(()));
+                o
+            }
+            Err(e) => {
+                let _ = opened.send(Err(e));
+                return;
+            }
+        };
+        let mut tick = TickBuf::new(self.actuators.len());
+        let mut seen = false;
+        let mut set: Vec<Vec<&'static str>> = vec![Vec::new(); self.actuators.len()];
+        while !self.shutdown.load(Ordering::Relaxed) {
+            while self.ticks.pop_tick(&mut tick) {
+                seen = true;
+            }
+            match server.receive() {
+                Ok(Some(active)) => {
+                    let p = active.payload();
+                    let n = (p.len as usize).min(MAX_REQUEST);
+                    let text = String::from_utf8_lossy(&p.text[..n]).into_owned();
+                    let (ok, k, answer) = self.handle(text.trim(), &mut tick, seen, &mut set);
+                    tracing::info!("ctl: {text:?}: {answer}");
+                    let _ = active.send_copy(CtlResponse::new(ok, k, &answer));
+                }
+                Ok(None) => std::thread::sleep(POLL),
+                Err(e) => {
+                    tracing::warn!("ctl: receive: {e:?}");
+                    std::thread::sleep(POLL);
+                }
+            }
+        }
+    }
+
+    fn handle(
+        &mut self,
+        text: &str,
+        tick: &mut TickBuf,
+        seen: bool,
+        set: &mut [Vec<&'static str>],
+    ) -> (bool, u64, String) {
+        let (word, rest) = text.split_once(' ').unwrap_or((text, ""));
+        match word {
+            "status" => (true, tick.tick(), self.status(tick, seen, set)),
+            "stop" => {
+                self.stop.store(true, Ordering::SeqCst);
+                (
+                    true,
+                    tick.tick(),
+                    format!("stopping rig {} after tick {}", self.rig, tick.tick()),
+                )
+            }
+            "fail" => match self.fail(rest, tick, set) {
+                Ok((k, a)) => (true, k, a),
+                Err(e) => (false, tick.tick(), e),
+            },
+            "limits" => (
+                false,
+                tick.tick(),
+                "limits at run time are not supported by this build (use a scenario file's `limits` action)".into(),
+            ),
+            _ => (
+                false,
+                tick.tick(),
+                format!("unknown request {text:?} (expected status, fail <failure request> or stop)"),
+            ),
+        }
+    }
+
+    fn status(&self, tick: &TickBuf, seen: bool, set: &[Vec<&'static str>]) -> String {
+        if !seen {
+            return format!("rig {}: no tick yet", self.rig);
+        }
+        let mut s = format!(
+            "rig {} tick {} t {:.6} s",
+            self.rig,
+            tick.tick(),
+            tick.t_s()
+        );
+        for ((name, st), f) in self.actuators.iter().zip(tick.status()).zip(set) {
+            s.push_str(&format!(
+                "\n{name}: cmd {:.4} deg, delta {:.4} deg, failures: {}",
+                st.cmd_applied.to_degrees(),
+                st.delta.to_degrees(),
+                if f.is_empty() {
+                    "none".to_string()
+                } else {
+                    f.join(" ")
+                }
+            ));
+        }
+        s
+    }
+
+    /// Sends the request's commands and waits for the tick to apply them:
+    /// the tick they acted at and what was done, or why not.
+    fn fail(
+        &mut self,
+        text: &str,
+        tick: &mut TickBuf,
+        set: &mut [Vec<&'static str>],
+    ) -> Result<(u64, String), String> {
+        let req = FailureRequest::parse(text).map_err(|e| e.to_string())?;
+        let channels = req.channels(&self.actuators).map_err(|e| e.to_string())?;
+        // Acks of earlier requests that timed out.
+        while self.acks.pop().is_some() {}
+        let mut sent = 0;
+        for channel in channels {
+            let cmd = actemu_core::FailureCommand {
+                channel,
+                action: req.action,
+            };
+            if self.failures.send(cmd).is_err() {
+                break;
+            }
+            sent += 1;
+        }
+        if sent == 0 {
+            return Err("the failure queue is full; try again".into());
+        }
+        let deadline = Instant::now() + APPLY_TIMEOUT;
+        let (mut first, mut errors) = (None, Vec::new());
+        let mut got = 0;
+        while got < sent {
+            while self.ticks.pop_tick(tick) {}
+            match self.acks.pop() {
+                Some(a) => {
+                    got += 1;
+                    first.get_or_insert(a.tick);
+                    let ch = a.command.channel as usize;
+                    match a.result {
+                        Ok(()) => match a.command.action {
+                            FailureAction::Set(f) => {
+                                let k = f.kind().as_str();
+                                if !set[ch].contains(&k) {
+                                    set[ch].push(k);
+                                }
+                            }
+                            FailureAction::Clear(k) => set[ch].retain(|x| *x != k.as_str()),
+                            FailureAction::ClearAll => set[ch].clear(),
+                        },
+                        Err(e) => errors.push(format!("{}: {e}", self.actuators[ch])),
+                    }
+                }
+                None if Instant::now() >= deadline => {
+                    return Err(format!(
+                        "queued, but the tick applied {got} of {sent} command(s) within {APPLY_TIMEOUT:?}"
+                    ));
+                }
+                None => std::thread::sleep(Duration::from_micros(200)),
+            }
+        }
+        let k = first.unwrap_or(0);
+        if errors.is_empty() {
+            Ok((k, format!("{} at tick {k}", req)))
+        } else {
+            Err(format!("{req} refused at tick {k}: {}", errors.join("; ")))
+        }
+    }
+}
