@@ -32,7 +32,9 @@ use actemu_core::{
 };
 use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::prelude::*;
-use iceoryx2::service::builder::request_response::RequestResponseOpenError;
+use iceoryx2::service::builder::request_response::{
+    RequestResponseCreateError, RequestResponseOpenError,
+};
 
 use crate::names::create_node;
 
@@ -237,16 +239,16 @@ impl CtlServer {
         let handle = std::thread::Builder::new()
             .name("actemu-ctl".into())
             .spawn(move || self.serve(tx))
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| format!("iceoryx2 control service: thread: {e}"))?;
         rx.recv()
-            .map_err(|_| "control thread ended".to_string())??;
+            .map_err(|_| "iceoryx2 control service: its thread ended".to_string())??;
         Ok(handle)
     }
 
     fn serve(mut self, opened: std::sync::mpsc::Sender<Result<(), String>>) {
         let open = || -> Result<_, String> {
             let node = create_node(&format!("actemu-ctl-server-{}", self.rig))
-                .map_err(|e| format!("node: {e:?}"))?;
+                .map_err(|e| format!("iceoryx2 control service: node: {e:?}"))?;
             let name =
                 ServiceName::new(&ctl_service_name(&self.rig)).map_err(|e| format!("{e:?}"))?;
             let service = node
@@ -254,11 +256,25 @@ impl CtlServer {
                 .request_response::<CtlRequest, CtlResponse>()
                 .max_servers(1)
                 .create()
-                .map_err(|e| format!("service {}: {e:?}", ctl_service_name(&self.rig)))?;
+                .map_err(|e| match e {
+                    // The service of a rig already running: say it as the
+                    // state service would.
+                    RequestResponseCreateError::AlreadyExists => format!(
+                        "iceoryx2 port: {}",
+                        crate::PortOpenError::RigAlreadyRunning {
+                            rig: self.rig.clone(),
+                            pid: crate::port::running_instance_pid(&self.rig),
+                        }
+                    ),
+                    e => format!(
+                        "iceoryx2 control service {}: {e:?}",
+                        ctl_service_name(&self.rig)
+                    ),
+                })?;
             let server = service
                 .server_builder()
                 .create()
-                .map_err(|e| format!("server: {e:?}"))?;
+                .map_err(|e| format!("iceoryx2 control service: server: {e:?}"))?;
             Ok((node, service, server))
         };
         let (_node, _service, server) = match open() {

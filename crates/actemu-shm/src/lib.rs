@@ -12,6 +12,9 @@
 //! - [`ShmPort`]: the emulator side, created on the real-time thread;
 //!   [`ShmPort::poll`] drains inputs, [`ShmPort::publish_state`] publishes.
 //! - [`ShmClient`]: connects to a running rig, sends, reads the state stream.
+//! - [`ctl_request`]: the client of a running rig's control service
+//!   (`actemu/<rig>/ctl`, request-response: status, failures, stop), which
+//!   the `[shm]` port serves from a thread of its own.
 //! - [`ShmLimits`]: every iceoryx2 QoS value, in one place.
 //! - [`cleanup_dead_nodes`]: removes what killed processes left behind, from
 //!   a non-real-time thread.

@@ -601,7 +601,7 @@ impl ShmPort {
 /// The pid of the running emulator of `rig`, for the error message: a live
 /// node with the emulator's name in another process (our own refused node
 /// has that name too), else in this one.
-fn running_instance_pid(rig: &str) -> Option<i32> {
+pub(crate) fn running_instance_pid(rig: &str) -> Option<i32> {
     let name = emulator_node_name(rig);
     let me = std::process::id() as i32;
     let pids: Vec<i32> = crate::cleanup::list_nodes()

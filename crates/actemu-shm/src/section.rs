@@ -187,7 +187,7 @@ impl PortSpec for ShmSpec {
     fn check(&self, rig: &RigInfo) -> CheckReport {
         CheckReport {
             lines: vec![format!(
-                "shm: iceoryx2 services actemu/{}/{{command,load_torque,state}}",
+                "shm: iceoryx2 services actemu/{0}/{{command,load_torque,state}}, control service actemu/{0}/ctl",
                 rig.name
             )],
             ..Default::default()
@@ -244,13 +244,7 @@ impl PortSpec for ShmSpec {
             stop: ctx.stop_flag(),
             shutdown: shutdown.clone(),
         }
-        .spawn()
-        .map_err(|e| {
-            format!(
-                "iceoryx2 control service {}: {e}",
-                ctl_service_name(&rig.name)
-            )
-        })?;
+        .spawn()?;
         ctx.banner(format!(
             "iceoryx2: control service {} (actemu ctl {} status|fail|stop)",
             ctl_service_name(&rig.name),
