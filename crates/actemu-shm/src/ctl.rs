@@ -438,3 +438,31 @@ impl CtlServer {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_long_answer_is_cut_at_a_character_boundary() {
+        let text = "δ".repeat(MAX_ANSWER); // 2 bytes each
+        let r = CtlResponse::new(true, 7, &text);
+        let n = r.len as usize;
+        assert!(n <= MAX_ANSWER && n > MAX_ANSWER - 2);
+        assert!(core::str::from_utf8(&r.text[..n]).is_ok());
+        assert_eq!((r.ok, r.tick), (1, 7));
+    }
+
+    #[test]
+    fn a_request_too_long_or_for_a_bad_rig_name_is_refused_before_any_ipc() {
+        let long = "x".repeat(MAX_REQUEST + 1);
+        assert!(matches!(
+            ctl_request("r", &long, Duration::from_secs(1)),
+            Err(CtlError::TooLong(_))
+        ));
+        assert!(matches!(
+            ctl_request("a/b", "status", Duration::from_secs(1)),
+            Err(CtlError::InvalidRigName(_))
+        ));
+    }
+}
