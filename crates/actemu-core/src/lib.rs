@@ -184,7 +184,10 @@ pub use crate::names::{MAX_CHANNELS, is_valid_actuator_name, is_valid_rig_name};
 pub use crate::names::{RIG_NAME_RULE, ros_namespace, ros_token};
 pub use crate::outfile::create_output_file;
 pub use crate::permit::{GateError, TickGate, TickPermit};
-pub use crate::plant::{Plant, PlantBatch, PlantBatchError, PlantError, PlantSpec};
+pub use crate::plant::{
+    MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, Plant,
+    PlantBatch, PlantBatchError, PlantError, PlantSpec, substep_count,
+};
 #[cfg(feature = "tokio")]
 pub use crate::port::port_runtime;
 pub use crate::port::{

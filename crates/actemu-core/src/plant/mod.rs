@@ -13,8 +13,12 @@
 use actemu_lti::Discrete;
 
 mod batch;
+mod nonlinear;
 
 pub use batch::{PlantBatch, PlantBatchError};
+pub use nonlinear::{
+    MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, substep_count,
+};
 
 /// What the caller hands the core for one channel: the discretized model,
 /// optionally its float (zero servo forward gain) variant over the same state
