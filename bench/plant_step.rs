@@ -4,7 +4,8 @@
 //! channels, and plants batched across channels ([`PlantBatch`]) against
 //! the one-by-one step and the FLOP floor. Prints tables;
 //! `cargo bench --bench plant_step` (`-- --quick` for shorter runs,
-//! `-- --batch` for the batch table only).
+//! `-- --batch` for the batch table only, `-- --nonlinear` for the
+//! non-linear physical mode beside the linear step, every shipped model).
 //!
 //! Method: each figure is the minimum over 7 repetitions of the mean over a
 //! batch of steps (the minimum is the least disturbed by other processes on
@@ -346,10 +347,89 @@ fn noise_ns(calls: usize) -> [f64; 3] {
     best
 }
 
+/// ns per step of the linear [`Plant`] and of the [`NonlinearPlant`] (all
+/// non-linearities off, then hinge Coulomb friction on) for one model, each
+/// the min over `REPS` of the mean over `steps` steps.
+fn linear_and_nonlinear_ns(
+    m: &actemu_models::ActuatorModel,
+    friction: Nonlinearities,
+    steps: usize,
+) -> [(f64, usize); 3] {
+    let mut lin = Plant::new(&PlantSpec {
+        nominal: m.ss.discretize(DT).unwrap(),
+        float: None,
+        delta_state: m.delta_state,
+        delta_dot_state: m.delta_dot_state,
+    })
+    .unwrap();
+    let mk = |nl| NonlinearPlant::new(&m.ss, DT, m.delta_state, m.delta_dot_state, nl).unwrap();
+    let (mut off, mut on) = (mk(Nonlinearities::default()), mk(friction));
+    let mut best = [f64::INFINITY; 3];
+    for _ in 0..REPS {
+        let t = Instant::now();
+        for k in 0..steps {
+            black_box(lin.step(false, [black_box(k as f64 * 1e-6), 0.5]));
+        }
+        best[0] = best[0].min(t.elapsed().as_nanos() as f64 / steps as f64);
+        for (b, p) in best[1..].iter_mut().zip([&mut off, &mut on]) {
+            let t = Instant::now();
+            for k in 0..steps {
+                black_box(p.step([black_box(k as f64 * 1e-6), 0.5]));
+            }
+            *b = b.min(t.elapsed().as_nanos() as f64 / steps as f64);
+        }
+    }
+    [
+        (best[0], 1),
+        (best[1], off.substeps()),
+        (best[2], on.substeps()),
+    ]
+}
+
+/// The non-linear table: every data set shipped in launch-configs/models.
+fn nonlinear_table(steps: usize) {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("launch-configs/models");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("inp")))
+        .collect();
+    files.sort();
+    // 200 ft-lb of hinge friction, linear inside ±1e-3 rad/s.
+    let friction = Nonlinearities {
+        hinge_coulomb: 200.0,
+        hinge_coulomb_band: 1e-3,
+    };
+    println!(
+        "## Non-linear physical mode beside the linear step, ns per channel-step at dt = {DT} s (min of {REPS} runs of {steps} steps)\n"
+    );
+    println!(
+        "| model | states | linear Plant::step | non-linear, all off: sub-steps | ns | / linear | with 200 ft-lb hinge friction: sub-steps | ns | / linear |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for f in files {
+        for set in &actemu_models::read_inp(&f).unwrap().data_sets {
+            let m = set.build().unwrap();
+            let [(lin, _), (off, n_off), (on, n_on)] = linear_and_nonlinear_ns(&m, friction, steps);
+            println!(
+                "| {} | {} | {lin:.1} | {n_off} | {off:.1} | {:.2} | {n_on} | {on:.1} | {:.2} |",
+                m.title(),
+                m.ss.n_states(),
+                off / lin,
+                on / lin
+            );
+        }
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let only_batch = std::env::args().any(|a| a == "--batch");
     let steps = if quick { 20_000 } else { 200_000 };
+    if std::env::args().any(|a| a == "--nonlinear") {
+        nonlinear_table(steps);
+        return;
+    }
     let peak = peak_flops_per_ns();
     println!(
         "## Batched across channels: ns per channel-step (min of {REPS} runs), peak {peak:.2} FLOP/ns measured in this run\n"

@@ -20,7 +20,19 @@ fn every_shipped_rig_passes_check() {
             rig.display(),
             describe(&out)
         );
-        assert!(String::from_utf8_lossy(&out.stdout).starts_with("ok: "));
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(stdout.starts_with("ok: "));
+        // Each actuator line reports the physical mode's sub-step count.
+        let reported = stdout
+            .lines()
+            .filter(|l| l.contains("physical mode ") && l.contains(" sub-step"))
+            .count();
+        assert_eq!(
+            reported,
+            names_of(&rig).len(),
+            "{}: {stdout}",
+            rig.display()
+        );
     }
 }
 

@@ -44,6 +44,25 @@ pub fn run(a: &CheckArgs) -> anyhow::Result<ExitCode> {
         if !c.failures.is_empty() {
             extras.push(format!("{} scheduled failure(s)", c.failures.len()));
         }
+        // The non-linear physical mode's sub-step count at this rig's dt
+        // (the mode is not yet selectable in a rig: see the README).
+        extras.push(
+            match actemu_core::NonlinearPlant::new(
+                &act.model.ss,
+                rig.dt_s,
+                act.model.delta_state,
+                act.model.delta_dot_state,
+                actemu_core::Nonlinearities::default(),
+            ) {
+                Ok(p) => format!(
+                    "physical mode {} sub-step{} (|λ|max {:.0} rad/s)",
+                    p.substeps(),
+                    if p.substeps() == 1 { "" } else { "s" },
+                    p.lambda_max()
+                ),
+                Err(e) => format!("physical mode unavailable: {e}"),
+            },
+        );
         println!(
             "  {:<16} {:<11} {:?}: {} states, {}{}{}",
             act.name,
