@@ -114,7 +114,7 @@ pub enum NonlinearError {
 /// `(dt/n)·λmax ≤` [`MAX_SUBSTEP_PHASE`].
 pub fn substep_count(dt_s: f64, lambda_max: f64) -> Result<usize, NonlinearError> {
     let needed = (dt_s * lambda_max / MAX_SUBSTEP_PHASE).ceil().max(1.0);
-    if !(needed <= MAX_SUBSTEPS as f64) {
+    if needed.is_nan() || needed > MAX_SUBSTEPS as f64 {
         return Err(NonlinearError::TooStiff {
             lambda_max,
             dt_s,
