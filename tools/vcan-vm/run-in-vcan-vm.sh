@@ -106,6 +106,10 @@ stop_vm() {
     kill -TERM -- -"$VM_PID" 2>/dev/null
     for ((i = 0; i < 40; i++)); do kill -0 -- -"$VM_PID" 2>/dev/null || break; sleep 0.05; done
     kill -KILL -- -"$VM_PID" 2>/dev/null
+    # UML can leave its process group while it shuts down (seen under load: the kernel
+    # process stopped, still holding the console pipes, and the caller waited for EOF):
+    # whatever names this run's dir goes too.
+    pkill -KILL -f -- "$R/" 2>/dev/null
     wait "$VM_PID" 2>/dev/null
     VM_PID=
 }
