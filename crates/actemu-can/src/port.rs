@@ -232,22 +232,37 @@ impl CanPortHandle {
     /// period or 100 ms) and returns the final counters. Does not block
     /// the runtime; waits up to 1 s for the tasks.
     pub fn shutdown(self) -> CanStats {
-        self.shared.stop.store(true, Ordering::Relaxed);
-        self.shared.notify.notify_waiters();
-        for _ in 0..100 {
-            if self.is_finished() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        stop_tasks(&self.shared.stop, &self.shared.notify, &self.tasks);
         self.stats()
     }
 }
 
 impl Drop for CanPortHandle {
     fn drop(&mut self) {
-        self.shared.stop.store(true, Ordering::Relaxed);
-        self.shared.notify.notify_waiters();
+        signal_stop(&self.shared.stop, &self.shared.notify);
+    }
+}
+
+/// Raises a port's stop flag and wakes its tasks (they end at their next
+/// wake-up).
+pub(crate) fn signal_stop(stop: &AtomicBool, notify: &Notify) {
+    stop.store(true, Ordering::Relaxed);
+    notify.notify_waiters();
+}
+
+/// [`signal_stop`], then waits up to 1 s (without blocking the runtime)
+/// for `tasks` to end.
+pub(crate) fn stop_tasks(
+    stop: &AtomicBool,
+    notify: &Notify,
+    tasks: &[tokio::task::JoinHandle<()>],
+) {
+    signal_stop(stop, notify);
+    for _ in 0..100 {
+        if tasks.iter().all(|t| t.is_finished()) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
     }
 }
 

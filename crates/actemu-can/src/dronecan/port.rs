@@ -9,7 +9,7 @@ use super::dsdl::{
 use super::node::{CommandReject, NodeDecoder, NodeEvent};
 use super::transport::{CanId, Frame8, Malformed, TransferKind, split_transfer};
 use crate::link::{self, FrameRx, Received, send_frames};
-use crate::port::CanOpenError;
+use crate::port::{CanOpenError, signal_stop, stop_tasks};
 use actemu_core::{Flags, InputWriter, OutputReceiver, TickBuf};
 use socketcan::CanFilter;
 use std::os::fd::OwnedFd;
@@ -259,22 +259,14 @@ impl DroneCanHandle {
     /// Stops the tasks (within a tick period or 100 ms; waits up to 1 s)
     /// and returns the final counters.
     pub fn shutdown(self) -> DroneCanStats {
-        self.shared.stop.store(true, Ordering::Relaxed);
-        self.shared.notify.notify_waiters();
-        for _ in 0..100 {
-            if self.is_finished() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        stop_tasks(&self.shared.stop, &self.shared.notify, &self.tasks);
         self.stats()
     }
 }
 
 impl Drop for DroneCanHandle {
     fn drop(&mut self) {
-        self.shared.stop.store(true, Ordering::Relaxed);
-        self.shared.notify.notify_waiters();
+        signal_stop(&self.shared.stop, &self.shared.notify);
     }
 }
 
