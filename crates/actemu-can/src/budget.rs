@@ -80,6 +80,31 @@ impl BusLoad {
             BusVerdict::Ok
         }
     }
+
+    /// The table `actemu check` prints: one line per message kind, then the
+    /// total.
+    pub fn table_lines(&self) -> Vec<String> {
+        let mut lines: Vec<String> = self
+            .messages
+            .iter()
+            .map(|m| {
+                format!(
+                    "  {:<8} {:>2} bytes  {:>9.1} frames/s  {:>7.2} us/frame  {:>6.1} %",
+                    m.kind,
+                    m.payload_bytes,
+                    m.frames_per_s,
+                    m.frame_time_s * 1e6,
+                    100.0 * m.frames_per_s * m.frame_time_s
+                )
+            })
+            .collect();
+        lines.push(format!(
+            "  total             {:>9.1} frames/s                {:>6.1} %",
+            self.frames_per_s,
+            100.0 * self.load
+        ));
+        lines
+    }
 }
 
 /// Worst-case bit times of a classic data frame of `bytes` data bytes.

@@ -70,21 +70,7 @@ impl PortSpec for NodeSetup {
         ));
         r.lines
             .push("dronecan bus load (29-bit ids, worst-case bit stuffing):".into());
-        for m in &load.messages {
-            r.lines.push(format!(
-                "  {:<8} {:>2} bytes  {:>9.1} frames/s  {:>7.2} us/frame  {:>6.1} %",
-                m.kind,
-                m.payload_bytes,
-                m.frames_per_s,
-                m.frame_time_s * 1e6,
-                100.0 * m.frames_per_s * m.frame_time_s
-            ));
-        }
-        r.lines.push(format!(
-            "  total             {:>9.1} frames/s                {:>6.1} %",
-            load.frames_per_s,
-            100.0 * load.load
-        ));
+        r.lines.extend(load.table_lines());
         match load.verdict() {
             BusVerdict::Ok => {}
             BusVerdict::Warn => r.warnings.push(format!(
