@@ -52,16 +52,7 @@ fn summary_count(stderr: &str, key: &str) -> u64 {
         .lines()
         .find(|l| l.trim_start().starts_with("can: ") && l.contains("frames received"))
         .unwrap_or_else(|| panic!("no can summary in\n{stderr}"));
-    let at = line
-        .find(key)
-        .unwrap_or_else(|| panic!("{key:?} in {line}"));
-    line[..at]
-        .trim_end()
-        .rsplit([' ', '('])
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap_or_else(|_| panic!("{key:?} in {line}"))
+    actemu_testkit::number_before(line, key)
 }
 
 /// (1) can-utils: `candump` sees the state frames of `actemu run`, and one

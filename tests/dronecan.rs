@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use actemu_can::dronecan::dsdl::{f16_saturated, unique_id_of};
-use actemu_testkit::{Profile, json_number, json_str, serial};
+use actemu_testkit::{Profile, json_number, json_str, number_before, serial};
 
 use crate::conformance::summary_line;
 use crate::util::{
@@ -40,20 +40,6 @@ fn dronecan_rig(name: &str, extra: &str) -> String {
 
 fn python() -> Option<PathBuf> {
     actemu_testkit::python(&["dronecan"], "crates/actemu-can/tests/requirements.txt")
-}
-
-/// The number just before `key` in `line`.
-fn count_before(line: &str, key: &str) -> u64 {
-    let at = line
-        .find(key)
-        .unwrap_or_else(|| panic!("{key:?} in {line}"));
-    line[..at]
-        .trim_end()
-        .rsplit([' ', '('])
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap_or_else(|_| panic!("a number before {key:?} in {line}"))
 }
 
 #[test]
@@ -191,11 +177,11 @@ fn a_pydronecan_autopilot_drives_actemu_run_and_the_states_equal_sim() {
             let transfers = json_number(summary, "transfers") as u64;
             let line = summary_line(&stderr, "dronecan: ", "frames received");
             assert_eq!(
-                count_before(line, "commands applied"),
+                number_before(line, "commands applied"),
                 2 * transfers,
                 "{line}"
             );
-            assert_eq!(count_before(line, "refused ("), 3, "{line}");
+            assert_eq!(number_before(line, "refused ("), 3, "{line}");
             for (key, n) in [
                 ("command type", 1),
                 ("not finite", 1),
@@ -223,7 +209,7 @@ fn a_pydronecan_autopilot_drives_actemu_run_and_the_states_equal_sim() {
                 let got = if key == "command type" || key == "not finite" || key == "out of range" {
                     v.unwrap().parse::<u64>().unwrap()
                 } else {
-                    count_before(line, key)
+                    number_before(line, key)
                 };
                 assert_eq!(got, n, "{key}: {line}");
             }

@@ -63,5 +63,5 @@ pub use crate::profile::Profile;
 pub use crate::python::{PYTHON_ENV, REQUIRE_PYTHON_ENV, python, workspace_root};
 pub use crate::ros2_peer::Ros2PeerLog;
 pub use crate::text::{
-    f64_from_hex_bits, hex_bytes, json_number, json_str, number_after, read_csv,
+    f64_from_hex_bits, hex_bytes, json_number, json_str, number_after, number_before, read_csv,
 };

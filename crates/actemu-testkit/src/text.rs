@@ -10,6 +10,22 @@ pub fn number_after(text: &str, key: &str) -> u64 {
         .unwrap_or_else(|| panic!("no number after {key:?} in\n{text}"))
 }
 
+/// The unsigned number just before the first `key` in `line` (after a space
+/// or `(`), e.g. `number_before("3 refused (2 NaN)", "refused")` = 3. Panics
+/// (showing `line`) if there is none.
+pub fn number_before(line: &str, key: &str) -> u64 {
+    let at = line
+        .find(key)
+        .unwrap_or_else(|| panic!("{key:?} in {line}"));
+    line[..at]
+        .trim_end()
+        .rsplit([' ', '('])
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap_or_else(|_| panic!("a number before {key:?} in {line}"))
+}
+
 /// The number of `"key": <number>` in a one-line JSON object such as the Python peers
 /// print. Panics (showing `row`) if the key is missing or its value is not a number.
 pub fn json_number(row: &str, key: &str) -> f64 {
