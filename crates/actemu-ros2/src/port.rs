@@ -788,23 +788,10 @@ async fn run(
     while !stop.load(Ordering::Relaxed) {
         tokio::select! {
             _ = wake.notified() => {}
-            Some(r) = cmd.next() => match r {
-                Ok(Cmd::Array(data)) => st.on_commands(&data),
-                Ok(Cmd::Joint(m)) => st.on_joint_commands(&m),
-                Err(e) => st.read_error("commands", &e),
-            },
-            Some(r) = named.next() => match r {
-                Ok((m, _)) => st.on_named(&m),
-                Err(e) => st.read_error("commands_named", &e),
-            },
-            Some(r) = load.next() => match r {
-                Ok((m, _)) => st.on_load(&m.data),
-                Err(e) => st.read_error("load_torque", &e),
-            },
-            Some(r) = fail.next() => match r {
-                Ok((m, _)) => st.on_failure(&m.data),
-                Err(e) => st.read_error("set_failure", &e),
-            },
+            Some(r) = cmd.next() => st.on_cmd_sample(r),
+            Some(r) = named.next() => st.on_named_sample(r),
+            Some(r) = load.next() => st.on_load_sample(r),
+            Some(r) = fail.next() => st.on_fail_sample(r),
             Some(r) = clock.next() => match r {
                 Ok((m, _)) => {
                     // Inputs the simulator sent before this /clock are in
@@ -852,32 +839,28 @@ fn take_pending_inputs(
     // Bounded: a flood cannot keep the task here.
     for _ in 0..1024 {
         let mut any = false;
-        match sub_cmd {
-            CmdSub::Array(s) => match s.take() {
-                Ok(Some((m, _))) => (any, _) = (true, st.on_commands(&m.data)),
-                Ok(None) => {}
-                Err(e) => (any, _) = (true, st.read_error("commands", &e)),
-            },
-            CmdSub::Joint(s) => match s.take() {
-                Ok(Some((m, _))) => (any, _) = (true, st.on_joint_commands(&m)),
-                Ok(None) => {}
-                Err(e) => (any, _) = (true, st.read_error("commands", &e)),
-            },
+        let cmd = match sub_cmd {
+            CmdSub::Array(s) => s
+                .take()
+                .transpose()
+                .map(|r| r.map(|(m, _)| Cmd::Array(m.data))),
+            CmdSub::Joint(s) => s.take().transpose().map(|r| r.map(|(m, _)| Cmd::Joint(m))),
+        };
+        if let Some(r) = cmd {
+            any = true;
+            st.on_cmd_sample(r);
         }
-        match sub_named.take() {
-            Ok(Some((m, _))) => (any, _) = (true, st.on_named(&m)),
-            Ok(None) => {}
-            Err(e) => (any, _) = (true, st.read_error("commands_named", &e)),
+        if let Some(r) = sub_named.take().transpose() {
+            any = true;
+            st.on_named_sample(r);
         }
-        match sub_load.take() {
-            Ok(Some((m, _))) => (any, _) = (true, st.on_load(&m.data)),
-            Ok(None) => {}
-            Err(e) => (any, _) = (true, st.read_error("load_torque", &e)),
+        if let Some(r) = sub_load.take().transpose() {
+            any = true;
+            st.on_load_sample(r);
         }
-        match sub_fail.take() {
-            Ok(Some((m, _))) => (any, _) = (true, st.on_failure(&m.data)),
-            Ok(None) => {}
-            Err(e) => (any, _) = (true, st.read_error("set_failure", &e)),
+        if let Some(r) = sub_fail.take().transpose() {
+            any = true;
+            st.on_fail_sample(r);
         }
         if !any {
             return;
@@ -889,7 +872,40 @@ fn stamp(epoch_ns: i64, t_s: f64) -> Time {
     Time::from_nanos(epoch_ns.saturating_add((t_s * 1e9).round() as i64))
 }
 
+/// A sample as a stream or `take` gives it.
+type Sample<M> = Result<(M, ros2_client::MessageInfo), ros2_client::ReadError>;
+
 impl PortState {
+    /// One `~/commands` sample, from its stream or [`take_pending_inputs`].
+    fn on_cmd_sample(&mut self, r: Result<Cmd, ros2_client::ReadError>) {
+        match r {
+            Ok(Cmd::Array(data)) => self.on_commands(&data),
+            Ok(Cmd::Joint(m)) => self.on_joint_commands(&m),
+            Err(e) => self.read_error("commands", &e),
+        }
+    }
+
+    fn on_named_sample(&mut self, r: Sample<control_msgs::MultiDOFCommand>) {
+        match r {
+            Ok((m, _)) => self.on_named(&m),
+            Err(e) => self.read_error("commands_named", &e),
+        }
+    }
+
+    fn on_load_sample(&mut self, r: Sample<std_msgs::Float64MultiArray>) {
+        match r {
+            Ok((m, _)) => self.on_load(&m.data),
+            Err(e) => self.read_error("load_torque", &e),
+        }
+    }
+
+    fn on_fail_sample(&mut self, r: Sample<std_msgs::String>) {
+        match r {
+            Ok((m, _)) => self.on_failure(&m.data),
+            Err(e) => self.read_error("set_failure", &e),
+        }
+    }
+
     fn read_error(&mut self, topic: &str, e: &ros2_client::ReadError) {
         inc(&self.counters.read_errors);
         tracing::warn!("ros2 port: ~/{topic}: unreadable sample: {e:?}");
