@@ -47,12 +47,11 @@ pub fn run(a: &CheckArgs) -> anyhow::Result<ExitCode> {
         // The non-linear physical mode's sub-step count at this rig's dt
         // (the mode is not yet selectable in a rig: see the README).
         extras.push(
-            match actemu_core::NonlinearPlant::new(
-                &act.model.ss,
+            match actemu_runtime::rig::physical_plant(
+                &act.model,
+                false,
                 rig.dt_s,
-                act.model.delta_state,
-                act.model.delta_dot_state,
-                actemu_core::Nonlinearities::default(),
+                &actemu_core::Nonlinearities::default(),
             ) {
                 Ok(p) => format!(
                     "physical mode {} sub-step{} (|λ|max {:.0} rad/s)",

@@ -39,7 +39,53 @@ pub struct Nonlinearities {
     pub hinge_coulomb_band: f64,
 }
 
+/// The parameters of [`Nonlinearities`] by name, with what each is: the
+/// rig file's `[actuator.physical]` keys and `sweep --vary` names are these.
+const PARAMETERS: &[(&str, &str)] = &[
+    (
+        "hinge_coulomb",
+        "Coulomb friction torque at the hinge (ft-lb); 0 is off",
+    ),
+    (
+        "hinge_coulomb_band",
+        "rate band inside which the hinge friction is linear in δ̇ (rad/s)",
+    ),
+];
+
 impl Nonlinearities {
+    /// Every parameter's name and a one-line description, in a fixed order.
+    pub fn parameters() -> &'static [(&'static str, &'static str)] {
+        PARAMETERS
+    }
+
+    /// The field a parameter name stands for.
+    fn field_mut(&mut self, key: &str) -> Option<&mut f64> {
+        Some(match key {
+            "hinge_coulomb" => &mut self.hinge_coulomb,
+            "hinge_coulomb_band" => &mut self.hinge_coulomb_band,
+            _ => return None,
+        })
+    }
+
+    /// Sets the parameter `key` (a name of [`parameters`](Self::parameters));
+    /// an unknown name is refused with the list of known ones. Values are
+    /// range-checked when the plant is built, where the model is known.
+    pub fn set(&mut self, key: &str, value: f64) -> Result<(), NonlinearError> {
+        match self.field_mut(key) {
+            Some(f) => {
+                *f = value;
+                Ok(())
+            }
+            None => Err(NonlinearError::UnknownParameter(key.to_string())),
+        }
+    }
+
+    /// The value of the parameter `key`, or `None` for an unknown name.
+    pub fn get(&self, key: &str) -> Option<f64> {
+        let mut copy = *self;
+        copy.field_mut(key).map(|f| *f)
+    }
+
     /// True when every non-linearity is off.
     pub fn all_off(&self) -> bool {
         self.hinge_coulomb == 0.0
@@ -89,6 +135,9 @@ pub enum NonlinearError {
         /// The value given.
         value: f64,
     },
+    /// A parameter name that [`Nonlinearities::parameters`] does not list.
+    #[error("unknown physical-mode parameter {0:?} (known: {known})", known = known_parameters())]
+    UnknownParameter(String),
     /// The eigenvalues of A do not compute.
     #[error("the eigenvalues of A do not compute")]
     Eigen,
@@ -107,6 +156,14 @@ pub enum NonlinearError {
     /// The sub-step does not discretize.
     #[error("cannot discretize the sub-step: {0}")]
     Zoh(#[from] ZohError),
+}
+
+fn known_parameters() -> String {
+    PARAMETERS
+        .iter()
+        .map(|(k, _)| *k)
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The sub-step count for a rig step `dt_s` and a fastest rate
@@ -359,6 +416,18 @@ mod tests {
         }
         assert!((yl[1] - 15.0).abs() < 1e-9);
         assert!((y[1] - 10.0).abs() < 1e-3, "δ̇ = {}", y[1]);
+    }
+
+    #[test]
+    fn parameters_set_and_get_by_name() {
+        let mut nl = Nonlinearities::default();
+        for (k, _) in Nonlinearities::parameters() {
+            nl.set(k, 0.25).unwrap();
+            assert_eq!(nl.get(k), Some(0.25), "{k}");
+        }
+        let e = nl.set("hinge_colomb", 1.0).unwrap_err();
+        assert!(e.to_string().contains("hinge_coulomb_band"), "{e}");
+        assert_eq!(nl.get("nope"), None);
     }
 
     #[test]

@@ -11,6 +11,7 @@
 //! once with `f64::to_radians`); one or the other, never both.
 
 mod error;
+mod physical;
 mod resolve;
 mod schema;
 mod vary;
@@ -25,6 +26,7 @@ use actemu_models::ActuatorModel;
 
 pub(crate) use error::Locator;
 pub use error::{RigError, RigErrorKind, RigErrors};
+pub use physical::physical_plant;
 pub use vary::{SetParamError, split_param};
 
 /// Most actuators one rig may have ([`actemu_core::MAX_CHANNELS`]); a port
