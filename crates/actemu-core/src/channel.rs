@@ -168,6 +168,18 @@ pub enum LimitsError {
     },
 }
 
+/// What the command path hands the plant for one tick.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PlantInput {
+    /// `[δc applied, TL]`.
+    pub(crate) u: [f64; 2],
+    /// Step with the float variant (the `float` failure or the timeout's
+    /// float action).
+    pub(crate) float: bool,
+    /// The flags raised so far this tick.
+    pub(crate) flags: Flags,
+}
+
 /// One channel: its configuration and the stages of its effects chain, each
 /// holding its own state.
 #[derive(Debug, Clone)]
@@ -308,6 +320,13 @@ impl Channel {
         &mut self.plant.plant
     }
 
+    /// The plant if the rig may step it in a [`crate::PlantBatch`] (a
+    /// fixed-size kernel); `None` steps it alone, in [`Channel::step`].
+    pub(crate) fn batchable_plant(&self) -> Option<&Plant> {
+        let p = &self.plant.plant;
+        p.is_fixed_size().then_some(p)
+    }
+
     /// The counters of every stage.
     pub(crate) fn counters(&self) -> ChannelCounters {
         ChannelCounters {
@@ -446,6 +465,7 @@ impl Channel {
     ///
     /// # Real-time
     /// Allocation-free; O(n²) in the plant's states plus O(1) per stage.
+    #[inline]
     pub(crate) fn step(
         &mut self,
         index: usize,
@@ -453,26 +473,83 @@ impl Channel {
         input: &ChannelInput,
         out: &mut ChannelStatus,
     ) {
+        let PlantInput {
+            u,
+            float,
+            mut flags,
+        } = self.command_path(index, k, input);
+        // 11. Plant, 12. mechanical stops.
+        let y = self.plant.apply(u, float, &mut self.stops, &mut flags);
+        self.publish(u, y, flags, out);
+    }
+
+    /// The first half of [`Channel::step`] when the rig steps this
+    /// channel's plant in a batch: stages 1–10. The applied command, the
+    /// load and the flags so far go to `out` (δ and the rest of `out` still
+    /// hold the last tick's status until [`Channel::step_after_batch`]).
+    #[inline]
+    pub(crate) fn step_before_batch(
+        &mut self,
+        index: usize,
+        k: u64,
+        input: &ChannelInput,
+        out: &mut ChannelStatus,
+    ) -> PlantInput {
+        let p = self.command_path(index, k, input);
+        out.cmd_applied = p.u[0];
+        out.load_torque = p.u[1];
+        out.flags = p.flags;
+        p
+    }
+
+    /// True if the plant is stepped this tick (false while `stuck` holds
+    /// it): a batch lane that is not stepped keeps its plant's state.
+    #[inline]
+    pub(crate) fn steps_plant(&self) -> bool {
+        self.plant.stuck.is_none()
+    }
+
+    /// The second half of [`Channel::step`] after the rig's batch stepped
+    /// the plant with the input [`Channel::step_before_batch`] returned:
+    /// `y` is what [`Plant::step`] would have returned (unused while
+    /// `stuck`). Stages 11 (the latch), 12 and 13, and the status.
+    #[inline]
+    pub(crate) fn step_after_batch(&mut self, y: [f64; 3], out: &mut ChannelStatus) {
+        let mut flags = out.flags;
+        let u = [out.cmd_applied, out.load_torque];
+        let y = self.plant.apply_stepped(y, &mut self.stops, &mut flags);
+        self.publish(u, y, flags, out);
+    }
+
+    /// The scheduled failures due, then stages 1–10 of the command path.
+    #[inline(always)]
+    fn command_path(&mut self, index: usize, k: u64, input: &ChannelInput) -> PlantInput {
         if self.schedule.is_due(k) {
             self.fire_schedule(index, k);
         }
         let mut flags = Flags::NONE;
-        let flags = &mut flags;
-        // 1.–10. The command path.
-        let (cmd, load) = self.guard.apply(input, k, flags);
-        let (cmd, stale_float) = self.timeout.apply(cmd, k, self.guard.fresh_tick, flags);
+        let f = &mut flags;
+        let (cmd, load) = self.guard.apply(input, k, f);
+        let (cmd, stale_float) = self.timeout.apply(cmd, k, self.guard.fresh_tick, f);
         let cmd = self.overrides.apply(cmd, k);
-        let cmd = self.deadband.apply(cmd, flags);
-        let cmd = self.backlash.apply(cmd, flags);
-        let cmd = self.bias.apply(cmd, flags);
-        let cmd = self.clip.apply(cmd, flags);
-        let cmd = self.rate.apply(cmd, flags);
+        let cmd = self.deadband.apply(cmd, f);
+        let cmd = self.backlash.apply(cmd, f);
+        let cmd = self.bias.apply(cmd, f);
+        let cmd = self.clip.apply(cmd, f);
+        let cmd = self.rate.apply(cmd, f);
         let cmd = self.delay.apply(cmd);
-        let applied = self.dropout.apply(cmd, flags);
-        // 11. Plant, 12. mechanical stops.
-        let y = self
-            .plant
-            .apply([applied, load], stale_float, &mut self.stops, flags);
+        let applied = self.dropout.apply(cmd, f);
+        PlantInput {
+            u: [applied, load],
+            float: self.plant.variant(stale_float),
+            flags,
+        }
+    }
+
+    /// After the plant: the failure flag, stage 13 (the sensor path), the
+    /// plant guard, and the status of the tick into `out`.
+    #[inline(always)]
+    fn publish(&mut self, u: [f64; 2], y: [f64; 3], mut flags: Flags, out: &mut ChannelStatus) {
         if self.failure_active {
             flags.insert(Flags::FAILURE);
             self.failure_ticks += 1;
@@ -492,13 +569,13 @@ impl Channel {
         // 64-byte struct by value made the caller copy it back with wider
         // loads than the callee's stores, a store-forwarding stall that
         // perf showed as the hottest instruction of `Rig::step`.
-        out.cmd_applied = applied;
-        out.load_torque = load;
+        out.cmd_applied = u[0];
+        out.load_torque = u[1];
         out.delta = delta;
         out.delta_dot = delta_dot;
         out.delta_ddot = delta_ddot;
         out.last_seq = self.guard.last_seq;
-        out.flags = *flags;
+        out.flags = flags;
         out._reserved = 0;
     }
 }

@@ -130,6 +130,7 @@
 //! ```
 #![deny(missing_docs)]
 
+mod batching;
 mod chain;
 #[cfg(test)]
 mod chain_tests;

@@ -1,5 +1,6 @@
 //! A rig: N channels of mixed models stepped together on one tick index.
 
+use crate::batching::Lanes;
 use crate::channel::{ActiveFailures, Channel, ChannelCounters, FailureError, LimitsError};
 use crate::config::{ChannelConfig, ConfigError, Failure, FailureKind, PositionLimits, RateLimit};
 use crate::io::{FailureAction, FailureCommand, InputFrame};
@@ -72,6 +73,7 @@ pub enum RigBuildError {
 pub struct RigBuilder {
     dt_s: f64,
     seed: u64,
+    batching: bool,
     channels: Vec<(ChannelConfig, PlantSpec)>,
 }
 
@@ -82,6 +84,7 @@ impl RigBuilder {
         RigBuilder {
             dt_s,
             seed: 0,
+            batching: true,
             channels: Vec::new(),
         }
     }
@@ -89,6 +92,14 @@ impl RigBuilder {
     /// intermittent drop-outs; each channel gets its own streams from it).
     pub fn seed(mut self, seed: u64) -> RigBuilder {
         self.seed = seed;
+        self
+    }
+    /// Whether [`Rig::step`] steps the plants of channels that share a
+    /// kernel size together (default `true`). The outputs are the same bits
+    /// either way; `false` steps every channel alone, the baseline of the
+    /// batching bench.
+    pub fn batching(mut self, on: bool) -> RigBuilder {
+        self.batching = on;
         self
     }
     /// Adds a channel (its index is the number of channels added before it).
@@ -137,6 +148,7 @@ impl RigBuilder {
         }
         let n = channels.len();
         Ok(Rig {
+            lanes: Lanes::build(&channels, self.batching),
             channels,
             tick: 0,
             dt_s: dt,
@@ -154,6 +166,8 @@ impl RigBuilder {
 #[derive(Debug, Clone)]
 pub struct Rig {
     channels: Vec<Channel>,
+    /// The channels whose plants are stepped together, by kernel size.
+    lanes: Lanes,
     tick: u64,
     dt_s: f64,
     status: Vec<ChannelStatus>,
@@ -165,20 +179,23 @@ impl Rig {
     /// Steps every channel once with the sampled `inputs` (tick k = [`Rig::tick`]
     /// before the call), then advances the tick index. Channels beyond
     /// `inputs.len()` see no new input.
+    ///
+    /// Channels whose plants share a fixed-size kernel (two or more of one
+    /// size) have their plants stepped together, lane by lane across
+    /// channels ([`PlantBatch`](crate::PlantBatch)); the outputs are bit for
+    /// bit those of stepping each channel alone.
     pub fn step(&mut self, inputs: &InputFrame) -> &[ChannelStatus] {
         let k = self.tick;
-        let none = Default::default();
-        for (i, (ch, st)) in self
-            .channels
-            .iter_mut()
-            .zip(self.status.iter_mut())
-            .enumerate()
-        {
-            let input = inputs.channels().get(i).unwrap_or(&none);
-            ch.step(i, k, input, st);
-        }
+        self.lanes
+            .step(&mut self.channels, k, inputs, &mut self.status);
         self.tick += 1;
         &self.status
+    }
+
+    /// How many channels have their plants stepped in a batch (the rest
+    /// step alone: a size no other channel shares, or no fixed-size kernel).
+    pub fn batched_channels(&self) -> usize {
+        self.lanes.batched()
     }
 
     /// The index of the next tick to run (= ticks run so far).

@@ -36,14 +36,21 @@ impl PlantStage {
         }
     }
 
-    /// Steps the plant with `u = [δc applied, TL]` (the float variant if the
-    /// `float` failure or `stale_float`, the timeout's float action, asks),
-    /// then `stops`; returns (δ, δ̇, δ̈). Stuck returns the latch, δ̇ = δ̈ = 0.
+    /// True if this tick steps the float variant: the `float` failure, or
+    /// `stale_float`, the timeout's float action.
+    #[inline(always)]
+    pub(crate) fn variant(&self, stale_float: bool) -> bool {
+        self.float || stale_float
+    }
+
+    /// Steps the plant with `u = [δc applied, TL]` (the float variant if
+    /// `float`, from [`PlantStage::variant`]), then `stops`; returns
+    /// (δ, δ̇, δ̈). Stuck returns the latch, δ̇ = δ̈ = 0.
     #[inline]
     pub(crate) fn apply(
         &mut self,
         u: [f64; 2],
-        stale_float: bool,
+        float: bool,
         stops: &mut Option<MechanicalStops>,
         flags: &mut Flags,
     ) -> [f64; 3] {
@@ -51,9 +58,35 @@ impl PlantStage {
             return [latched, 0.0, 0.0];
         }
         // Advance and output in one dispatch; a stop overrides the output.
-        let y = self.plant.step(self.float || stale_float, u);
+        let y = self.plant.step(float, u);
+        Self::stop(&mut self.plant, y, stops, flags)
+    }
+
+    /// [`PlantStage::apply`] when the plant was already stepped (in a
+    /// batch) and `y` is what its step returned: the latch if `stuck`
+    /// (the batch then left the state alone), else `stops` on `y`.
+    #[inline]
+    pub(crate) fn apply_stepped(
+        &mut self,
+        y: [f64; 3],
+        stops: &mut Option<MechanicalStops>,
+        flags: &mut Flags,
+    ) -> [f64; 3] {
+        if let Some(latched) = self.stuck {
+            return [latched, 0.0, 0.0];
+        }
+        Self::stop(&mut self.plant, y, stops, flags)
+    }
+
+    #[inline(always)]
+    fn stop(
+        plant: &mut Plant,
+        y: [f64; 3],
+        stops: &mut Option<MechanicalStops>,
+        flags: &mut Flags,
+    ) -> [f64; 3] {
         match stops {
-            Some(s) => s.apply(&mut self.plant, y, flags),
+            Some(s) => s.apply(plant, y, flags),
             None => y,
         }
     }

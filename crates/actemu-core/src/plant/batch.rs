@@ -19,6 +19,16 @@ use super::{Kernel, Mats, Plant};
 /// independent work to hide the add latency.
 const LANES: usize = 4;
 
+/// Where a batch finds the plants of its lanes when they keep their own
+/// state ([`PlantBatch::step_plants`]): lane `i` is `plant(i)`. The rig's
+/// channels implement it, so each channel's [`Plant`] stays the one place
+/// its state lives (stops, `stuck`, the plant guard and `Rig::state` use it
+/// as they did before batching).
+pub(crate) trait LanePlants {
+    /// The plant of lane `i`, a member of the batch since it was built.
+    fn plant(&mut self, i: usize) -> &mut Plant;
+}
+
 /// Why plants cannot be batched.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[non_exhaustive]
@@ -174,6 +184,16 @@ fn step_chunks_avx<const N: usize>(
     step_chunks(chunks, n, u, y)
 }
 
+/// The whole kernel-size state of a plant known to run the `N`-state
+/// kernel (a 3-state plant's padding state included, which stays 0).
+#[inline]
+fn lane_state<const N: usize>(p: &mut Plant) -> &mut [f64; N] {
+    p.kernel
+        .state_mut()
+        .try_into()
+        .expect("a batch lane's plant runs the batch's kernel")
+}
+
 /// True if this CPU runs [`step_chunks_avx`].
 fn has_avx() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -247,6 +267,38 @@ impl<const N: usize> Group<N> {
         step_chunks(&mut self.chunks, n, u, y)
     }
 
+    /// [`Group::step`] on the states of `plants`: gathers every lane's
+    /// state into the chunks, steps, and scatters it back to the lanes
+    /// with `stepped[c]` (a lane not stepped keeps its state; its `y` is
+    /// unspecified).
+    fn step_plants<P: LanePlants + ?Sized>(
+        &mut self,
+        plants: &mut P,
+        u: &[[f64; 2]],
+        float: &[bool],
+        stepped: &[bool],
+        y: &mut [[f64; 3]],
+    ) {
+        let n = self.on_float.len();
+        for c in 0..n {
+            let x = lane_state::<N>(plants.plant(c));
+            let chunk = &mut self.chunks[c / LANES];
+            for j in 0..N {
+                chunk.x[j][c % LANES] = x[j];
+            }
+        }
+        self.step(u, float, y);
+        for c in 0..n {
+            if stepped[c] {
+                let x = lane_state::<N>(plants.plant(c));
+                let chunk = &self.chunks[c / LANES];
+                for j in 0..N {
+                    x[j] = chunk.x[j][c % LANES];
+                }
+            }
+        }
+    }
+
     fn get_state(&self, c: usize, out: &mut [f64]) {
         let chunk = &self.chunks[c / LANES];
         for (j, o) in out.iter_mut().enumerate() {
@@ -270,7 +322,7 @@ macro_rules! batch_kernels {
         }
 
         impl Groups {
-            fn new(plants: &[Plant]) -> Result<Groups, PlantBatchError> {
+            fn new(plants: &[&Plant]) -> Result<Groups, PlantBatchError> {
                 let first = plants.first().ok_or(PlantBatchError::Empty)?;
                 let size = |index: usize, p: &Plant| match &p.kernel {
                     $(Kernel::$v(_) => Ok($n),)*
@@ -302,6 +354,18 @@ macro_rules! batch_kernels {
             fn step(&mut self, u: &[[f64; 2]], float: &[bool], y: &mut [[f64; 3]]) {
                 match self {
                     $(Groups::$v(g) => g.step(u, float, y),)*
+                }
+            }
+            fn step_plants<P: LanePlants + ?Sized>(
+                &mut self,
+                plants: &mut P,
+                u: &[[f64; 2]],
+                float: &[bool],
+                stepped: &[bool],
+                y: &mut [[f64; 3]],
+            ) {
+                match self {
+                    $(Groups::$v(g) => g.step_plants(plants, u, float, stepped, y),)*
                 }
             }
             fn get_state(&self, c: usize, out: &mut [f64]) {
@@ -373,6 +437,11 @@ impl PlantBatch {
     /// Copies `plants` (matrices and state) into lanes; refuses an empty
     /// slice, a plant without a fixed-size kernel, or mixed kernel sizes.
     pub fn new(plants: &[Plant]) -> Result<PlantBatch, PlantBatchError> {
+        PlantBatch::of(&plants.iter().collect::<Vec<_>>())
+    }
+
+    /// [`PlantBatch::new`] of plants held elsewhere (the rig's channels).
+    pub(crate) fn of(plants: &[&Plant]) -> Result<PlantBatch, PlantBatchError> {
         let groups = Groups::new(plants)?;
         Ok(PlantBatch {
             kernel_states: plants[0].kernel.state().len(),
@@ -400,6 +469,30 @@ impl PlantBatch {
     pub fn step(&mut self, u: &[[f64; 2]], float: &[bool], y: &mut [[f64; 3]]) {
         let n = self.n_plants;
         self.groups.step(&u[..n], &float[..n], &mut y[..n]);
+    }
+
+    /// Steps every lane on the state of its own plant, `plants.plant(i)`,
+    /// instead of the state held in the lane: what [`PlantBatch::step`]
+    /// does, but each state is copied in before the step and back after it
+    /// (O(n) per lane beside the O(n²) step), and only to the lanes with
+    /// `stepped[i]`. A lane not stepped keeps its plant's state untouched
+    /// and its `y[i]` is unspecified. The state held in the lanes is
+    /// overwritten.
+    ///
+    /// # Panics
+    /// If a slice is shorter than [`PlantBatch::len`], or a plant of
+    /// `plants` runs another kernel than the batch was built with.
+    pub(crate) fn step_plants<P: LanePlants + ?Sized>(
+        &mut self,
+        plants: &mut P,
+        u: &[[f64; 2]],
+        float: &[bool],
+        stepped: &[bool],
+        y: &mut [[f64; 3]],
+    ) {
+        let n = self.n_plants;
+        self.groups
+            .step_plants(plants, &u[..n], &float[..n], &stepped[..n], &mut y[..n]);
     }
 
     /// The kernel's number of states (4 for a batch of 3-state plants).

@@ -15,6 +15,7 @@ use actemu_lti::Discrete;
 mod batch;
 mod nonlinear;
 
+pub(crate) use batch::LanePlants;
 pub use batch::{PlantBatch, PlantBatchError};
 pub use nonlinear::{
     MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, substep_count,
@@ -539,6 +540,13 @@ impl Plant {
     /// storage.
     pub fn is_fixed_size(&self) -> bool {
         self.kernel.is_fixed()
+    }
+
+    /// The size of the fixed-size kernel this plant runs (4 for 3 states),
+    /// `None` for flat storage: plants of one kernel size can share a
+    /// [`PlantBatch`].
+    pub(crate) fn kernel_states(&self) -> Option<usize> {
+        self.kernel.is_fixed().then(|| self.kernel.state().len())
     }
 }
 
