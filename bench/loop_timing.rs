@@ -12,7 +12,9 @@
 //! `--laptop` (without it), so both sides are seen with and without the PM
 //! QoS request cyclictest makes by default; `--probe` to also run the
 //! executive's bare sleep loop (no work) with the kernel's default 50 µs
-//! timer slack and with the 1 ns the executive sets. Settings the OS
+//! timer slack and with the 1 ns the executive sets; `--alone` to also run
+//! the executive with every channel's plant stepped alone
+//! (`RigBuilder::batching(false)`), the baseline of the batched tick. Settings the OS
 //! refuses are reported and the run goes on without them.
 
 use actemu_core::testing::{random_model, servo_with_float};
@@ -33,8 +35,8 @@ fn arg(name: &str) -> Option<String> {
 
 /// `n` channels, every one with the full chain; models alternate between
 /// the 3-state servo with a float variant and random 4- to 12-state ones.
-fn rig(dt: f64, n: usize) -> Rig {
-    let mut b = RigBuilder::new(dt).seed(3);
+fn rig(dt: f64, n: usize, batching: bool) -> Rig {
+    let mut b = RigBuilder::new(dt).seed(3).batching(batching);
     for i in 0..n {
         let spec = if i % 2 == 0 {
             servo_with_float(dt, 50.0)
@@ -70,6 +72,7 @@ fn ours(
     prio: Option<i32>,
     cpu: Option<usize>,
     pm_qos: bool,
+    batching: bool,
 ) -> Ours {
     let dt = period_ns as f64 * 1e-9;
     let mut bus = InputBus::new(n);
@@ -110,7 +113,7 @@ fn ours(
         ..SchedConfig::new(period_ns)
     };
     let ticks = (secs / dt).round() as u64;
-    let report = Executive::new(rig(dt, n), sched)
+    let report = Executive::new(rig(dt, n, batching), sched)
         .inputs(bus.into_sampler())
         .output(sink)
         .max_ticks(ticks)
@@ -270,6 +273,7 @@ fn main() {
     let cpu = arg("--cpu").and_then(|s| s.parse::<usize>().ok());
     let pm_qos = std::env::args().any(|a| a == "--pm-qos");
     let probe = std::env::args().any(|a| a == "--probe");
+    let alone = std::env::args().any(|a| a == "--alone");
     let cases: Vec<(u64, usize)> = arg("--cases")
         .unwrap_or_else(|| "1000:16,10000:16,10000:64,10000:256".into())
         .split(',')
@@ -346,11 +350,17 @@ fn main() {
                 );
             }
         }
-        row_ours("", ours(period, n, secs, prio, cpu, false));
+        row_ours("", ours(period, n, secs, prio, cpu, false, true));
+        if alone {
+            row_ours(
+                ", every channel alone",
+                ours(period, n, secs, prio, cpu, false, false),
+            );
+        }
         if pm_qos {
             row_ours(
                 ", cpu_latency_us = 0",
-                ours(period, n, secs, prio, cpu, true),
+                ours(period, n, secs, prio, cpu, true, true),
             );
             row_ct(
                 "--laptop (no PM QoS)",

@@ -4,7 +4,8 @@
 //! channels, and plants batched across channels ([`PlantBatch`]) against
 //! the one-by-one step and the FLOP floor. Prints tables;
 //! `cargo bench --bench plant_step` (`-- --quick` for shorter runs,
-//! `-- --batch` for the batch table only, `-- --nonlinear` for the
+//! `-- --batch` for the batch table only, `-- --rig` for the rig scaling
+//! table only, `-- --nonlinear` for the
 //! non-linear physical mode beside the linear step, every shipped model).
 //!
 //! Method: each figure is the minimum over 7 repetitions of the mean over a
@@ -213,7 +214,12 @@ enum Chain {
 }
 
 fn rig_ns(specs: &[PlantSpec], chain: Chain, ticks: usize) -> f64 {
-    let mut b = RigBuilder::new(DT).seed(1);
+    rig_ns_with(specs, chain, ticks, true)
+}
+
+/// [`rig_ns`] with `RigBuilder::batching` on or off.
+fn rig_ns_with(specs: &[PlantSpec], chain: Chain, ticks: usize, batching: bool) -> f64 {
+    let mut b = RigBuilder::new(DT).seed(1).batching(batching);
     for (i, s) in specs.iter().enumerate() {
         let cfg = match chain {
             Chain::Bare => ChannelConfig::default(),
@@ -425,9 +431,14 @@ fn nonlinear_table(steps: usize) {
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let only_batch = std::env::args().any(|a| a == "--batch");
+    let only_rig = std::env::args().any(|a| a == "--rig");
     let steps = if quick { 20_000 } else { 200_000 };
     if std::env::args().any(|a| a == "--nonlinear") {
         nonlinear_table(steps);
+        return;
+    }
+    if only_rig {
+        rig_scaling(steps);
         return;
     }
     let peak = peak_flops_per_ns();
@@ -493,22 +504,59 @@ fn main() {
         "\nSensor noise: `Rng::gaussian` {g:.1} ns per call (every other call runs `ln` {ln:.1} ns, `sqrt` and `sincos` {sc:.1} ns, i.e. {:.1} ns per call in libm alone)",
         (ln + sc) / 2.0
     );
+    rig_scaling(steps);
+}
+
+/// The "Rig scaling" table: mixed models, each rig stepped with batching
+/// off and on.
+fn rig_scaling(steps: usize) {
     println!(
         "\n## Rig scaling, mixed models (3, 4, 6, 8, 12 states in turn), ns per channel-step\n"
     );
-    println!("| channels | bare channel | full chain | full chain, µs per tick |");
-    println!("|---:|---:|---:|---:|");
+    println!(
+        "| channels | bare, alone | bare, batched | full chain, alone | full chain, batched | batched / alone (full) | full chain batched, µs per tick |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|---:|");
     let sizes = [3usize, 4, 6, 8, 12];
-    for nch in [1usize, 2, 4, 8, 16, 32, 64, 256] {
-        let specs: Vec<PlantSpec> = (0..nch)
+    let mixed = |nch: usize| -> Vec<PlantSpec> {
+        (0..nch)
             .map(|i| random_model(sizes[i % sizes.len()], DT, i as u64))
-            .collect();
-        let ticks = (steps / nch).max(2000);
-        let bare = rig_ns(&specs, Chain::Bare, ticks);
-        let full = rig_ns(&specs, Chain::Full, ticks);
-        println!(
-            "| {nch} | {bare:.1} | {full:.1} | {:.2} |",
-            full * nch as f64 / 1000.0
-        );
+            .collect()
+    };
+    for nch in [1usize, 2, 4, 8, 16, 32, 64, 256] {
+        rig_row(&nch.to_string(), &mixed(nch), steps);
     }
+    println!("\n## Rig scaling, one model size for every channel, ns per channel-step\n");
+    println!(
+        "| states × channels | bare, alone | bare, batched | full chain, alone | full chain, batched | batched / alone (full) | full chain batched, µs per tick |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|---:|");
+    for n in [4usize, 8, 12] {
+        for nch in [4usize, 16, 64, 256] {
+            let specs: Vec<PlantSpec> = (0..nch).map(|i| random_model(n, DT, i as u64)).collect();
+            rig_row(&format!("{n} × {nch}"), &specs, steps);
+        }
+    }
+}
+
+/// One row of a rig scaling table: `specs` with the bare and the full
+/// chain, each stepped alone and batched.
+fn rig_row(label: &str, specs: &[PlantSpec], steps: usize) {
+    let nch = specs.len();
+    let ticks = (steps / nch).max(2000);
+    // Alone and batched in alternation, min over 3 rounds, so a burst
+    // of load from other processes hits both alike.
+    let inf = f64::INFINITY;
+    let (mut bare, mut bare_b, mut full, mut full_b) = (inf, inf, inf, inf);
+    for _ in 0..3 {
+        bare = f64::min(bare, rig_ns_with(specs, Chain::Bare, ticks, false));
+        bare_b = f64::min(bare_b, rig_ns_with(specs, Chain::Bare, ticks, true));
+        full = f64::min(full, rig_ns_with(specs, Chain::Full, ticks, false));
+        full_b = f64::min(full_b, rig_ns_with(specs, Chain::Full, ticks, true));
+    }
+    println!(
+        "| {label} | {bare:.1} | {bare_b:.1} | {full:.1} | {full_b:.1} | {:.2} | {:.2} |",
+        full_b / full,
+        full_b * nch as f64 / 1000.0
+    );
 }

@@ -5,8 +5,8 @@
 //! then runs a tick in three passes: every channel's command path (stages
 //! 1–10, or the whole step for a channel in no batch), one batched plant
 //! step per kernel size, and every batched channel's stages after the plant.
-//! Each channel keeps its own [`Plant`] with its state (the batch copies the
-//! state in and back), so the stops, `stuck`, the plant guard and
+//! Each channel keeps its own [`Plant`] with its state (the first pass
+//! copies it into the batch's lanes, the last one back), so the stops, `stuck`, the plant guard and
 //! [`crate::Rig::state`] work on it exactly as without batching, and every
 //! output bit is the one-by-one step's (`PlantBatch` forms each lane's sums
 //! in [`Plant::step`]'s order). A `stuck` channel's lane is stepped but its
@@ -17,7 +17,7 @@
 
 use crate::channel::Channel;
 use crate::io::{ChannelInput, InputFrame};
-use crate::plant::{LanePlants, Plant, PlantBatch};
+use crate::plant::{LaneIo, Plant, PlantBatch};
 use crate::status::ChannelStatus;
 
 /// The fewest channels of one kernel size that are batched: a batch of one
@@ -32,10 +32,9 @@ struct ChannelBatch {
     plants: PlantBatch,
     /// Lane `i` is channel `members[i]`.
     members: Vec<usize>,
-    u: Vec<[f64; 2]>,
+    io: LaneIo,
     float: Vec<bool>,
     stepped: Vec<bool>,
-    y: Vec<[f64; 3]>,
 }
 
 /// A channel's place in a batch.
@@ -51,20 +50,6 @@ pub(crate) struct Lanes {
     batches: Vec<ChannelBatch>,
     /// Per channel: its lane, or `None` to step it alone.
     lane_of: Vec<Option<Lane>>,
-}
-
-/// The batch's view of the rig's channels: lane `i` is the plant of
-/// channel `members[i]`.
-struct Members<'a> {
-    channels: &'a mut [Channel],
-    members: &'a [usize],
-}
-
-impl LanePlants for Members<'_> {
-    #[inline]
-    fn plant(&mut self, i: usize) -> &mut Plant {
-        self.channels[self.members[i]].plant_mut()
-    }
 }
 
 impl Lanes {
@@ -107,12 +92,11 @@ impl Lanes {
             }
             let n = members.len();
             batches.push(ChannelBatch {
+                io: LaneIo::new(&plants),
                 plants,
                 members,
-                u: vec![[0.0; 2]; n],
                 float: vec![false; n],
                 stepped: vec![false; n],
-                y: vec![[0.0; 3]; n],
             });
         }
         Lanes { batches, lane_of }
@@ -144,21 +128,22 @@ impl Lanes {
                     let p = ch.step_before_batch(i, k, input, st);
                     let b = &mut self.batches[batch as usize];
                     let lane = lane as usize;
-                    b.u[lane] = p.u;
+                    b.io.set(lane, p.u, ch.plant().kernel_state());
                     b.float[lane] = p.float;
                     b.stepped[lane] = ch.steps_plant();
                 }
             }
         }
         for b in &mut self.batches {
-            let mut plants = Members {
-                channels: &mut *channels,
-                members: &b.members,
-            };
-            b.plants
-                .step_plants(&mut plants, &b.u, &b.float, &b.stepped, &mut b.y);
-            for (&i, &y) in b.members.iter().zip(&b.y) {
-                channels[i].step_after_batch(y, &mut status[i]);
+            b.plants.step_plants(&mut b.io, &b.float);
+            for (lane, &i) in b.members.iter().enumerate() {
+                let ch = &mut channels[i];
+                let y = if b.stepped[lane] {
+                    b.io.get(lane, ch.plant_mut().kernel_state_mut())
+                } else {
+                    b.io.output(lane)
+                };
+                ch.step_after_batch(y, &mut status[i]);
             }
         }
     }

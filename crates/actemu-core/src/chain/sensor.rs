@@ -29,7 +29,12 @@ impl SensorPath {
     }
 
     /// (δ, δ̇, δ̈) as published.
-    #[inline]
+    ///
+    /// Always inlined: as a call (its libm calls made it too large for the
+    /// inliner) the caller read the returned array back from the stack
+    /// with wider loads than the callee's stores, a store-forwarding stall
+    /// that was the hottest instruction of the tick in `perf`.
+    #[inline(always)]
     pub(crate) fn apply(&mut self, y: [f64; 3]) -> [f64; 3] {
         let s = &self.cfg;
         let rng = &mut self.rng;

@@ -19,14 +19,68 @@ use super::{Kernel, Mats, Plant};
 /// independent work to hide the add latency.
 const LANES: usize = 4;
 
-/// Where a batch finds the plants of its lanes when they keep their own
-/// state ([`PlantBatch::step_plants`]): lane `i` is `plant(i)`. The rig's
-/// channels implement it, so each channel's [`Plant`] stays the one place
-/// its state lives (stops, `stuck`, the plant guard and `Rig::state` use it
-/// as they did before batching).
-pub(crate) trait LanePlants {
-    /// The plant of lane `i`, a member of the batch since it was built.
-    fn plant(&mut self, i: usize) -> &mut Plant;
+/// The inputs, states and outputs of [`PlantBatch::step_plants`], lane
+/// by lane in the chunks' own layout. The caller writes and reads single
+/// lanes well before and after the step, and the step reads and writes
+/// whole rows: copying a state into the lanes right before the step made
+/// the step's wide loads wait for four narrow stores still in flight (a
+/// store-forwarding stall, the hottest instruction in `perf`).
+#[derive(Debug, Clone)]
+pub(crate) struct LaneIo {
+    /// The kernel's states.
+    n: usize,
+    u: Vec<[[f64; LANES]; 2]>,
+    /// `n` rows per chunk: `x[chunk · n + j][lane]`.
+    x: Vec<[f64; LANES]>,
+    y: Vec<[[f64; LANES]; 3]>,
+}
+
+impl LaneIo {
+    /// Room for the lanes of `batch`.
+    pub(crate) fn new(batch: &PlantBatch) -> LaneIo {
+        let chunks = batch.n_plants.div_ceil(LANES);
+        let n = batch.kernel_states;
+        LaneIo {
+            n,
+            u: vec![[[0.0; LANES]; 2]; chunks],
+            x: vec![[0.0; LANES]; chunks * n],
+            y: vec![[[0.0; LANES]; 3]; chunks],
+        }
+    }
+
+    /// Sets lane `i`'s input `[δc, TL]` and state (the plant's whole
+    /// kernel-size state, [`Plant::kernel_state`]).
+    #[inline]
+    pub(crate) fn set(&mut self, i: usize, u: [f64; 2], x: &[f64]) {
+        let (c, l) = (i / LANES, i % LANES);
+        self.u[c][0][l] = u[0];
+        self.u[c][1][l] = u[1];
+        let rows = &mut self.x[c * self.n..(c + 1) * self.n];
+        for (row, v) in rows.iter_mut().zip(x) {
+            row[l] = *v;
+        }
+    }
+
+    /// Lane `i`'s output `[δ, δ̇, δ̈]` of the last step; its new state goes
+    /// to `x` (the plant's [`Plant::kernel_state_mut`]).
+    #[inline]
+    pub(crate) fn get(&self, i: usize, x: &mut [f64]) -> [f64; 3] {
+        let (c, l) = (i / LANES, i % LANES);
+        let rows = &self.x[c * self.n..(c + 1) * self.n];
+        for (v, row) in x.iter_mut().zip(rows) {
+            *v = row[l];
+        }
+        let y = &self.y[c];
+        [y[0][l], y[1][l], y[2][l]]
+    }
+
+    /// Lane `i`'s output alone (a lane whose state is not taken back).
+    #[inline]
+    pub(crate) fn output(&self, i: usize) -> [f64; 3] {
+        let (c, l) = (i / LANES, i % LANES);
+        let y = &self.y[c];
+        [y[0][l], y[1][l], y[2][l]]
+    }
 }
 
 /// Why plants cannot be batched.
@@ -106,45 +160,77 @@ impl<const N: usize> Chunk<N> {
     /// spilled at 12 states).
     #[inline(always)]
     fn step(&mut self, u0: &[f64; LANES], u1: &[f64; LANES]) -> [[f64; LANES]; 3] {
-        const ROWS: usize = 4;
-        let mut next = [[0.0; LANES]; N];
-        let mut i0 = 0;
-        while i0 < N {
-            let rows = (N - i0).min(ROWS);
-            let mut acc = [[0.0; LANES]; ROWS];
-            for r in 0..rows {
-                for l in 0..LANES {
-                    acc[r][l] =
-                        self.gamma_t[0][i0 + r][l] * u0[l] + self.gamma_t[1][i0 + r][l] * u1[l];
-                }
-            }
-            for j in 0..N {
-                let xj = self.x[j];
-                for r in 0..rows {
-                    for l in 0..LANES {
-                        acc[r][l] += self.phi_t[j][i0 + r][l] * xj[l];
-                    }
-                }
-            }
-            next[i0..i0 + rows].copy_from_slice(&acc[..rows]);
-            i0 += ROWS;
-        }
-        self.x = next;
-        let mut y = [[0.0; LANES]; 3];
-        for r in 0..3 {
+        let Chunk {
+            x,
+            phi_t,
+            gamma_t,
+            c_t,
+            d_t,
+        } = self;
+        kernel(phi_t, gamma_t, c_t, d_t, x, u0, u1)
+    }
+
+    /// [`Chunk::step`] on the state `x` instead of the chunk's own.
+    #[inline(always)]
+    fn step_on(
+        &self,
+        x: &mut [[f64; LANES]; N],
+        u0: &[f64; LANES],
+        u1: &[f64; LANES],
+    ) -> [[f64; LANES]; 3] {
+        kernel(&self.phi_t, &self.gamma_t, &self.c_t, &self.d_t, x, u0, u1)
+    }
+}
+
+/// The body of [`Chunk::step`]: the chunk's matrices on the lanes' state `x`.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn kernel<const N: usize>(
+    phi_t: &[[[f64; LANES]; N]; N],
+    gamma_t: &[[[f64; LANES]; N]; 2],
+    c_t: &[[[f64; LANES]; 3]; N],
+    d_t: &[[[f64; LANES]; 3]; 2],
+    x: &mut [[f64; LANES]; N],
+    u0: &[f64; LANES],
+    u1: &[f64; LANES],
+) -> [[f64; LANES]; 3] {
+    const ROWS: usize = 4;
+    let mut next = [[0.0; LANES]; N];
+    let mut i0 = 0;
+    while i0 < N {
+        let rows = (N - i0).min(ROWS);
+        let mut acc = [[0.0; LANES]; ROWS];
+        for r in 0..rows {
             for l in 0..LANES {
-                y[r][l] = self.d_t[0][r][l] * u0[l] + self.d_t[1][r][l] * u1[l];
+                acc[r][l] = gamma_t[0][i0 + r][l] * u0[l] + gamma_t[1][i0 + r][l] * u1[l];
             }
         }
         for j in 0..N {
-            for r in 0..3 {
+            let xj = x[j];
+            for r in 0..rows {
                 for l in 0..LANES {
-                    y[r][l] += self.c_t[j][r][l] * next[j][l];
+                    acc[r][l] += phi_t[j][i0 + r][l] * xj[l];
                 }
             }
         }
-        y
+        next[i0..i0 + rows].copy_from_slice(&acc[..rows]);
+        i0 += ROWS;
     }
+    *x = next;
+    let mut y = [[0.0; LANES]; 3];
+    for r in 0..3 {
+        for l in 0..LANES {
+            y[r][l] = d_t[0][r][l] * u0[l] + d_t[1][r][l] * u1[l];
+        }
+    }
+    for j in 0..N {
+        for r in 0..3 {
+            for l in 0..LANES {
+                y[r][l] += c_t[j][r][l] * next[j][l];
+            }
+        }
+    }
+    y
 }
 
 /// Steps the first `n` lanes of `chunks` (inputs `u`, outputs `y`).
@@ -184,14 +270,22 @@ fn step_chunks_avx<const N: usize>(
     step_chunks(chunks, n, u, y)
 }
 
-/// The whole kernel-size state of a plant known to run the `N`-state
-/// kernel (a 3-state plant's padding state included, which stays 0).
-#[inline]
-fn lane_state<const N: usize>(p: &mut Plant) -> &mut [f64; N] {
-    p.kernel
-        .state_mut()
-        .try_into()
-        .expect("a batch lane's plant runs the batch's kernel")
+/// Steps every chunk of `chunks` on the states and inputs in `io`
+/// ([`PlantBatch::step_plants`]).
+#[inline(always)]
+fn step_chunks_on<const N: usize>(chunks: &[Chunk<N>], io: &mut LaneIo) {
+    let xs = io.x.chunks_exact_mut(N);
+    for (((chunk, u), x), y) in chunks.iter().zip(&io.u).zip(xs).zip(&mut io.y) {
+        let x: &mut [[f64; LANES]; N] = x.try_into().expect("N rows per chunk");
+        *y = chunk.step_on(x, &u[0], &u[1]);
+    }
+}
+
+/// [`step_chunks_on`] compiled for AVX, as [`step_chunks_avx`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn step_chunks_on_avx<const N: usize>(chunks: &[Chunk<N>], io: &mut LaneIo) {
+    step_chunks_on(chunks, io)
 }
 
 /// True if this CPU runs [`step_chunks_avx`].
@@ -253,11 +347,7 @@ impl<const N: usize> Group<N> {
 
     fn step(&mut self, u: &[[f64; 2]], float: &[bool], y: &mut [[f64; 3]]) {
         let n = self.on_float.len();
-        for (c, &f) in float.iter().enumerate().take(n) {
-            if f != self.on_float[c] {
-                self.switch(c, f);
-            }
-        }
+        self.switch_all(float);
         #[cfg(target_arch = "x86_64")]
         if self.avx {
             // SAFETY: `avx` is true only if the CPU was detected to have AVX.
@@ -267,36 +357,27 @@ impl<const N: usize> Group<N> {
         step_chunks(&mut self.chunks, n, u, y)
     }
 
-    /// [`Group::step`] on the states of `plants`: gathers every lane's
-    /// state into the chunks, steps, and scatters it back to the lanes
-    /// with `stepped[c]` (a lane not stepped keeps its state; its `y` is
-    /// unspecified).
-    fn step_plants<P: LanePlants + ?Sized>(
-        &mut self,
-        plants: &mut P,
-        u: &[[f64; 2]],
-        float: &[bool],
-        stepped: &[bool],
-        y: &mut [[f64; 3]],
-    ) {
+    /// Brings every lane's coefficients to the variant `float` asks for.
+    #[inline]
+    fn switch_all(&mut self, float: &[bool]) {
         let n = self.on_float.len();
-        for c in 0..n {
-            let x = lane_state::<N>(plants.plant(c));
-            let chunk = &mut self.chunks[c / LANES];
-            for j in 0..N {
-                chunk.x[j][c % LANES] = x[j];
+        for (c, &f) in float.iter().enumerate().take(n) {
+            if f != self.on_float[c] {
+                self.switch(c, f);
             }
         }
-        self.step(u, float, y);
-        for c in 0..n {
-            if stepped[c] {
-                let x = lane_state::<N>(plants.plant(c));
-                let chunk = &self.chunks[c / LANES];
-                for j in 0..N {
-                    x[j] = chunk.x[j][c % LANES];
-                }
-            }
+    }
+
+    /// [`PlantBatch::step_plants`].
+    fn step_plants(&mut self, io: &mut LaneIo, float: &[bool]) {
+        self.switch_all(float);
+        #[cfg(target_arch = "x86_64")]
+        if self.avx {
+            // SAFETY: `avx` is true only if the CPU was detected to have AVX.
+            unsafe { step_chunks_on_avx(&self.chunks, io) };
+            return;
         }
+        step_chunks_on(&self.chunks, io)
     }
 
     fn get_state(&self, c: usize, out: &mut [f64]) {
@@ -356,16 +437,9 @@ macro_rules! batch_kernels {
                     $(Groups::$v(g) => g.step(u, float, y),)*
                 }
             }
-            fn step_plants<P: LanePlants + ?Sized>(
-                &mut self,
-                plants: &mut P,
-                u: &[[f64; 2]],
-                float: &[bool],
-                stepped: &[bool],
-                y: &mut [[f64; 3]],
-            ) {
+            fn step_plants(&mut self, io: &mut LaneIo, float: &[bool]) {
                 match self {
-                    $(Groups::$v(g) => g.step_plants(plants, u, float, stepped, y),)*
+                    $(Groups::$v(g) => g.step_plants(io, float),)*
                 }
             }
             fn get_state(&self, c: usize, out: &mut [f64]) {
@@ -471,28 +545,23 @@ impl PlantBatch {
         self.groups.step(&u[..n], &float[..n], &mut y[..n]);
     }
 
-    /// Steps every lane on the state of its own plant, `plants.plant(i)`,
-    /// instead of the state held in the lane: what [`PlantBatch::step`]
-    /// does, but each state is copied in before the step and back after it
-    /// (O(n) per lane beside the O(n²) step), and only to the lanes with
-    /// `stepped[i]`. A lane not stepped keeps its plant's state untouched
-    /// and its `y[i]` is unspecified. The state held in the lanes is
-    /// overwritten.
+    /// Steps every lane on the input and state in `io` (set lane by lane
+    /// with [`LaneIo::set`] from each channel's own plant, and taken back
+    /// with [`LaneIo::get`]) instead of the state held in the lanes: what
+    /// [`PlantBatch::step`] does to the same numbers, bit for bit. The
+    /// plants keep their own state, so a lane whose state is not taken
+    /// back (a `stuck` channel) is left as it was.
     ///
     /// # Panics
-    /// If a slice is shorter than [`PlantBatch::len`], or a plant of
-    /// `plants` runs another kernel than the batch was built with.
-    pub(crate) fn step_plants<P: LanePlants + ?Sized>(
-        &mut self,
-        plants: &mut P,
-        u: &[[f64; 2]],
-        float: &[bool],
-        stepped: &[bool],
-        y: &mut [[f64; 3]],
-    ) {
+    /// If `float` is shorter than [`PlantBatch::len`], or `io` was made
+    /// for another batch size.
+    pub(crate) fn step_plants(&mut self, io: &mut LaneIo, float: &[bool]) {
         let n = self.n_plants;
-        self.groups
-            .step_plants(plants, &u[..n], &float[..n], &stepped[..n], &mut y[..n]);
+        assert!(
+            io.n == self.kernel_states && io.u.len() == n.div_ceil(LANES),
+            "lane buffers of another batch"
+        );
+        self.groups.step_plants(io, &float[..n]);
     }
 
     /// The kernel's number of states (4 for a batch of 3-state plants).

@@ -15,7 +15,7 @@ use actemu_lti::Discrete;
 mod batch;
 mod nonlinear;
 
-pub(crate) use batch::LanePlants;
+pub(crate) use batch::LaneIo;
 pub use batch::{PlantBatch, PlantBatchError};
 pub use nonlinear::{
     MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, substep_count,
@@ -540,6 +540,17 @@ impl Plant {
     /// storage.
     pub fn is_fixed_size(&self) -> bool {
         self.kernel.is_fixed()
+    }
+
+    /// The whole state the kernel steps: [`Plant::state`] and, for a
+    /// 3-state plant in the 4-state kernel, the padding state (always 0).
+    pub(crate) fn kernel_state(&self) -> &[f64] {
+        self.kernel.state()
+    }
+
+    /// [`Plant::kernel_state`], writable.
+    pub(crate) fn kernel_state_mut(&mut self) -> &mut [f64] {
+        self.kernel.state_mut()
     }
 
     /// The size of the fixed-size kernel this plant runs (4 for 3 states),
