@@ -20,10 +20,12 @@ use crate::io::{ChannelInput, InputFrame};
 use crate::plant::{LaneIo, Plant, PlantBatch};
 use crate::status::ChannelStatus;
 
-/// The fewest channels of one kernel size that are batched: a batch of one
-/// pays for three empty lanes (1.1–1.6× the one-by-one step in
-/// `bench/plant_step.rs`), two already share one chunk's work.
-const MIN_BATCH: usize = 2;
+/// The fewest channels of one kernel size that are batched: one full
+/// chunk of lanes. A batch of two pays for four lanes of work and the
+/// copies in and out, and was slower than stepping the two alone in
+/// `bench/plant_step.rs` (mixed rig of 2 channels: 17.0 against 13.1 ns per
+/// bare channel-step); from four lanes on it was level or faster.
+const MIN_BATCH: usize = 4;
 
 /// The channels of one kernel size and the per-lane buffers of their
 /// batched step (allocated at build, reused every tick).
