@@ -74,7 +74,7 @@ pub enum Command {
     #[command(subcommand)]
     Can(CanCommand),
     /// Control a running rig over its iceoryx2 control service: status,
-    /// failures, stop. Each request acts at the next tick and is answered
+    /// failures, limits, stop. Each request acts at the next tick and is answered
     /// with that tick; only the user running the rig may control it.
     ///
     /// Example: actemu ctl shuttle-elevons fail elevon_lo hardover max
@@ -114,6 +114,19 @@ pub enum CtlCommand {
         /// The failure and its parameters, or `clear [KIND]`.
         #[arg(required = true, num_args = 1.., allow_hyphen_values = true, trailing_var_arg = true)]
         failure: Vec<String>,
+    },
+    /// Change an actuator's command rate limit and/or position limits, or
+    /// `reset` them to the rig file's: --rate-deg-s R | --rate-rad-s R,
+    /// --min-deg A --max-deg B | --min-rad A --max-rad B (both together).
+    /// Only limits the rig file gives the actuator can change.
+    ///
+    /// Example: actemu ctl shuttle-elevons limits elevon_lo --rate-deg-s 10
+    Limits {
+        /// The actuator.
+        actuator: String,
+        /// The new limits (`--rate-deg-s 10 --min-deg -5 --max-deg 5`), or `reset`.
+        #[arg(required = true, num_args = 1.., allow_hyphen_values = true, trailing_var_arg = true)]
+        change: Vec<String>,
     },
     /// End the run (as Ctrl-C would; the run exits 0).
     Stop,

@@ -193,3 +193,174 @@ fn ctl_of_a_rig_that_is_not_running_says_so() {
         describe(&o)
     );
 }
+
+/// δ of `actuator` in a `status` answer (`<actuator>: cmd X deg, delta Y deg, …`), deg.
+fn status_delta_deg(text: &str, actuator: &str) -> f64 {
+    let line = text
+        .lines()
+        .find(|l| l.starts_with(&format!("{actuator}: ")))
+        .unwrap_or_else(|| panic!("no {actuator} in\n{text}"));
+    line.split("delta ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no delta in {line:?}"))
+}
+
+/// Asks `status` until `done` holds for its answer (60 s at most).
+fn status_until(dir: &Path, rig: &str, what: &str, done: impl Fn(&str) -> bool) -> String {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let o = ctl(dir, rig, &["status"]);
+        assert!(o.status.success(), "{}", describe(&o));
+        let text = String::from_utf8_lossy(&o.stdout).into_owned();
+        if !text.contains("no tick yet") && done(&text) {
+            return text;
+        }
+        assert!(Instant::now() < deadline, "no {what} within 60 s:\n{text}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn ctl_limits_act_at_the_acknowledged_tick_clip_the_slew_are_logged_and_replayed_and_bad_ones_are_refused()
+ {
+    let dir = temp_dir("ctl-limits");
+    let name = format!("t-ctl-limits-{}", std::process::id());
+    // elevon_ro without a rate limit: a rate change of it is refused.
+    let text = shipped_with_name("shuttle-elevons.toml", &name);
+    let cut = text.rfind("rate_limit = { deg_s = 20.0 }\n").unwrap();
+    let text = format!("{}{}", &text[..cut], &text[cut + "rate_limit = { deg_s = 20.0 }\n".len()..]);
+    let rig = write(&dir, "rig.toml", &text);
+    // elevon_lo driven to 10 deg from tick 0 (it settles at 10 deg).
+    let scenario = write(
+        &dir,
+        "hold.toml",
+        "[[action]]\ntick = 0\noverride = { actuator = \"elevon_lo\", cmd_deg = 10.0 }\n",
+    );
+    let scenario = scenario.to_str().unwrap();
+    let (child, rx) = spawn_run(
+        &dir,
+        &rig,
+        &["--scenario", scenario, "--duration", "120", "--log", "limits.mcap"],
+    );
+    let mut child = KillOnDrop(Some(child));
+    wait_for_ctl(&rx, &name);
+    status_until(&dir, &name, "elevon_lo at 10 deg", |t| {
+        status_delta_deg(t, "elevon_lo") > 9.99
+    });
+
+    // Rate 2 deg/s and travel ±5 deg: the clipped command slews down from
+    // 10 deg at 2 deg/s instead of the rig file's 20 deg/s.
+    let o = ctl(
+        &dir,
+        &name,
+        &["limits", "elevon_lo", "--rate-deg-s", "2", "--min-deg", "-5", "--max-deg", "5"],
+    );
+    let k = acked_tick(&o);
+    let answer = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        answer.contains(&format!(
+            "limits elevon_lo rate {} rad/s position {}..{} rad at tick {k}",
+            2f64.to_radians(),
+            (-5f64).to_radians(),
+            5f64.to_radians()
+        )),
+        "{answer}"
+    );
+
+    // Refused, with the reason, exit 1; nothing reaches the tick.
+    for (args, reason) in [
+        (
+            &["elevon_ro", "--rate-deg-s", "5"][..],
+            "the actuator has no rate limit to change (set one in the rig file)",
+        ),
+        (
+            &["elevon_lo", "--rate-deg-s", "-5"][..],
+            "the actuator's rate_limit.up_rad_s must be finite and > 0",
+        ),
+        (
+            &["elevon_lo", "--min-deg", "-5"][..],
+            "position limits change together: give both `min_*` and `max_*`",
+        ),
+        (
+            &["elevon_lo", "--rate-deg-s", "ten"][..],
+            "--rate-deg-s: expected a number, got \"ten\"",
+        ),
+        (
+            &["elevon_lo", "--min-deg", "5", "--max-deg", "-5"][..],
+            "the actuator's position_limits",
+        ),
+        (&["rudder", "reset"][..], "unknown actuator \"rudder\""),
+    ] {
+        let mut a = vec!["limits"];
+        a.extend_from_slice(args);
+        let o = ctl(&dir, &name, &a);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", describe(&o));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains(&format!("limits request \"{}\": ", args.join(" ")))
+                && err.contains(reason),
+            "{args:?}: {}",
+            describe(&o)
+        );
+    }
+
+    // 1.5 s after the change, then stop.
+    status_until(&dir, &name, "tick k + 1500", |t| {
+        number_after(t, " tick ") >= k + 1500
+    });
+    let stop = ctl(&dir, &name, &["stop"]);
+    assert!(stop.status.success(), "{}", describe(&stop));
+    let code = child.0.take().unwrap().wait().unwrap();
+    let stderr = rest(&rx);
+    assert!(code.success(), "{code:?}\n{stderr}");
+
+    // In the log at the acknowledged tick, once.
+    let info = cmd()
+        .current_dir(&dir)
+        .args(["log", "info", "limits.mcap"])
+        .output()
+        .unwrap();
+    let info = String::from_utf8_lossy(&info.stdout).into_owned();
+    let sets: Vec<&str> = info.lines().filter(|l| l.contains("limits_set")).collect();
+    assert!(info.contains("limits_set 1"), "{info}");
+    assert_eq!(
+        sets[0].split_whitespace().nth(1).unwrap().parse::<u64>().unwrap(),
+        k,
+        "{info}"
+    );
+    assert!(sets[0].contains("elevon_lo") && sets[0].contains("limits elevon_lo rate"), "{info}");
+    assert!(!info.contains("limits_refused"), "{info}");
+
+    // In the outputs: at 10 deg before k; 1 s after, down by 2 deg (not at
+    // 5 deg, where 20 deg/s would have taken it in 0.25 s), moving at
+    // -2 deg/s.
+    let csv = cmd()
+        .current_dir(&dir)
+        .args(["log", "csv", "limits.mcap", "-"])
+        .output()
+        .unwrap();
+    assert!(csv.status.success(), "{}", describe(&csv));
+    let (header, rows) = actemu_testkit::read_csv(&String::from_utf8_lossy(&csv.stdout));
+    let col = |c: &str| header.iter().position(|h| h == c).unwrap();
+    let (d, dd) = (col("elevon_lo.delta"), col("elevon_lo.delta_dot"));
+    let row = |tick: u64| -> &Vec<String> {
+        rows.iter()
+            .find(|r| r[0] == tick.to_string())
+            .unwrap_or_else(|| panic!("no tick {tick} in the log"))
+    };
+    let deg = |r: &Vec<String>, c: usize| r[c].parse::<f64>().unwrap().to_degrees();
+    assert!(deg(row(k - 1), d) > 9.99, "{:?}", row(k - 1));
+    let after = row(k + 1000);
+    assert!((7.7..8.3).contains(&deg(after, d)), "{after:?}");
+    assert!((deg(after, dd) + 2.0).abs() < 0.05, "{after:?}");
+
+    // replay --verify re-applies the change at its tick.
+    let replay = cmd()
+        .current_dir(&dir)
+        .args(["replay", "--verify", "limits.mcap"])
+        .output()
+        .unwrap();
+    assert!(replay.status.success(), "{}", describe(&replay));
+}

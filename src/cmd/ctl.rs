@@ -1,4 +1,4 @@
-//! `actemu ctl RIG status|fail|stop`: one request to a running rig's
+//! `actemu ctl RIG status|fail|limits|stop`: one request to a running rig's
 //! control service ([`actemu_shm::ctl_request`]), the answer on stdout.
 
 use std::process::ExitCode;
@@ -17,6 +17,10 @@ pub fn run(a: &CtlArgs) -> anyhow::Result<ExitCode> {
         // The rest is the `~/set_failure` syntax, parsed by the rig.
         CtlCommand::Fail { actuator, failure } => {
             format!("fail {actuator} {}", failure.join(" "))
+        }
+        // The rest is `actemu_core::LimitsRequest`'s syntax, parsed by the rig.
+        CtlCommand::Limits { actuator, change } => {
+            format!("limits {actuator} {}", change.join(" "))
         }
     };
     if !(a.timeout.is_finite() && a.timeout > 0.0) {

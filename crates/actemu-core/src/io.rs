@@ -19,8 +19,9 @@
 //! ring obeys one memory cap, [`OUTPUT_RING_MAX_BYTES`] (see
 //! [`output_ring_capacity`]).
 
-use crate::channel::FailureError;
+use crate::channel::{FailureError, LimitsError};
 use crate::clock;
+use crate::rig::LimitsCommand;
 use crate::config::{Failure, FailureKind};
 use crate::status::{ChannelStatus, TickTiming};
 use std::sync::Arc;
@@ -683,9 +684,24 @@ pub struct FailureCommand {
     pub action: FailureAction,
 }
 
-/// Sends failure commands to the tick from another thread (wait-free).
+/// A command for the tick from another thread: a failure command or a
+/// run-time limits change ([`crate::Rig::set_limits`]). Both go through
+/// the one command queue ([`failure_queue`]), are applied at the start of
+/// the next tick and are reported in the failure log and acknowledgements
+/// as an [`Applied`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TickCommand {
+    /// Set or clear a failure.
+    Failure(FailureCommand),
+    /// Change a channel's rate and/or position limits.
+    Limits(LimitsCommand),
+}
+
+/// Sends commands to the tick from another thread (wait-free): failure
+/// commands ([`send`](Self::send)) and limits changes
+/// ([`send_limits`](Self::send_limits)), applied in the order sent.
 pub struct FailureSender {
-    producer: rtrb::Producer<FailureCommand>,
+    producer: rtrb::Producer<TickCommand>,
 }
 
 impl core::fmt::Debug for FailureSender {
@@ -694,12 +710,12 @@ impl core::fmt::Debug for FailureSender {
     }
 }
 
-/// The tick's side of the failure queue; drained at the start of every tick.
+/// The tick's side of the command queue; drained at the start of every tick.
 pub struct FailureReceiver {
-    pub(crate) consumer: rtrb::Consumer<FailureCommand>,
+    pub(crate) consumer: rtrb::Consumer<TickCommand>,
     /// Where the tick reports each command it applied, for a sender that
     /// acknowledges requests with their tick ([`failure_queue_acked`]).
-    pub(crate) acks: Option<rtrb::Producer<AppliedFailure>>,
+    pub(crate) acks: Option<rtrb::Producer<Applied>>,
 }
 
 impl core::fmt::Debug for FailureReceiver {
@@ -708,7 +724,8 @@ impl core::fmt::Debug for FailureReceiver {
     }
 }
 
-/// A failure command queue of `capacity` commands.
+/// A command queue (failure commands and limits changes) of `capacity`
+/// commands.
 pub fn failure_queue(capacity: usize) -> (FailureSender, FailureReceiver) {
     let (producer, consumer) = rtrb::RingBuffer::new(capacity.max(1));
     (
@@ -721,9 +738,9 @@ pub fn failure_queue(capacity: usize) -> (FailureSender, FailureReceiver) {
 }
 
 /// The sender's side of the acknowledgements of a [`failure_queue_acked`]:
-/// one [`AppliedFailure`] per command the tick applied, in order.
+/// one [`Applied`] per command the tick applied, in order.
 pub struct FailureAcks {
-    consumer: rtrb::Consumer<AppliedFailure>,
+    consumer: rtrb::Consumer<Applied>,
 }
 
 impl core::fmt::Debug for FailureAcks {
@@ -734,12 +751,12 @@ impl core::fmt::Debug for FailureAcks {
 
 impl FailureAcks {
     /// The next acknowledgement, if the tick applied another command.
-    pub fn pop(&mut self) -> Option<AppliedFailure> {
+    pub fn pop(&mut self) -> Option<Applied> {
         self.consumer.pop().ok()
     }
 }
 
-/// A failure queue of `capacity` commands whose tick reports back the tick
+/// A command queue of `capacity` commands whose tick reports back the tick
 /// each command acted at and the rig's verdict (a control service answers
 /// with it). The acknowledgement ring has the same capacity: a sender that
 /// waits for its acks before sending more never loses one (the tick drops
@@ -752,12 +769,20 @@ pub fn failure_queue_acked(capacity: usize) -> (FailureSender, FailureReceiver, 
 }
 
 impl FailureSender {
-    /// Queues a command; it takes effect at the next tick that starts after
-    /// this call. Gives the command back if the queue is full.
+    /// Queues a failure command; it takes effect at the next tick that
+    /// starts after this call. Gives the command back if the queue is full.
     pub fn send(&mut self, cmd: FailureCommand) -> Result<(), FailureCommand> {
         self.producer
-            .push(cmd)
-            .map_err(|rtrb::PushError::Full(c)| c)
+            .push(TickCommand::Failure(cmd))
+            .map_err(|_| cmd)
+    }
+    /// Queues a limits change; it takes effect at the next tick that starts
+    /// after this call ([`crate::Rig::set_limits`]). Gives the command back
+    /// if the queue is full.
+    pub fn send_limits(&mut self, cmd: LimitsCommand) -> Result<(), LimitsCommand> {
+        self.producer
+            .push(TickCommand::Limits(cmd))
+            .map_err(|_| cmd)
     }
 }
 
@@ -775,9 +800,52 @@ pub struct AppliedFailure {
     pub result: Result<(), FailureError>,
 }
 
+/// A limits change as the tick applied it (like [`AppliedFailure`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AppliedLimits {
+    /// The tick at whose start the change was applied.
+    pub tick: u64,
+    /// The change.
+    pub command: LimitsCommand,
+    /// `Err` if the rig refused it (nothing changed).
+    pub result: Result<(), LimitsError>,
+}
+
+/// A command of the command queue (or a scenario's failure command) as the
+/// tick applied it: what the failure log and the acknowledgements carry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Applied {
+    /// A failure command.
+    Failure(AppliedFailure),
+    /// A limits change.
+    Limits(AppliedLimits),
+}
+
+impl Applied {
+    /// The tick it acted at.
+    pub fn tick(&self) -> u64 {
+        match self {
+            Applied::Failure(a) => a.tick,
+            Applied::Limits(a) => a.tick,
+        }
+    }
+}
+
+impl From<AppliedFailure> for Applied {
+    fn from(a: AppliedFailure) -> Applied {
+        Applied::Failure(a)
+    }
+}
+
+impl From<AppliedLimits> for Applied {
+    fn from(a: AppliedLimits) -> Applied {
+        Applied::Limits(a)
+    }
+}
+
 /// The real-time side of a failure log ([`failure_log`]).
 pub struct FailureLogSink {
-    producer: rtrb::Producer<AppliedFailure>,
+    producer: rtrb::Producer<Applied>,
     dropped: Arc<AtomicU64>,
 }
 
@@ -789,7 +857,7 @@ impl core::fmt::Debug for FailureLogSink {
 
 /// The consumer side of a failure log (the MCAP recorder's thread).
 pub struct FailureLogReceiver {
-    consumer: rtrb::Consumer<AppliedFailure>,
+    consumer: rtrb::Consumer<Applied>,
     dropped: Arc<AtomicU64>,
 }
 
@@ -799,8 +867,9 @@ impl core::fmt::Debug for FailureLogReceiver {
     }
 }
 
-/// A wait-free log of `capacity` applied failure commands: the executive
-/// pushes every command it drains from its failure queue
+/// A wait-free log of `capacity` applied commands (failure commands and
+/// limits changes): the executive pushes every command it drains from its
+/// command queues
 /// ([`Executive::failure_log`](crate::Executive::failure_log)); a full log
 /// drops the entry and counts it.
 pub fn failure_log(capacity: usize) -> (FailureLogSink, FailureLogReceiver) {
@@ -820,8 +889,8 @@ impl FailureLogSink {
     ///
     /// # Real-time
     /// Wait-free and allocation-free.
-    pub fn push(&mut self, entry: AppliedFailure) -> bool {
-        if self.producer.push(entry).is_err() {
+    pub fn push(&mut self, entry: impl Into<Applied>) -> bool {
+        if self.producer.push(entry.into()).is_err() {
             self.dropped.fetch_add(1, Ordering::Relaxed);
             return false;
         }
@@ -831,7 +900,7 @@ impl FailureLogSink {
 
 impl FailureLogReceiver {
     /// The next entry, if any.
-    pub fn pop(&mut self) -> Option<AppliedFailure> {
+    pub fn pop(&mut self) -> Option<Applied> {
         self.consumer.pop().ok()
     }
     /// Entries dropped because the log was full.
@@ -951,9 +1020,13 @@ mod tests {
         })
         .unwrap();
         ls.run(2);
-        let a = log.pop().unwrap();
+        let Some(Applied::Failure(a)) = log.pop() else {
+            panic!("a failure first")
+        };
         assert_eq!((a.tick, a.command.channel, a.result), (3, 0, Ok(())));
-        let b = log.pop().unwrap();
+        let Some(Applied::Failure(b)) = log.pop() else {
+            panic!("then the second")
+        };
         assert_eq!(b.tick, 3);
         assert!(b.result.is_err());
         assert!(log.pop().is_none());

@@ -42,6 +42,11 @@ pub struct RigInfo {
     pub name: String,
     /// The actuator names, in channel order.
     pub actuators: Vec<String>,
+    /// The channels' configurations as the rig file built them, in channel
+    /// order (what a run-time limits request is checked against,
+    /// [`crate::LimitsRequest::command`]); empty while the rig file is
+    /// still being checked.
+    pub channels: Vec<crate::ChannelConfig>,
     /// The tick period, s.
     pub dt_s: f64,
     /// The tick rate, Hz.

@@ -19,6 +19,26 @@ pub struct LimitsCommand {
     pub position_limits: Option<PositionLimits>,
 }
 
+impl LimitsCommand {
+    /// The change in words, for logs and answers:
+    /// `limits elevon_lo rate 0.1 rad/s position -0.2..0.2 rad` (`name` is
+    /// the channel's actuator; an asymmetric rate shows up and down).
+    pub fn describe(&self, name: &str) -> String {
+        let mut t = format!("limits {name}");
+        if let Some(r) = self.rate_limit {
+            if r.up_rad_s == r.down_rad_s {
+                t += &format!(" rate {} rad/s", r.up_rad_s);
+            } else {
+                t += &format!(" rate up {} down {} rad/s", r.up_rad_s, r.down_rad_s);
+            }
+        }
+        if let Some(p) = self.position_limits {
+            t += &format!(" position {}..{} rad", p.min_rad, p.max_rad);
+        }
+        t
+    }
+}
+
 /// Why a rig could not be built. Names the channel by index and name.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]

@@ -5,8 +5,8 @@
 
 use crate::clock;
 use crate::io::{
-    AppliedFailure, ChannelInput, FailureLogSink, FailureReceiver, InputFrame, InputSampler,
-    OutputSink, TickFrame, TickHook,
+    Applied, AppliedFailure, AppliedLimits, ChannelInput, FailureLogSink, FailureReceiver, InputFrame, InputSampler,
+    OutputSink, TickCommand, TickFrame, TickHook,
 };
 use crate::notify::TickNotifier;
 use crate::permit::TickGate;
@@ -94,15 +94,23 @@ impl Engine {
         stamp_ns: u64,
         replay: Option<&[ChannelInput]>,
     ) -> TickTiming {
-        // Failure commands first: one queued before tick k's sample acts at tick k.
+        // Queued commands first: one queued before tick k's sample acts at tick k.
         for rx in &mut self.failures {
             for _ in 0..rx.consumer.buffer().capacity() {
                 match rx.consumer.pop() {
                     Ok(cmd) => {
-                        let applied = AppliedFailure {
-                            tick: self.rig.tick(),
-                            command: cmd,
-                            result: self.rig.apply(cmd),
+                        let tick = self.rig.tick();
+                        let applied = match cmd {
+                            TickCommand::Failure(command) => Applied::Failure(AppliedFailure {
+                                tick,
+                                command,
+                                result: self.rig.apply(command),
+                            }),
+                            TickCommand::Limits(command) => Applied::Limits(AppliedLimits {
+                                tick,
+                                command,
+                                result: self.rig.set_limits(command),
+                            }),
                         };
                         if let Some(log) = &mut self.failure_log {
                             log.push(applied);
@@ -237,13 +245,14 @@ impl Executive {
         self.sampler = Some(sampler);
         self
     }
-    /// Drains this failure queue at the start of every tick (add one queue
+    /// Drains this command queue (failure commands and limits changes) at
+    /// the start of every tick (add one queue
     /// per sending thread; each is single-producer).
     pub fn failures(mut self, rx: FailureReceiver) -> Executive {
         self.failures.push(rx);
         self
     }
-    /// Logs every failure command drained from the failure queue, with the
+    /// Logs every command (failure or limits) drained from the command queues, with the
     /// tick it was applied at, to this log (the MCAP recorder's, so that
     /// replay re-applies it at the same tick).
     pub fn failure_log(mut self, sink: FailureLogSink) -> Executive {

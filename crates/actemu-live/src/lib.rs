@@ -391,6 +391,7 @@ mod tests {
         RigInfo {
             name: "unit".into(),
             actuators: vec!["a".into()],
+            channels: Vec::new(),
             dt_s: 1.0 / rate_hz,
             rate_hz,
             lockstep: false,

@@ -138,5 +138,7 @@ pub use crate::tools::{
     Mismatch, VerifyError, VerifyReport, VerifyStop, log_csv, log_info, read_log_bytes,
     recorded_rig, recover, rewrite, verify,
 };
-pub use crate::writer::{EventSource, LIMITS_EVENT, LogWriter, TickEvent, limits_event};
+pub use crate::writer::{
+    EventSource, LIMITS_EVENT, LIMITS_REFUSED_EVENT, LogWriter, TickEvent, limits_event,
+};
 pub use crate::writer::{RecordError, RecordOpenError, RecordSummary, RecorderStats, Topics};

@@ -77,6 +77,9 @@ pub struct LogInfo {
     pub overruns: u64,
     /// Failure events (commands applied and failure flags raised/lowered).
     pub failures: Vec<FailureInfo>,
+    /// Run-time limits changes (`limits_set`, `limits_refused`; the kind
+    /// is the event's).
+    pub limits: Vec<FailureInfo>,
     /// Event counts by kind.
     pub events: BTreeMap<String, u64>,
     /// The log was finished: data end, summary, footer and end magic all
@@ -214,6 +217,16 @@ impl fmt::Display for LogInfo {
                 x.tick, x.t_s, x.kind, x.actuator, x.detail
             )?;
         }
+        if !self.limits.is_empty() {
+            writeln!(f, "limits:")?;
+        }
+        for x in &self.limits {
+            writeln!(
+                f,
+                "  tick {:>9} t={:<10} {:<18} {:<16} {}",
+                x.tick, x.t_s, x.kind, x.actuator, x.detail
+            )?;
+        }
         if !self.events.is_empty() {
             let ev: Vec<String> = self
                 .events
@@ -245,6 +258,7 @@ pub fn log_info(path: &Path) -> Result<LogInfo, ReadError> {
     let (mut ticks, mut first, mut last, mut dropped, mut overruns) =
         (0u64, None, None, 0u64, 0u64);
     let mut failures = Vec::new();
+    let mut limits = Vec::new();
     let mut events = BTreeMap::new();
     let mut summary = None;
     let mut gaps = Vec::new();
@@ -276,8 +290,15 @@ pub fn log_info(path: &Path) -> Result<LogInfo, ReadError> {
                     if e.kind == "dropped_ticks" {
                         dropped = dropped.max(e.count);
                     }
-                    if e.kind.starts_with("failure_") {
-                        failures.push(FailureInfo {
+                    let list = if e.kind.starts_with("failure_") {
+                        Some(&mut failures)
+                    } else if e.kind.starts_with("limits_") {
+                        Some(&mut limits)
+                    } else {
+                        None
+                    };
+                    if let Some(list) = list {
+                        list.push(FailureInfo {
                             tick: e.tick,
                             t_s: e.tick as f64 * dt,
                             kind: e.kind.clone(),
@@ -322,6 +343,7 @@ pub fn log_info(path: &Path) -> Result<LogInfo, ReadError> {
         dropped_ticks: dropped,
         overruns,
         failures,
+        limits,
         events,
         damage: end
             .damage

@@ -9,7 +9,7 @@ use crate::encode::{EdgeEvents, TickEncoder};
 use crate::meta::{MetaError, to_checked_metadata, topic_prefix};
 use actemu_core::RigDescription;
 use actemu_core::{
-    AppliedFailure, ChannelInput, ChannelStatus, FailureAction, FailureLogReceiver, OutputReceiver,
+    Applied, ChannelInput, ChannelStatus, FailureAction, FailureLogReceiver, OutputReceiver,
     TickBuf, TickTiming,
 };
 use actemu_msgs::builtin_interfaces::Time;
@@ -107,6 +107,10 @@ pub trait EventSource: Send {
 /// The event kind of a run-time limits change; `replay` re-applies it at
 /// its tick.
 pub const LIMITS_EVENT: &str = "limits_set";
+
+/// The event kind of a run-time limits change the rig refused (nothing
+/// changed; replay skips it).
+pub const LIMITS_REFUSED_EVENT: &str = "limits_refused";
 
 /// The log event of a limits change applied at `tick`: its data is the
 /// command as JSON, which `replay` reads back.
@@ -442,7 +446,7 @@ pub struct LogWriter {
     tick_buf: TickBuf,
     edges: EdgeEvents,
     last_dropped: u64,
-    pending_failures: VecDeque<AppliedFailure>,
+    pending_failures: VecDeque<Applied>,
     events: Option<Box<dyn EventSource>>,
     pending_events: VecDeque<TickEvent>,
     summary: RecordSummary,
@@ -722,10 +726,11 @@ impl LogWriter {
         Ok(())
     }
 
-    /// Queues a failure command the tick applied; it is written as an event
-    /// just before the messages of its tick (or at [`finish`](LogWriter::finish)).
-    pub fn write_failure(&mut self, f: AppliedFailure) {
-        self.pending_failures.push_back(f);
+    /// Queues a command the tick applied (a failure command, or a limits
+    /// change from the command queue); it is written as an event just
+    /// before the messages of its tick (or at [`finish`](LogWriter::finish)).
+    pub fn write_failure(&mut self, f: impl Into<Applied>) {
+        self.pending_failures.push_back(f.into());
     }
 
     /// Takes events from `source` (a scenario's actions) from now on: each
@@ -750,11 +755,30 @@ impl LogWriter {
     }
 
     fn flush_failures(&mut self, up_to_tick: Option<u64>) -> Result<(), RecordError> {
-        while let Some(f) = self.pending_failures.front().copied() {
-            if up_to_tick.is_some_and(|k| f.tick > k) {
+        while let Some(a) = self.pending_failures.front().copied() {
+            if up_to_tick.is_some_and(|k| a.tick() > k) {
                 break;
             }
             self.pending_failures.pop_front();
+            let f = match a {
+                Applied::Failure(f) => f,
+                Applied::Limits(l) => {
+                    // A change the rig made is `limits_set`, which replay
+                    // re-applies; a refused one changed nothing.
+                    let ch = l.command.channel as usize;
+                    let name = self.names.get(ch).map_or("?", |n| n.as_str());
+                    let e = match l.result {
+                        Ok(()) => crate::limits_event(l.tick, &l.command, &l.command.describe(name)),
+                        Err(e) => TickEvent {
+                            kind: LIMITS_REFUSED_EVENT.to_string(),
+                            detail: format!("{}: {e}", l.command.describe(name)),
+                            ..crate::limits_event(l.tick, &l.command, "")
+                        },
+                    };
+                    self.write_event_inner(e.tick, &e.kind, e.channel, e.count, &e.detail, &e.data)?;
+                    continue;
+                }
+            };
             let kind = match (f.result, f.command.action) {
                 (Err(_), _) => "failure_refused",
                 (Ok(()), FailureAction::Set(_)) => "failure_set",

@@ -29,7 +29,7 @@
 use std::path::{Path, PathBuf};
 
 use actemu_core::scenario::{Condition, Effect, Scenario, ScenarioAction, ScenarioEvent, When};
-use actemu_core::{FailureRequest, Trigger};
+use actemu_core::{FailureRequest, LimitKey, LimitsRequest, LimitsRequestError, Trigger};
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -69,24 +69,6 @@ struct LimitsSection {
     min_deg: Option<Spanned<f64>>,
     max_rad: Option<Spanned<f64>>,
     max_deg: Option<Spanned<f64>>,
-}
-
-/// A value in radians with the span and key it was written at.
-type Placed = (f64, std::ops::Range<usize>, &'static str);
-
-/// One of a `_rad` / `_deg` pair, in radians with its span and key, or the
-/// place of the second if both are given.
-fn angle(
-    rad: &Option<Spanned<f64>>,
-    deg: &Option<Spanned<f64>>,
-    names: (&'static str, &'static str),
-) -> Result<Option<Placed>, (std::ops::Range<usize>, &'static str)> {
-    match (rad, deg) {
-        (Some(r), None) => Ok(Some((*r.get_ref(), r.span(), names.0))),
-        (None, Some(d)) => Ok(Some((d.get_ref().to_radians(), d.span(), names.1))),
-        (None, None) => Ok(None),
-        (Some(_), Some(d)) => Err((d.span(), names.1)),
-    }
 }
 
 /// `action.when`.
@@ -404,119 +386,56 @@ pub fn parse(path: &Path, text: &str, rig: &LoadedRig) -> Result<LoadedScenario,
                     unknown(&l_ref.actuator),
                 );
             }
-            let mut picked = Vec::new();
-            for (r, d, names) in [
-                (
-                    &l_ref.rate_rad_s,
-                    &l_ref.rate_deg_s,
-                    ("rate_rad_s", "rate_deg_s"),
-                ),
-                (&l_ref.min_rad, &l_ref.min_deg, ("min_rad", "min_deg")),
-                (&l_ref.max_rad, &l_ref.max_deg, ("max_rad", "max_deg")),
-            ] {
-                match angle(r, d, names) {
-                    Ok(v) => picked.push(v),
-                    Err((span, field)) => {
-                        picked.push(None);
-                        err!(
+            // The one limits request of `actemu ctl … limits` and this
+            // table, with the same keys.
+            let fields = [
+                (LimitKey::RateRadS, &l_ref.rate_rad_s),
+                (LimitKey::RateDegS, &l_ref.rate_deg_s),
+                (LimitKey::MinRad, &l_ref.min_rad),
+                (LimitKey::MinDeg, &l_ref.min_deg),
+                (LimitKey::MaxRad, &l_ref.max_rad),
+                (LimitKey::MaxDeg, &l_ref.max_deg),
+            ];
+            let values: Vec<(LimitKey, f64)> = fields
+                .iter()
+                .filter_map(|(k, v)| v.as_ref().map(|v| (*k, *v.get_ref())))
+                .collect();
+            let configs: Vec<actemu_core::ChannelConfig> =
+                rig.actuators.iter().map(|a| a.config.clone()).collect();
+            let result = LimitsRequest::new(l_ref.actuator.get_ref(), &values).and_then(|r| {
+                match ch {
+                    Some(_) => r.command(&configs, rig.dt_s).map(Some),
+                    None => Ok(None),
+                }
+            });
+            match result {
+                Ok(Some(cmd)) => {
+                    effect_text = cmd.describe(&names[cmd.channel as usize]);
+                    effects = Some(vec![Effect::Limits(cmd)]);
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    let at = e
+                        .key()
+                        .and_then(|k| fields.iter().find(|(f, _)| *f == k))
+                        .and_then(|(k, v)| v.as_ref().map(|v| (v.span(), *k)));
+                    match at {
+                        Some((span, k)) => err!(
                             span,
-                            format!("{key}.limits.{field}"),
+                            format!("{key}.limits.{k}"),
                             RigErrorKind::Value,
-                            format!("give `{}` or `{field}`, not both", names.0),
-                        );
-                    }
-                }
-            }
-            let (rate, min, max) = (picked[0].clone(), picked[1].clone(), picked[2].clone());
-            let position = match (&min, &max) {
-                (Some((lo, _, _)), Some((hi, _, _))) => Some((*lo, *hi)),
-                (None, None) => None,
-                (Some((_, span, f)), None) | (None, Some((_, span, f))) => {
-                    err!(
-                        span.clone(),
-                        format!("{key}.limits.{f}"),
-                        RigErrorKind::Value,
-                        "position limits change together: give both `min_*` and `max_*`",
-                    );
-                    None
-                }
-            };
-            if rate.is_none() && position.is_none() && min.is_none() && max.is_none() {
-                err!(
-                    l.span(),
-                    format!("{key}.limits"),
-                    RigErrorKind::Schema,
-                    "a limits change needs `rate_rad_s` (or `rate_deg_s`) and/or `min_*` with `max_*`",
-                );
-            } else if let Some(c) = ch {
-                // The one check of a channel's configuration, on the
-                // channel as it would be after the change.
-                let mut cfg = rig.actuators[c].config.clone();
-                let mut fault = None;
-                if let Some((v, span, f)) = &rate {
-                    if cfg.rate_limit.is_none() {
-                        fault = Some((
-                            span.clone(),
-                            *f,
-                            "the actuator has no rate limit to change (set one in the rig file)"
-                                .to_string(),
-                        ));
-                    }
-                    cfg.rate_limit = Some(actemu_core::RateLimit {
-                        up_rad_s: *v,
-                        down_rad_s: *v,
-                    });
-                }
-                if let (Some((lo, hi)), Some((_, span, f))) = (position, &min) {
-                    if cfg.position_limits.is_none() {
-                        fault = Some((span.clone(), *f, "the actuator has no position limits to change (set them in the rig file)".to_string()));
-                    }
-                    cfg.position_limits = Some(actemu_core::PositionLimits {
-                        min_rad: lo,
-                        max_rad: hi,
-                    });
-                }
-                if fault.is_none()
-                    && let Err(e) = cfg.validate(rig.dt_s)
-                {
-                    let at = if e.field.starts_with("rate_limit") {
-                        rate.as_ref()
-                    } else if e.field.starts_with("position_limits.max") {
-                        max.as_ref()
-                    } else {
-                        min.as_ref()
-                    };
-                    fault = Some(match at {
-                        Some((_, span, f)) => (span.clone(), *f, format!("the actuator's {e}")),
-                        None => (l.span(), "", format!("the actuator's {e}")),
-                    });
-                }
-                match fault {
-                    Some((span, f, msg)) => err!(
-                        span,
-                        if f.is_empty() {
-                            format!("{key}.limits")
-                        } else {
-                            format!("{key}.limits.{f}")
-                        },
-                        RigErrorKind::Value,
-                        msg,
-                    ),
-                    None => {
-                        let cmd = actemu_core::LimitsCommand {
-                            channel: c as u32,
-                            rate_limit: rate.as_ref().and(cfg.rate_limit),
-                            position_limits: position.and(cfg.position_limits),
-                        };
-                        let mut t = format!("limits {}", names[c]);
-                        if let Some(r) = cmd.rate_limit {
-                            t += &format!(" rate {} rad/s", r.up_rad_s);
-                        }
-                        if let Some(p) = cmd.position_limits {
-                            t += &format!(" position {}..{} rad", p.min_rad, p.max_rad);
-                        }
-                        effect_text = t;
-                        effects = Some(vec![Effect::Limits(cmd)]);
+                            e.to_string(),
+                        ),
+                        None => err!(
+                            l.span(),
+                            format!("{key}.limits"),
+                            if e == LimitsRequestError::Empty {
+                                RigErrorKind::Schema
+                            } else {
+                                RigErrorKind::Value
+                            },
+                            e.to_string(),
+                        ),
                     }
                 }
             }

@@ -8,12 +8,14 @@
 //! |---|---|
 //! | `status` | the newest tick, and per actuator δc, δ (deg) and the failures set by this service |
 //! | `fail <failure request>` | the [`FailureRequest`] syntax (`elevon_lo stuck`, `* clear`, …); acts at the next tick and is answered with that tick |
+//! | `limits <limits request>` | the [`LimitsRequest`] syntax (`elevon_lo --rate-deg-s 10`, `elevon_lo reset`); checked against the rig file's channel, acts at the next tick and is answered with that tick |
 //! | `stop` | raises the run's stop flag; answered with the newest tick seen |
 //!
-//! Failures go to the tick through an acknowledged failure queue
-//! ([`actemu_core::failure_queue_acked`]): the executive logs every command it
-//! applies (the MCAP log's failure events, which `replay` re-applies), and
-//! reports back the tick it acted at, which is the tick of the answer.
+//! Failures and limits changes go to the tick through one acknowledged
+//! command queue ([`actemu_core::failure_queue_acked`]): the executive logs
+//! every command it applies (the MCAP log's failure and `limits_set`
+//! events, which `replay` re-applies), and reports back the tick it acted
+//! at, which is the tick of the answer.
 //!
 //! # Authorisation
 //! iceoryx2 (built without its `dev_permissions` feature, as here) creates a
@@ -28,7 +30,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use actemu_core::{
-    FailureAcks, FailureAction, FailureRequest, FailureSender, OutputReceiver, TickBuf,
+    Applied, ChannelConfig, FailureAcks, FailureAction, FailureRequest, FailureSender,
+    LimitsRequest, OutputReceiver, TickBuf,
 };
 use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::prelude::*;
@@ -220,6 +223,9 @@ pub fn ctl_request(rig: &str, request: &str, timeout: Duration) -> Result<CtlRep
 pub(crate) struct CtlServer {
     pub rig: String,
     pub actuators: Vec<String>,
+    /// The rig file's channels (limits requests are checked against them).
+    pub channels: Vec<ChannelConfig>,
+    pub dt_s: f64,
     pub failures: FailureSender,
     pub acks: FailureAcks,
     pub ticks: OutputReceiver,
@@ -227,7 +233,7 @@ pub(crate) struct CtlServer {
     pub shutdown: Arc<AtomicBool>,
 }
 
-/// How long a `fail` request waits for the tick to apply it.
+/// How long a `fail` or `limits` request waits for the tick to apply it.
 const APPLY_TIMEOUT: Duration = Duration::from_secs(10);
 /// The control thread's poll period (it never touches the real-time thread).
 const POLL: Duration = Duration::from_millis(2);
@@ -334,15 +340,16 @@ impl CtlServer {
                 Ok((k, a)) => (true, k, a),
                 Err(e) => (false, tick.tick(), e),
             },
-            "limits" => (
-                false,
-                tick.tick(),
-                "limits at run time are not supported by this build (use a scenario file's `limits` action)".into(),
-            ),
+            "limits" => match self.limits(rest, tick) {
+                Ok((k, a)) => (true, k, a),
+                Err(e) => (false, tick.tick(), e),
+            },
             _ => (
                 false,
                 tick.tick(),
-                format!("unknown request {text:?} (expected status, fail <failure request> or stop)"),
+                format!(
+                    "unknown request {text:?} (expected status, fail <failure request>, limits <limits request> or stop)"
+                ),
             ),
         }
     }
@@ -398,44 +405,73 @@ impl CtlServer {
         if sent == 0 {
             return Err("the failure queue is full; try again".into());
         }
-        let deadline = Instant::now() + APPLY_TIMEOUT;
-        let (mut first, mut errors) = (None, Vec::new());
-        let mut got = 0;
-        while got < sent {
-            while self.ticks.pop_tick(tick) {}
-            match self.acks.pop() {
-                Some(a) => {
-                    got += 1;
-                    first.get_or_insert(a.tick);
-                    let ch = a.command.channel as usize;
-                    match a.result {
-                        Ok(()) => match a.command.action {
-                            FailureAction::Set(f) => {
-                                let k = f.kind().as_str();
-                                if !set[ch].contains(&k) {
-                                    set[ch].push(k);
-                                }
-                            }
-                            FailureAction::Clear(k) => set[ch].retain(|x| *x != k.as_str()),
-                            FailureAction::ClearAll => set[ch].clear(),
-                        },
-                        Err(e) => errors.push(format!("{}: {e}", self.actuators[ch])),
+        let (k, acks) = self.await_acks(sent, tick)?;
+        let mut errors = Vec::new();
+        for a in acks {
+            let Applied::Failure(a) = a else { continue };
+            let ch = a.command.channel as usize;
+            match a.result {
+                Ok(()) => match a.command.action {
+                    FailureAction::Set(f) => {
+                        let k = f.kind().as_str();
+                        if !set[ch].contains(&k) {
+                            set[ch].push(k);
+                        }
                     }
-                }
-                None if Instant::now() >= deadline => {
-                    return Err(format!(
-                        "queued, but the tick applied {got} of {sent} command(s) within {APPLY_TIMEOUT:?}"
-                    ));
-                }
-                None => std::thread::sleep(Duration::from_micros(200)),
+                    FailureAction::Clear(k) => set[ch].retain(|x| *x != k.as_str()),
+                    FailureAction::ClearAll => set[ch].clear(),
+                },
+                Err(e) => errors.push(format!("{}: {e}", self.actuators[ch])),
             }
         }
-        let k = first.unwrap_or(0);
         if errors.is_empty() {
             Ok((k, format!("{} at tick {k}", req)))
         } else {
             Err(format!("{req} refused at tick {k}: {}", errors.join("; ")))
         }
+    }
+
+    /// Checks a limits request against the rig file's channel (the check a
+    /// scenario's `limits` action gets at load), sends it and waits for the
+    /// tick to apply it: the tick it acted at and the change, or why not.
+    fn limits(&mut self, text: &str, tick: &mut TickBuf) -> Result<(u64, String), String> {
+        let refused = |e| format!("limits request {:?}: {e}", text.trim());
+        let req = LimitsRequest::parse(text).map_err(refused)?;
+        let cmd = req.command(&self.channels, self.dt_s).map_err(refused)?;
+        while self.acks.pop().is_some() {}
+        if self.failures.send_limits(cmd).is_err() {
+            return Err("the command queue is full; try again".into());
+        }
+        let (k, acks) = self.await_acks(1, tick)?;
+        let what = cmd.describe(req.actuator);
+        match acks.first() {
+            Some(Applied::Limits(a)) => match a.result {
+                Ok(()) => Ok((k, format!("{what} at tick {k}"))),
+                Err(e) => Err(format!("{what} refused at tick {k}: {e}")),
+            },
+            _ => Err(format!("{what}: the tick acknowledged another command")),
+        }
+    }
+
+    /// Waits for the tick to acknowledge `sent` commands (keeping `tick`
+    /// fresh): the tick of the first and every acknowledgement, or why not.
+    fn await_acks(&mut self, sent: usize, tick: &mut TickBuf) -> Result<(u64, Vec<Applied>), String> {
+        let deadline = Instant::now() + APPLY_TIMEOUT;
+        let mut acks = Vec::with_capacity(sent);
+        while acks.len() < sent {
+            while self.ticks.pop_tick(tick) {}
+            match self.acks.pop() {
+                Some(a) => acks.push(a),
+                None if Instant::now() >= deadline => {
+                    return Err(format!(
+                        "queued, but the tick applied {} of {sent} command(s) within {APPLY_TIMEOUT:?}",
+                        acks.len()
+                    ));
+                }
+                None => std::thread::sleep(Duration::from_micros(200)),
+            }
+        }
+        Ok((acks.first().map_or(0, Applied::tick), acks))
     }
 }
 

@@ -238,6 +238,8 @@ impl PortSpec for ShmSpec {
         let ctl = CtlServer {
             rig: rig.name.clone(),
             actuators: rig.actuators.clone(),
+            channels: rig.channels.clone(),
+            dt_s: rig.dt_s,
             failures,
             acks,
             ticks: ctx.output_ring(CTL_RING_TICKS, 1),
@@ -246,7 +248,7 @@ impl PortSpec for ShmSpec {
         }
         .spawn()?;
         ctx.banner(format!(
-            "iceoryx2: control service {} (actemu ctl {} status|fail|stop)",
+            "iceoryx2: control service {} (actemu ctl {} status|fail|limits|stop)",
             ctl_service_name(&rig.name),
             rig.name
         ));

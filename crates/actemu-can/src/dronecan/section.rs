@@ -266,6 +266,7 @@ mod tests {
         RigInfo {
             name: "stage1".into(),
             actuators: (0..n).map(|i| format!("fin{i}")).collect(),
+            channels: Vec::new(),
             dt_s: 1.0 / rate_hz,
             rate_hz,
             lockstep: false,

@@ -177,6 +177,7 @@ impl LoadedRig {
         RigInfo {
             name: self.name.clone(),
             actuators: self.names(),
+            channels: self.actuators.iter().map(|a| a.config.clone()).collect(),
             dt_s: self.dt_s,
             rate_hz: self.rate_hz,
             lockstep,

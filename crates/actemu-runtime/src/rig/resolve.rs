@@ -168,6 +168,7 @@ pub fn resolve(path: &Path, text: &str) -> Result<LoadedRig, RigErrors> {
                     .iter()
                     .map(|a| a.get_ref().name.get_ref().clone())
                     .collect(),
+                channels: Vec::new(),
                 dt_s: *dt_s,
                 rate_hz: *file.rig.rate_hz.get_ref(),
                 lockstep: false,
