@@ -222,11 +222,35 @@ fn the_shipped_foxglove_layout_plots_what_missile_fins_serves() {
         "timing",
         "events",
     ];
+    // Each topic's own message definition (`<type> <field>` lines), for the
+    // first field of a plotted path.
+    use actemu_msgs::RosMessage;
+    let definition = |topic: &str| match topic {
+        "joint_states" => actemu_msgs::sensor_msgs::JointState::DEFINITION,
+        "dynamic_joint_states" => actemu_msgs::control_msgs::DynamicJointState::DEFINITION,
+        "commands" | "load_torque" => actemu_msgs::std_msgs::Float64MultiArray::DEFINITION,
+        "timing" => actemu_mcap::TimingMsg::DEFINITION,
+        _ => actemu_mcap::EventMsg::DEFINITION,
+    };
     let mut paths = 0;
     for p in layout.split("\"/missile_fins/").skip(1) {
         let path = p.split('"').next().unwrap();
         let topic = path.split('.').next().unwrap();
         assert!(topics.contains(&topic), "{path}: not a live topic");
+        if let Some(field) = path.split('.').nth(1) {
+            let field = field.split('[').next().unwrap();
+            assert!(
+                definition(topic)
+                    .lines()
+                    .any(|l| l.split_whitespace().nth(1) == Some(field)),
+                "{path}: {topic} has no field {field:?}"
+            );
+        }
+        // The flags plots read the `flags` interface of each actuator.
+        if path.starts_with("dynamic_joint_states.") {
+            let j: usize = path.rsplit('[').next().unwrap().trim_end_matches(']').parse().unwrap();
+            assert_eq!(actemu_msgs::DYNAMIC_INTERFACES[j], "flags", "{path}");
+        }
         // The first index of a per-actuator array is an actuator.
         if let Some(i) = path.split('[').nth(1) {
             let i: usize = i.split(']').next().unwrap().parse().unwrap();

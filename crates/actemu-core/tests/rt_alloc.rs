@@ -1,6 +1,7 @@
 //! The real-time path allocates nothing after start-up: a counting global
 //! allocator sees 0 allocations over many ticks of a 64-channel mixed rig,
-//! through the whole tick (failure queue, input sampling from two writers,
+//! through the whole tick (the command queue with its acknowledgements and
+//! failure log: failure commands and limits changes; input sampling from two writers,
 //! hooks, effects chain with every stage and failure, plant stepping, ring
 //! pushes, timing statistics), in lockstep and in real time.
 //!
@@ -160,12 +161,14 @@ fn lockstep_allocates_nothing() {
     let mut bus = InputBus::new(N);
     let fsw = bus.writer();
     let mut sim = bus.writer();
-    let (mut tx, rx) = failure_queue(16);
+    let (mut tx, rx, mut acks) = failure_queue_acked(16);
+    let (log_sink, mut log) = failure_log(16);
     let (sink, mut rec) = output_ring(64, N, 1);
     let (sink2, _rec2) = output_ring(4, N, 10); // fills up: full-ring path too
     let mut ls = Executive::new(build_rig(), SchedConfig::new(1_000_000))
         .inputs(bus.into_sampler())
         .failures(rx)
+        .failure_log(log_sink)
         .output(sink)
         .output(sink2)
         .hook(|| {
@@ -179,12 +182,28 @@ fn lockstep_allocates_nothing() {
     let t = writer_thread(fsw, stop.clone());
     ls.run(20); // warm-up
     let mut drained = 0u64;
+    let mut logged = 0u64;
+    // Room for the three acknowledgements before the counter is armed.
+    let mut applied = Vec::with_capacity(8);
     A.arm();
     for k in 0..2000u64 {
         if k == 100 {
             let _ = tx.send(FailureCommand {
                 channel: 5,
                 action: FailureAction::Set(Failure::Stuck),
+            });
+        }
+        if k == 200 {
+            let _ = tx.send_limits(LimitsCommand {
+                channel: 5,
+                rate_limit: Some(RateLimit {
+                    up_rad_s: 0.5,
+                    down_rad_s: 0.5,
+                }),
+                position_limits: Some(PositionLimits {
+                    min_rad: -0.1,
+                    max_rad: 0.1,
+                }),
             });
         }
         if k == 300 {
@@ -199,6 +218,12 @@ fn lockstep_allocates_nothing() {
         while rec.pop().is_some() {
             drained += 1;
         }
+        while let Some(a) = acks.pop() {
+            applied.push(a);
+        }
+        while log.pop().is_some() {
+            logged += 1;
+        }
     }
     A.disarm();
     stop.store(true, Ordering::Relaxed);
@@ -212,6 +237,12 @@ fn lockstep_allocates_nothing() {
     );
     assert!(drained > 0 && writes > 0);
     assert_eq!(n, 0, "allocations on the tick path");
+    assert_eq!(logged, 3, "every queued command logged");
+    assert!(
+        matches!(applied[1], Applied::Limits(AppliedLimits { tick: 220, result: Ok(()), .. })),
+        "the limits change acknowledged at its tick: {applied:?}"
+    );
+    assert_eq!(ls.rig().config(5).unwrap().rate_limit.unwrap().up_rad_s, 0.5);
 }
 
 fn realtime_allocates_nothing() {
