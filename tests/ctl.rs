@@ -1,8 +1,10 @@
 //! `actemu ctl` (issue 16): a real `actemu run` controlled by real `actemu
 //! ctl` processes over the rig's iceoryx2 control service: status, a
 //! failure set and cleared at the acknowledged ticks (checked in the run's
-//! MCAP log, which `replay --verify` reproduces), a refusal for another
-//! user, and stop ending the run with exit 0.
+//! MCAP log, which `replay --verify` reproduces), limits changed at the
+//! acknowledged tick (in the log and the outputs, replayed), a refusal for
+//! another user and for another user of the rig user's group, and stop
+//! ending the run with exit 0.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -113,24 +115,36 @@ fn ctl_sets_and_clears_a_failure_at_the_acknowledged_tick_refuses_another_user_a
         describe(&bad)
     );
 
-    // Another user: iceoryx2's files are the rig owner's alone.
-    // SAFETY: geteuid has no preconditions.
+    // Another user: iceoryx2's files are the rig owner's alone, so neither
+    // another user nor another user in the rig user's own group may
+    // control it (the node directory is 0750: a group member cannot create
+    // its node there).
+    // SAFETY: geteuid and getegid have no preconditions.
     if unsafe { libc::geteuid() } == 0 {
-        let other = Command::new("setpriv")
-            .args(["--reuid=nobody", "--regid=nogroup", "--clear-groups"])
-            .arg(env!("CARGO_BIN_EXE_actemu"))
-            .args(["ctl", &name, "fail", "elevon_lo", "stuck"])
-            .current_dir("/")
-            .output()
-            .expect("setpriv");
-        assert_eq!(other.status.code(), Some(1), "{}", describe(&other));
-        let err = String::from_utf8_lossy(&other.stderr);
-        assert!(
-            err.contains(&format!("not permitted to control rig \"{name}\""))
-                && err.contains("only the user running the rig may control it"),
-            "{}",
-            describe(&other)
-        );
+        let rig_group = format!("--groups={}", unsafe { libc::getegid() });
+        for groups in ["--clear-groups", rig_group.as_str()] {
+            let other = Command::new("setpriv")
+                .args(["--reuid=nobody", "--regid=nogroup", groups])
+                .arg(env!("CARGO_BIN_EXE_actemu"))
+                .args(["ctl", &name, "fail", "elevon_lo", "stuck"])
+                .current_dir("/")
+                .output()
+                .expect("setpriv");
+            assert_eq!(
+                other.status.code(),
+                Some(1),
+                "{groups}: {}",
+                describe(&other)
+            );
+            let err = String::from_utf8_lossy(&other.stderr);
+            assert!(
+                err.contains(&format!("not permitted to control rig \"{name}\""))
+                    && err.contains("only the user running the rig may control it")
+                    && err.contains("permission denied on /tmp/iceoryx2/"),
+                "{groups}: {}",
+                describe(&other)
+            );
+        }
     } else {
         eprintln!("not root: the other-user refusal is not checked");
     }
@@ -230,7 +244,11 @@ fn ctl_limits_act_at_the_acknowledged_tick_clip_the_slew_are_logged_and_replayed
     // elevon_ro without a rate limit: a rate change of it is refused.
     let text = shipped_with_name("shuttle-elevons.toml", &name);
     let cut = text.rfind("rate_limit = { deg_s = 20.0 }\n").unwrap();
-    let text = format!("{}{}", &text[..cut], &text[cut + "rate_limit = { deg_s = 20.0 }\n".len()..]);
+    let text = format!(
+        "{}{}",
+        &text[..cut],
+        &text[cut + "rate_limit = { deg_s = 20.0 }\n".len()..]
+    );
     let rig = write(&dir, "rig.toml", &text);
     // elevon_lo driven to 10 deg from tick 0 (it settles at 10 deg).
     let scenario = write(
@@ -242,12 +260,20 @@ fn ctl_limits_act_at_the_acknowledged_tick_clip_the_slew_are_logged_and_replayed
     let (child, rx) = spawn_run(
         &dir,
         &rig,
-        &["--scenario", scenario, "--duration", "120", "--log", "limits.mcap"],
+        &[
+            "--scenario",
+            scenario,
+            "--duration",
+            "120",
+            "--log",
+            "limits.mcap",
+        ],
     );
     let mut child = KillOnDrop(Some(child));
     wait_for_ctl(&rx, &name);
-    status_until(&dir, &name, "elevon_lo at 10 deg", |t| {
-        status_delta_deg(t, "elevon_lo") > 9.99
+    // Settled (the step overshoots before it settles).
+    status_until(&dir, &name, "elevon_lo settled at 10 deg", |t| {
+        number_after(t, " tick ") >= 3000 && (status_delta_deg(t, "elevon_lo") - 10.0).abs() < 0.01
     });
 
     // Rate 2 deg/s and travel ±5 deg: the clipped command slews down from
@@ -255,7 +281,16 @@ fn ctl_limits_act_at_the_acknowledged_tick_clip_the_slew_are_logged_and_replayed
     let o = ctl(
         &dir,
         &name,
-        &["limits", "elevon_lo", "--rate-deg-s", "2", "--min-deg", "-5", "--max-deg", "5"],
+        &[
+            "limits",
+            "elevon_lo",
+            "--rate-deg-s",
+            "2",
+            "--min-deg",
+            "-5",
+            "--max-deg",
+            "5",
+        ],
     );
     let k = acked_tick(&o);
     let answer = String::from_utf8_lossy(&o.stdout);
@@ -326,11 +361,19 @@ fn ctl_limits_act_at_the_acknowledged_tick_clip_the_slew_are_logged_and_replayed
     let sets: Vec<&str> = info.lines().filter(|l| l.contains("limits_set")).collect();
     assert!(info.contains("limits_set 1"), "{info}");
     assert_eq!(
-        sets[0].split_whitespace().nth(1).unwrap().parse::<u64>().unwrap(),
+        sets[0]
+            .split_whitespace()
+            .nth(1)
+            .unwrap()
+            .parse::<u64>()
+            .unwrap(),
         k,
         "{info}"
     );
-    assert!(sets[0].contains("elevon_lo") && sets[0].contains("limits elevon_lo rate"), "{info}");
+    assert!(
+        sets[0].contains("elevon_lo") && sets[0].contains("limits elevon_lo rate"),
+        "{info}"
+    );
     assert!(!info.contains("limits_refused"), "{info}");
 
     // In the outputs: at 10 deg before k; 1 s after, down by 2 deg (not at
@@ -351,7 +394,7 @@ fn ctl_limits_act_at_the_acknowledged_tick_clip_the_slew_are_logged_and_replayed
             .unwrap_or_else(|| panic!("no tick {tick} in the log"))
     };
     let deg = |r: &Vec<String>, c: usize| r[c].parse::<f64>().unwrap().to_degrees();
-    assert!(deg(row(k - 1), d) > 9.99, "{:?}", row(k - 1));
+    assert!((deg(row(k - 1), d) - 10.0).abs() < 0.02, "{:?}", row(k - 1));
     let after = row(k + 1000);
     assert!((7.7..8.3).contains(&deg(after, d)), "{after:?}");
     assert!((deg(after, dd) + 2.0).abs() < 0.05, "{after:?}");

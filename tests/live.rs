@@ -248,7 +248,13 @@ fn the_shipped_foxglove_layout_plots_what_missile_fins_serves() {
         }
         // The flags plots read the `flags` interface of each actuator.
         if path.starts_with("dynamic_joint_states.") {
-            let j: usize = path.rsplit('[').next().unwrap().trim_end_matches(']').parse().unwrap();
+            let j: usize = path
+                .rsplit('[')
+                .next()
+                .unwrap()
+                .trim_end_matches(']')
+                .parse()
+                .unwrap();
             assert_eq!(actemu_msgs::DYNAMIC_INTERFACES[j], "flags", "{path}");
         }
         // The first index of a per-actuator array is an actuator.

@@ -21,8 +21,8 @@
 
 use crate::channel::{FailureError, LimitsError};
 use crate::clock;
-use crate::rig::LimitsCommand;
 use crate::config::{Failure, FailureKind};
+use crate::rig::LimitsCommand;
 use crate::status::{ChannelStatus, TickTiming};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};

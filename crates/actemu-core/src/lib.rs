@@ -174,11 +174,14 @@ pub use crate::description::{
     RigDescription, RowMajorMatrix,
 };
 pub use crate::io::{
-    Applied, AppliedFailure, AppliedLimits, ChannelInput, FailureAcks, FailureAction, FailureCommand, FailureLogReceiver,
-    FailureLogSink, FailureReceiver, FailureSender, InputBus, InputFrame, InputSampler,
-    InputWriter, OUTPUT_RECORD_BYTES, OUTPUT_RING_MAX_BYTES, OutputReceiver, OutputRecord,
-    OutputSink, Sample, TickBuf, TickCommand, TickFrame, TickHook, WriteError, failure_log, failure_queue,
-    failure_queue_acked, output_ring, output_ring_capacity,
+    Applied, AppliedFailure, AppliedLimits, ChannelInput, FailureAcks, FailureAction,
+    FailureCommand, FailureLogReceiver, FailureLogSink, FailureReceiver, FailureSender, InputBus,
+    InputFrame, InputSampler, InputWriter, OUTPUT_RECORD_BYTES, OUTPUT_RING_MAX_BYTES,
+    OutputReceiver, OutputRecord, OutputSink, Sample, TickBuf, TickCommand, TickFrame, TickHook,
+    WriteError, failure_log, failure_queue, failure_queue_acked, output_ring, output_ring_capacity,
+};
+pub use crate::limits_request::{
+    LimitKey, LimitValue, LimitsChange, LimitsRequest, LimitsRequestError,
 };
 pub use crate::lockstep::{FromPorts, InputSource, LockstepEnd, SinkError, TickSink};
 pub use crate::names::{MAX_CHANNELS, is_valid_actuator_name, is_valid_rig_name};
@@ -194,9 +197,6 @@ pub use crate::port::port_runtime;
 pub use crate::port::{
     CheckReport, Counter, Health, Port, PortConfig, PortContext, PortOpenError, PortReport,
     PortSpec, ReportsProbe, RigInfo, SectionError, default_ring_ticks, fifo_below,
-};
-pub use crate::limits_request::{
-    LimitKey, LimitValue, LimitsChange, LimitsRequest, LimitsRequestError,
 };
 pub use crate::request::{FailureParseError, FailureRequest, FailureTarget};
 pub use crate::rig::{LimitsCommand, Rig, RigBuildError, RigBuilder};

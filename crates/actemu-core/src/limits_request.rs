@@ -239,7 +239,10 @@ impl<'a> LimitsRequest<'a> {
             )
         };
         let mut words = text.split_whitespace();
-        let actuator = words.next().filter(|w| !w.starts_with("--")).ok_or_else(usage)?;
+        let actuator = words
+            .next()
+            .filter(|w| !w.starts_with("--"))
+            .ok_or_else(usage)?;
         let mut values = Vec::new();
         let mut reset = false;
         while let Some(w) = words.next() {
@@ -260,13 +263,11 @@ impl<'a> LimitsRequest<'a> {
                         LimitKey::ALL.map(LimitKey::option).join(", ")
                     ))
                 })?;
-            let v = inline.or_else(|| words.next()).ok_or_else(|| {
-                LimitsRequestError::Syntax(format!("{option} needs a value"))
-            })?;
+            let v = inline
+                .or_else(|| words.next())
+                .ok_or_else(|| LimitsRequestError::Syntax(format!("{option} needs a value")))?;
             let v: f64 = v.parse().map_err(|_| {
-                LimitsRequestError::Syntax(format!(
-                    "{option}: expected a number, got {v:?}"
-                ))
+                LimitsRequestError::Syntax(format!("{option}: expected a number, got {v:?}"))
             })?;
             values.push((key, v));
         }
@@ -430,38 +431,83 @@ mod tests {
         let c = command("a --rate-deg-s 10 --min-deg=-5 --max-deg 5").unwrap();
         assert_eq!(c.channel, 0);
         let r = c.rate_limit.unwrap();
-        assert_eq!((r.up_rad_s, r.down_rad_s), (10f64.to_radians(), 10f64.to_radians()));
+        assert_eq!(
+            (r.up_rad_s, r.down_rad_s),
+            (10f64.to_radians(), 10f64.to_radians())
+        );
         let p = c.position_limits.unwrap();
-        assert_eq!((p.min_rad, p.max_rad), ((-5f64).to_radians(), 5f64.to_radians()));
+        assert_eq!(
+            (p.min_rad, p.max_rad),
+            ((-5f64).to_radians(), 5f64.to_radians())
+        );
         let c = command("a --min-rad -0.1 --max-rad 0.2").unwrap();
         assert_eq!(c.rate_limit, None);
         assert_eq!(c.position_limits.unwrap().max_rad, 0.2);
         let c = command("a reset").unwrap();
-        assert_eq!((c.rate_limit, c.position_limits), (configs()[0].rate_limit, configs()[0].position_limits));
+        assert_eq!(
+            (c.rate_limit, c.position_limits),
+            (configs()[0].rate_limit, configs()[0].position_limits)
+        );
     }
 
     #[test]
     fn bad_requests_say_what_is_wrong_and_which_value() {
         let e = |t: &str| command(t).unwrap_err();
-        assert_eq!(e("a --min-deg -5").to_string(), "position limits change together: give both `min_*` and `max_*`");
-        assert_eq!(e("a --rate-rad-s 1 --rate-deg-s 2"), LimitsRequestError::BothUnits(LimitKey::RateDegS));
-        assert_eq!(e("a --rate-rad-s 1 --rate-deg-s 2").to_string(), "give `rate_rad_s` or `rate_deg_s`, not both");
-        assert_eq!(e("a --rate-rad-s 1 --rate-rad-s 2"), LimitsRequestError::Twice(LimitKey::RateRadS));
-        assert_eq!(e("bare --rate-deg-s 5"), LimitsRequestError::NoRateLimit(LimitKey::RateDegS));
-        assert_eq!(e("bare --min-deg -1 --max-deg 1"), LimitsRequestError::NoPositionLimits(LimitKey::MinDeg));
+        assert_eq!(
+            e("a --min-deg -5").to_string(),
+            "position limits change together: give both `min_*` and `max_*`"
+        );
+        assert_eq!(
+            e("a --rate-rad-s 1 --rate-deg-s 2"),
+            LimitsRequestError::BothUnits(LimitKey::RateDegS)
+        );
+        assert_eq!(
+            e("a --rate-rad-s 1 --rate-deg-s 2").to_string(),
+            "give `rate_rad_s` or `rate_deg_s`, not both"
+        );
+        assert_eq!(
+            e("a --rate-rad-s 1 --rate-rad-s 2"),
+            LimitsRequestError::Twice(LimitKey::RateRadS)
+        );
+        assert_eq!(
+            e("bare --rate-deg-s 5"),
+            LimitsRequestError::NoRateLimit(LimitKey::RateDegS)
+        );
+        assert_eq!(
+            e("bare --min-deg -1 --max-deg 1"),
+            LimitsRequestError::NoPositionLimits(LimitKey::MinDeg)
+        );
         assert_eq!(e("bare reset"), LimitsRequestError::NoLimits);
-        assert!(e("x --rate-deg-s 5").to_string().starts_with("unknown actuator \"x\" (the rig has a, bare)"));
+        assert!(
+            e("x --rate-deg-s 5")
+                .to_string()
+                .starts_with("unknown actuator \"x\" (the rig has a, bare)")
+        );
         let bad = e("a --rate-deg-s -5");
         assert_eq!(bad.key(), Some(LimitKey::RateDegS));
-        assert!(bad.to_string().starts_with("the actuator's rate_limit.up_rad_s must be finite and > 0"), "{bad}");
+        assert!(
+            bad.to_string()
+                .starts_with("the actuator's rate_limit.up_rad_s must be finite and > 0"),
+            "{bad}"
+        );
         let bad = e("a --min-deg 5 --max-deg -5");
-        assert!(bad.to_string().starts_with("the actuator's position_limits"), "{bad}");
+        assert!(
+            bad.to_string()
+                .starts_with("the actuator's position_limits"),
+            "{bad}"
+        );
         for (t, want) in [
             ("a", "a limits change needs"),
             ("", "expected \"<actuator> [--rate-deg-s R|"),
             ("a --rate-deg-s", "--rate-deg-s needs a value"),
-            ("a --rate-deg-s ten", "--rate-deg-s: expected a number, got \"ten\""),
-            ("a --rate 5", "unknown option \"--rate\" (expected --rate-rad-s, "),
+            (
+                "a --rate-deg-s ten",
+                "--rate-deg-s: expected a number, got \"ten\"",
+            ),
+            (
+                "a --rate 5",
+                "unknown option \"--rate\" (expected --rate-rad-s, ",
+            ),
             ("a reset --rate-deg-s 5", "`reset` takes no other option"),
         ] {
             let got = e(t).to_string();

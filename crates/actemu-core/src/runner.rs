@@ -5,8 +5,8 @@
 
 use crate::clock;
 use crate::io::{
-    Applied, AppliedFailure, AppliedLimits, ChannelInput, FailureLogSink, FailureReceiver, InputFrame, InputSampler,
-    OutputSink, TickCommand, TickFrame, TickHook,
+    Applied, AppliedFailure, AppliedLimits, ChannelInput, FailureLogSink, FailureReceiver,
+    InputFrame, InputSampler, OutputSink, TickCommand, TickFrame, TickHook,
 };
 use crate::notify::TickNotifier;
 use crate::permit::TickGate;

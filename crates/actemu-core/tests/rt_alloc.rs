@@ -239,10 +239,20 @@ fn lockstep_allocates_nothing() {
     assert_eq!(n, 0, "allocations on the tick path");
     assert_eq!(logged, 3, "every queued command logged");
     assert!(
-        matches!(applied[1], Applied::Limits(AppliedLimits { tick: 220, result: Ok(()), .. })),
+        matches!(
+            applied[1],
+            Applied::Limits(AppliedLimits {
+                tick: 220,
+                result: Ok(()),
+                ..
+            })
+        ),
         "the limits change acknowledged at its tick: {applied:?}"
     );
-    assert_eq!(ls.rig().config(5).unwrap().rate_limit.unwrap().up_rad_s, 0.5);
+    assert_eq!(
+        ls.rig().config(5).unwrap().rate_limit.unwrap().up_rad_s,
+        0.5
+    );
 }
 
 fn realtime_allocates_nothing() {

@@ -768,14 +768,18 @@ impl LogWriter {
                     let ch = l.command.channel as usize;
                     let name = self.names.get(ch).map_or("?", |n| n.as_str());
                     let e = match l.result {
-                        Ok(()) => crate::limits_event(l.tick, &l.command, &l.command.describe(name)),
+                        Ok(()) => {
+                            crate::limits_event(l.tick, &l.command, &l.command.describe(name))
+                        }
                         Err(e) => TickEvent {
                             kind: LIMITS_REFUSED_EVENT.to_string(),
                             detail: format!("{}: {e}", l.command.describe(name)),
                             ..crate::limits_event(l.tick, &l.command, "")
                         },
                     };
-                    self.write_event_inner(e.tick, &e.kind, e.channel, e.count, &e.detail, &e.data)?;
+                    self.write_event_inner(
+                        e.tick, &e.kind, e.channel, e.count, &e.detail, &e.data,
+                    )?;
                     continue;
                 }
             };

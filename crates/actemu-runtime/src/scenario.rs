@@ -402,12 +402,11 @@ pub fn parse(path: &Path, text: &str, rig: &LoadedRig) -> Result<LoadedScenario,
                 .collect();
             let configs: Vec<actemu_core::ChannelConfig> =
                 rig.actuators.iter().map(|a| a.config.clone()).collect();
-            let result = LimitsRequest::new(l_ref.actuator.get_ref(), &values).and_then(|r| {
-                match ch {
+            let result =
+                LimitsRequest::new(l_ref.actuator.get_ref(), &values).and_then(|r| match ch {
                     Some(_) => r.command(&configs, rig.dt_s).map(Some),
                     None => Ok(None),
-                }
-            });
+                });
             match result {
                 Ok(Some(cmd)) => {
                     effect_text = cmd.describe(&names[cmd.channel as usize]);

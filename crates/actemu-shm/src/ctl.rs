@@ -151,24 +151,29 @@ pub fn ctl_request(rig: &str, request: &str, timeout: Duration) -> Result<CtlRep
         what,
     };
     let node = create_node(&format!("actemu-ctl-{rig}")).map_err(|e| {
-        // iceoryx2 reports a root directory it may not enter as an
-        // internal error; say what the kernel said.
-        let root = iceoryx2::config::Config::global_config()
-            .global
-            .root_path()
-            .to_string();
-        let denied = std::fs::read_dir(&root)
-            .is_err_and(|e| e.kind() == std::io::ErrorKind::PermissionDenied);
-        match e {
-            NodeCreationFailure::InsufficientPermissions => CtlError::NotPermitted {
+        // iceoryx2 reports a root directory it may not enter, or a node
+        // directory it may not create its node in (a member of the rig
+        // user's group: `nodes/` is 0750), as an internal error; say what
+        // the kernel said.
+        let global = &iceoryx2::config::Config::global_config().global;
+        // The root is entered, the node directory written.
+        let denied = [
+            (global.root_path().to_string(), libc::R_OK | libc::X_OK),
+            (global.node_dir().to_string(), libc::W_OK | libc::X_OK),
+        ]
+        .into_iter()
+        .find(|(d, mode)| !may(d, *mode))
+        .map(|(d, _)| d);
+        match (e, denied) {
+            (NodeCreationFailure::InsufficientPermissions, _) => CtlError::NotPermitted {
                 rig: rig.into(),
                 what: "cannot create an iceoryx2 node".into(),
             },
-            _ if denied => CtlError::NotPermitted {
+            (_, Some(d)) => CtlError::NotPermitted {
                 rig: rig.into(),
-                what: format!("permission denied on {root}"),
+                what: format!("permission denied on {d}"),
             },
-            e => ipc(format!("cannot create an iceoryx2 node: {e:?}")),
+            (e, None) => ipc(format!("cannot create an iceoryx2 node: {e:?}")),
         }
     })?;
     let name = ServiceName::new(&ctl_service_name(rig))
@@ -217,6 +222,20 @@ pub fn ctl_request(rig: &str, request: &str, timeout: Duration) -> Result<CtlRep
         }
         std::thread::sleep(Duration::from_millis(1));
     }
+}
+
+/// True if this process may do `mode` (`access(2)` bits) on the existing
+/// directory `dir`, as the kernel answers; a missing directory counts as
+/// allowed (iceoryx2 creates it).
+fn may(dir: &str, mode: libc::c_int) -> bool {
+    let Ok(c) = std::ffi::CString::new(dir.trim_end_matches('/')) else {
+        return true;
+    };
+    if !std::path::Path::new(dir).exists() {
+        return true;
+    }
+    // SAFETY: `c` is a valid NUL-terminated path for the call's duration.
+    unsafe { libc::access(c.as_ptr(), mode) == 0 }
 }
 
 /// What the control thread is given by the port.
@@ -455,7 +474,11 @@ impl CtlServer {
 
     /// Waits for the tick to acknowledge `sent` commands (keeping `tick`
     /// fresh): the tick of the first and every acknowledgement, or why not.
-    fn await_acks(&mut self, sent: usize, tick: &mut TickBuf) -> Result<(u64, Vec<Applied>), String> {
+    fn await_acks(
+        &mut self,
+        sent: usize,
+        tick: &mut TickBuf,
+    ) -> Result<(u64, Vec<Applied>), String> {
         let deadline = Instant::now() + APPLY_TIMEOUT;
         let mut acks = Vec::with_capacity(sent);
         while acks.len() < sent {
