@@ -326,15 +326,17 @@ impl<'a> PortContext<'a> {
         permit
     }
 
-    /// A failure queue of `capacity` commands into the tick.
+    /// A command queue of `capacity` commands into the tick: failure
+    /// commands and limits changes ([`crate::TickCommand`]).
     pub fn failure_queue(&mut self, capacity: usize) -> FailureSender {
         let (tx, rx) = failure_queue(capacity);
         self.failures.push(rx);
         tx
     }
 
-    /// A failure queue of `capacity` commands whose tick acknowledges each
-    /// command with the tick it acted at ([`crate::failure_queue_acked`]).
+    /// A command queue of `capacity` commands (failures and limits changes)
+    /// whose tick acknowledges each command with the tick it acted at and
+    /// the rig's verdict ([`crate::failure_queue_acked`]).
     pub fn failure_queue_acked(&mut self, capacity: usize) -> (FailureSender, FailureAcks) {
         let (tx, rx, acks) = failure_queue_acked(capacity);
         self.failures.push(rx);
