@@ -18,12 +18,16 @@
 //! at, which is the tick of the answer.
 //!
 //! # Authorisation
-//! iceoryx2 (built without its `dev_permissions` feature, as here) creates a
-//! service's shared memory `0600` and its static files owner-read-only, so
-//! only the user who runs the rig can open the service; another user's
-//! client fails to open it (or to create its node) with
-//! `InsufficientPermissions`, which [`CtlError::NotPermitted`] reports.
-//! The kernel enforces it: root, with `CAP_DAC_OVERRIDE`, is not refused.
+//! iceoryx2 (built without its `dev_permissions` feature, as here) creates
+//! its directories `0750`, a service's shared memory `0600` and its static
+//! files owner-read-only, so only the user who runs the rig can open the
+//! service; another user's client fails to create its node (a member of
+//! the rig user's group may enter the root but not write the node
+//! directory) or to open the service, which [`CtlError::NotPermitted`]
+//! reports. The kernel enforces it: root, with `CAP_DAC_OVERRIDE`, is not
+//! refused. A configured group is not possible with iceoryx2 0.10 (no
+//! setting for the modes; both sides create objects the other must open),
+//! see the README.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
