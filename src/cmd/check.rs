@@ -44,24 +44,7 @@ pub fn run(a: &CheckArgs) -> anyhow::Result<ExitCode> {
         if !c.failures.is_empty() {
             extras.push(format!("{} scheduled failure(s)", c.failures.len()));
         }
-        // The non-linear physical mode's sub-step count at this rig's dt
-        // (the mode is not yet selectable in a rig: see the README).
-        extras.push(
-            match actemu_runtime::rig::physical_plant(
-                &act.model,
-                false,
-                rig.dt_s,
-                &actemu_core::Nonlinearities::default(),
-            ) {
-                Ok(p) => format!(
-                    "physical mode {} sub-step{} (|λ|max {:.0} rad/s)",
-                    p.substeps(),
-                    if p.substeps() == 1 { "" } else { "s" },
-                    p.lambda_max()
-                ),
-                Err(e) => format!("physical mode unavailable: {e}"),
-            },
-        );
+        extras.push(mode_line(act, rig.dt_s));
         println!(
             "  {:<16} {:<11} {:?}: {} states, {}{}{}",
             act.name,
@@ -129,4 +112,40 @@ pub fn run(a: &CheckArgs) -> anyhow::Result<ExitCode> {
     } else {
         Exit::Ok.into()
     })
+}
+
+/// The channel's mode: a physical channel's sub-step count and its
+/// non-linearities that are on; for a linear one, the sub-steps the
+/// physical mode would take at this dt (with everything off).
+fn mode_line(act: &actemu_runtime::rig::LoadedActuator, dt_s: f64) -> String {
+    let nl = act.physical.unwrap_or_default();
+    let plant = actemu_runtime::rig::physical_plant(&act.model, false, dt_s, &nl);
+    let substeps = |p: &actemu_core::NonlinearPlant| {
+        format!(
+            "{} sub-step{} (|λ|max {:.0} rad/s)",
+            p.substeps(),
+            if p.substeps() == 1 { "" } else { "s" },
+            p.lambda_max()
+        )
+    };
+    match (&act.physical, plant) {
+        (Some(nl), Ok(p)) => {
+            let on: Vec<String> = actemu_core::Nonlinearities::parameters()
+                .iter()
+                .filter_map(|(k, _)| nl.get(k).filter(|v| *v != 0.0).map(|v| format!("{k}={v}")))
+                .collect();
+            format!(
+                "mode physical, {}, {}",
+                substeps(&p),
+                if on.is_empty() {
+                    "every non-linearity off".to_string()
+                } else {
+                    on.join(" ")
+                }
+            )
+        }
+        (None, Ok(p)) => format!("mode linear (physical would take {})", substeps(&p)),
+        // Loading built the physical plant, so only a linear channel lands here.
+        (_, Err(e)) => format!("mode {} (physical mode unavailable: {e})", act.mode()),
+    }
 }

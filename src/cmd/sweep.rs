@@ -319,7 +319,7 @@ fn sweep(a: &SweepArgs) -> anyhow::Result<ExitCode> {
     // value the model refuses is that case's error).
     for v in &varies {
         match base.set_model_param(&v.actuator, &v.param, v.values[0]) {
-            Ok(()) | Err(SetParamError::Model { .. }) => {}
+            Ok(()) | Err(SetParamError::Model { .. } | SetParamError::Physical { .. }) => {}
             Err(e) => return Err(e).context(format!("{}.{}", v.actuator, v.param)),
         }
     }

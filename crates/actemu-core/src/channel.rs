@@ -14,7 +14,7 @@ use crate::config::{
     RateLimit, TimeoutAction,
 };
 use crate::io::ChannelInput;
-use crate::plant::Plant;
+use crate::plant::ChannelPlant;
 use crate::rng::Rng;
 use crate::status::{ChannelStatus, Flags};
 
@@ -201,7 +201,7 @@ pub(crate) struct Channel {
 impl Channel {
     pub(crate) fn new(
         cfg: ChannelConfig,
-        plant: Plant,
+        plant: ChannelPlant,
         dt_s: f64,
         seed: u64,
     ) -> Result<Channel, ConfigError> {
@@ -299,12 +299,12 @@ impl Channel {
     }
 
     /// The plant being stepped.
-    pub(crate) fn plant(&self) -> &Plant {
+    pub(crate) fn plant(&self) -> &ChannelPlant {
         &self.plant.plant
     }
 
     /// The plant, to set its state.
-    pub(crate) fn plant_mut(&mut self) -> &mut Plant {
+    pub(crate) fn plant_mut(&mut self) -> &mut ChannelPlant {
         &mut self.plant.plant
     }
 

@@ -14,7 +14,10 @@
 
 use actemu_lti::{DMatrix, Discrete, StateSpace, StateSpaceError};
 
-use crate::{ChannelConfig, PlantSpec, Rig, RigBuildError, RigBuilder};
+use crate::{
+    ChannelConfig, ChannelPlantSpec, NonlinearError, NonlinearPlant, Nonlinearities, PhysicalSpec,
+    PlantSpec, Rig, RigBuildError, RigBuilder,
+};
 
 /// A dense matrix, row-major.
 #[derive(Debug, Clone, PartialEq)]
@@ -180,6 +183,44 @@ pub struct ActuatorDescription {
     pub continuous_float: Option<ContinuousDescription>,
     /// The plant state at tick 0 (empty = all zero).
     pub initial_state: Vec<f64>,
+    /// The non-linear physical mode, if the channel runs it (`None`: the
+    /// linear mode, stepping `nominal` and `float`).
+    pub physical: Option<PhysicalDescription>,
+}
+
+/// A channel in the non-linear physical mode: every parameter of
+/// [`Nonlinearities`] by name, with its value. The plant is rebuilt from
+/// the description's continuous matrices ([`ActuatorDescription::continuous`]
+/// and `continuous_float`) with these parameters, so a log says what ran
+/// and replays it.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct PhysicalDescription {
+    /// `(name, value)` for every [`Nonlinearities::parameters`] name, in
+    /// that order.
+    pub parameters: Vec<(String, f64)>,
+}
+
+impl PhysicalDescription {
+    /// Describes `nl`: every parameter by name.
+    pub fn new(nl: &Nonlinearities) -> PhysicalDescription {
+        PhysicalDescription {
+            parameters: Nonlinearities::parameters()
+                .iter()
+                .map(|(k, _)| (k.to_string(), nl.get(k).unwrap_or(f64::NAN)))
+                .collect(),
+        }
+    }
+
+    /// The non-linearities described (parameters not named keep their
+    /// default); an unknown name is refused.
+    pub fn nonlinearities(&self) -> Result<Nonlinearities, NonlinearError> {
+        let mut nl = Nonlinearities::default();
+        for (k, v) in &self.parameters {
+            nl.set(k, *v)?;
+        }
+        Ok(nl)
+    }
 }
 
 impl ActuatorDescription {
@@ -198,7 +239,15 @@ impl ActuatorDescription {
             continuous: None,
             continuous_float: None,
             initial_state: Vec::new(),
+            physical: None,
         }
+    }
+
+    /// Runs the channel in the non-linear physical mode with `nl` (the
+    /// continuous matrices must be set too, [`Self::continuous`]).
+    pub fn physical(mut self, nl: &Nonlinearities) -> ActuatorDescription {
+        self.physical = Some(PhysicalDescription::new(nl));
+        self
     }
 
     /// Sets the model title.
@@ -224,8 +273,47 @@ impl ActuatorDescription {
         self
     }
 
-    /// The plant as described: the discrete models, bit for bit, and the
-    /// indices of δ and δ̇. Fails as [`DiscreteDescription::to_discrete`].
+    /// The plant the channel steps: [`Self::plant_spec`] in the linear
+    /// mode; in the physical mode a [`NonlinearPlant`] of the continuous
+    /// model (and one of the float variant, if described) at the nominal
+    /// model's `dt_s`, built exactly as
+    /// `actemu_runtime::rig::physical_plant` builds it at load.
+    pub fn channel_plant_spec(&self) -> Result<ChannelPlantSpec, DescriptionError> {
+        let Some(p) = &self.physical else {
+            return Ok(self.plant_spec()?.into());
+        };
+        let physical = |e| DescriptionError::Physical {
+            actuator: self.name.clone(),
+            source: e,
+        };
+        let nl = p.nonlinearities().map_err(physical)?;
+        let dt = self.nominal.dt_s;
+        let build = |c: &ContinuousDescription| -> Result<NonlinearPlant, DescriptionError> {
+            NonlinearPlant::new(
+                &c.to_state_space()?,
+                dt,
+                self.delta_state,
+                self.delta_dot_state,
+                nl,
+            )
+            .map_err(physical)
+        };
+        let nominal = self
+            .continuous
+            .as_ref()
+            .ok_or(DescriptionError::NoContinuous {
+                actuator: self.name.clone(),
+            })?;
+        Ok(PhysicalSpec {
+            nominal: build(nominal)?,
+            float: self.continuous_float.as_ref().map(build).transpose()?,
+        }
+        .into())
+    }
+
+    /// The linear plant as described: the discrete models, bit for bit,
+    /// and the indices of δ and δ̇. Fails as
+    /// [`DiscreteDescription::to_discrete`].
     pub fn plant_spec(&self) -> Result<PlantSpec, DescriptionError> {
         Ok(PlantSpec {
             nominal: self.nominal.to_discrete()?,
@@ -329,7 +417,7 @@ impl RigDescription {
     pub fn build_rig(&self) -> Result<Rig, DescriptionError> {
         let mut b = RigBuilder::new(self.dt_s).seed(self.seed);
         for a in &self.actuators {
-            b = b.channel(a.channel.clone(), a.plant_spec()?);
+            b = b.channel(a.channel.clone(), a.channel_plant_spec()?);
         }
         let mut rig = b.build().map_err(DescriptionError::Rig)?;
         for (i, a) in self.actuators.iter().enumerate() {
@@ -367,6 +455,22 @@ pub enum DescriptionError {
     /// The core refuses the rig.
     #[error(transparent)]
     Rig(RigBuildError),
+    /// A physical-mode actuator without its continuous model.
+    #[error(
+        "actuator {actuator:?}: the physical mode needs the continuous model, and none is described"
+    )]
+    NoContinuous {
+        /// Actuator name.
+        actuator: String,
+    },
+    /// A physical-mode plant does not build.
+    #[error("actuator {actuator:?}: physical mode: {source}")]
+    Physical {
+        /// Actuator name.
+        actuator: String,
+        /// Why.
+        source: NonlinearError,
+    },
     /// An initial state has the wrong length or a non-finite entry.
     #[error(
         "actuator {actuator:?}: initial state of length {len} does not fit the model or is not finite"

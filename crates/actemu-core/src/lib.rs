@@ -170,7 +170,7 @@ pub use crate::config::{
 pub use crate::csv::{csv_cells, csv_header, csv_row, csv_state_cells, csv_state_columns};
 pub use crate::description::{
     ActuatorDescription, ContinuousDescription, DescriptionError, DiscreteDescription,
-    RigDescription, RowMajorMatrix,
+    PhysicalDescription, RigDescription, RowMajorMatrix,
 };
 pub use crate::io::{
     AppliedFailure, ChannelInput, FailureAcks, FailureAction, FailureCommand, FailureLogReceiver,
@@ -185,8 +185,9 @@ pub use crate::names::{RIG_NAME_RULE, ros_namespace, ros_token};
 pub use crate::outfile::create_output_file;
 pub use crate::permit::{GateError, TickGate, TickPermit};
 pub use crate::plant::{
-    MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, Plant,
-    PlantBatch, PlantBatchError, PlantError, PlantSpec, substep_count,
+    ChannelPlantSpec, MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant,
+    Nonlinearities, PhysicalSpec, Plant, PlantBatch, PlantBatchError, PlantError, PlantSpec,
+    substep_count,
 };
 #[cfg(feature = "tokio")]
 pub use crate::port::port_runtime;

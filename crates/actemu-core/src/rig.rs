@@ -3,7 +3,7 @@
 use crate::channel::{ActiveFailures, Channel, ChannelCounters, FailureError, LimitsError};
 use crate::config::{ChannelConfig, ConfigError, Failure, FailureKind, PositionLimits, RateLimit};
 use crate::io::{FailureAction, FailureCommand, InputFrame};
-use crate::plant::{Plant, PlantError, PlantSpec};
+use crate::plant::{ChannelPlant, ChannelPlantSpec, PlantError};
 use crate::rng::SplitMix64;
 use crate::status::ChannelStatus;
 
@@ -72,7 +72,7 @@ pub enum RigBuildError {
 pub struct RigBuilder {
     dt_s: f64,
     seed: u64,
-    channels: Vec<(ChannelConfig, PlantSpec)>,
+    channels: Vec<(ChannelConfig, ChannelPlantSpec)>,
 }
 
 impl RigBuilder {
@@ -91,9 +91,15 @@ impl RigBuilder {
         self.seed = seed;
         self
     }
-    /// Adds a channel (its index is the number of channels added before it).
-    pub fn channel(mut self, config: ChannelConfig, plant: PlantSpec) -> RigBuilder {
-        self.channels.push((config, plant));
+    /// Adds a channel (its index is the number of channels added before it):
+    /// a linear [`PlantSpec`](crate::PlantSpec) or a physical-mode
+    /// [`PhysicalSpec`](crate::PhysicalSpec).
+    pub fn channel(
+        mut self,
+        config: ChannelConfig,
+        plant: impl Into<ChannelPlantSpec>,
+    ) -> RigBuilder {
+        self.channels.push((config, plant.into()));
         self
     }
     /// Validates every channel and allocates everything the tick will need.
@@ -112,7 +118,7 @@ impl RigBuilder {
         let mut channels = Vec::with_capacity(self.channels.len());
         for (index, (cfg, spec)) in self.channels.into_iter().enumerate() {
             let name = cfg.name.clone();
-            let plant = Plant::new(&spec).map_err(|source| RigBuildError::Plant {
+            let plant = ChannelPlant::new(spec).map_err(|source| RigBuildError::Plant {
                 index,
                 name: name.clone(),
                 source,

@@ -71,7 +71,10 @@
 //!   [`actemu_core::DiscreteDescription`]: Φ, Γ, C, D row-major, dt),
 //!   `continuous` and `continuous_float` (JSON
 //!   [`actemu_core::ContinuousDescription`]: A, B, C, D, state names),
-//!   `initial_state`.
+//!   `initial_state`, `mode` (`"linear"` or `"physical"`) and `physical`
+//!   (JSON of [`actemu_core::PhysicalDescription`]: every non-linearity
+//!   parameter by name, or `null`; replay rebuilds a physical channel from
+//!   `continuous` with them; a log without the key is linear).
 //! - `actemu.summary` (at finish, or written by [`recover`]): `ticks`,
 //!   `first_tick`, `last_tick`, `dropped_ticks`, `dropped_failures`,
 //!   `overruns`, `failure_commands`, `events`, `messages`, `finished_by`.

@@ -114,6 +114,16 @@ pub(crate) fn to_metadata(rig: &RigDescription) -> Result<MetadataRecords, MetaE
         m.insert("continuous".into(), json(&a.continuous)?);
         m.insert("continuous_float".into(), json(&a.continuous_float)?);
         m.insert("initial_state".into(), json(&a.initial_state)?);
+        // The mode in words, and the physical mode's every parameter, so a
+        // log says what ran (and replays it: `physical` rebuilds the plant
+        // from `continuous` and `continuous_float`).
+        let mode = if a.physical.is_some() {
+            "physical"
+        } else {
+            "linear"
+        };
+        m.insert("mode".into(), mode.into());
+        m.insert("physical".into(), json(&a.physical)?);
         out.push((format!("actemu.actuator.{i}"), m));
     }
     Ok(out.into_iter().map(|(n, m)| (n, seal(m))).collect())
@@ -180,6 +190,11 @@ pub(crate) fn from_metadata(
                 "continuous_float",
             )?,
             initial_state: from_json(&get(m, &rec, "initial_state")?, &rec, "initial_state")?,
+            // Absent in a log written before the physical mode: linear.
+            physical: match m.get("physical") {
+                Some(s) => from_json(s, &rec, "physical")?,
+                None => None,
+            },
         };
         check_actuator(&rec, &a, dt_s)?;
         actuators.push(a);

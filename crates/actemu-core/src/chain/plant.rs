@@ -2,14 +2,14 @@
 //! mechanical stops on δ.
 
 use crate::config::Stops;
-use crate::plant::Plant;
+use crate::plant::ChannelPlant;
 use crate::status::Flags;
 
 /// Stage 11: `x ← Φx + Γu` with the nominal or float matrices, or the
 /// `stuck` latch.
 #[derive(Debug, Clone)]
 pub(crate) struct PlantStage {
-    pub(crate) plant: Plant,
+    pub(crate) plant: ChannelPlant,
     /// `stuck`: δ latched at this value.
     pub(crate) stuck: Option<f64>,
     /// The `float` failure.
@@ -17,7 +17,7 @@ pub(crate) struct PlantStage {
 }
 
 impl PlantStage {
-    pub(crate) fn new(plant: Plant) -> PlantStage {
+    pub(crate) fn new(plant: ChannelPlant) -> PlantStage {
         PlantStage {
             plant,
             stuck: None,
@@ -77,7 +77,12 @@ impl MechanicalStops {
 
     /// The output `y` of `plant`, or the stop it ran into.
     #[inline]
-    pub(crate) fn apply(&mut self, plant: &mut Plant, y: [f64; 3], flags: &mut Flags) -> [f64; 3] {
+    pub(crate) fn apply(
+        &mut self,
+        plant: &mut ChannelPlant,
+        y: [f64; 3],
+        flags: &mut Flags,
+    ) -> [f64; 3] {
         let d = plant.delta();
         let stop = if d > self.stops.max_rad {
             self.stops.max_rad

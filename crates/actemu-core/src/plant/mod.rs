@@ -13,9 +13,12 @@
 use actemu_lti::Discrete;
 
 mod batch;
+mod channel_plant;
 mod nonlinear;
 
 pub use batch::{PlantBatch, PlantBatchError};
+pub(crate) use channel_plant::ChannelPlant;
+pub use channel_plant::{ChannelPlantSpec, PhysicalSpec};
 pub use nonlinear::{
     MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, substep_count,
 };

@@ -351,6 +351,19 @@ impl NonlinearPlant {
     pub fn delta_dot(&self) -> f64 {
         self.x[self.delta_dot_state]
     }
+
+    /// The state vector, to set it: a rig's initial conditions, the plant
+    /// guard's restart, or the state carried between the nominal and the
+    /// float plant when a `float` failure starts or ends.
+    pub fn state_mut(&mut self) -> &mut [f64] {
+        &mut self.x
+    }
+
+    /// Sets δ and δ̇ in the state (a `stuck` latch or a mechanical stop).
+    pub fn set_delta(&mut self, delta: f64, delta_dot: f64) {
+        self.x[self.delta_state] = delta;
+        self.x[self.delta_dot_state] = delta_dot;
+    }
 }
 
 #[cfg(test)]

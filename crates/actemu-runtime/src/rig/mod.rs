@@ -3,7 +3,8 @@
 //!
 //! A rig file has a `[rig]` table (name, `rate_hz`, overrun policy,
 //! `[rig.realtime]`), one `[[actuator]]` table per channel (model by `.Inp`
-//! file + title or inline Flixan parameters; limits, stops, rate limit,
+//! file + title or inline Flixan parameters; `mode` linear or physical and
+//! `[actuator.physical]`; limits, stops, rate limit,
 //! deadband, hysteresis, bias, delay, sensor, timeout, scheduled failures),
 //! and one section per transport and for the log (`[shm]`, `[can]`,
 //! `[ros2]`, `[log]`). Angles are radians (`*_rad`, `*_rad_s`) or, where
@@ -19,8 +20,8 @@ mod vary;
 use std::path::{Path, PathBuf};
 
 use actemu_core::{
-    ActuatorDescription, ChannelConfig, PlantSpec, PortSpec, Rig, RigDescription, RigInfo,
-    SchedConfig,
+    ActuatorDescription, ChannelConfig, Nonlinearities, PlantSpec, PortSpec, Rig, RigDescription,
+    RigInfo, SchedConfig,
 };
 use actemu_models::ActuatorModel;
 
@@ -74,6 +75,22 @@ pub struct LoadedActuator {
     pub config: ChannelConfig,
     /// False if the model is unstable (only with `allow_unstable = true`).
     pub stable: bool,
+    /// `mode = "physical"`: the channel steps the non-linear physical mode
+    /// with these non-linearities (`[actuator.physical]`); `None` is the
+    /// linear mode, stepping `plant`.
+    pub physical: Option<Nonlinearities>,
+}
+
+impl LoadedActuator {
+    /// The mode's name as the rig file writes it: `"linear"` or
+    /// `"physical"`.
+    pub fn mode(&self) -> &'static str {
+        if self.physical.is_some() {
+            "physical"
+        } else {
+            "linear"
+        }
+    }
 }
 
 /// The log's format.
@@ -213,18 +230,20 @@ impl LoadedRig {
     /// The rig's canonical description, the one place a loaded rig becomes
     /// one: the rig file's path and text, dt, seed, and per actuator its
     /// channel config, model title, continuous (nominal and float) and
-    /// discrete matrices. The time origin is now (CLOCK_REALTIME); `sim`
+    /// discrete matrices, and the physical mode's parameters where it runs. The time origin is now (CLOCK_REALTIME); `sim`
     /// sets it to 0 for a byte-reproducible log.
     pub fn description(&self) -> RigDescription {
         let mut r = RigDescription::new(&self.name, self.dt_s, self.seed)
             .config(self.path.display().to_string(), self.text.clone());
         for a in &self.actuators {
             let m = &a.model;
-            r = r.actuator(
-                ActuatorDescription::new(&a.config, &a.plant)
-                    .model(m.data.title.clone())
-                    .continuous(&m.ss, Some(&m.float_ss)),
-            );
+            let mut d = ActuatorDescription::new(&a.config, &a.plant)
+                .model(m.data.title.clone())
+                .continuous(&m.ss, Some(&m.float_ss));
+            if let Some(nl) = &a.physical {
+                d = d.physical(nl);
+            }
+            r = r.actuator(d);
         }
         r
     }

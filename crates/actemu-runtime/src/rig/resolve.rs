@@ -21,8 +21,8 @@ use toml::Spanned;
 
 use super::error::{Locator, RigError, RigErrorKind, RigErrors};
 use super::schema::{
-    ActuatorSection, FailureSection, ModelTable, ModelValue, Overrun, RangeSection, RateSection,
-    RigFile, SensorStageSection, TimeoutActionName, WidthSection,
+    ActuatorSection, FailureSection, ModeName, ModelTable, ModelValue, Overrun, RangeSection,
+    RateSection, RigFile, SensorStageSection, TimeoutActionName, WidthSection,
 };
 use super::{LoadedActuator, LoadedRig, LogConfig, LogFormat, MAX_ACTUATORS};
 use crate::ports::{KNOWN_SECTIONS, REGISTRY, SectionLoadError};
@@ -588,6 +588,7 @@ fn actuator(
             None
         }
     };
+    let physical = physical_mode(cx, prefix, a, &model, dt_s);
     if cx.errors.len() > n_err {
         return None;
     }
@@ -599,7 +600,78 @@ fn actuator(
         plant: plant?,
         config,
         stable,
+        physical: physical?,
     })
+}
+
+/// `mode` and `[actuator.physical]`: `Some(None)` for the linear mode,
+/// `Some(Some(nl))` for the physical one with its plants built (nominal
+/// and float) through [`super::physical_plant`]; `None` after an error.
+/// A `physical` table on a linear channel is an error: it would silently
+/// do nothing.
+fn physical_mode(
+    cx: &mut Ctx<'_>,
+    prefix: &str,
+    a: &ActuatorSection,
+    model: &ActuatorModel,
+    dt_s: f64,
+) -> Option<Option<actemu_core::Nonlinearities>> {
+    let mode = a.mode.as_ref().map_or(ModeName::Linear, |m| *m.get_ref());
+    let table = a.physical.as_ref();
+    if mode == ModeName::Linear {
+        if let Some(t) = table {
+            cx.err(
+                t.span(),
+                format!("{prefix}physical"),
+                EValue,
+                "the physical table needs mode = \"physical\" on this actuator (the mode is linear)",
+            );
+            return None;
+        }
+        return Some(None);
+    }
+    let mut nl = actemu_core::Nonlinearities::default();
+    let mut ok = true;
+    for (k, v) in table.map(|t| t.get_ref().iter()).into_iter().flatten() {
+        let key = format!("{prefix}physical.{}", k.get_ref());
+        let Some(x) = cx.finite(&key, v) else {
+            ok = false;
+            continue;
+        };
+        if let Err(e) = nl.set(k.get_ref(), x) {
+            cx.err(k.span(), key, RigErrorKind::Schema, e.to_string());
+            ok = false;
+        }
+    }
+    if !ok {
+        return None;
+    }
+    match super::physical::physical_spec(model, dt_s, &nl) {
+        Ok(_) => Some(Some(nl)),
+        Err(e) => {
+            // A parameter's error points at its key (or at the table, or
+            // the mode, when the file leaves it at its default).
+            let field = match &e {
+                actemu_core::NonlinearError::Parameter { field, .. } => Some(*field),
+                _ => None,
+            };
+            let at_key = field
+                .and_then(|f| table.and_then(|t| t.get_ref().keys().find(|k| k.get_ref() == f)));
+            let (span, key) = match (at_key, field, table, &a.mode) {
+                (Some(k), Some(f), _, _) => (k.span(), format!("{prefix}physical.{f}")),
+                (None, Some(f), Some(t), _) => (t.span(), format!("{prefix}physical.{f}")),
+                (_, _, _, Some(m)) => (m.span(), format!("{prefix}mode")),
+                _ => (a.model.span(), format!("{prefix}mode")),
+            };
+            cx.err(
+                span,
+                key,
+                EValue,
+                format!("physical mode of {:?}: {e}", model.title()),
+            );
+            None
+        }
+    }
 }
 
 fn model(

@@ -92,6 +92,21 @@ pub enum ModelValue {
     Row(Vec<f64>),
 }
 
+/// `actuator.mode`.
+#[derive(Debug, Deserialize, Clone, Copy, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ModeName {
+    /// The exact ZOH linear model.
+    #[default]
+    Linear,
+    /// The non-linear physical mode (`"nonlinear"` is taken as this too).
+    #[serde(alias = "nonlinear")]
+    Physical,
+}
+
+/// `[actuator.physical]`: parameter name → value, each with its place.
+pub type PhysicalTable = BTreeMap<Spanned<String>, Spanned<f64>>;
+
 /// `[[actuator]]`.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -103,6 +118,12 @@ pub struct ActuatorSection {
     /// Run the model even if it is unstable.
     #[serde(default)]
     pub allow_unstable: bool,
+    /// How the model is stepped: `"linear"` (the default) or `"physical"`.
+    pub mode: Option<Spanned<ModeName>>,
+    /// `[actuator.physical]`: the physical mode's non-linearities, by
+    /// their [`actemu_core::Nonlinearities::parameters`] names (checked in
+    /// resolve, where the names are known).
+    pub physical: Option<Spanned<PhysicalTable>>,
     /// Command before the first one arrives.
     pub initial_cmd_rad: Option<Spanned<f64>>,
     /// Same, degrees.

@@ -1,11 +1,13 @@
 //! Changing one model parameter of a loaded rig (`sim --set`, `sweep
 //! --vary`): the actuator's data set with one value replaced, rebuilt,
 //! checked and discretized as loading does, so a run with the change is
-//! the run of a rig file holding that value.
+//! the run of a rig file holding that value. `physical.<key>` sets a
+//! non-linearity of a physical-mode channel (`[actuator.physical]`).
 
 use actemu_core::PlantSpec;
 
 use super::LoadedRig;
+use super::physical::physical_spec;
 
 /// Why a parameter could not be set.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -33,6 +35,39 @@ pub enum SetParamError {
         param: String,
         /// Its parameters (TOML field names), comma-separated.
         params: String,
+    },
+    /// `physical.<key>` on a channel in the linear mode.
+    #[error(
+        "{actuator}.{param}: the actuator runs in the linear mode; set mode = \"physical\" in the rig file to vary its non-linearities"
+    )]
+    NotPhysical {
+        /// The actuator.
+        actuator: String,
+        /// The parameter as given.
+        param: String,
+    },
+    /// `physical.<key>` names no non-linearity.
+    #[error("{actuator}: the physical mode has no parameter \"{key}\"; it has: {params}")]
+    PhysicalParam {
+        /// The actuator.
+        actuator: String,
+        /// The name given.
+        key: String,
+        /// [`actemu_core::Nonlinearities::parameters`], comma-separated.
+        params: String,
+    },
+    /// The physical-mode plant does not build with the value (a case's
+    /// own error in a sweep, like [`SetParamError::Model`]).
+    #[error("{actuator}.physical.{key} = {value}: {why}")]
+    Physical {
+        /// The actuator.
+        actuator: String,
+        /// The parameter's name in `[actuator.physical]`.
+        key: String,
+        /// The value.
+        value: f64,
+        /// What is wrong.
+        why: String,
     },
     /// The changed data set is not physical, not stable, or cannot be
     /// discretized.
@@ -62,9 +97,11 @@ impl LoadedRig {
     /// or its Flixan symbol, case-insensitively) of the actuator `actuator`
     /// to `value`, and rebuilds that channel's model and plant at the rig's
     /// dt. A model that was stable must stay stable (one loaded with
-    /// `allow_unstable` may be anything the builder accepts). The rig text
-    /// is left as it was read; the description (and so an MCAP log)
-    /// carries the changed matrices.
+    /// `allow_unstable` may be anything the builder accepts); a physical
+    /// channel's plants must still build. `param` = `physical.<key>` sets
+    /// the non-linearity `<key>` of a physical-mode channel instead. The
+    /// rig text is left as it was read; the description (and so an MCAP
+    /// log) carries the changed matrices and parameters.
     ///
     /// # Errors
     /// An unknown actuator or parameter, or a value the model refuses; the
@@ -85,6 +122,38 @@ impl LoadedRig {
                 name: actuator.to_string(),
                 names,
             })?;
+        if let Some(key) = param.strip_prefix("physical.") {
+            let perr = |why: String| SetParamError::Physical {
+                actuator: actuator.to_string(),
+                key: key.to_string(),
+                value,
+                why,
+            };
+            let Some(mut nl) = a.physical else {
+                return Err(SetParamError::NotPhysical {
+                    actuator: actuator.to_string(),
+                    param: param.to_string(),
+                });
+            };
+            if nl.get(key).is_none() {
+                return Err(SetParamError::PhysicalParam {
+                    actuator: actuator.to_string(),
+                    key: key.to_string(),
+                    params: actemu_core::Nonlinearities::parameters()
+                        .iter()
+                        .map(|(k, _)| *k)
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                });
+            }
+            if !value.is_finite() {
+                return Err(perr("must be a finite number".into()));
+            }
+            nl.set(key, value).map_err(|e| perr(e.to_string()))?;
+            physical_spec(&a.model, dt, &nl).map_err(|e| perr(e.to_string()))?;
+            a.physical = Some(nl);
+            return Ok(());
+        }
         let mut data = a.model.data.clone();
         let kind = data.kind();
         let specs = kind.specs();
@@ -124,6 +193,9 @@ impl LoadedRig {
             .float_ss
             .discretize(dt)
             .map_err(|e| model_err(e.to_string()))?;
+        if let Some(nl) = &a.physical {
+            physical_spec(&model, dt, nl).map_err(|e| model_err(format!("physical mode: {e}")))?;
+        }
         a.plant = PlantSpec {
             nominal,
             float: Some(float),
