@@ -1,13 +1,14 @@
 //! Small models for tests and benches (feature `testing`): a tiny ZOH by
 //! Taylor series with scaling and squaring, a 3-state servo with its float
-//! variant, and random stable discrete models of any size.
+//! variant (linear, or in the physical mode), and random stable discrete
+//! models of any size.
 //!
 //! These are fixtures, not the project's models (those come from
 //! `actemu-models` and `actemu-lti`'s ZOH).
 
-use crate::plant::PlantSpec;
+use crate::plant::{NonlinearPlant, Nonlinearities, PhysicalSpec, PlantSpec};
 use crate::rng::Rng;
-use actemu_lti::{DMatrix, Discrete};
+use actemu_lti::{DMatrix, Discrete, StateSpace};
 
 /// `expm(M)` by scaling and squaring a 20-term Taylor series; accurate to
 /// about 1e-15 relative for the small, well-scaled matrices used in tests.
@@ -60,6 +61,33 @@ pub fn zoh(
 /// load on a hinge spring and damper: `δ̈ = −k_h δ − c_h δ̇ + TL/J` with
 /// k_h = 400 (rad/s)², c_h = 8 1/s.
 pub fn servo_with_float(dt_s: f64, omega_n: f64) -> PlantSpec {
+    let [(a, b, c, d), (af, _, cf, _)] = servo_matrices(omega_n);
+    PlantSpec {
+        nominal: zoh(&a, &b, &c, &d, dt_s),
+        float: Some(zoh(&af, &b, &cf, &d, dt_s)),
+        delta_state: 1,
+        delta_dot_state: 2,
+    }
+}
+
+/// [`servo_with_float`]'s continuous models (nominal, float) in the
+/// non-linear physical mode at `dt_s` with the non-linearities `nl`.
+pub fn physical_servo(dt_s: f64, omega_n: f64, nl: Nonlinearities) -> PhysicalSpec {
+    let plant = |(a, b, c, d): Abcd| {
+        let ss = StateSpace::new(a, b, c, d).expect("fixture sizes are consistent");
+        NonlinearPlant::new(&ss, dt_s, 1, 2, nl).expect("a valid fixture")
+    };
+    let [nominal, float] = servo_matrices(omega_n);
+    PhysicalSpec {
+        nominal: plant(nominal),
+        float: Some(plant(float)),
+    }
+}
+
+type Abcd = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);
+
+/// The servo's continuous `(A, B, C, D)`, nominal then float.
+fn servo_matrices(omega_n: f64) -> [Abcd; 2] {
     let (tau, zeta, j) = (0.005, 0.7, 1.0);
     let (kh, ch) = (400.0, 8.0);
     let w2 = omega_n * omega_n;
@@ -87,12 +115,7 @@ pub fn servo_with_float(dt_s: f64, omega_n: f64) -> PlantSpec {
     let d = DMatrix::from_row_slice(3, 2, &[0.0, 0.0, 0.0, 0.0, 0.0, 1.0 / j]);
     let af = DMatrix::from_row_slice(3, 3, &[-1.0 / tau, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -kh, -ch]);
     let cf = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, -kh, -ch]);
-    PlantSpec {
-        nominal: zoh(&a, &b, &c, &d, dt_s),
-        float: Some(zoh(&af, &b, &cf, &d, dt_s)),
-        delta_state: 1,
-        delta_dot_state: 2,
-    }
+    [(a, b.clone(), c, d.clone()), (af, b, cf, d)]
 }
 
 /// A random stable discrete model with `n` states (every row of Φ sums in

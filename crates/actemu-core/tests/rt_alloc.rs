@@ -7,7 +7,7 @@
 //! `harness = false`: the test harness's own threads and output would
 //! otherwise allocate while the counter is armed.
 
-use actemu_core::testing::{random_model, servo_with_float};
+use actemu_core::testing::{physical_servo, random_model, servo_with_float};
 use actemu_core::*;
 use actemu_testkit::CountingAlloc;
 use std::sync::Arc;
@@ -90,12 +90,18 @@ fn full_config(i: usize) -> ChannelConfig {
 fn build_rig() -> Rig {
     let mut b = RigBuilder::new(DT).seed(11);
     for i in 0..N {
-        // Mixed sizes: the 3-state servo, fixed kernels 4..=12 and flat 14.
-        let spec = match i % 4 {
-            0 => servo_with_float(DT, 50.0),
-            1 => random_model(4 + i % 9, DT, i as u64),
-            2 => random_model(12, DT, i as u64),
-            _ => random_model(14, DT, i as u64),
+        // Mixed sizes: the 3-state servo, fixed kernels 4..=12 and flat 14,
+        // and every eighth channel the servo in the physical mode with hinge
+        // friction (sub-steps, the float plant's state hand-over).
+        let mut friction = Nonlinearities::default();
+        friction.set("hinge_coulomb", 5.0).unwrap();
+        friction.set("hinge_coulomb_band", 1e-2).unwrap();
+        let spec: ChannelPlantSpec = match i % 8 {
+            0 => servo_with_float(DT, 50.0).into(),
+            4 => physical_servo(DT, 50.0, friction).into(),
+            1 | 5 => random_model(4 + i % 9, DT, i as u64).into(),
+            2 | 6 => random_model(12, DT, i as u64).into(),
+            _ => random_model(14, DT, i as u64).into(),
         };
         b = b.channel(full_config(i), spec);
     }
