@@ -505,3 +505,80 @@ fn a_missing_rig_file_is_an_error_not_a_panic() {
             .starts_with("error: nope.toml: cannot read the rig file")
     );
 }
+
+#[test]
+fn physical_mode_mistakes_name_their_line_and_key() {
+    let phys =
+        |table: &str| with_actuator_lines(&format!("mode = \"physical\"\nphysical = {table}\n"));
+    expect_error(
+        "phys-unknown",
+        &phys("{ hinge_colomb = 5.0 }"),
+        "hinge_colomb",
+        "actuator[0].physical.hinge_colomb",
+        "unknown physical-mode parameter \"hinge_colomb\" (known: hinge_coulomb, hinge_coulomb_band",
+    );
+    expect_error(
+        "phys-type",
+        &phys("{ hinge_coulomb = \"lots\" }"),
+        "\"lots\"",
+        "actuator[0].physical.hinge_coulomb",
+        "invalid type",
+    );
+    expect_error(
+        "phys-nan",
+        &phys("{ hinge_coulomb = nan }"),
+        "nan",
+        "actuator[0].physical.hinge_coulomb",
+        "must be a finite number",
+    );
+    expect_error(
+        "phys-negative",
+        &phys("{ hinge_coulomb = -1.0, hinge_coulomb_band = 0.01 }"),
+        "hinge_coulomb = -1.0",
+        "actuator[0].physical.hinge_coulomb",
+        "hinge_coulomb must be finite and ≥ 0 (got -1)",
+    );
+    // The plant cannot be built: a default left in force is named at the table.
+    expect_error(
+        "phys-band",
+        &phys("{ hinge_coulomb = 5.0 }"),
+        "{ hinge_coulomb = 5.0 }",
+        "actuator[0].physical.hinge_coulomb_band",
+        "must be finite and > 0 when hinge_coulomb is on",
+    );
+    expect_error(
+        "phys-on-linear",
+        &with_actuator_lines("physical = { hinge_coulomb = 5.0 }\n"),
+        "{ hinge_coulomb = 5.0 }",
+        "actuator[0].physical",
+        "needs mode = \"physical\"",
+    );
+    expect_error(
+        "phys-mode",
+        &with_actuator_lines("mode = \"fast\"\n"),
+        "\"fast\"",
+        "actuator[0].mode",
+        "unknown variant `fast`, expected one of `linear`, `nonlinear`, `physical`",
+    );
+}
+
+#[test]
+fn nonlinear_is_taken_as_the_physical_mode_and_check_prints_it() {
+    let dir = temp_dir("cli-nonlinear-alias");
+    write(
+        &dir,
+        "rig.toml",
+        &with_actuator_lines(
+            "mode = \"nonlinear\"\n[actuator.physical]\nhinge_coulomb = 2\nhinge_coulomb_band = 0.01\n",
+        ),
+    );
+    let out = check_in(&dir, "rig.toml");
+    assert!(out.status.success(), "{}", describe(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("mode physical, ")
+            && stdout.contains(" sub-step")
+            && stdout.contains("hinge_coulomb=2 hinge_coulomb_band=0.01"),
+        "{stdout}"
+    );
+}

@@ -11,7 +11,7 @@ use crate::util::{cmd, describe, read_csv, root, shipped_rigs, temp_dir, write};
 #[test]
 fn every_shipped_rig_passes_check() {
     let rigs = shipped_rigs();
-    assert_eq!(rigs.len(), 5, "{rigs:?}");
+    assert_eq!(rigs.len(), 6, "{rigs:?}");
     for rig in rigs {
         let out = cmd().arg("check").arg(&rig).output().unwrap();
         assert!(
@@ -22,10 +22,14 @@ fn every_shipped_rig_passes_check() {
         );
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(stdout.starts_with("ok: "));
-        // Each actuator line reports the physical mode's sub-step count.
+        // Each actuator line reports its mode and the physical mode's
+        // sub-step count.
         let reported = stdout
             .lines()
-            .filter(|l| l.contains("physical mode ") && l.contains(" sub-step"))
+            .filter(|l| {
+                (l.contains("mode linear (physical would take ") || l.contains("mode physical, "))
+                    && l.contains(" sub-step")
+            })
             .count();
         assert_eq!(
             reported,

@@ -16,6 +16,7 @@ mod live;
 #[cfg(feature = "mcap")]
 mod mcap;
 mod model_cli;
+mod physical;
 #[cfg(feature = "plot")]
 mod plot;
 mod rigs;
