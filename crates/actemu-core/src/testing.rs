@@ -73,15 +73,19 @@ pub fn servo_with_float(dt_s: f64, omega_n: f64) -> PlantSpec {
 /// [`servo_with_float`]'s continuous models (nominal, float) in the
 /// non-linear physical mode at `dt_s` with the non-linearities `nl`.
 pub fn physical_servo(dt_s: f64, omega_n: f64, nl: Nonlinearities) -> PhysicalSpec {
-    let plant = |(a, b, c, d): Abcd| {
-        let ss = StateSpace::new(a, b, c, d).expect("fixture sizes are consistent");
-        NonlinearPlant::new(&ss, dt_s, 1, 2, nl).expect("a valid fixture")
-    };
-    let [nominal, float] = servo_matrices(omega_n);
+    let plant = |ss: &StateSpace| NonlinearPlant::new(ss, dt_s, 1, 2, nl).expect("a valid fixture");
+    let [nominal, float] = servo_continuous(omega_n);
     PhysicalSpec {
-        nominal: plant(nominal),
-        float: Some(plant(float)),
+        nominal: plant(&nominal),
+        float: Some(plant(&float)),
     }
+}
+
+/// [`servo_with_float`]'s continuous models, nominal then float (δ at
+/// state 1, δ̇ at state 2).
+pub fn servo_continuous(omega_n: f64) -> [StateSpace; 2] {
+    servo_matrices(omega_n)
+        .map(|(a, b, c, d)| StateSpace::new(a, b, c, d).expect("fixture sizes are consistent"))
 }
 
 type Abcd = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);

@@ -439,7 +439,7 @@ mod tests {
     }
 
     use super::*;
-    use actemu_core::testing::servo_with_float;
+    use actemu_core::testing::{servo_continuous, servo_with_float};
     use actemu_core::{
         ChannelConfig, CommandTimeout, Failure, PositionLimits, RateLimit, ScheduledFailure,
         TimeoutAction, Trigger,
@@ -492,5 +492,56 @@ mod tests {
         assert_eq!(topic_prefix(&back), "/r_1");
         let rig = back.build_rig().unwrap();
         assert_eq!(rig.state(0).unwrap(), &[0.0, 0.01, 0.0]);
+    }
+
+    #[test]
+    fn a_physical_actuator_records_its_mode_and_parameters_and_old_logs_read_as_linear() {
+        let cfg = ChannelConfig {
+            name: "fin".into(),
+            ..Default::default()
+        };
+        let [ss, float_ss] = servo_continuous(60.0);
+        let mut nl = actemu_core::Nonlinearities::default();
+        nl.set("hinge_coulomb", 0.1 + 0.2).unwrap();
+        nl.set("hinge_coulomb_band", 1e-3).unwrap();
+        let rec = RigDescription::new("p", 1e-3, 1).actuator(
+            ActuatorDescription::new(&cfg, &servo_with_float(1e-3, 60.0))
+                .continuous(&ss, Some(&float_ss))
+                .physical(&nl),
+        );
+        let mut meta = to_metadata(&rec).unwrap();
+        let a = &meta
+            .iter()
+            .find(|(n, _)| n == "actemu.actuator.0")
+            .unwrap()
+            .1;
+        assert_eq!(a["mode"], "physical");
+        assert!(
+            a["physical"].contains("\"hinge_coulomb\",0.30000000000000004"),
+            "{}",
+            a["physical"]
+        );
+        let back = from_metadata(&meta).unwrap();
+        assert_eq!(back, rec);
+        assert_eq!(
+            back.actuators[0]
+                .physical
+                .as_ref()
+                .unwrap()
+                .nonlinearities()
+                .unwrap(),
+            nl
+        );
+        back.build_rig().unwrap();
+        // A log from before the physical mode has neither key: linear.
+        let (_, m) = meta
+            .iter_mut()
+            .find(|(n, _)| n == "actemu.actuator.0")
+            .unwrap();
+        m.remove("mode");
+        m.remove("physical");
+        let sealed = seal(std::mem::take(m));
+        *m = sealed;
+        assert_eq!(from_metadata(&meta).unwrap().actuators[0].physical, None);
     }
 }

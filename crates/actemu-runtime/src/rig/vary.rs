@@ -230,6 +230,35 @@ mod tests {
     }
 
     #[test]
+    fn a_physical_parameter_is_set_by_name_and_checked_with_the_plant() {
+        let mut rig =
+            crate::rig::load("../../launch-configs/stage1-ema-tvc-physical.toml".as_ref()).unwrap();
+        rig.set_model_param("tvc_yaw", "physical.hinge_coulomb", 50.0)
+            .unwrap();
+        let get =
+            |rig: &LoadedRig, i: usize| rig.actuators[i].physical.unwrap().get("hinge_coulomb");
+        assert_eq!(get(&rig, 1), Some(50.0));
+        assert_eq!(get(&rig, 0), Some(200.0));
+        let e = rig
+            .set_model_param("tvc_yaw", "physical.hinge_coulomb", -1.0)
+            .unwrap_err();
+        assert!(matches!(e, SetParamError::Physical { .. }), "{e}");
+        let e = rig
+            .set_model_param("tvc_yaw", "physical.stiction", 1.0)
+            .unwrap_err();
+        assert!(e.to_string().contains("hinge_coulomb_band"), "{e}");
+        assert_eq!(get(&rig, 1), Some(50.0));
+        // The description carries the new value (a log records it).
+        let d = rig.description();
+        let p = d.actuators[1].physical.as_ref().unwrap();
+        assert!(p.parameters.contains(&("hinge_coulomb".into(), 50.0)));
+        // A model parameter of a physical channel rebuilds and stays physical.
+        rig.set_model_param("tvc_yaw", "je", 40.0).unwrap();
+        assert_eq!(get(&rig, 1), Some(50.0));
+        rig.build_rig();
+    }
+
+    #[test]
     fn mistakes_name_what_there_is_and_change_nothing() {
         let mut rig = elevons();
         let e = rig.set_model_param("aileron", "kfb", 1.0).unwrap_err();
@@ -241,6 +270,10 @@ mod tests {
         assert!(matches!(e, SetParamError::Model { .. }), "{e}");
         assert_eq!(rig.actuators[0].plant.nominal.phi(), &phi);
         assert!(split_param("nodot").is_err());
+        let e = rig
+            .set_model_param("elevon_lo", "physical.hinge_coulomb", 1.0)
+            .unwrap_err();
+        assert!(matches!(e, SetParamError::NotPhysical { .. }), "{e}");
         assert_eq!(split_param("a.b.c").unwrap(), ("a", "b.c"));
     }
 }
