@@ -117,11 +117,13 @@ impl PhysicalPlant {
     }
 }
 
-/// The plant of one channel at run time.
+/// The plant of one channel at run time. The physical pair is boxed so a
+/// linear channel stays the size it was (the channel array's footprint is
+/// part of the linear path's speed).
 #[derive(Debug, Clone)]
 pub(crate) enum ChannelPlant {
     Linear(Plant),
-    Physical(PhysicalPlant),
+    Physical(Box<PhysicalPlant>),
 }
 
 impl ChannelPlant {
@@ -129,7 +131,9 @@ impl ChannelPlant {
     pub(crate) fn new(spec: ChannelPlantSpec) -> Result<ChannelPlant, PlantError> {
         Ok(match spec {
             ChannelPlantSpec::Linear(s) => ChannelPlant::Linear(Plant::new(&s)?),
-            ChannelPlantSpec::Physical(s) => ChannelPlant::Physical(PhysicalPlant::new(s)?),
+            ChannelPlantSpec::Physical(s) => {
+                ChannelPlant::Physical(Box::new(PhysicalPlant::new(s)?))
+            }
         })
     }
 
