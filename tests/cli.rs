@@ -576,7 +576,7 @@ fn nonlinear_is_taken_as_the_physical_mode_and_check_prints_it() {
     assert!(out.status.success(), "{}", describe(&out));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
-        stdout.contains("mode physical, ")
+        stdout.contains("mode physical: ")
             && stdout.contains(" sub-step")
             && stdout.contains("hinge_coulomb=2 hinge_coulomb_band=0.01"),
         "{stdout}"

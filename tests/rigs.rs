@@ -27,7 +27,7 @@ fn every_shipped_rig_passes_check() {
         let reported = stdout
             .lines()
             .filter(|l| {
-                (l.contains("mode linear (physical would take ") || l.contains("mode physical, "))
+                (l.contains("mode linear (physical: ") || l.contains("mode physical: "))
                     && l.contains(" sub-step")
             })
             .count();

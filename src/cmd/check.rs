@@ -122,7 +122,7 @@ fn mode_line(act: &actemu_runtime::rig::LoadedActuator, dt_s: f64) -> String {
     let plant = actemu_runtime::rig::physical_plant(&act.model, false, dt_s, &nl);
     let substeps = |p: &actemu_core::NonlinearPlant| {
         format!(
-            "{} sub-step{} (|λ|max {:.0} rad/s)",
+            "{} sub-step{} at |λ|max {:.0} rad/s",
             p.substeps(),
             if p.substeps() == 1 { "" } else { "s" },
             p.lambda_max()
@@ -135,7 +135,7 @@ fn mode_line(act: &actemu_runtime::rig::LoadedActuator, dt_s: f64) -> String {
                 .filter_map(|(k, _)| nl.get(k).filter(|v| *v != 0.0).map(|v| format!("{k}={v}")))
                 .collect();
             format!(
-                "mode physical, {}, {}",
+                "mode physical: {}, {}",
                 substeps(&p),
                 if on.is_empty() {
                     "every non-linearity off".to_string()
@@ -144,7 +144,7 @@ fn mode_line(act: &actemu_runtime::rig::LoadedActuator, dt_s: f64) -> String {
                 }
             )
         }
-        (None, Ok(p)) => format!("mode linear (physical would take {})", substeps(&p)),
+        (None, Ok(p)) => format!("mode linear (physical: {})", substeps(&p)),
         // Loading built the physical plant, so only a linear channel lands here.
         (_, Err(e)) => format!("mode {} (physical mode unavailable: {e})", act.mode()),
     }
