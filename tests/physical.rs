@@ -7,7 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::util::{cmd, describe, read_csv, root, temp_dir, write};
+use crate::util::{cmd, describe, ok_in, read_csv, root, temp_dir, write};
 
 /// The shipped Stage-1 TVC rig text, as shipped (linear).
 fn stage1_linear() -> String {
@@ -45,14 +45,8 @@ fn profile(dir: &Path) -> PathBuf {
     )
 }
 
-fn run_ok(dir: &Path, args: &[&str]) -> String {
-    let o = cmd().current_dir(dir).args(args).output().unwrap();
-    assert!(o.status.success(), "{args:?}: {}", describe(&o));
-    String::from_utf8(o.stdout).unwrap()
-}
-
-/// `sim` of `rig` over the profile: the CSV's δ, δ̇, δ̈ columns.
-fn sim(dir: &Path, rig: &Path, extra: &[&str]) -> (Vec<String>, Vec<Vec<f64>>) {
+/// Stdout of `sim` of `rig` over the profile, with `extra` arguments.
+fn sim_stdout(dir: &Path, rig: &Path, extra: &[&str]) -> String {
     let p = profile(dir);
     let mut args = vec![
         "sim",
@@ -63,7 +57,12 @@ fn sim(dir: &Path, rig: &Path, extra: &[&str]) -> (Vec<String>, Vec<Vec<f64>>) {
         "0.6",
     ];
     args.extend(extra);
-    let (h, rows) = read_csv(&run_ok(dir, &args));
+    ok_in(dir, &args)
+}
+
+/// `sim` of `rig` over the profile: the CSV's δ, δ̇, δ̈ columns.
+fn sim(dir: &Path, rig: &Path, extra: &[&str]) -> (Vec<String>, Vec<Vec<f64>>) {
+    let (h, rows) = read_csv(&sim_stdout(dir, rig, extra));
     let cols: Vec<usize> = (0..h.len())
         .filter(|&i| {
             h[i].ends_with(".delta")
@@ -119,20 +118,7 @@ fn the_shipped_physical_rig_differs_from_linear_and_replays_bit_for_bit() {
         .fold(0.0, f64::max);
     assert!(apart > 1e-4, "max |Δδ| {apart:e} rad");
     // The log says what ran, and replays bit for bit.
-    let p = profile(&dir);
-    run_ok(
-        &dir,
-        &[
-            "sim",
-            shipped.to_str().unwrap(),
-            "--profile",
-            p.to_str().unwrap(),
-            "--duration",
-            "0.6",
-            "--log",
-            log.to_str().unwrap(),
-        ],
-    );
+    sim_stdout(&dir, &shipped, &["--log", log.to_str().unwrap()]);
     let rec = actemu_mcap::recorded_rig(&log).unwrap();
     for act in &rec.actuators {
         let p = act.physical.as_ref().expect("a physical actuator");
@@ -144,7 +130,7 @@ fn the_shipped_physical_rig_differs_from_linear_and_replays_bit_for_bit() {
         assert_eq!(names, known);
         assert!(p.parameters.contains(&("hinge_coulomb".to_string(), 200.0)));
     }
-    let out = run_ok(&dir, &["replay", log.to_str().unwrap(), "--verify"]);
+    let out = ok_in(&dir, &["replay", log.to_str().unwrap(), "--verify"]);
     assert!(out.contains("replayed bit for bit"), "{out}");
 }
 
@@ -158,7 +144,7 @@ fn a_sweep_over_a_physical_parameter_reruns_bit_for_bit_with_sim_set() {
     );
     let p = profile(&dir);
     let (rig_s, p_s) = (rig.to_str().unwrap(), p.to_str().unwrap());
-    let sweep = run_ok(
+    let sweep = ok_in(
         &dir,
         &[
             "sweep",

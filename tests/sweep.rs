@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use crate::util::{cmd, describe, read_csv, root, temp_dir, write};
+use crate::util::{cmd, describe, ok_in, read_csv, root, temp_dir, write};
 
 /// A 0.05 rad step held by a command every 10 ms (the rig's command
 /// timeout would float the rudder otherwise), for 0.5 s.
@@ -14,12 +14,6 @@ fn step_profile(dir: &Path) -> std::path::PathBuf {
     write(dir, "step.csv", &format!("t,rudder.cmd\n{rows}"))
 }
 
-fn run_ok(dir: &Path, args: &[&str]) -> String {
-    let o = cmd().current_dir(dir).args(args).output().unwrap();
-    assert!(o.status.success(), "{args:?}: {}", describe(&o));
-    String::from_utf8(o.stdout).unwrap()
-}
-
 #[test]
 fn every_sweep_row_reruns_bit_for_bit_with_sim_and_its_sim_args() {
     let dir = temp_dir("sweep-grid");
@@ -27,7 +21,7 @@ fn every_sweep_row_reruns_bit_for_bit_with_sim_and_its_sim_args() {
     let rig = root().join("launch-configs/ema-rudder.toml");
     let (rig, profile) = (rig.to_str().unwrap(), profile.to_str().unwrap());
     let sweep = |jobs: &str| {
-        run_ok(
+        ok_in(
             &dir,
             &[
                 "sweep",
@@ -79,7 +73,7 @@ fn every_sweep_row_reruns_bit_for_bit_with_sim_and_its_sim_args() {
     assert!(f(4, "rudder.max_rate_rad_s") > f(0, "rudder.max_rate_rad_s"));
     // The shipped model's own values (kpl 40, je 52.2) are not in the
     // grid, so every row differs from the shipped rig's run.
-    let shipped = read_csv(&run_ok(
+    let shipped = read_csv(&ok_in(
         &dir,
         &["sim", rig, "--profile", profile, "--duration", "0.5"],
     ))
@@ -88,7 +82,7 @@ fn every_sweep_row_reruns_bit_for_bit_with_sim_and_its_sim_args() {
         assert_eq!(row[col("error")], "", "row {r}");
         let mut args = vec!["sim", rig, "--profile", profile, "--duration", "0.5"];
         args.extend(row[col("sim_args")].split(' '));
-        let (_, ticks) = read_csv(&run_ok(&dir, &args));
+        let (_, ticks) = read_csv(&ok_in(&dir, &args));
         assert_eq!(ticks.len(), 1000);
         // peak δ and max |δ̇| from sim's CSV: the very bits of the row.
         let delta: Vec<f64> = ticks.iter().map(|t| t[2].parse().unwrap()).collect();
@@ -137,7 +131,7 @@ fn sim_set_runs_the_rig_file_that_holds_the_value() {
             "0.5",
         ];
         args.extend(extra);
-        run_ok(&dir, &args)
+        ok_in(&dir, &args)
     };
     let set = sim(&f, &["--set", "elevon.kfb=1.5"]);
     assert_eq!(set, sim(&i, &[]));
@@ -193,7 +187,7 @@ fn sweep_and_set_mistakes_name_what_there_is() {
     let e = fails(&["sim", rig, "--profile", profile, "--set", "rudder.kpl"]);
     assert!(e.contains("<actuator>.<param>=<value>"), "{e}");
     // A value the model refuses is that row's error; the others run.
-    let out = run_ok(
+    let out = ok_in(
         &dir,
         &[
             "sweep",
@@ -223,7 +217,7 @@ fn sweep_runs_are_sims_csvs_and_plot_draws_their_envelope() {
     let profile = step_profile(&dir);
     let rig = root().join("launch-configs/ema-rudder.toml");
     let (rig, profile) = (rig.to_str().unwrap(), profile.to_str().unwrap());
-    let summary = run_ok(
+    let summary = ok_in(
         &dir,
         &[
             "sweep",
@@ -247,13 +241,13 @@ fn sweep_runs_are_sims_csvs_and_plot_draws_their_envelope() {
     let mut sim = vec!["sim", rig, "--profile", profile, "--duration", "0.2"];
     sim.extend(args.split(' '));
     let run4 = std::fs::read_to_string(dir.join("runs/run-4.csv")).unwrap();
-    assert_eq!(run4, run_ok(&dir, &sim));
+    assert_eq!(run4, ok_in(&dir, &sim));
 
     let runs: Vec<String> = (0..9).map(|i| format!("runs/run-{i}.csv")).collect();
     let mut args: Vec<&str> = vec!["plot"];
     args.extend(runs.iter().map(String::as_str));
     args.extend(["-s", "delta", "-o", "envelope.svg"]);
-    run_ok(&dir, &args);
+    ok_in(&dir, &args);
     let svg = std::fs::read_to_string(dir.join("envelope.svg")).unwrap();
     for text in [
         "envelope of 9 runs",
@@ -265,7 +259,7 @@ fn sweep_runs_are_sims_csvs_and_plot_draws_their_envelope() {
     }
     assert!(!svg.contains("rate_limited"));
     // A few runs: a line each, named by its file.
-    run_ok(
+    ok_in(
         &dir,
         &[
             "plot",
@@ -280,7 +274,7 @@ fn sweep_runs_are_sims_csvs_and_plot_draws_their_envelope() {
     let svg = std::fs::read_to_string(dir.join("two.svg")).unwrap();
     assert!(svg.contains("run-0") && svg.contains("run-8"));
     // Runs of another length are refused.
-    run_ok(
+    ok_in(
         &dir,
         &[
             "sim",
@@ -313,7 +307,7 @@ fn monte_carlo_draws_are_recorded_seeded_and_rerun_with_sim() {
     let rig = root().join("launch-configs/ema-rudder.toml");
     let (rig, profile) = (rig.to_str().unwrap(), profile.to_str().unwrap());
     let mc = |seed: &str, jobs: &str| {
-        run_ok(
+        ok_in(
             &dir,
             &[
                 "sweep",
@@ -354,7 +348,7 @@ fn monte_carlo_draws_are_recorded_seeded_and_rerun_with_sim() {
     // A row re-runs with its sim_args: the very peak δ.
     let mut sim = vec!["sim", rig, "--profile", profile, "--duration", "0.2"];
     sim.extend(rows[6][col("sim_args")].split(' '));
-    let (_, ticks) = read_csv(&run_ok(&dir, &sim));
+    let (_, ticks) = read_csv(&ok_in(&dir, &sim));
     let peak = ticks
         .iter()
         .map(|t| t[2].parse::<f64>().unwrap())

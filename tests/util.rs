@@ -111,6 +111,13 @@ pub fn describe(o: &Output) -> String {
     )
 }
 
+/// Stdout of `actemu <args>` run from `dir`, which must succeed.
+pub fn ok_in(dir: &Path, args: &[&str]) -> String {
+    let o = cmd().current_dir(dir).args(args).output().unwrap();
+    assert!(o.status.success(), "{args:?}: {}", describe(&o));
+    String::from_utf8(o.stdout).unwrap()
+}
+
 /// Runs `actemu check` on `rig` from `dir`.
 pub fn check_in(dir: &Path, rig: &str) -> Output {
     cmd()
