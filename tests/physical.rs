@@ -130,6 +130,11 @@ fn the_shipped_physical_rig_differs_from_linear_and_replays_bit_for_bit() {
         assert_eq!(names, known);
         assert!(p.parameters.contains(&("hinge_coulomb".to_string(), 200.0)));
     }
+    let info = ok_in(&dir, &["log", "info", log.to_str().unwrap()]);
+    assert!(
+        info.contains("physical:   tvc_pitch (hinge_coulomb=200 hinge_coulomb_band=0.001"),
+        "{info}"
+    );
     let out = ok_in(&dir, &["replay", log.to_str().unwrap(), "--verify"]);
     assert!(out.contains("replayed bit for bit"), "{out}");
 }

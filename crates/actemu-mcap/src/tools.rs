@@ -61,6 +61,9 @@ pub struct LogInfo {
     pub dt_s: f64,
     /// Actuator names.
     pub actuators: Vec<String>,
+    /// The physical-mode actuators, each as `name (key=value …)` with every
+    /// non-linearity parameter the log records (the others run linear).
+    pub physical: Vec<String>,
     /// Ticks recorded.
     pub ticks: u64,
     /// First tick recorded.
@@ -148,6 +151,9 @@ impl fmt::Display for LogInfo {
             self.dt_s
         )?;
         writeln!(f, "actuators:  {}", self.actuators.join(", "))?;
+        if !self.physical.is_empty() {
+            writeln!(f, "physical:   {}", self.physical.join(", "))?;
+        }
         let range = match (self.first_tick, self.last_tick) {
             (Some(a), Some(b)) => format!("ticks {a}..={b}"),
             _ => "no tick".into(),
@@ -306,6 +312,20 @@ pub fn log_info(path: &Path) -> Result<LogInfo, ReadError> {
         actemu_version: h.rig.actemu_version.clone(),
         dt_s: dt,
         actuators: h.rig.names(),
+        physical: h
+            .rig
+            .actuators
+            .iter()
+            .filter_map(|a| {
+                let p = a.physical.as_ref()?;
+                let kv: Vec<String> = p
+                    .parameters
+                    .iter()
+                    .map(|(k, v)| format!("{k}={v}"))
+                    .collect();
+                Some(format!("{} ({})", a.name, kv.join(" ")))
+            })
+            .collect(),
         ticks,
         first_tick: first,
         last_tick: last,
