@@ -80,7 +80,10 @@ impl Lanes {
             if members.len() < MIN_BATCH {
                 continue;
             }
-            let plants: Vec<&Plant> = members.iter().map(|&i| channels[i].plant()).collect();
+            let plants: Vec<&Plant> = members
+                .iter()
+                .filter_map(|&i| channels[i].batchable_plant())
+                .collect();
             let Ok(plants) = PlantBatch::of(&plants) else {
                 // Same kernel size by construction; stepping alone is the
                 // safe answer should that ever not hold.
@@ -153,7 +156,7 @@ impl Lanes {
 
 #[cfg(test)]
 mod tests {
-    use crate::testing::{random_model, servo_with_float};
+    use crate::testing::{physical_servo, random_model, servo_with_float};
     use crate::*;
 
     const DT: f64 = 1e-3;
@@ -215,9 +218,12 @@ mod tests {
     }
 
     /// Mixed sizes: 3-state servos and random models with the 4-state ones
-    /// (one kernel), 6, 8 and 12 states, a lone 5-state plant and flat
-    /// 14-state ones (stepped alone).
-    fn spec(i: usize) -> PlantSpec {
+    /// (one kernel), 6, 8 and 12 states; stepped alone: a lone 5-state
+    /// plant, flat 14-state ones and a physical-mode servo.
+    fn spec(i: usize) -> ChannelPlantSpec {
+        if i == 12 {
+            return physical_servo(DT, 45.0, Nonlinearities::default()).into();
+        }
         match i % 7 {
             0 => servo_with_float(DT, 40.0 + i as f64),
             1 => random_model(4, DT, i as u64),
@@ -228,6 +234,7 @@ mod tests {
             5 => random_model(14, DT, i as u64),
             _ => random_model(3, DT, i as u64),
         }
+        .into()
     }
 
     fn rig(batching: bool) -> Rig {
@@ -259,7 +266,8 @@ mod tests {
     fn batched_rig_is_bit_identical_to_every_channel_stepped_alone() {
         let (mut a, mut b) = (rig(true), rig(false));
         assert_eq!(b.batched_channels(), 0);
-        // Kernel 4 (3 + 4 states), 6, 8 and 12; not the lone 5 or flat 14.
+        // Kernel 4 (3 + 4 states), 6, 8 and 12; not the lone 5, the flat
+        // 14 or the physical servo.
         assert_eq!(a.batched_channels(), N - 1 - 3);
         let mut f = InputFrame::new(N);
         let mut rng = crate::rng::Rng::seed_from(11);

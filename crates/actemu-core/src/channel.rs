@@ -14,7 +14,7 @@ use crate::config::{
     RateLimit, TimeoutAction,
 };
 use crate::io::ChannelInput;
-use crate::plant::Plant;
+use crate::plant::{ChannelPlant, Plant};
 use crate::rng::Rng;
 use crate::status::{ChannelStatus, Flags};
 
@@ -213,7 +213,7 @@ pub(crate) struct Channel {
 impl Channel {
     pub(crate) fn new(
         cfg: ChannelConfig,
-        plant: Plant,
+        plant: ChannelPlant,
         dt_s: f64,
         seed: u64,
     ) -> Result<Channel, ConfigError> {
@@ -311,20 +311,19 @@ impl Channel {
     }
 
     /// The plant being stepped.
-    pub(crate) fn plant(&self) -> &Plant {
+    pub(crate) fn plant(&self) -> &ChannelPlant {
         &self.plant.plant
     }
 
     /// The plant, to set its state.
-    pub(crate) fn plant_mut(&mut self) -> &mut Plant {
+    pub(crate) fn plant_mut(&mut self) -> &mut ChannelPlant {
         &mut self.plant.plant
     }
 
     /// The plant if the rig may step it in a [`crate::PlantBatch`] (a
     /// fixed-size kernel); `None` steps it alone, in [`Channel::step`].
     pub(crate) fn batchable_plant(&self) -> Option<&Plant> {
-        let p = &self.plant.plant;
-        p.is_fixed_size().then_some(p)
+        self.plant.plant.linear().filter(|p| p.is_fixed_size())
     }
 
     /// The counters of every stage.

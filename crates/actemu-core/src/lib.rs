@@ -140,6 +140,7 @@ mod config;
 mod csv;
 mod description;
 mod io;
+mod limits_request;
 mod lockstep;
 mod names;
 pub mod notify;
@@ -171,14 +172,17 @@ pub use crate::config::{
 pub use crate::csv::{csv_cells, csv_header, csv_row, csv_state_cells, csv_state_columns};
 pub use crate::description::{
     ActuatorDescription, ContinuousDescription, DescriptionError, DiscreteDescription,
-    RigDescription, RowMajorMatrix,
+    PhysicalDescription, RigDescription, RowMajorMatrix,
 };
 pub use crate::io::{
-    AppliedFailure, ChannelInput, FailureAcks, FailureAction, FailureCommand, FailureLogReceiver,
-    FailureLogSink, FailureReceiver, FailureSender, InputBus, InputFrame, InputSampler,
-    InputWriter, OUTPUT_RECORD_BYTES, OUTPUT_RING_MAX_BYTES, OutputReceiver, OutputRecord,
-    OutputSink, Sample, TickBuf, TickFrame, TickHook, WriteError, failure_log, failure_queue,
-    failure_queue_acked, output_ring, output_ring_capacity,
+    Applied, AppliedFailure, AppliedLimits, ChannelInput, FailureAcks, FailureAction,
+    FailureCommand, FailureLogReceiver, FailureLogSink, FailureReceiver, FailureSender, InputBus,
+    InputFrame, InputSampler, InputWriter, OUTPUT_RECORD_BYTES, OUTPUT_RING_MAX_BYTES,
+    OutputReceiver, OutputRecord, OutputSink, Sample, TickBuf, TickCommand, TickFrame, TickHook,
+    WriteError, failure_log, failure_queue, failure_queue_acked, output_ring, output_ring_capacity,
+};
+pub use crate::limits_request::{
+    LimitKey, LimitValue, LimitsChange, LimitsRequest, LimitsRequestError,
 };
 pub use crate::lockstep::{FromPorts, InputSource, LockstepEnd, SinkError, TickSink};
 pub use crate::names::{MAX_CHANNELS, is_valid_actuator_name, is_valid_rig_name};
@@ -186,8 +190,9 @@ pub use crate::names::{RIG_NAME_RULE, ros_namespace, ros_token};
 pub use crate::outfile::create_output_file;
 pub use crate::permit::{GateError, TickGate, TickPermit};
 pub use crate::plant::{
-    MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, Plant,
-    PlantBatch, PlantBatchError, PlantError, PlantSpec, substep_count,
+    ChannelPlantSpec, MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant,
+    Nonlinearities, PhysicalSpec, Plant, PlantBatch, PlantBatchError, PlantError, PlantSpec,
+    substep_count,
 };
 #[cfg(feature = "tokio")]
 pub use crate::port::port_runtime;

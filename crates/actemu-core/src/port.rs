@@ -42,6 +42,11 @@ pub struct RigInfo {
     pub name: String,
     /// The actuator names, in channel order.
     pub actuators: Vec<String>,
+    /// The channels' configurations as the rig file built them, in channel
+    /// order (what a run-time limits request is checked against,
+    /// [`crate::LimitsRequest::command`]); empty while the rig file is
+    /// still being checked.
+    pub channels: Vec<crate::ChannelConfig>,
     /// The tick period, s.
     pub dt_s: f64,
     /// The tick rate, Hz.
@@ -321,15 +326,17 @@ impl<'a> PortContext<'a> {
         permit
     }
 
-    /// A failure queue of `capacity` commands into the tick.
+    /// A command queue of `capacity` commands into the tick: failure
+    /// commands and limits changes ([`crate::TickCommand`]).
     pub fn failure_queue(&mut self, capacity: usize) -> FailureSender {
         let (tx, rx) = failure_queue(capacity);
         self.failures.push(rx);
         tx
     }
 
-    /// A failure queue of `capacity` commands whose tick acknowledges each
-    /// command with the tick it acted at ([`crate::failure_queue_acked`]).
+    /// A command queue of `capacity` commands (failures and limits changes)
+    /// whose tick acknowledges each command with the tick it acted at and
+    /// the rig's verdict ([`crate::failure_queue_acked`]).
     pub fn failure_queue_acked(&mut self, capacity: usize) -> (FailureSender, FailureAcks) {
         let (tx, rx, acks) = failure_queue_acked(capacity);
         self.failures.push(rx);

@@ -4,7 +4,7 @@ use crate::batching::Lanes;
 use crate::channel::{ActiveFailures, Channel, ChannelCounters, FailureError, LimitsError};
 use crate::config::{ChannelConfig, ConfigError, Failure, FailureKind, PositionLimits, RateLimit};
 use crate::io::{FailureAction, FailureCommand, InputFrame};
-use crate::plant::{Plant, PlantError, PlantSpec};
+use crate::plant::{ChannelPlant, ChannelPlantSpec, PlantError};
 use crate::rng::SplitMix64;
 use crate::status::ChannelStatus;
 
@@ -18,6 +18,26 @@ pub struct LimitsCommand {
     pub rate_limit: Option<RateLimit>,
     /// The new command position limits, if they change.
     pub position_limits: Option<PositionLimits>,
+}
+
+impl LimitsCommand {
+    /// The change in words, for logs and answers:
+    /// `limits elevon_lo rate 0.1 rad/s position -0.2..0.2 rad` (`name` is
+    /// the channel's actuator; an asymmetric rate shows up and down).
+    pub fn describe(&self, name: &str) -> String {
+        let mut t = format!("limits {name}");
+        if let Some(r) = self.rate_limit {
+            if r.up_rad_s == r.down_rad_s {
+                t += &format!(" rate {} rad/s", r.up_rad_s);
+            } else {
+                t += &format!(" rate up {} down {} rad/s", r.up_rad_s, r.down_rad_s);
+            }
+        }
+        if let Some(p) = self.position_limits {
+            t += &format!(" position {}..{} rad", p.min_rad, p.max_rad);
+        }
+        t
+    }
 }
 
 /// Why a rig could not be built. Names the channel by index and name.
@@ -74,7 +94,7 @@ pub struct RigBuilder {
     dt_s: f64,
     seed: u64,
     batching: bool,
-    channels: Vec<(ChannelConfig, PlantSpec)>,
+    channels: Vec<(ChannelConfig, ChannelPlantSpec)>,
 }
 
 impl RigBuilder {
@@ -102,9 +122,15 @@ impl RigBuilder {
         self.batching = on;
         self
     }
-    /// Adds a channel (its index is the number of channels added before it).
-    pub fn channel(mut self, config: ChannelConfig, plant: PlantSpec) -> RigBuilder {
-        self.channels.push((config, plant));
+    /// Adds a channel (its index is the number of channels added before it):
+    /// a linear [`PlantSpec`](crate::PlantSpec) or a physical-mode
+    /// [`PhysicalSpec`](crate::PhysicalSpec).
+    pub fn channel(
+        mut self,
+        config: ChannelConfig,
+        plant: impl Into<ChannelPlantSpec>,
+    ) -> RigBuilder {
+        self.channels.push((config, plant.into()));
         self
     }
     /// Validates every channel and allocates everything the tick will need.
@@ -123,7 +149,7 @@ impl RigBuilder {
         let mut channels = Vec::with_capacity(self.channels.len());
         for (index, (cfg, spec)) in self.channels.into_iter().enumerate() {
             let name = cfg.name.clone();
-            let plant = Plant::new(&spec).map_err(|source| RigBuildError::Plant {
+            let plant = ChannelPlant::new(spec).map_err(|source| RigBuildError::Plant {
                 index,
                 name: name.clone(),
                 source,

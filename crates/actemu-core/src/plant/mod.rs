@@ -13,10 +13,13 @@
 use actemu_lti::Discrete;
 
 mod batch;
+mod channel_plant;
 mod nonlinear;
 
 pub(crate) use batch::LaneIo;
 pub use batch::{PlantBatch, PlantBatchError};
+pub(crate) use channel_plant::ChannelPlant;
+pub use channel_plant::{ChannelPlantSpec, PhysicalSpec};
 pub use nonlinear::{
     MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, substep_count,
 };
