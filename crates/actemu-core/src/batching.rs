@@ -192,7 +192,7 @@ mod tests {
             },
             // On every other channel: the plant guard needs a δ the stops
             // do not hold.
-            stops: (i % 2 == 0).then_some(Stops {
+            stops: i.is_multiple_of(2).then_some(Stops {
                 min_rad: -0.05,
                 max_rad: 0.05,
             }),
