@@ -6,12 +6,15 @@
 //! 1–10, or the whole step for a channel in no batch), one batched plant
 //! step per kernel size, and every batched channel's stages after the plant.
 //! Each channel keeps its own [`Plant`] with its state (the first pass
-//! copies it into the batch's lanes, the last one back), so the stops, `stuck`, the plant guard and
-//! [`crate::Rig::state`] work on it exactly as without batching, and every
+//! copies it into the batch's lanes, the last one back), so the stops,
+//! `stuck`, the plant guard and [`crate::Rig::state`] work on it exactly as
+//! without batching, and every
 //! output bit is the one-by-one step's (`PlantBatch` forms each lane's sums
 //! in [`Plant::step`]'s order). A `stuck` channel's lane is stepped but its
 //! result dropped, so its state stays latched; the `float` variant is a
-//! per-lane switch of coefficients inside the batch.
+//! per-lane switch of coefficients inside the batch. A physical-mode
+//! channel, a flat (more than 12 states) one and one whose kernel size has
+//! too few channels step alone, as every channel did before batching.
 //!
 //! Measured in `bench/plant_step.rs` ("Rig scaling").
 
@@ -24,7 +27,8 @@ use crate::status::ChannelStatus;
 /// chunk of lanes. A batch of two pays for four lanes of work and the
 /// copies in and out, and was slower than stepping the two alone in
 /// `bench/plant_step.rs` (mixed rig of 2 channels: 17.0 against 13.1 ns per
-/// bare channel-step); from four lanes on it was level or faster.
+/// bare channel-step); from four lanes on the full-chain channel was level
+/// or faster (a bare 4-state channel up to 1.4 ns slower).
 const MIN_BATCH: usize = 4;
 
 /// The channels of one kernel size and the per-lane buffers of their
