@@ -31,6 +31,13 @@ use crate::status::ChannelStatus;
 /// or faster (a bare 4-state channel up to 1.4 ns slower).
 const MIN_BATCH: usize = 4;
 
+/// The smallest kernel that is batched. At 4 states (and 3, zero-padded)
+/// the plant is too small a share of the channel for the lanes to pay for
+/// their copies: in `bench/plant_step.rs` ("one model size") 4 × 4 to
+/// 4 × 256 channels were level with the full chain and up to 1.4 ns per
+/// channel-step slower bare, where 8 and 12 states gained up to 19 %.
+const MIN_KERNEL_STATES: usize = 5;
+
 /// The channels of one kernel size and the per-lane buffers of their
 /// batched step (allocated at build, reused every tick).
 #[derive(Debug, Clone)]
@@ -59,9 +66,8 @@ pub(crate) struct Lanes {
 }
 
 impl Lanes {
-    /// Groups `channels` by kernel size (a 3-state plant runs the 4-state
-    /// kernel, so 3 and 4 states share a batch). A channel with no
-    /// fixed-size kernel, or whose size has fewer than [`MIN_BATCH`]
+    /// Groups `channels` by kernel size, from [`MIN_KERNEL_STATES`] on. A
+    /// channel with no fixed-size kernel, or whose size has fewer than [`MIN_BATCH`]
     /// channels, steps alone; with `batching` off, every channel does.
     pub(crate) fn build(channels: &[Channel], batching: bool) -> Lanes {
         let mut lane_of = vec![None; channels.len()];
@@ -69,7 +75,11 @@ impl Lanes {
         if !batching {
             return Lanes { batches, lane_of };
         }
-        let sizes = |ch: &Channel| ch.batchable_plant().and_then(Plant::kernel_states);
+        let sizes = |ch: &Channel| {
+            ch.batchable_plant()
+                .and_then(Plant::kernel_states)
+                .filter(|&n| n >= MIN_KERNEL_STATES)
+        };
         let mut done = vec![false; channels.len()];
         for first in 0..channels.len() {
             let Some(size) = sizes(&channels[first]).filter(|_| !done[first]) else {
@@ -221,9 +231,9 @@ mod tests {
         }
     }
 
-    /// Mixed sizes: 3-state servos and random models with the 4-state ones
-    /// (one kernel), 6, 8 and 12 states; stepped alone: a lone 5-state
-    /// plant, flat 14-state ones and a physical-mode servo.
+    /// Mixed sizes: batched, 6, 8 and 12 states; stepped alone, 3-state
+    /// servos and random models and 4-state ones, a lone 5-state plant,
+    /// flat 14-state ones and a physical-mode servo.
     fn spec(i: usize) -> ChannelPlantSpec {
         if i == 12 {
             return physical_servo(DT, 45.0, Nonlinearities::default()).into();
@@ -270,9 +280,10 @@ mod tests {
     fn batched_rig_is_bit_identical_to_every_channel_stepped_alone() {
         let (mut a, mut b) = (rig(true), rig(false));
         assert_eq!(b.batched_channels(), 0);
-        // Kernel 4 (3 + 4 states), 6, 8 and 12; not the lone 5, the flat
-        // 14 or the physical servo.
-        assert_eq!(a.batched_channels(), N - 1 - 3);
+        // Four channels each of 6, 8 and 12 states; not the 3- and
+        // 4-state ones (below the smallest batched kernel), the lone 5, the
+        // flat 14 or the physical servo.
+        assert_eq!(a.batched_channels(), 12);
         let mut f = InputFrame::new(N);
         let mut rng = crate::rng::Rng::seed_from(11);
         for k in 0..2000u64 {
@@ -291,13 +302,13 @@ mod tests {
             }
             if k == 500 {
                 for r in [&mut a, &mut b] {
-                    r.set_failure(8, Failure::Stuck).unwrap();
+                    r.set_failure(16, Failure::Stuck).unwrap();
                     r.set_failure(9, Failure::Float).unwrap();
                 }
             }
             if k == 700 {
                 for r in [&mut a, &mut b] {
-                    r.clear_all_failures(8).unwrap();
+                    r.clear_all_failures(16).unwrap();
                     r.clear_all_failures(9).unwrap();
                     let x = vec![0.01; r.state(10).unwrap().len()];
                     assert!(r.set_state(10, &x));
