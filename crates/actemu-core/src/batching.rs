@@ -34,8 +34,8 @@ const MIN_BATCH: usize = 4;
 /// The smallest kernel that is batched. At 4 states (and 3, zero-padded)
 /// the plant is too small a share of the channel for the lanes to pay for
 /// their copies: in `bench/plant_step.rs` ("one model size") 4 × 4 to
-/// 4 × 256 channels were level with the full chain and up to 1.4 ns per
-/// channel-step slower bare, where 8 and 12 states gained up to 19 %.
+/// 4 × 256 channels were level with the full chain and up to 2.2 ns per
+/// channel-step slower bare, where 8 and 12 states gained up to 16 %.
 const MIN_KERNEL_STATES: usize = 5;
 
 /// The channels of one kernel size and the per-lane buffers of their
