@@ -28,15 +28,10 @@ use crate::status::ChannelStatus;
 /// copies in and out, and was slower than stepping the two alone in
 /// `bench/plant_step.rs` (mixed rig of 2 channels: 17.0 against 13.1 ns per
 /// bare channel-step); from four lanes on the full-chain channel was level
-/// or faster (a bare 4-state channel up to 1.4 ns slower).
+/// or faster (a bare 4-state channel up to 2.2 ns slower; leaving the
+/// 4-state kernel out removed that but cost the full chain 1–6 % on the
+/// 256-channel mixed rig, the case batching is for).
 const MIN_BATCH: usize = 4;
-
-/// The smallest kernel that is batched. At 4 states (and 3, zero-padded)
-/// the plant is too small a share of the channel for the lanes to pay for
-/// their copies: in `bench/plant_step.rs` ("one model size") 4 × 4 to
-/// 4 × 256 channels were level with the full chain and up to 2.2 ns per
-/// channel-step slower bare, where 8 and 12 states gained up to 16 %.
-const MIN_KERNEL_STATES: usize = 5;
 
 /// The channels of one kernel size and the per-lane buffers of their
 /// batched step (allocated at build, reused every tick).
@@ -66,8 +61,9 @@ pub(crate) struct Lanes {
 }
 
 impl Lanes {
-    /// Groups `channels` by kernel size, from [`MIN_KERNEL_STATES`] on. A
-    /// channel with no fixed-size kernel, or whose size has fewer than [`MIN_BATCH`]
+    /// Groups `channels` by kernel size (a 3-state plant runs the 4-state
+    /// kernel, so 3 and 4 states share a batch). A channel with no
+    /// fixed-size kernel, or whose size has fewer than [`MIN_BATCH`]
     /// channels, steps alone; with `batching` off, every channel does.
     pub(crate) fn build(channels: &[Channel], batching: bool) -> Lanes {
         let mut lane_of = vec![None; channels.len()];
@@ -75,11 +71,7 @@ impl Lanes {
         if !batching {
             return Lanes { batches, lane_of };
         }
-        let sizes = |ch: &Channel| {
-            ch.batchable_plant()
-                .and_then(Plant::kernel_states)
-                .filter(|&n| n >= MIN_KERNEL_STATES)
-        };
+        let sizes = |ch: &Channel| ch.batchable_plant().and_then(Plant::kernel_states);
         let mut done = vec![false; channels.len()];
         for first in 0..channels.len() {
             let Some(size) = sizes(&channels[first]).filter(|_| !done[first]) else {
@@ -231,9 +223,9 @@ mod tests {
         }
     }
 
-    /// Mixed sizes: batched, 6, 8 and 12 states; stepped alone, 3-state
-    /// servos and random models and 4-state ones, a lone 5-state plant,
-    /// flat 14-state ones and a physical-mode servo.
+    /// Mixed sizes: 3-state servos and random models with the 4-state ones
+    /// (one kernel), 6, 8 and 12 states; stepped alone: a lone 5-state
+    /// plant, flat 14-state ones and a physical-mode servo.
     fn spec(i: usize) -> ChannelPlantSpec {
         if i == 12 {
             return physical_servo(DT, 45.0, Nonlinearities::default()).into();
@@ -280,10 +272,9 @@ mod tests {
     fn batched_rig_is_bit_identical_to_every_channel_stepped_alone() {
         let (mut a, mut b) = (rig(true), rig(false));
         assert_eq!(b.batched_channels(), 0);
-        // Four channels each of 6, 8 and 12 states; not the 3- and
-        // 4-state ones (below the smallest batched kernel), the lone 5, the
-        // flat 14 or the physical servo.
-        assert_eq!(a.batched_channels(), 12);
+        // Kernel 4 (3 + 4 states), 6, 8 and 12; not the lone 5, the flat
+        // 14 or the physical servo.
+        assert_eq!(a.batched_channels(), N - 1 - 3);
         let mut f = InputFrame::new(N);
         let mut rng = crate::rng::Rng::seed_from(11);
         for k in 0..2000u64 {
