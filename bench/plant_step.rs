@@ -399,6 +399,7 @@ fn nonlinear_table(steps: usize) {
     let friction = Nonlinearities {
         hinge_coulomb: 200.0,
         hinge_coulomb_band: 1e-3,
+        ..Default::default()
     };
     println!(
         "## Non-linear physical mode beside the linear step, ns per channel-step at dt = {DT} s (min of {REPS} runs of {steps} steps)\n"

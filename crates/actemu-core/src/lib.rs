@@ -185,8 +185,8 @@ pub use crate::names::{RIG_NAME_RULE, ros_namespace, ros_token};
 pub use crate::outfile::create_output_file;
 pub use crate::permit::{GateError, TickGate, TickPermit};
 pub use crate::plant::{
-    MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, Plant,
-    PlantBatch, PlantBatchError, PlantError, PlantSpec, substep_count,
+    Law, MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, Plant,
+    PlantBatch, PlantBatchError, PlantError, PlantSpec, Site, hinge_sites, positive, substep_count,
 };
 #[cfg(feature = "tokio")]
 pub use crate::port::port_runtime;

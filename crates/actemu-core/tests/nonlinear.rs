@@ -116,6 +116,7 @@ fn hinge_coulomb_friction_slows_a_shipped_servo() {
     let friction = Nonlinearities {
         hinge_coulomb: 2000.0,
         hinge_coulomb_band: 1e-3,
+        ..Default::default()
     };
     let run = |nl| {
         let mut p = nonlinear_plant(m, nl);

@@ -14,6 +14,7 @@ use nalgebra::DVector;
 use crate::params::{
     Compensator, EmaAParams, EmaBParams, HydraulicAParams, HydraulicBParams, SimpleParams,
 };
+use crate::physical::{PhysicalPoint, PhysicalSite};
 
 /// The derived series stiffnesses of a model, where it has them.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,6 +61,50 @@ pub(crate) struct Core {
     pub states: Vec<&'static str>,
     pub delta: usize,
     pub delta_dot: usize,
+    /// Where the physical mode's non-linearities act (the hinge's are the
+    /// runtime's, along the TL column every model has).
+    pub sites: Vec<CoreSite>,
+}
+
+/// A [`PhysicalSite`] on the core states, its signal possibly through the
+/// compensated servo signal `ef` (known only once [`assemble`] closed the
+/// loop).
+pub(crate) struct CoreSite {
+    pub point: PhysicalPoint,
+    pub x: DVector<f64>,
+    pub u: [f64; 2],
+    /// The weight of `ef` in the signal.
+    pub ef: f64,
+    pub after: Option<(PhysicalPoint, f64)>,
+    pub column: DVector<f64>,
+    pub bound: bool,
+    pub rate_state: Option<usize>,
+}
+
+impl CoreSite {
+    /// A site at `point` on `n0` core states with every weight zero.
+    fn new(point: PhysicalPoint, n0: usize) -> CoreSite {
+        CoreSite {
+            point,
+            x: DVector::zeros(n0),
+            u: [0.0; 2],
+            ef: 0.0,
+            after: None,
+            column: DVector::zeros(n0),
+            bound: false,
+            rate_state: None,
+        }
+    }
+
+    /// A friction site: the signal is the rate state `rate`, the column
+    /// `1/inertia` on it (a torque on that inertia).
+    fn rate(point: PhysicalPoint, n0: usize, rate: usize, inertia: f64) -> CoreSite {
+        let mut s = CoreSite::new(point, n0);
+        s.x[rate] = 1.0;
+        s.column[rate] = 1.0 / inertia;
+        s.rate_state = Some(rate);
+        s
+    }
 }
 
 /// The assembled model and where δ and δ̇ are in its state vector.
@@ -67,6 +112,7 @@ pub(crate) struct Assembled {
     pub ss: StateSpace,
     pub delta: usize,
     pub delta_dot: usize,
+    pub sites: Vec<PhysicalSite>,
 }
 
 pub(crate) const INPUT_NAMES: [&str; 2] = [
@@ -157,6 +203,35 @@ pub(crate) fn assemble(core: Core, comp: &Compensator) -> Result<Assembled, Stat
         }
     }
 
+    // ef over the whole state: k_e·(Ec·x + Eu·u) + the compensator output.
+    let mut ef_x = vec![0.0; n];
+    for j in 0..n0 {
+        ef_x[j] = k_e * core.ec[j];
+    }
+    for &(c, w) in &comp_out {
+        ef_x[c] += w;
+    }
+    let sites = core
+        .sites
+        .iter()
+        .map(|s| PhysicalSite {
+            point: s.point,
+            signal_state: (0..n)
+                .map(|j| if j < n0 { s.x[j] } else { 0.0 } + s.ef * ef_x[j])
+                .collect(),
+            signal_input: [
+                s.u[0] + s.ef * k_e * core.eu[0],
+                s.u[1] + s.ef * k_e * core.eu[1],
+            ],
+            signal_after: s.after,
+            column: (0..n)
+                .map(|j| if j < n0 { s.column[j] } else { 0.0 })
+                .collect(),
+            bound: s.bound,
+            rate_state: s.rate_state,
+        })
+        .collect();
+
     let (c, d) = outputs(&a, &b, core.delta, core.delta_dot);
     let mut states: Vec<String> = core.states.iter().map(|s| s.to_string()).collect();
     match nc {
@@ -176,6 +251,7 @@ pub(crate) fn assemble(core: Core, comp: &Compensator) -> Result<Assembled, Stat
         ss,
         delta: core.delta,
         delta_dot: core.delta_dot,
+        sites,
     })
 }
 
@@ -249,7 +325,12 @@ pub(crate) fn simple(p: &SimpleParams) -> Core {
     g[xp] = p.ka * p.ksv;
     ec[xp] = -p.kfb * ratio;
     ec[d] = -p.kfb * (1.0 - ratio) * p.r;
+    // The piston rate ẋp = Ka·Ksv·ef: its limit is the valve's flow limit.
+    let mut rate = CoreSite::new(PhysicalPoint::PistonRate, 3);
+    rate.ef = p.ka * p.ksv;
+    rate.column[xp] = 1.0;
     Core {
+        sites: vec![rate],
         a0,
         b0,
         g,
@@ -295,7 +376,21 @@ pub(crate) fn hydraulic_a(p: &HydraulicAParams) -> Core {
     b0[(dd, 1)] = 1.0 / p.ie;
     ec[pl] = -p.kf * p.a / p.km;
     ec[d] = -p.kf * p.r;
+    // Qv = Kv·(Ka·ef − Kdpf·Pdpf) enters ṖL (and Ṗdpf, which follows ṖL)
+    // through 1/cap (eq. 4.3.2.9).
+    let mut flow = CoreSite::new(PhysicalPoint::ValveFlow, 4);
+    flow.x[pd] = -p.kv * p.kdpf;
+    flow.ef = p.kv * p.ka;
+    flow.column[pl] = 1.0 / cap;
+    flow.column[pd] = 1.0 / cap;
+    // The relief valve bounds PL; the DPF state moves with it.
+    let mut relief = CoreSite::new(PhysicalPoint::LoadPressure, 4);
+    relief.x[pl] = 1.0;
+    relief.column[pl] = 1.0;
+    relief.column[pd] = 1.0;
+    relief.bound = true;
     Core {
+        sites: vec![flow, relief],
         a0,
         b0,
         g,
@@ -337,7 +432,22 @@ pub(crate) fn hydraulic_b(p: &HydraulicBParams) -> Core {
     b0[(dd, 1)] = 1.0 / p.ie;
     ec[xr] = -p.kfb * ratio;
     ec[d] = -p.kfb * p.r * (1.0 - ratio);
+    // The ram rate ẋr = Kact·(Kav·ef − TD) is the valve flow over the piston
+    // area; the DPF torque follows ḞL = Kt·(ẋr − R·δ̇).
+    let mut rate = CoreSite::new(PhysicalPoint::RamRate, 4);
+    rate.x[td] = -p.kact;
+    rate.ef = p.kact * p.kav;
+    rate.column[xr] = 1.0;
+    rate.column[td] = kk;
+    // The relief bounds FL = Kt·(xr − R·δ) by moving xr (and TD with ḞL).
+    let mut relief = CoreSite::new(PhysicalPoint::RamForce, 4);
+    relief.x[xr] = p.kt;
+    relief.x[d] = -p.kt * p.r;
+    relief.column[xr] = 1.0;
+    relief.column[td] = kk;
+    relief.bound = true;
     Core {
+        sites: vec![rate, relief],
         a0,
         b0,
         g,
@@ -399,6 +509,32 @@ pub(crate) fn ema_a(p: &EmaAParams) -> Core {
     }
     ec[th] = -p.gv * (p.kpl * p.bi * xf_th + p.kpm);
     ec[d] = -p.gv * p.kpl * (1.0 + p.bi * xf_d);
+    // Vo = Ka·Vi with Vi = ef − Kv·Θ̇; the current (Vo − Kemf·Θ̇)/Rm makes
+    // the torque Kt·I (eqs. 4.3.4.6–4.3.4.7).
+    let mut volt = CoreSite::new(PhysicalPoint::AmplifierVoltage, n);
+    let mut amps = CoreSite::new(PhysicalPoint::MotorCurrent, n);
+    if dynamics {
+        let (vo, tm) = (4, 5);
+        volt.x[vo] = 1.0;
+        volt.column[vo] = 1.0;
+        volt.bound = true;
+        amps.x[vo] = 1.0 / p.rm;
+        amps.x[thd] = -p.kemf / p.rm;
+        amps.column[tm] = p.kt / p.tm;
+    } else {
+        volt.x[thd] = -p.ka * p.kv;
+        volt.ef = p.ka;
+        volt.column[thd] = kmot / p.jm;
+        amps.x[thd] = -(p.ka * p.kv + p.kemf) / p.rm;
+        amps.ef = p.ka / p.rm;
+        amps.after = Some((PhysicalPoint::AmplifierVoltage, 1.0 / p.rm));
+        amps.column[thd] = p.kt / p.jm;
+    }
+    let sites = vec![
+        volt,
+        amps,
+        CoreSite::rate(PhysicalPoint::MotorRate, n, thd, p.jm),
+    ];
     let mut states = vec![
         "Motor Rotation Angle (Theta), (rad)",
         "Motor Rate (Theta-dot), (rad/sec)",
@@ -415,6 +551,7 @@ pub(crate) fn ema_a(p: &EmaAParams) -> Core {
         g,
         ec,
         eu: [p.gv * p.gp, 0.0],
+        sites,
         states,
         delta: d,
         delta_dot: dd,
@@ -460,7 +597,27 @@ pub(crate) fn ema_b(p: &EmaBParams) -> Core {
     ec[th] = p.kpl * a0[(ie, th)];
     ec[d] = p.kpl * a0[(ie, d)];
     ec[ie] = p.ki;
+    // The controller output vi = ef − Krf·μ̇ drives the motor as Kv·vi
+    // (eq. 4.3.5.1); the current amplifier (Simulink Kamp, Alim) limits it.
+    let mut vi = CoreSite::new(PhysicalPoint::ControllerOutput, 7);
+    vi.x[mud] = -p.krf;
+    vi.ef = 1.0;
+    vi.column[mud] = p.kv / p.jm;
+    // ε = μ/Ngr − θ in the gear spring: Keff·Kgs·ε on the screw (4.3.5.3),
+    // −Kgs·ε/Ngr on the motor (4.3.5.1).
+    let mut gear = CoreSite::new(PhysicalPoint::GearDeflection, 7);
+    gear.x[mu] = 1.0 / p.ngr;
+    gear.x[th] = -1.0;
+    gear.column[thd] = p.keff * p.kgs / p.ja;
+    gear.column[mud] = -p.kgs / (p.ngr * p.jm);
     Core {
+        sites: vec![
+            vi,
+            gear,
+            // −Kc·sign(μ̇) (eq. 4.3.5.1) and −Kc·sign(θ̇) (eq. 4.3.5.3).
+            CoreSite::rate(PhysicalPoint::MotorRate, 7, mud, p.jm),
+            CoreSite::rate(PhysicalPoint::ScrewRate, 7, thd, p.ja),
+        ],
         a0,
         b0,
         g,

@@ -50,6 +50,7 @@ mod input;
 mod matlab;
 mod model;
 mod params;
+mod physical;
 mod qdr;
 
 pub use crate::build::{Hinge, Stiffness};
@@ -66,6 +67,7 @@ pub use crate::params::{
     ActuatorKind, ActuatorParams, Compensator, EmaAParams, EmaBParams, HydraulicAParams,
     HydraulicBParams, ParamSpec, Rule, SimpleParams,
 };
+pub use crate::physical::{PhysicalPoint, PhysicalSite};
 pub use crate::qdr::{
     COLUMNS_PER_GROUP, MAX_QDR_SIZE, QdrParseError, QdrSystem, format_entry, parse_qdr, read_qdr,
 };

@@ -9,6 +9,7 @@ use nalgebra::Complex;
 
 use crate::build::{self, Core, Hinge, Stiffness};
 use crate::params::{ActuatorKind, ActuatorParams, Compensator, Rule};
+use crate::physical::PhysicalSite;
 
 /// Where a data set came from, for error messages.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -123,6 +124,7 @@ impl ActuatorData {
                 data: self.clone(),
                 ss: p.ss,
                 float_ss: p.float_ss,
+                physical: p.sites,
                 delta_state: p.delta,
                 delta_dot_state: p.delta_dot,
                 stiffness: p.stiffness,
@@ -240,6 +242,7 @@ impl Unbuildable {
 /// Everything [`ActuatorData::build`] computes.
 struct Parts {
     ss: StateSpace,
+    sites: Vec<PhysicalSite>,
     float_ss: StateSpace,
     delta: usize,
     delta_dot: usize,
@@ -307,6 +310,7 @@ fn parts(params: &ActuatorParams, comp: &Compensator) -> Result<Parts, Unbuildab
         ss,
         delta,
         delta_dot,
+        sites,
     } = build::assemble(core, comp).map_err(|_| Unbuildable::NonFinite)?;
     let float_ss =
         build::float_variant(&ss, delta, delta_dot, hinge).map_err(|_| Unbuildable::NonFinite)?;
@@ -329,6 +333,7 @@ fn parts(params: &ActuatorParams, comp: &Compensator) -> Result<Parts, Unbuildab
     };
     Ok(Parts {
         ss,
+        sites,
         float_ss,
         delta,
         delta_dot,
@@ -387,6 +392,9 @@ pub struct ActuatorModel {
     /// The float (zero actuator torque) variant on the same state vector:
     /// the load moves only under TL against the hinge spring and damping.
     pub float_ss: StateSpace,
+    /// Where the physical mode's non-linearities act in this model's
+    /// equations (the hinge's aside: every model has them along TL).
+    pub physical: Vec<PhysicalSite>,
     /// Index of δ in the state vector.
     pub delta_state: usize,
     /// Index of δ̇ in the state vector.

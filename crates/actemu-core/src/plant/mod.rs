@@ -17,7 +17,8 @@ mod nonlinear;
 
 pub use batch::{PlantBatch, PlantBatchError};
 pub use nonlinear::{
-    MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, substep_count,
+    Law, MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, Site,
+    hinge_sites, positive, substep_count,
 };
 
 /// What the caller hands the core for one channel: the discretized model,

@@ -3,9 +3,19 @@
 //! [`NonlinearPlant`]. `check`, the rig loader and the bench build the
 //! physical plant only through [`physical_plant`], so what a model offers
 //! to the mode is decided in one place.
+//!
+//! Each non-linearity parameter switched on in [`Nonlinearities`] finds
+//! its [`PhysicalPoint`] among the model's [`PhysicalSite`]s (the models
+//! crate exposes them from the same equations as the linear build) and
+//! becomes a core [`Site`] with the parameter's [`Law`]; the hinge's
+//! (Coulomb and static friction, along the TL column) come from
+//! [`hinge_sites`]. A parameter whose point the model type does not have is
+//! [`NonlinearError::Unavailable`], naming both.
 
-use actemu_core::{NonlinearError, NonlinearPlant, Nonlinearities};
-use actemu_models::ActuatorModel;
+use actemu_core::{
+    Law, NonlinearError, NonlinearPlant, Nonlinearities, Site, hinge_sites, positive,
+};
+use actemu_models::{ActuatorModel, PhysicalPoint, PhysicalSite};
 
 /// The physical-mode plant of `model` at rig step `dt_s` with the
 /// non-linearities `nl`: the nominal equations, or with `float` the float
@@ -17,5 +27,149 @@ pub fn physical_plant(
     nl: &Nonlinearities,
 ) -> Result<NonlinearPlant, NonlinearError> {
     let sys = if float { &model.float_ss } else { &model.ss };
-    NonlinearPlant::new(sys, dt_s, model.delta_state, model.delta_dot_state, *nl)
+    let sites = model_sites(model, nl)?;
+    let mut all: Vec<(Option<PhysicalPoint>, Option<(PhysicalPoint, f64)>, Site)> = sites
+        .into_iter()
+        .map(|(ps, site)| (Some(ps.point), ps.signal_after, site))
+        .collect();
+    all.extend(
+        hinge_sites(sys, model.delta_dot_state, nl)?
+            .into_iter()
+            .map(|s| (None, None, s)),
+    );
+    // Evaluation order: limits first, then Coulomb friction, then stiction,
+    // whose driving torque includes every earlier correction.
+    all.sort_by_key(|(_, _, s)| match s.law {
+        Law::Coulomb { .. } => 1,
+        Law::Stiction { .. } => 2,
+        _ => 0,
+    });
+    let points: Vec<Option<PhysicalPoint>> = all.iter().map(|(p, _, _)| *p).collect();
+    let sites = all
+        .into_iter()
+        .map(|(_, after, mut site)| {
+            // A current behind a voltage limit sees the limited voltage;
+            // with the limit off its correction is 0 and the term goes.
+            if let Some((point, weight)) = after
+                && let Some(j) = points.iter().position(|p| *p == Some(point))
+            {
+                site.signal_sites.push((j, weight));
+            }
+            site
+        })
+        .collect();
+    NonlinearPlant::with_sites(
+        sys,
+        dt_s,
+        model.delta_state,
+        model.delta_dot_state,
+        *nl,
+        sites,
+    )
+}
+
+/// The points a parameter acts at, in preference order (the first the
+/// model has is used).
+fn points_of(parameter: &str) -> &'static [PhysicalPoint] {
+    use PhysicalPoint::*;
+    match parameter {
+        "current_limit_a" => &[MotorCurrent, ControllerOutput],
+        "voltage_limit_v" => &[AmplifierVoltage, ControllerOutput],
+        "motor_coulomb_ft_lb" => &[MotorRate],
+        "screw_static_friction_ft_lb" => &[ScrewRate],
+        "gear_backlash_rad" => &[GearDeflection],
+        "valve_max_flow_ft3_s" => &[ValveFlow],
+        "relief_pressure_lb_ft2" => &[LoadPressure],
+        "ram_max_rate_ft_s" => &[RamRate],
+        "relief_force_lb" => &[RamForce],
+        "piston_max_rate_ft_s" => &[PistonRate],
+        _ => &[],
+    }
+}
+
+/// The model's own sites for the parameters of `nl` switched on (the
+/// hinge's excepted), each with the model's physical site it acts at.
+fn model_sites<'m>(
+    model: &'m ActuatorModel,
+    nl: &Nonlinearities,
+) -> Result<Vec<(&'m PhysicalSite, Site)>, NonlinearError> {
+    let mut out: Vec<(&PhysicalSite, Site)> = Vec::new();
+    for (parameter, value) in nl.switched_on() {
+        if matches!(parameter, "hinge_coulomb" | "gimbal_static_friction_ft_lb") {
+            continue;
+        }
+        let unavailable = NonlinearError::Unavailable {
+            parameter,
+            model_type: model.kind().id(),
+        };
+        let ps = points_of(parameter)
+            .iter()
+            .find_map(|pt| model.physical.iter().find(|s| s.point == *pt))
+            .ok_or(unavailable)?;
+        let law = law_of(parameter, value, ps, nl)?;
+        // Two limits on one signal (EMA-B's vi: the voltage and the
+        // current through Kamp) are one saturation at the smaller limit.
+        if let Law::Saturation { limit } = law
+            && let Some((_, s)) = out.iter_mut().find(|(p, _)| p.point == ps.point)
+            && let Law::Saturation { limit: old } = s.law
+        {
+            if limit < old {
+                s.law = law;
+                s.name = parameter;
+            }
+            continue;
+        }
+        out.push((
+            ps,
+            Site {
+                name: parameter,
+                law,
+                signal_state: ps.signal_state.clone(),
+                signal_input: ps.signal_input,
+                signal_sites: vec![],
+                column: ps.column.clone(),
+            },
+        ));
+    }
+    Ok(out)
+}
+
+/// The law of `parameter` at `value` on the site `ps`, its qualifying
+/// parameters checked.
+fn law_of(
+    parameter: &'static str,
+    value: f64,
+    ps: &PhysicalSite,
+    nl: &Nonlinearities,
+) -> Result<Law, NonlinearError> {
+    let value = positive(parameter, value)?;
+    let rate_state = || {
+        ps.rate_state.ok_or(NonlinearError::SiteShape {
+            site: parameter,
+            what: "the signal (not a rate)",
+            n_states: ps.column.len(),
+        })
+    };
+    Ok(match parameter {
+        // EMA-B: the amplifier makes Kamp·vi amperes, so |vi| ≤ I/Kamp
+        // (the seed's Simulink Alim = 2 A, Kamp = 5 A/V).
+        "current_limit_a" if ps.point == PhysicalPoint::ControllerOutput => Law::Saturation {
+            limit: value / positive("amp_gain_a_per_v", nl.amp_gain_a_per_v)?,
+        },
+        "motor_coulomb_ft_lb" => Law::Coulomb {
+            torque: value,
+            band: positive("motor_coulomb_band_rad_s", nl.motor_coulomb_band_rad_s)?,
+        },
+        "screw_static_friction_ft_lb" => Law::Stiction {
+            torque: value,
+            rate_threshold: nl.screw_stiction_rate_rad_s,
+            rate_state: rate_state()?,
+        },
+        // The parameter is the total play; the dead band is ± half of it.
+        "gear_backlash_rad" => Law::DeadZone {
+            half_width: value / 2.0,
+        },
+        _ if ps.bound => Law::Bound { limit: value },
+        _ => Law::Saturation { limit: value },
+    })
 }
