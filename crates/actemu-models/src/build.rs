@@ -515,9 +515,12 @@ pub(crate) fn ema_a(p: &EmaAParams) -> Core {
     let mut amps = CoreSite::new(PhysicalPoint::MotorCurrent, n);
     if dynamics {
         let (vo, tm) = (4, 5);
-        volt.x[vo] = 1.0;
-        volt.column[vo] = 1.0;
-        volt.bound = true;
+        // The amplifier rails limit what drives its lag, Ka·Vi, so Vo
+        // stays within them (a bound on the state Vo instead would let the
+        // motor lag see Vo beyond the rails within a sub-step).
+        volt.x[thd] = -p.ka * p.kv;
+        volt.ef = p.ka;
+        volt.column[vo] = 1.0 / p.ta;
         amps.x[vo] = 1.0 / p.rm;
         amps.x[thd] = -p.kemf / p.rm;
         amps.column[tm] = p.kt / p.tm;

@@ -14,8 +14,8 @@ pub enum PhysicalPoint {
     /// volt.
     ControllerOutput,
     /// EMA-A: the amplifier output voltage Vo (V): without the motor and
-    /// amplifier dynamics a signal (column per volt), with them the state
-    /// Vo, bounded.
+    /// amplifier dynamics the signal `Ka·Vi`; with them `Ka·Vi` driving
+    /// the amplifier lag, so Vo stays within the limit (column per volt).
     AmplifierVoltage,
     /// EMA-A: the motor current `(Vo − Kemf·Θ̇)/Rm` (A); the column is per
     /// ampere (`Kt`).

@@ -536,6 +536,22 @@ struct Injected {
     threshold: f64,
 }
 
+impl Injected {
+    /// The torque that would accelerate a stiction site's rate state at
+    /// rest: the rate row of `A·x + B·u` and the earlier corrections, the
+    /// rate's own (damping) term left out.
+    #[inline(always)]
+    fn driving_torque(&self, x: &[f64], u: [f64; 2], w: &[f64], rate_state: usize) -> f64 {
+        let mut tin = dot(&self.drive_x, x) - self.drive_x[rate_state] * x[rate_state]
+            + self.drive_u[0] * u[0]
+            + self.drive_u[1] * u[1];
+        for (j, dw) in self.drive_w.iter().enumerate() {
+            tin += dw * w[j];
+        }
+        tin
+    }
+}
+
 /// A [`Law::Bound`] site.
 #[derive(Debug, Clone)]
 struct Bounded {
@@ -619,12 +635,7 @@ fn eval(
                 if rate.abs() < s.threshold {
                     // Not moving much: the torque that would accelerate the
                     // load at rest (the rate's own damping term left out).
-                    let mut tin = dot(&s.drive_x, x) - s.drive_x[rate_state] * rate
-                        + s.drive_u[0] * u[0]
-                        + s.drive_u[1] * u[1];
-                    for (j, dw) in s.drive_w.iter().enumerate() {
-                        tin += dw * w[j];
-                    }
+                    let tin = s.driving_torque(x, u, w, rate_state);
                     if tin.abs() <= torque {
                         // Stop the motion: no acceleration, rate reset to 0.
                         if settle {
@@ -876,10 +887,18 @@ impl NonlinearPlant {
                 self.next[i] = acc;
             }
             std::mem::swap(&mut self.x, &mut self.next);
-            // A stuck rate stays exactly 0 over the sub-step (the held
+            // A rate stuck at the start stays exactly 0 if the driving
+            // torque at the end is still under the static torque (the held
             // `w = −Tin` cancels its acceleration only at the start).
             for (s, stuck) in self.sites.iter().zip(&self.stuck) {
-                if let (true, Law::Stiction { rate_state, .. }) = (*stuck, s.law) {
+                if let (
+                    true,
+                    Law::Stiction {
+                        torque, rate_state, ..
+                    },
+                ) = (*stuck, s.law)
+                    && s.driving_torque(&self.x, u, &self.w, rate_state).abs() <= torque
+                {
                     self.x[rate_state] = 0.0;
                 }
             }
@@ -1092,5 +1111,127 @@ mod tests {
         let e =
             NonlinearPlant::new(&inertia(1.0), 1e-3, 0, 2, Nonlinearities::default()).unwrap_err();
         assert!(matches!(e, NonlinearError::StateIndex { got: 2, .. }));
+    }
+
+    /// A site on the bare inertia: the given law on the signal, along
+    /// the TL column.
+    fn site(name: &'static str, law: Law, r: [f64; 2], q: [f64; 2], j: f64) -> Site {
+        Site {
+            name,
+            law,
+            signal_state: r.to_vec(),
+            signal_input: q,
+            signal_sites: vec![],
+            column: vec![0.0, 1.0 / j],
+        }
+    }
+
+    fn plant_with(j: f64, sites: Vec<Site>) -> NonlinearPlant {
+        NonlinearPlant::with_sites(&inertia(j), 1e-3, 0, 1, Nonlinearities::default(), sites)
+            .unwrap()
+    }
+
+    #[test]
+    fn a_saturation_site_limits_its_signal_exactly() {
+        // The load torque saturated at 3: δ̈ = 3/J whatever TL beyond it.
+        let law = Law::Saturation { limit: 3.0 };
+        let mut p = plant_with(2.0, vec![site("sat", law, [0.0; 2], [0.0, 1.0], 2.0)]);
+        let mut y = [0.0; 3];
+        for _ in 0..100 {
+            y = p.step([0.0, 50.0]);
+        }
+        assert!((y[2] - 1.5).abs() < 1e-12, "δ̈ = {}", y[2]);
+        assert!((y[1] - 0.15).abs() < 1e-12, "δ̇ = {}", y[1]);
+    }
+
+    #[test]
+    fn a_dead_zone_site_removes_the_spring_inside_its_band() {
+        // A spring −k·δ as a site's signal: the dead zone cancels it for
+        // |δ| ≤ b, so a torque below k·b·... moves the load freely there.
+        let (j, k, b) = (1.0, 100.0, 0.01);
+        let mut sys_a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -k / j, 0.0]);
+        sys_a[(1, 1)] = -20.0; // damping, so it settles
+        let sys = StateSpace::new(
+            sys_a,
+            DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, 1.0 / j]),
+            DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.0, 1.0, -k / j, -20.0]),
+            DMatrix::from_row_slice(3, 2, &[0.0, 0.0, 0.0, 0.0, 0.0, 1.0 / j]),
+        )
+        .unwrap();
+        // w enters as a spring deflection: column −k/J on δ̇.
+        let dz = Site {
+            name: "dz",
+            law: Law::DeadZone { half_width: b },
+            signal_state: vec![1.0, 0.0],
+            signal_input: [0.0; 2],
+            signal_sites: vec![],
+            column: vec![0.0, -k / j],
+        };
+        let mut p =
+            NonlinearPlant::with_sites(&sys, 1e-3, 0, 1, Nonlinearities::default(), vec![dz])
+                .unwrap();
+        for _ in 0..5000 {
+            p.step([0.0, 0.5]);
+        }
+        // Equilibrium k·(δ − b) = 0.5 beyond the band: δ = b + 0.005.
+        assert!((p.delta() - (b + 0.005)).abs() < 1e-9, "δ = {}", p.delta());
+    }
+
+    #[test]
+    fn stiction_holds_below_the_static_torque_breaks_away_above_and_sticks_again() {
+        // The seed's Gimbal function on a bare inertia.
+        let (j, tst) = (2.0, 10.0);
+        let law = Law::Stiction {
+            torque: tst,
+            rate_threshold: 0.0,
+            rate_state: 1,
+        };
+        let mut p = plant_with(j, vec![site("st", law, [0.0, 1.0], [0.0; 2], j)]);
+        for _ in 0..200 {
+            let y = p.step([0.0, 9.0]);
+            assert_eq!((y[0], y[1], y[2]), (0.0, 0.0, 0.0));
+        }
+        // Above it: δ̈ = (TL − Tst)/J.
+        let mut y = [0.0; 3];
+        for _ in 0..200 {
+            y = p.step([0.0, 16.0]);
+        }
+        assert!((y[2] - 3.0).abs() < 1e-12, "δ̈ = {}", y[2]);
+        let rate = y[1];
+        assert!((rate - 0.6).abs() < 1e-3, "δ̇ = {rate}");
+        // Released: decelerates at Tst/J and sticks, the rate exactly 0.
+        let mut stopped_at = None;
+        for k in 0..1000 {
+            y = p.step([0.0, 0.0]);
+            if y[1] == 0.0 && stopped_at.is_none() {
+                stopped_at = Some(k);
+            }
+        }
+        let k = (stopped_at.expect("never stuck") + 1) as f64 * 1e-3;
+        assert!((k - rate / (tst / j)).abs() < 2e-3, "stuck after {k} s");
+        assert_eq!((y[1], y[2]), (0.0, 0.0));
+    }
+
+    #[test]
+    fn a_bound_site_keeps_the_state_within_its_limit() {
+        let law = Law::Bound { limit: 0.01 };
+        let mut bound = site("bound", law, [1.0, 0.0], [0.0; 2], 1.0);
+        bound.column = vec![1.0, 0.0];
+        let mut p = plant_with(1.0, vec![bound]);
+        for _ in 0..1000 {
+            p.step([0.0, 1.0]);
+            assert!(p.delta() <= 0.01 + 1e-15, "δ = {}", p.delta());
+        }
+        assert_eq!(p.delta(), 0.01);
+    }
+
+    #[test]
+    fn new_refuses_a_parameter_that_needs_the_models_sites() {
+        let nl = Nonlinearities {
+            current_limit_a: 2.0,
+            ..Default::default()
+        };
+        let e = NonlinearPlant::new(&inertia(1.0), 1e-3, 0, 1, nl).unwrap_err();
+        assert!(e.to_string().contains("current_limit_a"), "{e}");
     }
 }

@@ -37,12 +37,23 @@ pub fn physical_plant(
             .into_iter()
             .map(|s| (None, None, s)),
     );
-    // Evaluation order: limits first, then Coulomb friction, then stiction,
-    // whose driving torque includes every earlier correction.
-    all.sort_by_key(|(_, _, s)| match s.law {
-        Law::Coulomb { .. } => 1,
-        Law::Stiction { .. } => 2,
-        _ => 0,
+    // Evaluation order: limits first (in the model's order, so a current
+    // comes after the voltage it sees), then Coulomb friction, then
+    // stiction, whose driving torque includes every earlier correction.
+    let order = |p: &Option<PhysicalPoint>| {
+        model
+            .physical
+            .iter()
+            .position(|s| Some(s.point) == *p)
+            .unwrap_or(usize::MAX)
+    };
+    all.sort_by_key(|(p, _, s)| {
+        let rank = match s.law {
+            Law::Coulomb { .. } => 1,
+            Law::Stiction { .. } => 2,
+            _ => 0,
+        };
+        (rank, order(p))
     });
     let points: Vec<Option<PhysicalPoint>> = all.iter().map(|(p, _, _)| *p).collect();
     let sites = all
