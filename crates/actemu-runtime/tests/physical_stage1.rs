@@ -233,3 +233,88 @@ fn ema_rudder_25_degree_step_settles_in_about_0_15_s_at_the_50_v_limit() {
     // as feet; within 10 %.
     assert!((shaft - 1.5).abs() < 0.15, "shaft displacement {shaft} ft");
 }
+
+/// The Stage-1 step as the seed's figures 3a–3c show it, drawn with
+/// actemu-plot: δc and δ, the shaft velocity, the motor speed and δ̈.
+/// Rendered to SVG and PNG in the test's scratch directory and checked;
+/// with `ACTEMU_UPDATE_DOCS=1` also written to `docs/` for the README.
+#[test]
+fn stage1_step_renders_as_svg_and_png() {
+    use actemu_plot::{Corner, Figure, Marker, Panel, Series};
+    let m = model("Electro-Mechanical Stage-1 Actuator");
+    let actemu_models::ActuatorParams::EmaB(p) = m.data.params else {
+        panic!("Stage-1 is EMA-B")
+    };
+    let nl = stage1_nonlinearities();
+    let run = step_response(&m, &nl, 2f64.to_radians(), 0.4);
+    let lin = step_response(&m, &Nonlinearities::default(), 2f64.to_radians(), 0.4);
+    let t = |k: usize| (k + 1) as f64 * DT;
+    let series = |label: &str, r: &Run, f: &dyn Fn(&[f64; 4], &[f64]) -> f64| {
+        Series::line(
+            label,
+            r.y.iter()
+                .zip(&r.x)
+                .enumerate()
+                .map(|(k, (y, x))| (t(k), f(y, x))),
+        )
+    };
+    let fig = Figure::new(
+        "Stage-1 EMA TVC, 2° step: physical mode (±2 A, 200 ft-lb gimbal / 2 ft-lb screw stiction) vs linear",
+        "t (s)",
+    )
+    .panel(
+        Panel::new("gimbal δ (deg)")
+            .series(series("δc", &run, &|y, _| y[0].to_degrees()))
+            .series(series("δ physical", &run, &|y, _| y[1].to_degrees()))
+            .series(series("δ linear", &lin, &|y, _| y[1].to_degrees()))
+            .legend(Corner::LowerRight),
+    )
+    .panel(
+        Panel::new("shaft velocity (in/s)")
+            .series(series("physical", &run, &|_, x| p.nscr * x[1] * IN_PER_FT))
+            .series(series("linear", &lin, &|_, x| p.nscr * x[1] * IN_PER_FT))
+            .hline(Marker::new(2.9, "2.9 in/s (seed)"))
+            .legend(Corner::UpperRight),
+    )
+    .panel(
+        Panel::new("motor speed (rad/s)")
+            .series(series("physical", &run, &|_, x| x[5]))
+            .series(series("linear", &lin, &|_, x| x[5]))
+            .hline(Marker::new(670.0, "670 rad/s (seed)"))
+            .legend(Corner::UpperRight),
+    )
+    .panel(
+        Panel::new("gimbal δ̈ (rad/s²)")
+            .series(series("physical", &run, &|y, _| y[3]))
+            .legend(Corner::UpperRight),
+    )
+    .note(format!(
+        "data set: actor_models.inp \"Electro-Mechanical Stage-1 Actuator\" (feet); dt = {DT} s, {} sub-step(s)",
+        run.substeps
+    ))
+    .note("current_limit_a = 2, amp_gain_a_per_v = 5, static friction 200 ft-lb (gimbal) / 2 ft-lb (screw), motor Coulomb 0.02 ft-lb");
+    let svg = actemu_plot::render_svg(&fig).unwrap();
+    for label in [
+        "gimbal δ (deg)",
+        "shaft velocity (in/s)",
+        "motor speed (rad/s)",
+        "2.9 in/s (seed)",
+    ] {
+        assert!(svg.contains(label), "no {label:?} in the SVG");
+    }
+    assert!(svg.matches("<polyline").count() >= 8, "series missing");
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    let png = dir.join("stage1-physical-step.png");
+    actemu_plot::render(&fig, &png).unwrap();
+    let bytes = std::fs::read(&png).unwrap();
+    assert!(
+        bytes.len() > 10_000 && bytes.starts_with(b"\x89PNG"),
+        "{} bytes",
+        bytes.len()
+    );
+    if std::env::var_os("ACTEMU_UPDATE_DOCS").is_some_and(|v| v == "1") {
+        let docs = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs");
+        std::fs::write(docs.join("stage1-physical-step.svg"), &svg).unwrap();
+        std::fs::copy(&png, docs.join("stage1-physical-step.png")).unwrap();
+    }
+}
