@@ -347,14 +347,14 @@ fn noise_ns(calls: usize) -> [f64; 3] {
     best
 }
 
-/// ns per step of the linear [`Plant`] and of the [`NonlinearPlant`] (all
-/// non-linearities off, then hinge Coulomb friction on) for one model, each
-/// the min over `REPS` of the mean over `steps` steps.
+/// ns per step of the linear [`Plant`] and of the physical mode's
+/// [`NonlinearPlant`] (built by `physical_plant`) with each of `configs`,
+/// for one model, each the min over `REPS` of the mean over `steps` steps.
 fn linear_and_nonlinear_ns(
     m: &actemu_models::ActuatorModel,
-    friction: Nonlinearities,
+    configs: &[Nonlinearities],
     steps: usize,
-) -> [(f64, usize); 3] {
+) -> (f64, Vec<(f64, usize)>) {
     let mut lin = Plant::new(&PlantSpec {
         nominal: m.ss.discretize(DT).unwrap(),
         float: None,
@@ -362,16 +362,19 @@ fn linear_and_nonlinear_ns(
         delta_dot_state: m.delta_dot_state,
     })
     .unwrap();
-    let mk = |nl| NonlinearPlant::new(&m.ss, DT, m.delta_state, m.delta_dot_state, nl).unwrap();
-    let (mut off, mut on) = (mk(Nonlinearities::default()), mk(friction));
-    let mut best = [f64::INFINITY; 3];
+    let mut plants: Vec<NonlinearPlant> = configs
+        .iter()
+        .map(|nl| actemu_runtime::rig::physical_plant(m, false, DT, nl).unwrap())
+        .collect();
+    let mut best_lin = f64::INFINITY;
+    let mut best = vec![f64::INFINITY; plants.len()];
     for _ in 0..REPS {
         let t = Instant::now();
         for k in 0..steps {
             black_box(lin.step(false, [black_box(k as f64 * 1e-6), 0.5]));
         }
-        best[0] = best[0].min(t.elapsed().as_nanos() as f64 / steps as f64);
-        for (b, p) in best[1..].iter_mut().zip([&mut off, &mut on]) {
+        best_lin = best_lin.min(t.elapsed().as_nanos() as f64 / steps as f64);
+        for (b, p) in best.iter_mut().zip(&mut plants) {
             let t = Instant::now();
             for k in 0..steps {
                 black_box(p.step([black_box(k as f64 * 1e-6), 0.5]));
@@ -379,14 +382,52 @@ fn linear_and_nonlinear_ns(
             *b = b.min(t.elapsed().as_nanos() as f64 / steps as f64);
         }
     }
-    [
-        (best[0], 1),
-        (best[1], off.substeps()),
-        (best[2], on.substeps()),
-    ]
+    let out = best
+        .into_iter()
+        .zip(plants.iter().map(|p| p.substeps()))
+        .collect();
+    (best_lin, out)
 }
 
-/// The non-linear table: every data set shipped in launch-configs/models.
+/// Every non-linearity the model's type offers, switched on: the hinge
+/// Coulomb friction at 200 ft-lb in ±1e-3 rad/s (its band sets the
+/// sub-steps), 50 ft-lb of gimbal stiction, the motor friction at 0.02
+/// ft-lb in ±0.01 rad/s, and every limit, relief and backlash at values
+/// the step does not reach (they cost the same evaluated either way).
+fn every_nonlinearity(m: &actemu_models::ActuatorModel) -> Nonlinearities {
+    let mut nl = Nonlinearities::default();
+    for (k, v) in [
+        ("hinge_coulomb", 200.0),
+        ("hinge_coulomb_band", 1e-3),
+        ("gimbal_static_friction_ft_lb", 50.0),
+        ("amp_gain_a_per_v", 5.0),
+        ("motor_coulomb_band_rad_s", 0.01),
+    ] {
+        nl.set(k, v).unwrap();
+    }
+    for (k, v) in [
+        ("current_limit_a", 1e6),
+        ("voltage_limit_v", 1e6),
+        ("motor_coulomb_ft_lb", 0.02),
+        ("screw_static_friction_ft_lb", 1e-6),
+        ("gear_backlash_rad", 1e-9),
+        ("valve_max_flow_ft3_s", 1e6),
+        ("relief_pressure_lb_ft2", 1e12),
+        ("ram_max_rate_ft_s", 1e6),
+        ("relief_force_lb", 1e12),
+        ("piston_max_rate_ft_s", 1e6),
+    ] {
+        let mut trial = nl;
+        trial.set(k, v).unwrap();
+        if actemu_runtime::rig::physical_plant(m, false, DT, &trial).is_ok() {
+            nl = trial;
+        }
+    }
+    nl
+}
+
+/// The non-linear table: every data set shipped in launch-configs/models,
+/// and the Stage-1 EMA with the seed's Simulink non-linearities.
 fn nonlinear_table(steps: usize) {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("launch-configs/models");
     let mut files: Vec<_> = std::fs::read_dir(&dir)
@@ -395,31 +436,55 @@ fn nonlinear_table(steps: usize) {
         .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("inp")))
         .collect();
     files.sort();
-    // 200 ft-lb of hinge friction, linear inside ±1e-3 rad/s.
-    let friction = Nonlinearities {
-        hinge_coulomb: 200.0,
-        hinge_coulomb_band: 1e-3,
-        ..Default::default()
-    };
     println!(
-        "## Non-linear physical mode beside the linear step, ns per channel-step at dt = {DT} s (min of {REPS} runs of {steps} steps)\n"
+        "## Physical mode beside the linear step, ns per channel-step at dt = {DT} s (min of {REPS} runs of {steps} steps)\n"
     );
     println!(
-        "| model | states | linear Plant::step | non-linear, all off: sub-steps | ns | / linear | with 200 ft-lb hinge friction: sub-steps | ns | / linear |"
+        "| model | states | linear Plant::step | all off: sub-steps | ns | / linear | every non-linearity of its type: sites | sub-steps | ns | / linear |"
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let mut stage1 = None;
     for f in files {
         for set in &actemu_models::read_inp(&f).unwrap().data_sets {
             let m = set.build().unwrap();
-            let [(lin, _), (off, n_off), (on, n_on)] = linear_and_nonlinear_ns(&m, friction, steps);
+            let every = every_nonlinearity(&m);
+            let sites = actemu_runtime::rig::physical_plant(&m, false, DT, &every)
+                .unwrap()
+                .site_names()
+                .len();
+            let (lin, r) = linear_and_nonlinear_ns(&m, &[Nonlinearities::default(), every], steps);
+            let [(off, n_off), (on, n_on)] = [r[0], r[1]];
             println!(
-                "| {} | {} | {lin:.1} | {n_off} | {off:.1} | {:.2} | {n_on} | {on:.1} | {:.2} |",
+                "| {} | {} | {lin:.1} | {n_off} | {off:.1} | {:.2} | {sites} | {n_on} | {on:.1} | {:.2} |",
                 m.title(),
                 m.ss.n_states(),
                 off / lin,
                 on / lin
             );
+            if m.title() == "Electro-Mechanical Stage-1 Actuator" {
+                stage1 = Some(m);
+            }
         }
+    }
+    if let Some(m) = stage1 {
+        let mut nl = Nonlinearities::default();
+        for (k, v) in [
+            ("current_limit_a", 2.0),
+            ("amp_gain_a_per_v", 5.0),
+            ("gimbal_static_friction_ft_lb", 200.0),
+            ("screw_static_friction_ft_lb", 2.0),
+            ("motor_coulomb_ft_lb", 0.02),
+            ("motor_coulomb_band_rad_s", 0.01),
+        ] {
+            nl.set(k, v).unwrap();
+        }
+        let (lin, r) = linear_and_nonlinear_ns(&m, &[nl], steps);
+        println!(
+            "\nStage-1 with the seed's Simulink set (±2 A, 200/2 ft-lb stiction, 0.02 ft-lb motor Coulomb): {} sub-steps, {:.1} ns per step, {:.2} × linear ({lin:.1} ns)",
+            r[0].1,
+            r[0].0,
+            r[0].0 / lin
+        );
     }
 }
 

@@ -205,8 +205,8 @@ pub(crate) fn assemble(core: Core, comp: &Compensator) -> Result<Assembled, Stat
 
     // ef over the whole state: k_e·(Ec·x + Eu·u) + the compensator output.
     let mut ef_x = vec![0.0; n];
-    for j in 0..n0 {
-        ef_x[j] = k_e * core.ec[j];
+    for (e, ec) in ef_x.iter_mut().zip(core.ec.iter()) {
+        *e = k_e * ec;
     }
     for &(c, w) in &comp_out {
         ef_x[c] += w;

@@ -17,6 +17,10 @@ use actemu_core::{
 };
 use actemu_models::{ActuatorModel, PhysicalPoint, PhysicalSite};
 
+/// A core site with the model point it acts at (none for the hinge's) and
+/// the earlier point its signal reads, if any.
+type Placed = (Option<PhysicalPoint>, Option<(PhysicalPoint, f64)>, Site);
+
 /// The physical-mode plant of `model` at rig step `dt_s` with the
 /// non-linearities `nl`: the nominal equations, or with `float` the float
 /// variant (zero actuator torque, same state vector).
@@ -28,7 +32,7 @@ pub fn physical_plant(
 ) -> Result<NonlinearPlant, NonlinearError> {
     let sys = if float { &model.float_ss } else { &model.ss };
     let sites = model_sites(model, nl)?;
-    let mut all: Vec<(Option<PhysicalPoint>, Option<(PhysicalPoint, f64)>, Site)> = sites
+    let mut all: Vec<Placed> = sites
         .into_iter()
         .map(|(ps, site)| (Some(ps.point), ps.signal_after, site))
         .collect();
