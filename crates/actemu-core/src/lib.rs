@@ -186,7 +186,8 @@ pub use crate::outfile::create_output_file;
 pub use crate::permit::{GateError, TickGate, TickPermit};
 pub use crate::plant::{
     Law, MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, Plant,
-    PlantBatch, PlantBatchError, PlantError, PlantSpec, Site, hinge_sites, positive, substep_count,
+    PlantBatch, PlantBatchError, PlantError, PlantSpec, Site, hinge_sites, positive_parameter,
+    substep_count,
 };
 #[cfg(feature = "tokio")]
 pub use crate::port::port_runtime;

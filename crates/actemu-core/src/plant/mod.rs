@@ -18,7 +18,7 @@ mod nonlinear;
 pub use batch::{PlantBatch, PlantBatchError};
 pub use nonlinear::{
     Law, MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, Site,
-    hinge_sites, positive, substep_count,
+    hinge_sites, positive_parameter, substep_count,
 };
 
 /// What the caller hands the core for one channel: the discretized model,

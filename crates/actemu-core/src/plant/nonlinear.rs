@@ -448,7 +448,7 @@ pub fn hinge_sites(
         sites.push(Site {
             name: "hinge_coulomb",
             law: Law::Coulomb {
-                torque: positive("hinge_coulomb", nl.hinge_coulomb)?,
+                torque: positive_parameter("hinge_coulomb", nl.hinge_coulomb)?,
                 band: positive_with(
                     "hinge_coulomb_band",
                     nl.hinge_coulomb_band,
@@ -465,7 +465,7 @@ pub fn hinge_sites(
         sites.push(Site {
             name: "gimbal_static_friction_ft_lb",
             law: Law::Stiction {
-                torque: positive(
+                torque: positive_parameter(
                     "gimbal_static_friction_ft_lb",
                     nl.gimbal_static_friction_ft_lb,
                 )?,
@@ -486,7 +486,7 @@ pub fn hinge_sites(
 
 /// `value` if it is finite and > 0, else the [`NonlinearError::Parameter`]
 /// naming `field`.
-pub fn positive(field: &'static str, value: f64) -> Result<f64, NonlinearError> {
+pub fn positive_parameter(field: &'static str, value: f64) -> Result<f64, NonlinearError> {
     positive_with(field, value, "finite and > 0 (0 is off)")
 }
 
@@ -980,13 +980,13 @@ impl NonlinearPlant {
 fn check_law(s: &Site, n: usize) -> Result<(), NonlinearError> {
     match s.law {
         Law::Saturation { limit } | Law::Bound { limit } => {
-            positive(s.name, limit)?;
+            positive_parameter(s.name, limit)?;
         }
         Law::DeadZone { half_width } => {
-            positive(s.name, half_width)?;
+            positive_parameter(s.name, half_width)?;
         }
         Law::Coulomb { torque, band } => {
-            positive(s.name, torque)?;
+            positive_parameter(s.name, torque)?;
             positive_with(s.name, band, "used with a rate band that is finite and > 0")?;
         }
         Law::Stiction {
@@ -994,7 +994,7 @@ fn check_law(s: &Site, n: usize) -> Result<(), NonlinearError> {
             rate_threshold,
             rate_state,
         } => {
-            positive(s.name, torque)?;
+            positive_parameter(s.name, torque)?;
             non_negative(s.name, rate_threshold)?;
             if rate_state >= n || s.column[rate_state] == 0.0 {
                 return Err(NonlinearError::SiteShape {

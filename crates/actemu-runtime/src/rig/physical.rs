@@ -13,7 +13,7 @@
 //! [`NonlinearError::Unavailable`], naming both.
 
 use actemu_core::{
-    Law, NonlinearError, NonlinearPlant, Nonlinearities, Site, hinge_sites, positive,
+    Law, NonlinearError, NonlinearPlant, Nonlinearities, Site, hinge_sites, positive_parameter,
 };
 use actemu_models::{ActuatorModel, PhysicalPoint, PhysicalSite};
 
@@ -157,7 +157,7 @@ fn law_of(
     ps: &PhysicalSite,
     nl: &Nonlinearities,
 ) -> Result<Law, NonlinearError> {
-    let value = positive(parameter, value)?;
+    let value = positive_parameter(parameter, value)?;
     let rate_state = || {
         ps.rate_state.ok_or(NonlinearError::SiteShape {
             site: parameter,
@@ -169,11 +169,11 @@ fn law_of(
         // EMA-B: the amplifier makes Kamp·vi amperes, so |vi| ≤ I/Kamp
         // (the seed's Simulink Alim = 2 A, Kamp = 5 A/V).
         "current_limit_a" if ps.point == PhysicalPoint::ControllerOutput => Law::Saturation {
-            limit: value / positive("amp_gain_a_per_v", nl.amp_gain_a_per_v)?,
+            limit: value / positive_parameter("amp_gain_a_per_v", nl.amp_gain_a_per_v)?,
         },
         "motor_coulomb_ft_lb" => Law::Coulomb {
             torque: value,
-            band: positive("motor_coulomb_band_rad_s", nl.motor_coulomb_band_rad_s)?,
+            band: positive_parameter("motor_coulomb_band_rad_s", nl.motor_coulomb_band_rad_s)?,
         },
         "screw_static_friction_ft_lb" => Law::Stiction {
             torque: value,
