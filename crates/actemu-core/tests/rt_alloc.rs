@@ -2,7 +2,8 @@
 //! allocator sees 0 allocations over many ticks of a 64-channel mixed rig,
 //! through the whole tick (failure queue, input sampling from two writers,
 //! hooks, effects chain with every stage and failure, plant stepping, ring
-//! pushes, timing statistics), in lockstep and in real time.
+//! pushes, timing statistics), in lockstep and in real time; and the
+//! physical mode's step with a site of every law.
 //!
 //! `harness = false`: the test harness's own threads and output would
 //! otherwise allocate while the counter is armed.
@@ -314,6 +315,84 @@ fn scenario_allocates_nothing() {
     assert_eq!(n, 0, "allocations on the tick path with a scenario");
 }
 
+/// The physical mode's step with a site of every law (Coulomb and
+/// stiction at the hinge, a saturation, a dead zone and a bound) on the
+/// shipped Stage-1 EMA model.
+fn physical_mode_step_allocates_nothing() {
+    let f = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../launch-configs/models/actor_models.inp");
+    let inp = actemu_models::read_inp(&f).unwrap();
+    let m = inp
+        .data_sets
+        .iter()
+        .find(|s| s.title == "Electro-Mechanical Stage-1 Actuator")
+        .unwrap()
+        .build()
+        .unwrap();
+    let n = m.ss.n_states();
+    let nl = Nonlinearities {
+        hinge_coulomb: 5.0,
+        hinge_coulomb_band: 1e-2,
+        gimbal_static_friction_ft_lb: 200.0,
+        ..Default::default()
+    };
+    let mut sites = hinge_sites(&m.ss, m.delta_dot_state, &nl).unwrap();
+    let column: Vec<f64> = (0..n).map(|i| m.ss.b()[(i, 1)]).collect();
+    let mut on_delta = vec![0.0; n];
+    on_delta[m.delta_state] = 1.0;
+    let site = |name, law, signal_state: Vec<f64>, signal_input, column: Vec<f64>| Site {
+        name,
+        law,
+        signal_state,
+        signal_input,
+        signal_sites: vec![],
+        column,
+    };
+    sites.insert(
+        0,
+        site(
+            "saturation",
+            Law::Saturation { limit: 50.0 },
+            vec![0.0; n],
+            [0.0, 1.0],
+            column.clone(),
+        ),
+    );
+    sites.insert(
+        1,
+        site(
+            "dead zone",
+            Law::DeadZone { half_width: 1e-4 },
+            on_delta.clone(),
+            [0.0; 2],
+            column,
+        ),
+    );
+    sites.push(site(
+        "bound",
+        Law::Bound { limit: 0.03 },
+        on_delta.clone(),
+        [0.0; 2],
+        on_delta,
+    ));
+    let mut p =
+        NonlinearPlant::with_sites(&m.ss, DT, m.delta_state, m.delta_dot_state, nl, sites).unwrap();
+    A.arm();
+    let mut acc = 0.0;
+    for k in 0..2000 {
+        let u = [if k < 1000 { 0.035 } else { 0.0 }, 20.0];
+        acc += std::hint::black_box(p.step(u))[0];
+    }
+    A.disarm();
+    let count = A.take();
+    println!(
+        "physical mode: 2000 steps x {} sub-steps, {} sites, {count} allocations (Σδ {acc:.3})",
+        p.substeps(),
+        p.site_names().len()
+    );
+    assert_eq!(count, 0, "allocations in NonlinearPlant::step");
+}
+
 fn main() {
     // The counter itself works: one armed allocation is seen.
     A.arm();
@@ -324,5 +403,6 @@ fn main() {
     lockstep_allocates_nothing();
     realtime_allocates_nothing();
     scenario_allocates_nothing();
-    println!("3 passed, 0 failed");
+    physical_mode_step_allocates_nothing();
+    println!("4 passed, 0 failed");
 }

@@ -413,3 +413,35 @@ fn a_parameter_the_model_type_lacks_is_refused_naming_both() {
     let e = physical_plant(&h, false, DT, &nl(&[("gear_backlash_rad", 1e-3)])).unwrap_err();
     assert!(e.to_string().contains("hydraulic-b"), "{e}");
 }
+
+#[test]
+fn the_stage1_physical_run_is_bit_for_bit_repeatable_and_its_float_variant_sticks() {
+    let m = shipped("Electro-Mechanical Stage-1 Actuator");
+    let full = nl(&[
+        ("current_limit_a", 2.0),
+        ("amp_gain_a_per_v", 5.0),
+        ("gimbal_static_friction_ft_lb", 200.0),
+        ("screw_static_friction_ft_lb", 2.0),
+        ("motor_coulomb_ft_lb", 0.02),
+        ("motor_coulomb_band_rad_s", 0.01),
+        ("gear_backlash_rad", 1e-3),
+    ]);
+    let bits = || {
+        let mut p = plant(&m, &full);
+        (0..800)
+            .flat_map(|k| p.step(input(k)))
+            .map(f64::to_bits)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(bits(), bits(), "not deterministic");
+    // The float variant (no actuator torque): a hinge load under the
+    // 200 ft-lb static friction leaves the gimbal exactly at rest; above
+    // it, it moves.
+    let mut held = physical_plant(&m, true, DT, &full).unwrap();
+    let mut moved = physical_plant(&m, true, DT, &full).unwrap();
+    for _ in 0..300 {
+        assert_eq!(held.step([0.0, 150.0]), [0.0; 3]);
+        moved.step([0.0, 400.0]);
+    }
+    assert!(moved.delta() > 0.0 && moved.delta_dot() > 0.0);
+}
