@@ -536,7 +536,7 @@ fn physical_mode_mistakes_name_their_line_and_key() {
         &phys("{ hinge_coulomb = -1.0, hinge_coulomb_band = 0.01 }"),
         "hinge_coulomb = -1.0",
         "actuator[0].physical.hinge_coulomb",
-        "hinge_coulomb must be finite and ≥ 0 (got -1)",
+        "hinge_coulomb must be finite and > 0 (0 is off) (got -1)",
     );
     // The plant cannot be built: a default left in force is named at the table.
     expect_error(

@@ -108,8 +108,8 @@ fn the_shipped_physical_rig_differs_from_linear_and_replays_bit_for_bit() {
     let log = dir.join("phys.mcap");
     let (h, a) = sim(&dir, &shipped, &[]);
     let (_, b) = sim(&dir, &lin, &[]);
-    // The 200 ft-lb gimbal friction holds the nozzle back: δ of the pitch
-    // actuator ends measurably apart from the linear run's.
+    // The current limit and the static frictions: δ of the pitch actuator
+    // ends measurably apart from the linear run's.
     let d = h.iter().position(|c| c == "tvc_pitch.delta").unwrap();
     let apart = a
         .iter()
@@ -128,11 +128,19 @@ fn the_shipped_physical_rig_differs_from_linear_and_replays_bit_for_bit() {
             .map(|(k, _)| *k)
             .collect();
         assert_eq!(names, known);
-        assert!(p.parameters.contains(&("hinge_coulomb".to_string(), 200.0)));
+        assert!(p.parameters.contains(&("current_limit_a".to_string(), 2.0)));
+        assert!(
+            p.parameters
+                .contains(&("gimbal_static_friction_ft_lb".to_string(), 200.0))
+        );
+        // The sites the run stepped are recorded (what replay rebuilds).
+        let names: Vec<&str> = p.sites.iter().map(|s| s.name.as_str()).collect();
+        assert!(names.contains(&"current_limit_a"), "{names:?}");
+        assert!(names.contains(&"gimbal_static_friction_ft_lb"), "{names:?}");
     }
     let info = ok_in(&dir, &["log", "info", log.to_str().unwrap()]);
     assert!(
-        info.contains("physical:   tvc_pitch (hinge_coulomb=200 hinge_coulomb_band=0.001"),
+        info.contains("physical:   tvc_pitch (") && info.contains("current_limit_a=2"),
         "{info}"
     );
     let out = ok_in(&dir, &["replay", log.to_str().unwrap(), "--verify"]);
@@ -227,4 +235,106 @@ fn physical_parameters_cannot_be_set_on_a_linear_actuator_or_misspelt() {
     );
     let e = fails(&phys, "tvc_pitch.physical.hinge_coulomb=5");
     assert!(e.contains("hinge_coulomb_band"), "{e}");
+}
+
+/// `sim --states` of a 2° step on a Stage-1 rig (pitch only; yaw held at 0): per row, the named
+/// state columns of `tvc_pitch`.
+fn stage1_step_states(dir: &Path, rig_text: &str, name: &str, states: &[&str]) -> Vec<Vec<f64>> {
+    let rig = write(dir, &format!("{name}.toml"), rig_text);
+    let rows: String = (0..50)
+        .map(|i| format!("{},{},0,0\n", i as f64 * 0.01, 2f64.to_radians()))
+        .collect();
+    let p = write(
+        dir,
+        &format!("{name}-step.csv"),
+        &format!("t,tvc_pitch.cmd,tvc_pitch.tl,tvc_yaw.cmd\n{rows}"),
+    );
+    let out = dir.join(format!("{name}.csv"));
+    let log = dir.join(format!("{name}.mcap"));
+    ok_in(
+        dir,
+        &[
+            "sim",
+            rig.to_str().unwrap(),
+            "--profile",
+            p.to_str().unwrap(),
+            "--duration",
+            "0.4",
+            "--states",
+            "--out",
+            out.to_str().unwrap(),
+            "--log",
+            log.to_str().unwrap(),
+        ],
+    );
+    // The run the rig stepped (sites from its description) replays.
+    let replay = ok_in(dir, &["replay", log.to_str().unwrap(), "--verify"]);
+    assert!(replay.contains("replayed bit for bit"), "{replay}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut lines = text.lines();
+    let header = actemu_core::csv_cells(lines.next().unwrap()).unwrap();
+    let cols: Vec<usize> = states
+        .iter()
+        .map(|s| {
+            let c = format!("tvc_pitch.{s}");
+            header
+                .iter()
+                .position(|h| *h == c)
+                .unwrap_or_else(|| panic!("no column {c:?} in {header:?}"))
+        })
+        .collect();
+    lines
+        .map(|l| {
+            let cells = actemu_core::csv_cells(l).unwrap();
+            cols.iter().map(|&c| cells[c].parse().unwrap()).collect()
+        })
+        .collect()
+}
+
+/// The shipped physical Stage-1 rig carries the seed's Simulink
+/// non-linearities: through the whole product (rig file, description,
+/// `sim --states`, replay) a 2° step saturates the motor near 670 rad/s and
+/// the shaft near 2.9 in/s (figures 3b, 3c), where the linear rig overshoots
+/// both by more than 30 %.
+#[cfg(feature = "mcap")]
+#[test]
+fn the_shipped_physical_stage1_rig_saturates_motor_and_shaft_as_the_seed_figures() {
+    let dir = temp_dir("physical-stage1-figures");
+    // The rig's 15°/s command rate limit would slow the step below the
+    // motor's limit; 1000°/s leaves the step a step (the timeout's
+    // neutral action needs some rate limit).
+    let no_rate_limit = |t: String| {
+        t.replace(
+            "rate_limit = { deg_s = 15.0 }",
+            "rate_limit = { deg_s = 1000.0 }",
+        )
+    };
+    let phys = no_rate_limit(
+        std::fs::read_to_string(root().join("launch-configs/stage1-ema-tvc-physical.toml"))
+            .unwrap(),
+    );
+    let lin = no_rate_limit(stage1_linear());
+    let states = [
+        "Motor Rot Rate (mu-dot), (radian/sec)",
+        "Screw Gear Rate (theta-dot) (rad/sec)",
+    ];
+    // Nscr of the data set, ft of shaft per rad of screw.
+    const NSCR_FT: f64 = 0.00261;
+    let peaks = |rows: &[Vec<f64>]| {
+        let motor = rows.iter().map(|r| r[0].abs()).fold(0.0, f64::max);
+        let shaft = rows.iter().map(|r| r[1].abs()).fold(0.0, f64::max) * NSCR_FT * 12.0;
+        (motor, shaft)
+    };
+    let p = stage1_step_states(&dir, &phys, "phys", &states);
+    let l = stage1_step_states(&dir, &lin, "lin", &states);
+    assert_eq!(p.len(), 400);
+    let (motor, shaft) = peaks(&p);
+    let (motor_lin, shaft_lin) = peaks(&l);
+    assert!((motor - 670.0).abs() <= 0.03 * 670.0, "motor {motor} rad/s");
+    assert!((shaft - 2.9).abs() <= 0.05 * 2.9, "shaft {shaft} in/s");
+    assert!(motor_lin > 1.3 * motor, "linear motor {motor_lin} rad/s");
+    assert!(shaft_lin > 1.3 * shaft, "linear shaft {shaft_lin} in/s");
+    // A plateau, not a peak: at least 20 ms within 2 % of the limit.
+    let plateau = p.iter().filter(|r| r[0].abs() >= 0.98 * motor).count();
+    assert!(plateau >= 20, "{plateau} ticks at the motor limit");
 }

@@ -25,6 +25,8 @@ pub struct PhysicalSpec {
 /// channel's plant: a linear [`PlantSpec`] or a [`PhysicalSpec`] (both
 /// convert with `into()`).
 #[derive(Debug, Clone)]
+// A spec lives only while a rig is built: the variants' sizes cost nothing.
+#[allow(clippy::large_enum_variant)]
 pub enum ChannelPlantSpec {
     /// The exact ZOH linear model (the default mode).
     Linear(PlantSpec),

@@ -20,7 +20,8 @@ pub use batch::{PlantBatch, PlantBatchError};
 pub(crate) use channel_plant::ChannelPlant;
 pub use channel_plant::{ChannelPlantSpec, PhysicalSpec};
 pub use nonlinear::{
-    MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, substep_count,
+    Law, MAX_SUBSTEP_PHASE, MAX_SUBSTEPS, NonlinearError, NonlinearPlant, Nonlinearities, Site,
+    hinge_sites, positive_parameter, substep_count,
 };
 
 /// What the caller hands the core for one channel: the discretized model,
