@@ -72,7 +72,7 @@ pub fn apply_sets(rig: &mut LoadedRig, sets: &[String]) -> anyhow::Result<()> {
             .parse()
             .with_context(|| format!("--set {s}: {value:?} is not a number"))?;
         let (a, p) = rig::split_param(target.trim())?;
-        rig.set_model_param(a, p, value)
+        rig.set_param(a, p, value)
             .with_context(|| format!("--set {s}"))?;
     }
     Ok(())

@@ -18,8 +18,11 @@
 //!   an [`InputSource`] (a [`profile::Stager`], the ports, a recorded log),
 //!   every tick handed to [`TickSink`]s (CSV, MCAP, the monitor's tally,
 //!   [`metrics::RunMetrics`]).
-//! - [`LoadedRig::set_model_param`]: one model parameter changed (`sim
-//!   --set`, `sweep --vary`), the channel rebuilt as loading builds it.
+//! - [`LoadedRig::set_param`]: one parameter changed (`sim --set`, `sweep
+//!   --vary`): a model parameter, a physical-mode non-linearity, a limit
+//!   or a scheduled failure, checked and rebuilt as loading does.
+//! - [`sweep`]: the cases of a grid or Monte Carlo sweep, one case run,
+//!   the summary table (what `actemu sweep` does, without its threads).
 //!
 //! # Example
 //! Load a shipped rig, step it in lockstep with inputs, read δ, δ̇, δ̈:
@@ -54,6 +57,7 @@ pub mod record;
 pub mod rig;
 pub mod scenario;
 pub mod session;
+pub mod sweep;
 
 pub use crate::exit::Exit;
 pub use crate::rig::{LoadedRig, RigError, RigErrors};

@@ -16,6 +16,7 @@ mod physical;
 mod resolve;
 mod schema;
 mod vary;
+mod vary_config;
 
 use std::path::{Path, PathBuf};
 
