@@ -361,3 +361,181 @@ fn monte_carlo_draws_are_recorded_seeded_and_rerun_with_sim() {
             .to_bits()
     );
 }
+
+/// Runs `sim` with a row's `sim_args` and checks its CSV gives the row's
+/// peak δ and max |δ̇| to the bit.
+fn rerun_matches_row(dir: &Path, base: &[&str], h: &[String], row: &[String], r: usize) {
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    assert_eq!(row[col("error")], "", "row {r}");
+    let mut args = base.to_vec();
+    args.extend(row[col("sim_args")].split(' '));
+    let (_, ticks) = read_csv(&ok_in(dir, &args));
+    let delta = ticks.iter().map(|t| t[2].parse::<f64>().unwrap());
+    let peak = delta.fold(0.0f64, |p, d| if d.abs() > p.abs() { d } else { p });
+    let rate = ticks
+        .iter()
+        .map(|t| t[3].parse::<f64>().unwrap().abs())
+        .fold(0.0, f64::max);
+    let f = |c: &str| row[col(c)].parse::<f64>().unwrap();
+    assert_eq!(peak.to_bits(), f("rudder.peak_delta").to_bits(), "row {r}");
+    assert_eq!(
+        rate.to_bits(),
+        f("rudder.max_rate_rad_s").to_bits(),
+        "row {r}"
+    );
+}
+
+#[test]
+fn a_limits_and_failure_grid_reruns_bit_for_bit_with_sim_set() {
+    let dir = temp_dir("sweep-limits-grid");
+    let profile = step_profile(&dir);
+    let rig = root().join("launch-configs/ema-rudder.toml");
+    let (rig, profile) = (rig.to_str().unwrap(), profile.to_str().unwrap());
+    let sweep = |jobs: &str| {
+        ok_in(
+            &dir,
+            &[
+                "sweep",
+                rig,
+                "--profile",
+                profile,
+                "--duration",
+                "0.5",
+                "--vary",
+                "rudder.limits.max_deg=1,2",
+                "--vary",
+                "rudder.failure.stuck.start_s=0.05,0.3",
+                "--vary",
+                "rudder.rate_limit.deg_s=30",
+                "--jobs",
+                jobs,
+            ],
+        )
+    };
+    let out = sweep("2");
+    assert_eq!(out, sweep("1"));
+    let (h, rows) = read_csv(&out);
+    assert_eq!(
+        h[1..4],
+        [
+            "rudder.limits.max_deg",
+            "rudder.failure.stuck.start_s",
+            "rudder.rate_limit.deg_s"
+        ]
+    );
+    assert_eq!(rows.len(), 4);
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let peak = |r: usize| rows[r][col("rudder.peak_delta")].parse::<f64>().unwrap();
+    // The 0.05 rad step is held to the command limit (within the servo's
+    // error); stuck early, the load stops short of it.
+    assert!(peak(1) <= 1f64.to_radians() * 1.02 && peak(1) > 0.9f64.to_radians());
+    assert!(peak(3) <= 2f64.to_radians() * 1.02 && peak(3) > 1.8f64.to_radians());
+    assert!(peak(0) < peak(1) && peak(2) < peak(3));
+    let base = ["sim", rig, "--profile", profile, "--duration", "0.5"];
+    for (r, row) in rows.iter().enumerate() {
+        rerun_matches_row(&dir, &base, &h, row, r);
+    }
+}
+
+#[test]
+fn a_limits_and_failure_monte_carlo_reruns_bit_for_bit_with_sim_set() {
+    let dir = temp_dir("sweep-limits-mc");
+    let profile = step_profile(&dir);
+    let drifting = std::fs::read_to_string(root().join("launch-configs/ema-rudder.toml"))
+        .unwrap()
+        .split("[log]")
+        .next()
+        .unwrap()
+        .replace(
+            "models/",
+            &format!("{}/", root().join("launch-configs/models").display()),
+        )
+        + "[[actuator.failure]]\nkind = \"drift\"\nstart_s = 0.1\nrate_rad_s = 0.05\n";
+    let rig = write(&dir, "drifting.toml", &drifting);
+    let (rig, profile) = (rig.to_str().unwrap(), profile.to_str().unwrap());
+    let mc = |seed: &str| {
+        ok_in(
+            &dir,
+            &[
+                "sweep",
+                rig,
+                "--profile",
+                profile,
+                "--duration",
+                "0.4",
+                "--monte-carlo",
+                "3",
+                "--random",
+                "rudder.stops.max_deg=uniform:20..40",
+                "--random",
+                "rudder.failure.drift.rate_rad_s=normal:0.05,0.05,-0.1..0.2",
+                "--random",
+                "rudder.failure.drift.start_s=uniform:0.05..0.2",
+                "--seed",
+                seed,
+            ],
+        )
+    };
+    let a = mc("11");
+    assert_eq!(a, mc("11"));
+    assert_ne!(a, mc("12"));
+    let (h, rows) = read_csv(&a);
+    assert_eq!(rows.len(), 3);
+    let base = ["sim", rig, "--profile", profile, "--duration", "0.4"];
+    for (r, row) in rows.iter().enumerate() {
+        rerun_matches_row(&dir, &base, &h, row, r);
+    }
+}
+
+#[test]
+fn limit_and_failure_mistakes_name_what_is_wrong() {
+    let dir = temp_dir("sweep-limits-mistakes");
+    let profile = step_profile(&dir);
+    let rig = root().join("launch-configs/ema-rudder.toml");
+    let (rig, profile) = (rig.to_str().unwrap(), profile.to_str().unwrap());
+    let fails = |args: &[&str]| {
+        let o = cmd().current_dir(&dir).args(args).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", describe(&o));
+        String::from_utf8(o.stderr).unwrap()
+    };
+    let sim = ["sim", rig, "--profile", profile, "--duration", "0.1"];
+    let e = fails(&[&sim[..], &["--set", "rudder.limits.max_deg=400"]].concat());
+    assert!(
+        e.contains("rudder.limits.max_deg = 400: limits.max_rad must be within ± a full turn")
+            && e.contains("(got 400 deg ="),
+        "{e}"
+    );
+    let e = fails(&[&sim[..], &["--set", "rudder.failure.drift.rate_rad_s=0.1"]].concat());
+    assert!(e.contains("schedules no drift failure"), "{e}");
+    let sweep = ["sweep", rig, "--profile", profile, "--duration", "0.1"];
+    let e = fails(&[&sweep[..], &["--vary", "rudder.stops.top_deg=1,2"]].concat());
+    assert!(
+        e.contains(
+            "rudder.stops.top_deg: rudder: no parameter \"stops.top_deg\"; expected stops.min_rad"
+        ),
+        "{e}"
+    );
+    // A value out of range is that row's error; the others run.
+    let (h, rows) = read_csv(&ok_in(
+        &dir,
+        &[
+            &sweep[..],
+            &[
+                "--vary",
+                "rudder.failure.stuck.start_s=0.05",
+                "--vary",
+                "rudder.failure.stuck.end_s=0.01,0.2",
+            ],
+        ]
+        .concat(),
+    ));
+    let err = h.iter().position(|c| c == "error").unwrap();
+    assert!(
+        rows[0][err].starts_with(
+            "\"rudder.failure.stuck.end_s = 0.01: the stuck failure must end after its start"
+        ),
+        "{:?}",
+        rows[0]
+    );
+    assert_eq!(rows[1][err], "");
+}

@@ -75,7 +75,7 @@ pub enum SetParamError {
     },
     /// A limit or failure target that does not exist (`limits.top`,
     /// `failure.jammed.start_s`).
-    #[error("{actuator}.{param}: no such parameter; expected {expected}")]
+    #[error("{actuator}: no parameter \"{param}\"; expected {expected}")]
     ConfigParam {
         /// The actuator.
         actuator: String,
@@ -87,7 +87,7 @@ pub enum SetParamError {
     /// A limit or failure target this channel's rig file does not allow:
     /// one end of `limits` on an actuator without limits, a parameter of a
     /// failure it does not schedule, or of one it schedules twice.
-    #[error("{actuator}.{param}: {why}")]
+    #[error("{actuator}: {why}")]
     Unavailable {
         /// The actuator.
         actuator: String,

@@ -22,7 +22,7 @@
 
 use actemu_core::{
     ChannelConfig, ConfigError, Deadband, Failure, FailureKind, Hysteresis, RateLimit,
-    ScheduledFailure, Trigger,
+    ScheduledFailure, Trigger, display_number,
 };
 
 use super::vary::SetParamError;
@@ -86,18 +86,27 @@ impl Target<'_> {
 
     /// A core rule broken by the changed config, in the rig file's words
     /// (`limits.`, not the core's `position_limits.`), with the value in
-    /// rad when it was given in degrees (the core checks radians).
+    /// the degrees it was given in as well (the core checks radians).
     fn broken(&self, e: &ConfigError) -> SetParamError {
-        let why = e.to_string().replace("position_limits.", "limits.");
-        if self.param.contains("deg") {
-            self.invalid(format!(
-                "{why} ({} deg = {} rad)",
-                self.value,
-                self.value.to_radians()
-            ))
+        let mut field = e.index.map_or(String::new(), |i| format!("failures[{i}]."));
+        field.push_str(e.field);
+        let unit = if self.param.ends_with("deg_s") && field.ends_with("_rad_s") {
+            Some(("rad/s", "deg/s"))
+        } else if self.param.ends_with("deg") && field.ends_with("_rad") {
+            Some(("rad", "deg"))
         } else {
-            self.invalid(why)
-        }
+            None
+        };
+        let why = match unit {
+            Some((rad, deg)) if !e.value.is_nan() => format!(
+                "{field} {} {rad} (got {} {deg} = {} {rad})",
+                e.expectation(),
+                display_number(e.value.to_degrees()),
+                display_number(e.value)
+            ),
+            _ => format!("{field} {}", e.detail()),
+        };
+        self.invalid(why.replace("position_limits.", "limits."))
     }
 }
 
