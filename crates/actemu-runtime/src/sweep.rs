@@ -28,10 +28,11 @@
 //! let plan = Plan::new(vec![Vary::parse("rudder.limits.max_deg=2,30")?], &[], None, 1)?;
 //! plan.check_targets(&mut base)?;
 //! let profile = profile::parse(path, "t,rudder.cmd\n0,0.1\n", &base.names())?;
-//! let sweep = Sweep { rig_path: path.into(), rig_text: base.text.clone(), profile, ticks: 300, plan };
-//! let results: Vec<_> = (0..sweep.plan.cases.len()).map(|i| sweep.run_case(i, None)).collect();
+//! let (rig_path, rig_text) = (path.into(), base.text.clone());
+//! let sweep = Sweep { rig_path, rig_text, profile, ticks: 300, plan };
 //! // A 2 deg command limit holds a 0.1 rad step short of its target.
-//! assert!(results[0].as_ref()?[0].peak_delta < 0.036);
+//! assert!(sweep.run_case(0, None)?[0].peak_delta < 0.036);
+//! let results: Vec<_> = (0..sweep.plan.cases.len()).map(|i| sweep.run_case(i, None)).collect();
 //! let mut table = Vec::new();
 //! write_summary(&mut table, &sweep.plan, &base.names(), base.seed, &results)?;
 //! assert!(String::from_utf8(table)?.contains("--set rudder.limits.max_deg=30"));
@@ -397,9 +398,10 @@ pub struct Plan {
 pub struct TargetError {
     /// The target.
     pub target: Target,
-    /// Why it was refused.
+    /// Why it was refused (boxed: a target's error is rare, the
+    /// `Result` common).
     #[source]
-    pub error: SetParamError,
+    pub error: Box<SetParamError>,
 }
 
 impl Plan {
@@ -468,7 +470,7 @@ impl Plan {
                 Err(error) => {
                     return Err(TargetError {
                         target: t.clone(),
-                        error,
+                        error: Box::new(error),
                     });
                 }
             }
@@ -722,7 +724,7 @@ mod tests {
         let plan = Plan::new(vec![v], std::slice::from_ref(&r), Some(3), 9).unwrap();
         assert_eq!(plan.cases.len(), 6);
         assert_eq!(plan.nominal, [20.0, 0.05]);
-        assert_eq!(plan.cases[1][1], draws(&[r.clone()], 9, 1)[0]);
+        assert_eq!(plan.cases[1][1], draws(std::slice::from_ref(&r), 9, 1)[0]);
         assert_eq!(plan.cases[1][1], plan.cases[4][1]);
         assert_eq!(plan.cases[4][0], 30.0);
         assert_eq!(
@@ -745,7 +747,7 @@ mod tests {
             .unwrap_err();
         assert_eq!(e.target.to_string(), "rudder.failure.drift.rate_rad_s");
         assert!(
-            matches!(e.error, SetParamError::Unavailable { .. }),
+            matches!(*e.error, SetParamError::Unavailable { .. }),
             "{e:?}"
         );
         let e = plan("rudder.limits.top_deg=1")
