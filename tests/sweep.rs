@@ -539,3 +539,36 @@ fn limit_and_failure_mistakes_name_what_is_wrong() {
     );
     assert_eq!(rows[1][err], "");
 }
+
+#[test]
+#[cfg(feature = "mcap")]
+fn a_set_limit_and_failure_are_logged_and_replay_verifies_them() {
+    let dir = temp_dir("sweep-limits-log");
+    let profile = step_profile(&dir);
+    let rig = root().join("launch-configs/ema-rudder.toml");
+    let (rig, profile) = (rig.to_str().unwrap(), profile.to_str().unwrap());
+    let sim = |log: &str, sets: &[&str]| {
+        let mut args = vec!["sim", rig, "--profile", profile, "--duration", "0.3"];
+        args.extend(["--log", log, "--out", "ticks.csv", "--overwrite"]);
+        args.extend(sets);
+        ok_in(&dir, &args);
+        std::fs::read_to_string(dir.join("ticks.csv")).unwrap()
+    };
+    let sets = [
+        "--set",
+        "rudder.limits.max_deg=1",
+        "--set",
+        "rudder.failure.stuck.start_s=0.1",
+    ];
+    let changed = sim("set.mcap", &sets);
+    assert_ne!(changed, sim("plain.mcap", &[]));
+    // The log's description carries the changed config: replay rebuilds
+    // the limited, failing rig and reproduces every tick.
+    let o = cmd()
+        .current_dir(&dir)
+        .args(["replay", "set.mcap", "--verify"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", describe(&o));
+    assert!(describe(&o).contains("bit for bit"), "{}", describe(&o));
+}
