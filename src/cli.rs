@@ -50,7 +50,8 @@ pub enum Command {
     #[cfg(feature = "mcap")]
     Replay(ReplayArgs),
     /// Run a rig offline once per case of a grid (and/or Monte Carlo draws)
-    /// of model parameters, in parallel, and write one summary row per case (its parameters, peak
+    /// of parameters (model, physical, limits, failures: those of `sim
+    /// --set`), in parallel, and write one summary row per case (its parameters, peak
     /// δ, overshoot, rise, settling and saturation time, max rate); each
     /// row says the `sim --set …` that re-runs it bit for bit.
     ///
@@ -349,9 +350,12 @@ pub struct SimArgs {
     /// Write the per-tick CSV here instead of stdout.
     #[arg(long, value_name = "OUT.csv")]
     pub out: Option<PathBuf>,
-    /// Change a model parameter before the run: `<actuator>.<param>=<value>`
-    /// (the parameter's TOML name or Flixan symbol, as `actemu model show`
-    /// lists them; repeatable). What a `sweep` row's `sim_args` say.
+    /// Change a parameter before the run: `<actuator>.<param>=<value>`, the
+    /// param a model parameter (its TOML name or Flixan symbol, as `actemu
+    /// model show` lists them), `physical.<key>`, a limit by its rig-file key
+    /// (`limits.max_deg`, `stops.min_deg`, `rate_limit.deg_s`, …) or a
+    /// scheduled failure's (`failure.stuck.start_s`, `failure.drift.rate_rad_s`,
+    /// …); repeatable, in order. What a `sweep` row's `sim_args` say.
     #[arg(long, value_name = "A.PARAM=V")]
     pub set: Vec<String>,
     /// Add every model state to the CSV, after the usual columns, as
@@ -385,7 +389,7 @@ pub struct SweepArgs {
     /// The input profile (as for `sim`).
     #[arg(long, value_name = "PROFILE.csv")]
     pub profile: PathBuf,
-    /// A parameter and its values: `<actuator>.<param>=LO..HI:N` (N evenly
+    /// A parameter (any `sim --set` target) and its values: `<actuator>.<param>=LO..HI:N` (N evenly
     /// spaced values from LO to HI, both included) or `<actuator>.<param>=V1,V2,…`;
     /// repeatable, the cases are every combination (the last --vary
     /// varies fastest).
