@@ -27,24 +27,14 @@ use actemu_core::{
 
 use super::vary::SetParamError;
 
-/// The first word of every configuration target; a parameter starting with
-/// one of these is never a model parameter.
-const HEADS: [&str; 8] = [
-    "limits",
-    "stops",
-    "rate_limit",
-    "deadband",
-    "hysteresis",
-    "bias_rad",
-    "bias_deg",
-    "failure",
-];
-
 /// Whether `param` names the channel's configuration (limits, rate limit,
-/// stops, deadband, hysteresis, bias, failures) rather than its model.
+/// stops, deadband, hysteresis, bias, failures) rather than its model or
+/// its physical mode. A dotted name is never a model parameter, so a
+/// misspelt one (`limit.max_deg`) is answered with the configuration's
+/// targets.
 pub(super) fn is_config_param(param: &str) -> bool {
-    let head = param.split_once('.').map_or(param, |(h, _)| h);
-    HEADS.contains(&head)
+    // The model's parameters have no dots and are never `bias_*`.
+    !param.starts_with("physical.") && (param.contains('.') || param.starts_with("bias_"))
 }
 
 /// The names of one parameter, for building errors.
@@ -212,7 +202,7 @@ pub(super) fn with_config_param(
         "failure" => set_failure(&mut c, &t, key)?,
         _ => {
             return Err(t.unknown(
-                "limits.*, stops.*, rate_limit.*, deadband.*, hysteresis.*, bias_rad, bias_deg or failure.<kind>.*",
+                "a model parameter, physical.<key>, limits.*, stops.*, rate_limit.*, deadband.*, hysteresis.*, bias_rad, bias_deg or failure.<kind>.*",
             ));
         }
     }
@@ -448,6 +438,8 @@ mod tests {
             assert!(matches!(e, SetParamError::Unavailable { .. }), "{e}");
             assert!(e.to_string().contains(says), "{e}");
         }
+        let e = rig.set_param("rudder", "limit.max_deg", 1.0).unwrap_err();
+        assert!(e.to_string().contains("physical.<key>, limits.*"), "{e}");
         let e = rig.set_param("rudder", "limits.top_deg", 1.0).unwrap_err();
         assert!(matches!(e, SetParamError::ConfigParam { .. }), "{e}");
         assert!(
