@@ -15,8 +15,8 @@
 use actemu_lti::{DMatrix, Discrete, StateSpace, StateSpaceError};
 
 use crate::{
-    ChannelConfig, ChannelPlantSpec, NonlinearError, NonlinearPlant, Nonlinearities, PhysicalSpec,
-    PlantSpec, Rig, RigBuildError, RigBuilder,
+    ChannelConfig, ChannelPlantSpec, Law, NonlinearError, NonlinearPlant, Nonlinearities,
+    PhysicalSpec, PlantSpec, Rig, RigBuildError, RigBuilder, Site,
 };
 
 /// A dense matrix, row-major.
@@ -199,16 +199,77 @@ pub struct PhysicalDescription {
     /// `(name, value)` for every [`Nonlinearities::parameters`] name, in
     /// that order.
     pub parameters: Vec<(String, f64)>,
+    /// The sites the nominal plant steps, in evaluation order (where the
+    /// model's physical points put them; the loader resolves them from the
+    /// model, a replay takes them from here). Empty: the hinge sites of
+    /// [`NonlinearPlant::new`].
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub sites: Vec<SiteDescription>,
+    /// The sites of the float variant's plant.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub float_sites: Vec<SiteDescription>,
+}
+
+/// A [`Site`] as described: its parameter's name as text.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct SiteDescription {
+    /// The parameter that switches it on.
+    pub name: String,
+    /// What it does.
+    pub law: Law,
+    /// `r`, one entry per state.
+    pub signal_state: Vec<f64>,
+    /// `q`, on `[δc, TL]`.
+    pub signal_input: [f64; 2],
+    /// `(j, p_j)`: earlier sites' corrections in the signal.
+    pub signal_sites: Vec<(usize, f64)>,
+    /// The column of ẋ per unit of the correction.
+    pub column: Vec<f64>,
+}
+
+impl SiteDescription {
+    /// Describes `site`.
+    pub fn new(site: &Site) -> SiteDescription {
+        SiteDescription {
+            name: site.name.to_string(),
+            law: site.law,
+            signal_state: site.signal_state.clone(),
+            signal_input: site.signal_input,
+            signal_sites: site.signal_sites.clone(),
+            column: site.column.clone(),
+        }
+    }
+
+    /// The site described; a name that is not a parameter is refused.
+    pub fn to_site(&self) -> Result<Site, NonlinearError> {
+        let name = Nonlinearities::parameters()
+            .iter()
+            .map(|(k, _)| *k)
+            .find(|k| *k == self.name)
+            .ok_or_else(|| NonlinearError::UnknownParameter(self.name.clone()))?;
+        Ok(Site {
+            name,
+            law: self.law,
+            signal_state: self.signal_state.clone(),
+            signal_input: self.signal_input,
+            signal_sites: self.signal_sites.clone(),
+            column: self.column.clone(),
+        })
+    }
 }
 
 impl PhysicalDescription {
-    /// Describes `nl`: every parameter by name.
-    pub fn new(nl: &Nonlinearities) -> PhysicalDescription {
+    /// Describes `nl` (every parameter by name) and the sites of the
+    /// nominal and float plants.
+    pub fn new(nl: &Nonlinearities, sites: &[Site], float_sites: &[Site]) -> PhysicalDescription {
         PhysicalDescription {
             parameters: Nonlinearities::parameters()
                 .iter()
                 .map(|(k, _)| (k.to_string(), nl.get(k).unwrap_or(f64::NAN)))
                 .collect(),
+            sites: sites.iter().map(SiteDescription::new).collect(),
+            float_sites: float_sites.iter().map(SiteDescription::new).collect(),
         }
     }
 
@@ -243,10 +304,18 @@ impl ActuatorDescription {
         }
     }
 
-    /// Runs the channel in the non-linear physical mode with `nl` (the
-    /// continuous matrices must be set too, [`Self::continuous`]).
-    pub fn physical(mut self, nl: &Nonlinearities) -> ActuatorDescription {
-        self.physical = Some(PhysicalDescription::new(nl));
+    /// Runs the channel in the non-linear physical mode with `nl` and the
+    /// sites of its nominal and float plants (as
+    /// `actemu_runtime::rig::physical_sites` resolves them; empty: the
+    /// hinge sites of [`NonlinearPlant::new`]). The continuous matrices
+    /// must be set too, [`Self::continuous`].
+    pub fn physical(
+        mut self,
+        nl: &Nonlinearities,
+        sites: Vec<Site>,
+        float_sites: Vec<Site>,
+    ) -> ActuatorDescription {
+        self.physical = Some(PhysicalDescription::new(nl, &sites, &float_sites));
         self
     }
 
@@ -288,15 +357,21 @@ impl ActuatorDescription {
         };
         let nl = p.nonlinearities().map_err(physical)?;
         let dt = self.nominal.dt_s;
-        let build = |c: &ContinuousDescription| -> Result<NonlinearPlant, DescriptionError> {
-            NonlinearPlant::new(
-                &c.to_state_space()?,
-                dt,
-                self.delta_state,
-                self.delta_dot_state,
-                nl,
-            )
-            .map_err(physical)
+        let build = |c: &ContinuousDescription,
+                     sites: &[SiteDescription]|
+         -> Result<NonlinearPlant, DescriptionError> {
+            let sys = c.to_state_space()?;
+            if sites.is_empty() {
+                return NonlinearPlant::new(&sys, dt, self.delta_state, self.delta_dot_state, nl)
+                    .map_err(physical);
+            }
+            let sites = sites
+                .iter()
+                .map(SiteDescription::to_site)
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(physical)?;
+            NonlinearPlant::with_sites(&sys, dt, self.delta_state, self.delta_dot_state, nl, sites)
+                .map_err(physical)
         };
         let nominal = self
             .continuous
@@ -305,8 +380,12 @@ impl ActuatorDescription {
                 actuator: self.name.clone(),
             })?;
         Ok(PhysicalSpec {
-            nominal: build(nominal)?,
-            float: self.continuous_float.as_ref().map(build).transpose()?,
+            nominal: build(nominal, &p.sites)?,
+            float: self
+                .continuous_float
+                .as_ref()
+                .map(|c| build(c, &p.float_sites))
+                .transpose()?,
         }
         .into())
     }

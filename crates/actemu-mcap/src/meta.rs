@@ -507,7 +507,7 @@ mod tests {
         let rec = RigDescription::new("p", 1e-3, 1).actuator(
             ActuatorDescription::new(&cfg, &servo_with_float(1e-3, 60.0))
                 .continuous(&ss, Some(&float_ss))
-                .physical(&nl),
+                .physical(&nl, vec![], vec![]),
         );
         let mut meta = to_metadata(&rec).unwrap();
         let a = &meta

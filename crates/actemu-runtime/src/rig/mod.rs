@@ -16,6 +16,7 @@ mod physical;
 mod resolve;
 mod schema;
 mod vary;
+mod vary_config;
 
 use std::path::{Path, PathBuf};
 
@@ -27,7 +28,7 @@ use actemu_models::ActuatorModel;
 
 pub(crate) use error::Locator;
 pub use error::{RigError, RigErrorKind, RigErrors};
-pub use physical::physical_plant;
+pub use physical::{physical_plant, physical_sites};
 pub use vary::{SetParamError, split_param};
 
 /// Most actuators one rig may have ([`actemu_core::MAX_CHANNELS`]); a port
@@ -242,7 +243,8 @@ impl LoadedRig {
                 .model(m.data.title.clone())
                 .continuous(&m.ss, Some(&m.float_ss));
             if let Some(nl) = &a.physical {
-                d = d.physical(nl);
+                let sites = |float| physical_sites(m, float, nl).expect("checked at load");
+                d = d.physical(nl, sites(false), sites(true));
             }
             r = r.actuator(d);
         }
