@@ -4,34 +4,11 @@
 //! shipped model.
 
 use actemu_core::{NonlinearPlant, Nonlinearities, Plant, PlantSpec};
-use actemu_models::{ActuatorModel, read_inp};
-use std::path::PathBuf;
+use actemu_models::ActuatorModel;
+use actemu_models::testing::shipped_models;
 
 const DT: f64 = 1e-3;
 const STEPS: usize = 600;
-
-/// Every shipped data set's built model.
-fn shipped_models() -> Vec<ActuatorModel> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../launch-configs/models");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("inp")))
-        .collect();
-    files.sort();
-    assert!(!files.is_empty(), "no .inp in {}", dir.display());
-    let mut models = Vec::new();
-    for f in files {
-        let inp = read_inp(&f).unwrap();
-        for set in &inp.data_sets {
-            models.push(
-                set.build()
-                    .unwrap_or_else(|e| panic!("{}: {e}", f.display())),
-            );
-        }
-    }
-    models
-}
 
 /// The profile: a 1° command step, a load-torque step at 0.2 s and a 7 Hz
 /// command sine from 0.35 s, so δ, δ̇ and δ̈ and both inputs all move.

@@ -52,6 +52,8 @@ mod model;
 mod params;
 mod physical;
 mod qdr;
+#[cfg(feature = "testing")]
+pub mod testing;
 
 pub use crate::build::{Hinge, Stiffness};
 pub use crate::inp::{

@@ -5,35 +5,13 @@
 //! still the exact ZOH linear model.
 
 use actemu_core::{NonlinearError, NonlinearPlant, Nonlinearities, Plant, PlantSpec};
+use actemu_models::testing::{shipped_model, shipped_models};
 use actemu_models::{
-    ActuatorData, ActuatorModel, ActuatorParams, Compensator, EmaAParams, PhysicalPoint, read_inp,
+    ActuatorData, ActuatorModel, ActuatorParams, Compensator, EmaAParams, PhysicalPoint,
 };
 use actemu_runtime::rig::physical_plant;
-use std::path::PathBuf;
 
 const DT: f64 = 1e-3;
-
-fn shipped_models() -> Vec<ActuatorModel> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../launch-configs/models");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("inp")))
-        .collect();
-    files.sort();
-    files
-        .iter()
-        .flat_map(|f| read_inp(f).unwrap().data_sets)
-        .map(|s| s.build().unwrap())
-        .collect()
-}
-
-fn shipped(title: &str) -> ActuatorModel {
-    shipped_models()
-        .into_iter()
-        .find(|m| m.title() == title)
-        .unwrap_or_else(|| panic!("no data set {title:?}"))
-}
 
 /// Made-up EMA A parameters (the seed prints no EMA A data set): a small
 /// fin servo in feet and pounds, the same as the models crate's tests.
@@ -73,11 +51,7 @@ fn made_up_ema_a(imd: f64) -> ActuatorModel {
 }
 
 fn nl(pairs: &[(&str, f64)]) -> Nonlinearities {
-    let mut nl = Nonlinearities::default();
-    for (k, v) in pairs {
-        nl.set(k, *v).unwrap();
-    }
-    nl
+    Nonlinearities::from_pairs(pairs).unwrap()
 }
 
 /// The value of a model's physical signal at `point` for the state `x`
@@ -204,7 +178,7 @@ fn with_every_nonlinearity_configured_but_inactive_the_physical_mode_is_the_zoh_
 
 #[test]
 fn hydraulic_a_valve_flow_limit_caps_the_flow_and_slows_the_step() {
-    let m = shipped("Missile Actuator-A");
+    let m = shipped_model("Missile Actuator-A");
     let u = [5f64.to_radians(), 0.0];
     let (y_lin, x_lin) = run(&mut plant(&m, &Nonlinearities::default()), u, 1500);
     let q_lin = peak(
@@ -237,7 +211,7 @@ fn hydraulic_a_valve_flow_limit_caps_the_flow_and_slows_the_step() {
 
 #[test]
 fn hydraulic_a_relief_pressure_bounds_the_load_pressure() {
-    let m = shipped("Missile Actuator-A");
+    let m = shipped_model("Missile Actuator-A");
     let u = [0.0, 2.0e4];
     let pl = |x: &Vec<f64>| x[1];
     let (_, x_lin) = run(&mut plant(&m, &Nonlinearities::default()), u, 300);
@@ -258,7 +232,7 @@ fn hydraulic_a_relief_pressure_bounds_the_load_pressure() {
 
 #[test]
 fn hydraulic_b_ram_rate_limit_and_relief_force_act_on_the_ram() {
-    let m = shipped("Shuttle Elevon Actuator (without filter)");
+    let m = shipped_model("Shuttle Elevon Actuator (without filter)");
     let ActuatorParams::HydraulicB(hp) = m.data.params else {
         panic!("hydraulic B")
     };
@@ -337,7 +311,7 @@ fn ema_a_voltage_and_current_limits_cap_the_amplifier_and_the_motor() {
 #[test]
 fn simple_model_piston_rate_limit_caps_the_piston_rate() {
     // The TVC example is unstable as printed: a short window suffices.
-    let m = shipped("TVC Engine Actuator Example ...");
+    let m = shipped_model("TVC Engine Actuator Example ...");
     let u = [1f64.to_radians(), 0.0];
     let (_, x_lin) = run(&mut plant(&m, &Nonlinearities::default()), u, 30);
     let v_lin = peak(x_lin.windows(2).map(|w| (w[1][0] - w[0][0]) / DT));
@@ -357,7 +331,7 @@ fn ema_b_motor_coulomb_friction_lowers_the_current_limited_motor_speed() {
     // Stage-1 at its ±2 A limit: Kv·(2 A / 5 A/V) = 808 ft-lb against
     // Wm·Jm = 1.2 gives 673 rad/s; a Kc of 120 ft-lb leaves
     // (808 − 120)/1.2 = 573 rad/s (the gear load is < 0.1 % of it).
-    let m = shipped("Electro-Mechanical Stage-1 Actuator");
+    let m = shipped_model("Electro-Mechanical Stage-1 Actuator");
     let base = [
         ("current_limit_a", 2.0),
         ("amp_gain_a_per_v", 5.0),
@@ -379,7 +353,7 @@ fn ema_b_motor_coulomb_friction_lowers_the_current_limited_motor_speed() {
 
 #[test]
 fn ema_b_gear_backlash_opens_a_dead_band_in_the_gear() {
-    let m = shipped("Electro-Mechanical Stage-1 Actuator");
+    let m = shipped_model("Electro-Mechanical Stage-1 Actuator");
     let ActuatorParams::EmaB(p) = m.data.params else {
         panic!("EMA B")
     };
@@ -401,7 +375,7 @@ fn ema_b_gear_backlash_opens_a_dead_band_in_the_gear() {
 
 #[test]
 fn a_parameter_the_model_type_lacks_is_refused_naming_both() {
-    let m = shipped("Electro-Mechanical Stage-1 Actuator");
+    let m = shipped_model("Electro-Mechanical Stage-1 Actuator");
     let e = physical_plant(&m, false, DT, &nl(&[("relief_pressure_lb_ft2", 1e5)])).unwrap_err();
     assert_eq!(
         e.to_string(),
@@ -409,14 +383,14 @@ fn a_parameter_the_model_type_lacks_is_refused_naming_both() {
     );
     let e = physical_plant(&m, false, DT, &nl(&[("current_limit_a", 2.0)])).unwrap_err();
     assert!(e.to_string().contains("amp_gain_a_per_v"), "{e}");
-    let h = shipped("Shuttle Elevon Actuator (without filter)");
+    let h = shipped_model("Shuttle Elevon Actuator (without filter)");
     let e = physical_plant(&h, false, DT, &nl(&[("gear_backlash_rad", 1e-3)])).unwrap_err();
     assert!(e.to_string().contains("hydraulic-b"), "{e}");
 }
 
 #[test]
 fn the_stage1_physical_run_is_bit_for_bit_repeatable_and_its_float_variant_sticks() {
-    let m = shipped("Electro-Mechanical Stage-1 Actuator");
+    let m = shipped_model("Electro-Mechanical Stage-1 Actuator");
     let full = nl(&[
         ("current_limit_a", 2.0),
         ("amp_gain_a_per_v", 5.0),

@@ -8,31 +8,16 @@
 //! the run (a Hann-windowed DFT), never from wall time.
 
 use actemu_core::{NonlinearPlant, Nonlinearities};
-use actemu_models::{ActuatorModel, PhysicalPoint, read_inp};
+use actemu_models::testing::shipped_model;
+use actemu_models::{ActuatorModel, PhysicalPoint};
 use actemu_runtime::rig::physical_plant;
 use std::path::PathBuf;
 
 /// 5 kHz: the gear mode (~1135 rad/s, 180 Hz) has ~28 samples a period.
 const DT: f64 = 2e-4;
 
-fn model(title: &str) -> ActuatorModel {
-    let f = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../launch-configs/models/actor_models.inp");
-    let inp = read_inp(&f).unwrap();
-    inp.data_sets
-        .iter()
-        .find(|s| s.title == title)
-        .unwrap_or_else(|| panic!("no data set {title:?}"))
-        .build()
-        .unwrap()
-}
-
 fn nonlinearities(pairs: &[(&str, f64)]) -> Nonlinearities {
-    let mut nl = Nonlinearities::default();
-    for (k, v) in pairs {
-        nl.set(k, *v).unwrap();
-    }
-    nl
+    Nonlinearities::from_pairs(pairs).unwrap()
 }
 
 /// The seed's Simulink script for the Stage-1 run: `Alim = 2.0` A,
@@ -108,7 +93,7 @@ const IN_PER_FT: f64 = 12.0;
 
 #[test]
 fn stage1_two_degree_step_reproduces_the_seed_figures_3a_to_3c() {
-    let m = model("Electro-Mechanical Stage-1 Actuator");
+    let m = shipped_model("Electro-Mechanical Stage-1 Actuator");
     let p = match &m.data.params {
         actemu_models::ActuatorParams::EmaB(p) => *p,
         _ => panic!("Stage-1 is EMA-B"),
@@ -177,7 +162,7 @@ fn stage1_two_degree_step_reproduces_the_seed_figures_3a_to_3c() {
 
 #[test]
 fn ema_rudder_25_degree_step_settles_in_about_0_15_s_at_the_50_v_limit() {
-    let m = model("Electro-Mechanical Rudder Actuator, Type-B (feet)");
+    let m = shipped_model("Electro-Mechanical Rudder Actuator, Type-B (feet)");
     let nl = nonlinearities(&[("voltage_limit_v", 50.0)]);
     let cmd = 25f64.to_radians();
     let run = step_response(&m, &nl, cmd, 0.6);
@@ -241,7 +226,7 @@ fn ema_rudder_25_degree_step_settles_in_about_0_15_s_at_the_50_v_limit() {
 #[test]
 fn stage1_step_renders_as_svg_and_png() {
     use actemu_plot::{Corner, Figure, Marker, Panel, Series};
-    let m = model("Electro-Mechanical Stage-1 Actuator");
+    let m = shipped_model("Electro-Mechanical Stage-1 Actuator");
     let actemu_models::ActuatorParams::EmaB(p) = m.data.params else {
         panic!("Stage-1 is EMA-B")
     };

@@ -232,6 +232,16 @@ impl Nonlinearities {
         }
     }
 
+    /// All off but the parameters named in `pairs`, set in order by
+    /// [`set`](Self::set).
+    pub fn from_pairs(pairs: &[(&str, f64)]) -> Result<Nonlinearities, NonlinearError> {
+        let mut nl = Nonlinearities::default();
+        for (k, v) in pairs {
+            nl.set(k, *v)?;
+        }
+        Ok(nl)
+    }
+
     /// The value of the parameter `key`, or `None` for an unknown name.
     pub fn get(&self, key: &str) -> Option<f64> {
         let mut copy = *self;
