@@ -162,6 +162,11 @@ fn ctl_sets_and_clears_a_failure_at_the_acknowledged_tick_refuses_another_user_a
         stderr.contains("2 failure commands"),
         "the stuck request of the other user never reached the tick:\n{stderr}"
     );
+    // The summary says who ended the run.
+    assert!(
+        stderr.contains("actemu run: stopped by actemu ctl stop after "),
+        "{stderr}"
+    );
 
     // The log has both at the acknowledged ticks, and replay reproduces them.
     let info = cmd()

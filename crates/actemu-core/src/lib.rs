@@ -198,7 +198,8 @@ pub use crate::plant::{
 pub use crate::port::port_runtime;
 pub use crate::port::{
     CheckReport, Counter, Health, Port, PortConfig, PortContext, PortOpenError, PortReport,
-    PortSpec, ReportsProbe, RigInfo, SectionError, default_ring_ticks, fifo_below,
+    PortSpec, ReportsProbe, RigInfo, SectionError, StopCause, StopRequester, default_ring_ticks,
+    fifo_below,
 };
 pub use crate::request::{FailureParseError, FailureRequest, FailureTarget};
 pub use crate::rig::{LimitsCommand, Rig, RigBuildError, RigBuilder};

@@ -247,6 +247,7 @@ pub struct PortContext<'a> {
     rig: &'a RigInfo,
     bus: &'a mut InputBus,
     stop: Arc<AtomicBool>,
+    stop_cause: StopCause,
     reports: ReportsProbe,
     sinks: Vec<OutputSink>,
     notifiers: Vec<crate::notify::TickNotifier>,
@@ -279,6 +280,7 @@ impl<'a> PortContext<'a> {
             rig,
             bus,
             stop,
+            stop_cause: StopCause::default(),
             reports,
             sinks: Vec::new(),
             notifiers: Vec::new(),
@@ -358,6 +360,23 @@ impl<'a> PortContext<'a> {
         self.stop.clone()
     }
 
+    /// A handle that ends the run on request and says who asked (a
+    /// control service's `stop`), so the run's summary names it rather
+    /// than a signal.
+    pub fn stop_requester(&self, who: &'static str) -> StopRequester {
+        StopRequester {
+            flag: self.stop.clone(),
+            cause: self.stop_cause.clone(),
+            who,
+        }
+    }
+
+    /// Who asked the run to stop through a [`StopRequester`], once one has
+    /// (the first to ask); shared, so it can be read after the run.
+    pub fn stop_cause(&self) -> StopCause {
+        self.stop_cause.clone()
+    }
+
     /// Every open port's report, for a port that publishes them.
     pub fn reports_probe(&self) -> ReportsProbe {
         self.reports.clone()
@@ -406,4 +425,33 @@ pub trait PortConfig: fmt::Debug + Sized + Send + 'static {
     /// Validates the section for `rig` (at load `rig.lockstep` is false):
     /// `Ok(None)` if it disables the port.
     fn resolve(self, rig: &RigInfo) -> Result<Option<Box<dyn PortSpec>>, SectionError>;
+}
+
+/// Who asked a run to stop through a [`StopRequester`] (unset: nobody did,
+/// so a raised stop flag was a signal or a failed port).
+#[derive(Debug, Clone, Default)]
+pub struct StopCause(Arc<std::sync::OnceLock<&'static str>>);
+
+impl StopCause {
+    /// The first requester's name, if one asked.
+    pub fn get(&self) -> Option<&'static str> {
+        self.0.get().copied()
+    }
+}
+
+/// Ends a run on request, recording who asked ([`PortContext::stop_requester`]).
+#[derive(Debug, Clone)]
+pub struct StopRequester {
+    flag: Arc<AtomicBool>,
+    cause: StopCause,
+    who: &'static str,
+}
+
+impl StopRequester {
+    /// Raises the run's stop flag, naming this requester as the cause
+    /// unless another one asked first.
+    pub fn request(&self) {
+        let _ = self.cause.0.set(self.who);
+        self.flag.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
 }

@@ -134,6 +134,8 @@ pub struct Ports {
     open: Vec<SharedPort>,
     /// The start-up banner, one line per fact.
     pub banner: Vec<String>,
+    /// Who asked the run to stop through a port (`actemu ctl … stop`).
+    stop_cause: actemu_core::StopCause,
 }
 
 impl std::fmt::Debug for Ports {
@@ -179,6 +181,7 @@ impl Ports {
                 .collect()
         });
         let mut ctx = PortContext::new(rig, bus, stop.clone(), probe);
+        ports.stop_cause = ctx.stop_cause();
         for spec in specs {
             let section = spec.section();
             match spec.open(&mut ctx) {
@@ -227,6 +230,12 @@ impl Ports {
                 .collect::<Vec<_>>()
                 .join("  ")
         }
+    }
+
+    /// Who asked the run to stop through a port, if one did (otherwise a
+    /// raised stop flag was a signal).
+    pub fn stop_cause(&self) -> Option<&'static str> {
+        self.stop_cause.get()
     }
 
     /// Why a port failed on the real-time thread before the first tick.

@@ -279,8 +279,9 @@ fn real_time(
     if let Some(e) = t.open_error() {
         return Err(RunError::PortFailed(e));
     }
+    let stopped_by = stopped_by(t);
     let outcome = match report.outcome {
-        RunOutcome::Stopped => "stopped by signal",
+        RunOutcome::Stopped => stopped_by.as_str(),
         RunOutcome::TickLimit => "duration reached",
         RunOutcome::HaltedOnOverruns => "HALTED on overruns (rig.overrun = \"halt\")",
     };
@@ -426,13 +427,14 @@ fn lockstep(
     let (mcap_line, log_failed) = mcap_outcome(mcap_summary);
     #[cfg(not(feature = "mcap"))]
     let (mcap_line, log_failed): (Option<String>, bool) = (None, false);
+    let stopped_by = stopped_by(t);
     let ticks = driver.rig().tick();
     let wall = started.elapsed().as_secs_f64();
     say(&format!(
         "actemu run (lockstep): {} after {ticks} ticks ({} s of model time, {wall:.3} s wall)",
         match (&gave_up, end) {
             (Some(why), _) => why.as_str(),
-            (None, LockstepEnd::Stopped) => "stopped by signal",
+            (None, LockstepEnd::Stopped) => stopped_by.as_str(),
             (None, LockstepEnd::TickLimit) => "duration reached",
         },
         ticks as f64 * rig.dt_s,
@@ -581,4 +583,13 @@ fn summary_tail(
 fn mcap_outcome(summary: Option<actemu_mcap::RecordSummary>) -> (Option<String>, bool) {
     let failed = summary.as_ref().is_some_and(|s| s.write_error.is_some());
     (summary.map(|s| s.to_string()), failed)
+}
+
+/// The summary's words for a run whose stop flag was raised: by a port's
+/// stop request (`actemu ctl … stop`) when one asked, else by a signal.
+fn stopped_by(t: &Ports) -> String {
+    match t.stop_cause() {
+        Some(who) => format!("stopped by {who}"),
+        None => "stopped by signal".to_string(),
+    }
 }

@@ -252,7 +252,7 @@ pub(crate) struct CtlServer {
     pub failures: FailureSender,
     pub acks: FailureAcks,
     pub ticks: OutputReceiver,
-    pub stop: Arc<AtomicBool>,
+    pub stop: actemu_core::StopRequester,
     pub shutdown: Arc<AtomicBool>,
 }
 
@@ -352,7 +352,7 @@ impl CtlServer {
         match word {
             "status" => (true, tick.tick(), self.status(tick, seen, set)),
             "stop" => {
-                self.stop.store(true, Ordering::SeqCst);
+                self.stop.request();
                 (
                     true,
                     tick.tick(),

@@ -243,7 +243,7 @@ impl PortSpec for ShmSpec {
             failures,
             acks,
             ticks: ctx.output_ring(CTL_RING_TICKS, 1),
-            stop: ctx.stop_flag(),
+            stop: ctx.stop_requester("actemu ctl stop"),
             shutdown: shutdown.clone(),
         }
         .spawn()?;
