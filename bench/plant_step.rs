@@ -401,16 +401,14 @@ fn linear_and_nonlinear_ns(
 /// ft-lb in ±0.01 rad/s, and every limit, relief and backlash at values
 /// the step does not reach (they cost the same evaluated either way).
 fn every_nonlinearity(m: &actemu_models::ActuatorModel) -> Nonlinearities {
-    let mut nl = Nonlinearities::default();
-    for (k, v) in [
+    let mut nl = Nonlinearities::from_pairs(&[
         ("hinge_coulomb", 200.0),
         ("hinge_coulomb_band", 1e-3),
         ("gimbal_static_friction_ft_lb", 50.0),
         ("amp_gain_a_per_v", 5.0),
         ("motor_coulomb_band_rad_s", 0.01),
-    ] {
-        nl.set(k, v).unwrap();
-    }
+    ])
+    .unwrap();
     for (k, v) in [
         ("current_limit_a", 1e6),
         ("voltage_limit_v", 1e6),
@@ -423,10 +421,8 @@ fn every_nonlinearity(m: &actemu_models::ActuatorModel) -> Nonlinearities {
         ("relief_force_lb", 1e12),
         ("piston_max_rate_ft_s", 1e6),
     ] {
-        let mut trial = nl;
-        trial.set(k, v).unwrap();
-        if actemu_runtime::rig::physical_plant(m, false, DT, &trial).is_ok() {
-            nl = trial;
+        if actemu_runtime::rig::offers(m, k) {
+            nl.set(k, v).unwrap();
         }
     }
     nl
@@ -435,13 +431,6 @@ fn every_nonlinearity(m: &actemu_models::ActuatorModel) -> Nonlinearities {
 /// The non-linear table: every data set shipped in launch-configs/models,
 /// and the Stage-1 EMA with the seed's Simulink non-linearities.
 fn nonlinear_table(steps: usize) {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("launch-configs/models");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("inp")))
-        .collect();
-    files.sort();
     println!(
         "## Physical mode beside the linear step, ns per channel-step at dt = {DT} s (min of {REPS} runs of {steps} steps)\n"
     );
@@ -450,40 +439,35 @@ fn nonlinear_table(steps: usize) {
     );
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     let mut stage1 = None;
-    for f in files {
-        for set in &actemu_models::read_inp(&f).unwrap().data_sets {
-            let m = set.build().unwrap();
-            let every = every_nonlinearity(&m);
-            let sites = actemu_runtime::rig::physical_plant(&m, false, DT, &every)
-                .unwrap()
-                .site_names()
-                .len();
-            let (lin, r) = linear_and_nonlinear_ns(&m, &[Nonlinearities::default(), every], steps);
-            let [(off, n_off), (on, n_on)] = [r[0], r[1]];
-            println!(
-                "| {} | {} | {lin:.1} | {n_off} | {off:.1} | {:.2} | {sites} | {n_on} | {on:.1} | {:.2} |",
-                m.title(),
-                m.ss.n_states(),
-                off / lin,
-                on / lin
-            );
-            if m.title() == "Electro-Mechanical Stage-1 Actuator" {
-                stage1 = Some(m);
-            }
+    for m in actemu_models::testing::shipped_models() {
+        let every = every_nonlinearity(&m);
+        let sites = actemu_runtime::rig::physical_plant(&m, false, DT, &every)
+            .unwrap()
+            .site_names()
+            .len();
+        let (lin, r) = linear_and_nonlinear_ns(&m, &[Nonlinearities::default(), every], steps);
+        let [(off, n_off), (on, n_on)] = [r[0], r[1]];
+        println!(
+            "| {} | {} | {lin:.1} | {n_off} | {off:.1} | {:.2} | {sites} | {n_on} | {on:.1} | {:.2} |",
+            m.title(),
+            m.ss.n_states(),
+            off / lin,
+            on / lin
+        );
+        if m.title() == "Electro-Mechanical Stage-1 Actuator" {
+            stage1 = Some(m);
         }
     }
     if let Some(m) = stage1 {
-        let mut nl = Nonlinearities::default();
-        for (k, v) in [
+        let nl = Nonlinearities::from_pairs(&[
             ("current_limit_a", 2.0),
             ("amp_gain_a_per_v", 5.0),
             ("gimbal_static_friction_ft_lb", 200.0),
             ("screw_static_friction_ft_lb", 2.0),
             ("motor_coulomb_ft_lb", 0.02),
             ("motor_coulomb_band_rad_s", 0.01),
-        ] {
-            nl.set(k, v).unwrap();
-        }
+        ])
+        .unwrap();
         let (lin, r) = linear_and_nonlinear_ns(&m, &[nl], steps);
         println!(
             "\nStage-1 with the seed's Simulink set (±2 A, 200/2 ft-lb stiction, 0.02 ft-lb motor Coulomb): {} sub-steps, {:.1} ns per step, {:.2} × linear ({lin:.1} ns)",

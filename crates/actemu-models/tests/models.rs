@@ -4,9 +4,7 @@
 mod common;
 
 use actemu_lti::DMatrix;
-use actemu_models::{
-    ActuatorData, ActuatorParams, Compensator, EmaAParams, QdrSystem, parse_qdr, to_matlab,
-};
+use actemu_models::{ActuatorParams, Compensator, QdrSystem, parse_qdr, to_matlab};
 
 /// δ/δc and δ/TL at DC: −C·A⁻¹·B + D, first output row.
 fn dc(a: &DMatrix<f64>, b: &DMatrix<f64>, c: &DMatrix<f64>, d: &DMatrix<f64>) -> (f64, f64) {
@@ -179,40 +177,7 @@ fn second_order_compensator_realizes_its_transfer_function() {
     assert!((a[(5, 5)] + 2.0 * 0.6 * 65.0).abs() < 1e-12);
 }
 
-/// Made-up EMA A parameters (the seed prints no EMA A data set): a small
-/// fin servo in feet and pounds, chosen only to be physical and stable.
-fn made_up_ema_a(imd: f64, ksp: f64) -> ActuatorData {
-    ActuatorData {
-        title: "Made-up EMA A test actuator (not seed data)".into(),
-        comments: vec!["invented for tests".into()],
-        params: ActuatorParams::EmaA(EmaAParams {
-            imd,
-            jm: 2.0e-4,
-            kmd: 1.0e-3,
-            gt: 1.2,
-            n: 50.0,
-            km: 2.0e5,
-            r: 0.25,
-            je: 0.8,
-            fv: 5.0,
-            ksp,
-            gv: 0.01,
-            gp: 1000.0,
-            kpl: 800.0,
-            bi: 0.0,
-            kpm: 4.0,
-            kv: 0.02,
-            ka: 8.0,
-            ta: 0.002,
-            kt: 0.05,
-            rm: 1.5,
-            tm: 0.001,
-            kemf: 0.05,
-        }),
-        compensator: Compensator::None,
-        source: None,
-    }
-}
+use actemu_models::testing::made_up_ema_a;
 
 #[test]
 fn ema_a_on_made_up_data_has_the_printed_equations_dc_gain() {

@@ -4,50 +4,18 @@
 //! non-linearity a model type offers configured but inactive the mode is
 //! still the exact ZOH linear model.
 
-use actemu_core::{NonlinearError, NonlinearPlant, Nonlinearities, Plant, PlantSpec};
+use actemu_core::{NonlinearPlant, Nonlinearities, Plant, PlantSpec};
 use actemu_models::testing::{shipped_model, shipped_models};
-use actemu_models::{
-    ActuatorData, ActuatorModel, ActuatorParams, Compensator, EmaAParams, PhysicalPoint,
-};
-use actemu_runtime::rig::physical_plant;
+use actemu_models::{ActuatorModel, ActuatorParams, PhysicalPoint};
+use actemu_runtime::rig::{offers, physical_plant};
 
 const DT: f64 = 1e-3;
 
-/// Made-up EMA A parameters (the seed prints no EMA A data set): a small
-/// fin servo in feet and pounds, the same as the models crate's tests.
+/// Made-up EMA A parameters, built (the seed prints no EMA A data set).
 fn made_up_ema_a(imd: f64) -> ActuatorModel {
-    ActuatorData {
-        title: format!("Made-up EMA A test actuator, Imd = {imd} (not seed data)"),
-        comments: vec![],
-        params: ActuatorParams::EmaA(EmaAParams {
-            imd,
-            jm: 2.0e-4,
-            kmd: 1.0e-3,
-            gt: 1.2,
-            n: 50.0,
-            km: 2.0e5,
-            r: 0.25,
-            je: 0.8,
-            fv: 5.0,
-            ksp: 0.0,
-            gv: 0.01,
-            gp: 1000.0,
-            kpl: 800.0,
-            bi: 0.0,
-            kpm: 4.0,
-            kv: 0.02,
-            ka: 8.0,
-            ta: 0.002,
-            kt: 0.05,
-            rm: 1.5,
-            tm: 0.001,
-            kemf: 0.05,
-        }),
-        compensator: Compensator::None,
-        source: None,
-    }
-    .build()
-    .unwrap()
+    actemu_models::testing::made_up_ema_a(imd, 0.0)
+        .build()
+        .unwrap()
 }
 
 fn nl(pairs: &[(&str, f64)]) -> Nonlinearities {
@@ -120,16 +88,13 @@ fn configured_but_inactive(m: &ActuatorModel) -> (Nonlinearities, Vec<&'static s
         ("relief_force_lb", 1e12),
         ("piston_max_rate_ft_s", 1e12),
     ] {
-        let mut trial = out;
-        trial.set(key, value).unwrap();
-        match physical_plant(m, false, DT, &trial) {
-            Ok(_) => {
-                out = trial;
-                on.push(key);
-            }
-            Err(NonlinearError::Unavailable { .. }) => {}
-            Err(e) => panic!("{}: {key}: {e}", m.title()),
+        if offers(m, key) {
+            out.set(key, value).unwrap();
+            on.push(key);
         }
+    }
+    if let Err(e) = physical_plant(m, false, DT, &out) {
+        panic!("{}: {on:?}: {e}", m.title());
     }
     (out, on)
 }
@@ -386,6 +351,10 @@ fn a_parameter_the_model_type_lacks_is_refused_naming_both() {
     let h = shipped_model("Shuttle Elevon Actuator (without filter)");
     let e = physical_plant(&h, false, DT, &nl(&[("gear_backlash_rad", 1e-3)])).unwrap_err();
     assert!(e.to_string().contains("hydraulic-b"), "{e}");
+    // `offers` says the same beforehand.
+    assert!(!offers(&m, "relief_pressure_lb_ft2"));
+    assert!(offers(&m, "current_limit_a") && offers(&m, "hinge_coulomb"));
+    assert!(!offers(&h, "gear_backlash_rad") && offers(&h, "relief_force_lb"));
 }
 
 #[test]

@@ -28,7 +28,7 @@ use actemu_models::ActuatorModel;
 
 pub(crate) use error::Locator;
 pub use error::{RigError, RigErrorKind, RigErrors};
-pub use physical::{physical_plant, physical_sites};
+pub use physical::{offers, physical_plant, physical_sites};
 pub use vary::{SetParamError, split_param};
 
 /// Most actuators one rig may have ([`actemu_core::MAX_CHANNELS`]); a port

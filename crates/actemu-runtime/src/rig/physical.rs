@@ -115,6 +115,28 @@ fn points_of(parameter: &str) -> &'static [PhysicalPoint] {
     }
 }
 
+/// Whether `model`'s type has a place for the non-linearity `parameter`
+/// (a switch of [`Nonlinearities`]): the hinge's every model has; the
+/// others where the model exposes their physical point. What
+/// [`physical_plant`] refuses as [`NonlinearError::Unavailable`] is exactly
+/// what this says no to.
+pub fn offers(model: &ActuatorModel, parameter: &str) -> bool {
+    is_hinge(parameter) || model_point(model, parameter).is_some()
+}
+
+/// The hinge's parameters, acting along the TL column of every model.
+fn is_hinge(parameter: &str) -> bool {
+    matches!(parameter, "hinge_coulomb" | "gimbal_static_friction_ft_lb")
+}
+
+/// The model's physical site a parameter acts at: the first of its
+/// points (in preference order) the model has.
+fn model_point<'m>(model: &'m ActuatorModel, parameter: &str) -> Option<&'m PhysicalSite> {
+    points_of(parameter)
+        .iter()
+        .find_map(|pt| model.physical.iter().find(|s| s.point == *pt))
+}
+
 /// The model's own sites for the parameters of `nl` switched on (the
 /// hinge's excepted), each with the model's physical site it acts at.
 fn model_sites<'m>(
@@ -123,17 +145,13 @@ fn model_sites<'m>(
 ) -> Result<Vec<(&'m PhysicalSite, Site)>, NonlinearError> {
     let mut out: Vec<(&PhysicalSite, Site)> = Vec::new();
     for (parameter, value) in nl.switched_on() {
-        if matches!(parameter, "hinge_coulomb" | "gimbal_static_friction_ft_lb") {
+        if is_hinge(parameter) {
             continue;
         }
-        let unavailable = NonlinearError::Unavailable {
+        let ps = model_point(model, parameter).ok_or(NonlinearError::Unavailable {
             parameter,
             model_type: model.kind().id(),
-        };
-        let ps = points_of(parameter)
-            .iter()
-            .find_map(|pt| model.physical.iter().find(|s| s.point == *pt))
-            .ok_or(unavailable)?;
+        })?;
         let law = law_of(parameter, value, ps, nl)?;
         // Two limits on one signal (EMA-B's vi: the voltage and the
         // current through Kamp) are one saturation at the smaller limit.
